@@ -1,0 +1,115 @@
+"""One formula, two evaluations: CasADi symbols and numpy arrays.
+
+Every formula of the paper is written once, over CasADi operations. The `dual` decorator makes
+such a function callable with numbers too: the first numeric call with a given argument shape
+builds a `casadi.Function` from the same code over fresh ``SX`` symbols (cached per shape), and
+later calls evaluate it. Arguments that are not numbers (frozen dataclasses such as
+`Intrinsics`, ints, strings) are treated as build-time constants and become part of the cache
+key. Outputs come back as Python floats (1x1), 1-D arrays (column vectors) or 2-D arrays.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+Symbolic = ca.SX | ca.MX
+_SYMBOLIC_TYPES = (ca.SX, ca.MX)
+_NUMERIC_TYPES = (np.ndarray, float, int, np.floating, np.integer, list, tuple, ca.DM)
+
+
+def is_symbolic(*values: Any) -> bool:
+    """True when any value is a CasADi SX or MX expression."""
+    return any(isinstance(value, _SYMBOLIC_TYPES) for value in values)
+
+
+def _is_numeric(value: Any) -> bool:
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (list, tuple)):
+        return len(value) > 0 and all(isinstance(v, (int, float, np.number)) for v in value)
+    return isinstance(value, _NUMERIC_TYPES)
+
+
+def _shape_of(value: Any) -> tuple[int, int]:
+    if isinstance(value, ca.DM):
+        return value.shape
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        return (1, 1)
+    if array.ndim == 1:
+        return (array.shape[0], 1)
+    if array.ndim == 2:
+        return array.shape
+    raise ValueError(f"expected a scalar, vector or matrix, got an array of shape {array.shape}")
+
+
+def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Make a CasADi-written formula callable with numpy arrays as well as with symbols."""
+    cache: dict[tuple[Any, ...], _NumericEvaluator] = {}
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any) -> Any:
+        if is_symbolic(*args):
+            return fn(*args)
+        key = tuple(
+            _shape_of(a) if _is_numeric(a) else ("const", a) for a in args
+        )
+        evaluator = cache.get(key)
+        if evaluator is None:
+            evaluator = _NumericEvaluator(fn, args)
+            cache[key] = evaluator
+        return evaluator(args)
+
+    wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
+    return wrapper
+
+
+class _NumericEvaluator:
+    """A compiled `casadi.Function` of one formula, evaluated through CasADi's buffer API.
+
+    The buffer API skips SWIG's per-call conversions: inputs are copied into preallocated
+    column-major arrays and the generated virtual machine runs in about a microsecond.
+    """
+
+    def __init__(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        self._numeric = [i for i, a in enumerate(args) if _is_numeric(a)]
+        symbols = {i: ca.SX.sym(f"a{i}", *_shape_of(args[i])) for i in self._numeric}
+        result = fn(*[symbols.get(i, a) for i, a in enumerate(args)])
+        self._is_tuple = isinstance(result, tuple)
+        outputs = [ca.densify(ca.SX(o)) for o in (result if self._is_tuple else (result,))]
+        self.function = ca.Function(fn.__name__, [symbols[i] for i in self._numeric], outputs)
+        self._input_shapes = [_shape_of(args[i]) for i in self._numeric]
+        self._inputs = [np.zeros(r * c) for r, c in self._input_shapes]
+        self._output_shapes = [o.shape for o in outputs]
+        self._outputs = [np.zeros(r * c) for r, c in self._output_shapes]
+        self._buffer, self._trigger = self.function.buffer()
+        for k, array in enumerate(self._inputs):
+            self._buffer.set_arg(k, memoryview(array))
+        for k, array in enumerate(self._outputs):
+            self._buffer.set_res(k, memoryview(array))
+
+    def __call__(self, args: tuple[Any, ...]) -> Any:
+        for k, i in enumerate(self._numeric):
+            value = np.asarray(args[i], dtype=float)
+            if value.ndim == 2:
+                value = value.ravel(order="F")
+            self._inputs[k][:] = value
+        self._trigger()
+        results = [
+            _unpack(array, shape) for array, shape in zip(self._outputs, self._output_shapes)
+        ]
+        return tuple(results) if self._is_tuple else results[0]
+
+
+def _unpack(array: np.ndarray, shape: tuple[int, int]) -> float | np.ndarray:
+    rows, cols = shape
+    if rows == 1 and cols == 1:
+        return float(array[0])
+    if cols == 1:
+        return array.copy()
+    return array.reshape((rows, cols), order="F").copy()
