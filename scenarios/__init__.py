@@ -1,0 +1,1 @@
+"""Shots as data, their loader and validator, the benchmark runner and the ``cinema`` CLI."""
