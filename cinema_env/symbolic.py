@@ -28,6 +28,8 @@ def is_symbolic(*values: Any) -> bool:
 
 
 def _is_numeric(value: Any) -> bool:
+    if isinstance(value, (np.ndarray, float)):
+        return True
     if isinstance(value, bool):
         return False
     if isinstance(value, (list, tuple)):
@@ -36,6 +38,10 @@ def _is_numeric(value: Any) -> bool:
 
 
 def _shape_of(value: Any) -> tuple[int, int]:
+    if isinstance(value, np.ndarray) and value.ndim <= 2:
+        return (value.shape + (1, 1))[:2] if value.ndim else (1, 1)
+    if isinstance(value, (float, int)):
+        return (1, 1)
     if isinstance(value, ca.DM):
         return value.shape
     array = np.asarray(value, dtype=float)
@@ -51,18 +57,24 @@ def _shape_of(value: Any) -> tuple[int, int]:
 def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Make a CasADi-written formula callable with numpy arrays as well as with symbols."""
     cache: dict[tuple[Any, ...], _NumericEvaluator] = {}
+    # Constants are looked up by identity first (hashing a dataclass per call is slow); the
+    # evaluator keeps them alive so that an id is never reused while it is a key.
+    by_identity: dict[tuple[Any, ...], _NumericEvaluator] = {}
 
     @functools.wraps(fn)
     def wrapper(*args: Any) -> Any:
         if is_symbolic(*args):
             return fn(*args)
-        key = tuple(
-            _shape_of(a) if _is_numeric(a) else ("const", a) for a in args
-        )
-        evaluator = cache.get(key)
+        fast_key = tuple(_shape_of(a) if _is_numeric(a) else id(a) for a in args)
+        evaluator = by_identity.get(fast_key)
         if evaluator is None:
-            evaluator = _NumericEvaluator(fn, args)
-            cache[key] = evaluator
+            key = tuple(_shape_of(a) if _is_numeric(a) else ("const", a) for a in args)
+            evaluator = cache.get(key)
+            if evaluator is None:
+                evaluator = _NumericEvaluator(fn, args)
+                cache[key] = evaluator
+            evaluator.keep_alive.extend(a for a in args if not _is_numeric(a))
+            by_identity[fast_key] = evaluator
         return evaluator(args)
 
     wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
@@ -77,6 +89,7 @@ class _NumericEvaluator:
     """
 
     def __init__(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        self.keep_alive: list[Any] = []
         self._numeric = [i for i, a in enumerate(args) if _is_numeric(a)]
         symbols = {i: ca.SX.sym(f"a{i}", *_shape_of(args[i])) for i in self._numeric}
         result = fn(*[symbols.get(i, a) for i, a in enumerate(args)])
@@ -95,13 +108,13 @@ class _NumericEvaluator:
 
     def __call__(self, args: tuple[Any, ...]) -> Any:
         for k, i in enumerate(self._numeric):
-            value = np.asarray(args[i], dtype=float)
-            if value.ndim == 2:
+            value = args[i]
+            if isinstance(value, np.ndarray) and value.ndim == 2:
                 value = value.ravel(order="F")
             self._inputs[k][:] = value
         self._trigger()
         results = [
-            _unpack(array, shape) for array, shape in zip(self._outputs, self._output_shapes)
+            _unpack(array, shape) for array, shape in zip(self._outputs, self._output_shapes, strict=True)
         ]
         return tuple(results) if self._is_tuple else results[0]
 

@@ -1,0 +1,189 @@
+"""Virtual rails (paper section 3.4): smooth arc-length curves s(theta) through user points.
+
+A rail is built from >= 2 distinct world points (ENU, m). A chord-length C^2 cubic spline
+through them is re-parametrised by arc length and re-fitted as a C^2 cubic spline in theta, so
+theta in [0, L] is metres along the rail and d theta / dt is a speed in m/s.
+
+For a solver, `VirtualRail.local_parameters` packs the part of the rail the horizon can reach
+into a fixed-size vector (`RAIL_PARAM_SIZE` numbers: a least-squares polynomial in theta of
+degree `RAIL_POLY_DEGREE` per axis over a window, plus the window and L). `local_rail` evaluates
+that vector symbolically, so a rail can be replaced while flying by passing new numbers to an
+already built solver.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from cinema_env.symbolic import dual
+
+RAIL_POLY_DEGREE = 7
+RAIL_PARAM_SIZE = 3 + 3 * (RAIL_POLY_DEGREE + 1)
+"""[window centre theta (m), window half-width (m), rail length L (m), then per axis x, y, z the
+polynomial coefficients in tau = (theta - centre) / half-width, lowest order first]."""
+
+_SAMPLE_SPACING_M = 0.05
+_QUADRATURE_PER_SEGMENT = 64
+_MIN_POINT_SEPARATION_M = 1e-6
+
+
+class RailError(ValueError):
+    """A rail that cannot be built from the given points."""
+
+
+class VirtualRail:
+    """A C^2 curve s(theta), theta in [0, length] metres of arc length, through world points."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        raw = np.asarray(points, dtype=float)
+        if raw.ndim != 2 or raw.shape[1] != 3:
+            raise RailError(f"rail points must be an (n, 3) array, got shape {raw.shape}")
+        if not np.all(np.isfinite(raw)):
+            raise RailError("rail points must be finite")
+        keep = np.concatenate(
+            [[True], np.linalg.norm(np.diff(raw, axis=0), axis=1) > _MIN_POINT_SEPARATION_M]
+        )
+        distinct = raw[keep]
+        if len(distinct) < 2:
+            raise RailError(f"a rail needs >= 2 distinct points, got {len(distinct)}")
+        self.points = distinct
+        chord = _chord_spline(distinct)
+        self.length, theta_grid, chord_params = _arc_length_table(chord)
+        n_samples = max(64, int(np.ceil(self.length / _SAMPLE_SPACING_M)) + 1)
+        self._theta_samples = np.linspace(0.0, self.length, n_samples)
+        u_of_theta = np.interp(self._theta_samples, theta_grid, chord_params)
+        self._samples = chord(u_of_theta)
+        self._spline = CubicSpline(self._theta_samples, self._samples, bc_type="not-a-knot")
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+
+    def point(self, theta: float | np.ndarray) -> np.ndarray:
+        """s(theta): world point(s) (3,) or (n, 3); theta is clamped to [0, L]."""
+        return self._spline(np.clip(theta, 0.0, self.length))
+
+    def tangent(self, theta: float | np.ndarray) -> np.ndarray:
+        """s'(theta) (3,) or (n, 3): unit length up to the fit's accuracy."""
+        return self._d1(np.clip(theta, 0.0, self.length))
+
+    def curvature_vector(self, theta: float | np.ndarray) -> np.ndarray:
+        """s''(theta) (3,) or (n, 3), 1/m."""
+        return self._d2(np.clip(theta, 0.0, self.length))
+
+    def errors(self, position: np.ndarray, theta: float) -> tuple[float, float]:
+        """Lag and contour error (m) of a world position (3,) against s(theta) (eq. 5)."""
+        return lag_contour_errors(self.point(theta), self.tangent(theta), position)
+
+    def closest_theta(
+        self, position: np.ndarray, near: float | None = None, window_m: float | None = None
+    ) -> float:
+        """theta* = argmin ||s(theta) - p|| (eq. 4), optionally searched near a previous theta.
+
+        A dense sample search seeds a few Newton steps on (s - p) . s' = 0.
+        """
+        p = np.asarray(position, dtype=float)
+        candidates = self._theta_samples
+        samples = self._samples
+        if near is not None and window_m is not None:
+            mask = np.abs(candidates - near) <= window_m
+            if np.any(mask):
+                candidates, samples = candidates[mask], samples[mask]
+        best = float(candidates[np.argmin(np.sum((samples - p) ** 2, axis=1))])
+        lo, hi = best - 2 * _SAMPLE_SPACING_M, best + 2 * _SAMPLE_SPACING_M
+        theta = best
+        for _ in range(8):
+            r = self._spline(theta) - p
+            d1, d2 = self._d1(theta), self._d2(theta)
+            grad = float(r @ d1)
+            hess = float(d1 @ d1 + r @ d2)
+            if hess <= 1e-9:
+                break
+            step = grad / hess
+            theta = float(np.clip(theta - step, max(lo, 0.0), min(hi, self.length)))
+            if abs(step) < 1e-10:
+                break
+        return theta
+
+    def translated(self, offset: np.ndarray) -> VirtualRail:
+        """The same rail moved by a world offset (3,)."""
+        return VirtualRail(self.points + np.asarray(offset, dtype=float))
+
+    def local_parameters(
+        self, theta_center: float, behind_m: float = 1.0, ahead_m: float = 4.0
+    ) -> np.ndarray:
+        """Fixed-size solver parameters (RAIL_PARAM_SIZE,) describing s(theta) near a theta.
+
+        The window [theta_center - behind_m, theta_center + ahead_m] (clipped to [0, L]) is
+        fitted by least squares at Chebyshev nodes; outside [0, L] the fit extrapolates, but
+        the solver keeps 0 <= theta <= L.
+        """
+        lo = max(0.0, theta_center - behind_m)
+        hi = min(self.length, theta_center + ahead_m)
+        if hi - lo < 1e-3:
+            lo, hi = max(0.0, hi - 1e-3), max(hi, 1e-3)
+        center, half = (lo + hi) / 2, (hi - lo) / 2
+        nodes = np.cos(np.pi * (np.arange(4 * RAIL_POLY_DEGREE) + 0.5) / (4 * RAIL_POLY_DEGREE))
+        vander = np.vander(nodes, RAIL_POLY_DEGREE + 1, increasing=True)
+        coeffs, *_ = np.linalg.lstsq(vander, self.point(center + half * nodes), rcond=None)
+        return np.concatenate([[center, half, self.length], coeffs.T.ravel()])
+
+
+def _chord_spline(points: np.ndarray) -> CubicSpline:
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    params = np.concatenate([[0.0], np.cumsum(chords)])
+    bc = "natural" if len(points) > 2 else "not-a-knot"
+    return CubicSpline(params, points, bc_type=bc)
+
+
+def _arc_length_table(chord: CubicSpline) -> tuple[float, np.ndarray, np.ndarray]:
+    """Arc length as a function of the chord parameter on a fine grid (Gauss-Legendre)."""
+    knots = chord.x
+    pieces_of_grid = [
+        np.linspace(a, b, _QUADRATURE_PER_SEGMENT, endpoint=False)
+        for a, b in zip(knots[:-1], knots[1:], strict=True)
+    ]
+    grid = np.concatenate([*pieces_of_grid, [knots[-1]]])
+    gl_nodes, gl_weights = np.polynomial.legendre.leggauss(6)
+    a, b = grid[:-1, None], grid[1:, None]
+    mid, half = (a + b) / 2, (b - a) / 2
+    speed = np.linalg.norm(chord(mid + half * gl_nodes, 1), axis=-1)
+    pieces = np.sum(speed * gl_weights, axis=1) * half[:, 0]
+    cumulative = np.concatenate([[0.0], np.cumsum(pieces)])
+    return float(cumulative[-1]), cumulative, grid
+
+
+@dual
+def lag_contour_errors(
+    rail_point: ca.SX, rail_tangent: ca.SX, position: ca.SX
+) -> tuple[ca.SX, ca.SX]:
+    """Lag and contour error (m) of eq. 5: r = s - p, n = s'/|s'|, e_l = r.n, e_c = |r - e_l n|."""
+    r = rail_point - position
+    n = rail_tangent / ca.norm_2(rail_tangent)
+    lag = ca.dot(r, n)
+    contour = ca.norm_2(r - lag * n)
+    return lag, contour
+
+
+@dual
+def local_rail(params: ca.SX, theta: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """s(theta) (3,) and s'(theta) (3,) from `local_parameters` output (RAIL_PARAM_SIZE,)."""
+    center, half = params[0], params[1]
+    tau = (theta - center) / half
+    point, derivative = [], []
+    for axis in range(3):
+        c = params[3 + axis * (RAIL_POLY_DEGREE + 1) : 3 + (axis + 1) * (RAIL_POLY_DEGREE + 1)]
+        value = c[RAIL_POLY_DEGREE]
+        slope = RAIL_POLY_DEGREE * c[RAIL_POLY_DEGREE]
+        for k in range(RAIL_POLY_DEGREE - 1, -1, -1):
+            value = value * tau + c[k]
+            if k >= 1:
+                slope = slope * tau + k * c[k]
+        point.append(value)
+        derivative.append(slope / half)
+    return ca.vertcat(*point), ca.vertcat(*derivative)
+
+
+def rail_length(params: np.ndarray) -> float:
+    """L (m) stored in a `local_parameters` vector."""
+    return float(params[2])

@@ -1,0 +1,45 @@
+"""Independent numpy restatements of MATH.md, written from the formulas, for the tests only."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+G = 9.81
+
+
+def dynamics(x: np.ndarray, u: np.ndarray, drag: float, tau: float) -> np.ndarray:
+    roll, pitch, yaw = x[5], x[6], x[7]
+    a_body = G * np.array([math.tan(pitch), -math.tan(roll)])
+    rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    a = rot @ a_body - drag * x[3:5]
+    return np.array(
+        [x[3], x[4], u[0], a[0], a[1], tau * (u[1] - roll), tau * (u[2] - pitch), u[3], u[4], u[5]]
+    )
+
+
+def camera_rotation(x: np.ndarray) -> np.ndarray:
+    """World-to-optical rotation built from the camera's axes, not from matrix products."""
+    yaw, pitch = x[7] + x[9], x[8]
+    forward = np.array(
+        [math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), -math.sin(pitch)]
+    )
+    right = np.array([math.sin(yaw), -math.cos(yaw), 0.0])
+    down = np.cross(forward, right)
+    return np.vstack([right, down, forward])
+
+
+def image_cost(rc, pc, ps, pixel, q, fx, fy, cx, cy) -> float:
+    md = np.array([(pixel[0] - cx) / fx, (pixel[1] - cy) / fy, 1.0])
+    ray = rc @ (ps - pc)
+    eps = ray / np.linalg.norm(ray) - md / np.linalg.norm(md)
+    return float(eps @ np.diag(q) @ eps)
+
+
+def visibility_cost(rc, pc, pj, qv, slope, radius) -> float:
+    view = rc.T @ np.array([0.0, 0.0, 1.0])
+    rij = pj - pc
+    depth = rij @ view
+    d = np.linalg.norm(rij - depth * view) - depth * slope - radius
+    return float(qv * d**2) if (d < 0 and depth > 0) else 0.0
