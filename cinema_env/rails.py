@@ -24,6 +24,11 @@ RAIL_PARAM_SIZE = 3 + 3 * (RAIL_POLY_DEGREE + 1)
 """[window centre theta (m), window half-width (m), rail length L (m), then per axis x, y, z the
 polynomial coefficients in tau = (theta - centre) / half-width, lowest order first]."""
 
+_FIT_NODES = np.cos(np.pi * (np.arange(4 * RAIL_POLY_DEGREE) + 0.5) / (4 * RAIL_POLY_DEGREE))
+_FIT_MATRIX = np.linalg.pinv(np.vander(_FIT_NODES, RAIL_POLY_DEGREE + 1, increasing=True))
+"""Least-squares fit at Chebyshev nodes of [-1, 1], precomputed once."""
+_WINDOW_QUANTUM_M = 0.25
+"""`solver_parameters` re-fits only when theta crosses a multiple of this (m)."""
 _SAMPLE_SPACING_M = 0.05
 _QUADRATURE_PER_SEGMENT = 64
 _MIN_POINT_SEPARATION_M = 1e-6
@@ -58,6 +63,7 @@ class VirtualRail:
         self._spline = CubicSpline(self._theta_samples, self._samples, bc_type="not-a-knot")
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
+        self._window_cache: dict[tuple[float, float, float], np.ndarray] = {}
 
     def point(self, theta: float | np.ndarray) -> np.ndarray:
         """s(theta): world point(s) (3,) or (n, 3); theta is clamped to [0, L]."""
@@ -123,10 +129,22 @@ class VirtualRail:
         if hi - lo < 1e-3:
             lo, hi = max(0.0, hi - 1e-3), max(hi, 1e-3)
         center, half = (lo + hi) / 2, (hi - lo) / 2
-        nodes = np.cos(np.pi * (np.arange(4 * RAIL_POLY_DEGREE) + 0.5) / (4 * RAIL_POLY_DEGREE))
-        vander = np.vander(nodes, RAIL_POLY_DEGREE + 1, increasing=True)
-        coeffs, *_ = np.linalg.lstsq(vander, self.point(center + half * nodes), rcond=None)
+        coeffs = _FIT_MATRIX @ self.point(center + half * _FIT_NODES)
         return np.concatenate([[center, half, self.length], coeffs.T.ravel()])
+
+    def solver_parameters(self, theta: float, behind_m: float, ahead_m: float) -> np.ndarray:
+        """`local_parameters` for a window that moves in steps of 0.25 m of progress.
+
+        The window is [q - behind_m, q + ahead_m] with q the quantised theta, so theta is
+        always inside it; results are cached, which keeps per-step observations cheap.
+        """
+        q = round(float(theta) / _WINDOW_QUANTUM_M) * _WINDOW_QUANTUM_M
+        key = (q, behind_m, ahead_m)
+        cached = self._window_cache.get(key)
+        if cached is None:
+            cached = self.local_parameters(q, behind_m + _WINDOW_QUANTUM_M, ahead_m)
+            self._window_cache[key] = cached
+        return cached
 
 
 def _chord_spline(points: np.ndarray) -> CubicSpline:

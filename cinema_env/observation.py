@@ -1,0 +1,156 @@
+"""The per-drone observation: one documented float32 layout shared by sim and hardware.
+
+Everything a policy may know arrives here (ARCHITECTURE.md): the drone's own state, each
+subject's Kalman estimate, the rail near the drone (including its fixed-size solver
+representation, so a live rail edit reaches every policy), the framing targets and the other
+drones' positions. Frames: world ENU, metres, seconds, radians; "rel" means minus the drone's
+own position (still world axes); pixels as in `cinema_env.camera`.
+
+Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
+
+    position (3) | velocity (3) | attitude: roll, pitch, yaw (3) | gimbal: pitch, yaw (2)
+    subjects (K x 6): estimated position rel, estimated velocity
+    rail_progress theta* (1) | rail_length L (1) | rail_closest rel (3) | rail_tangent (3)
+    rail_lookahead rel at theta* + LOOKAHEAD_M (3 x 3) | beta (1) | time_remaining_s (1)
+    rail_contour_error (1) | rail_params (RAIL_PARAM_SIZE)
+    framing (K x 5): [u px, v px, distance m, image weight, distance weight] per subject
+    others (M-1 x 3): other drones' positions rel, in drone-index order skipping self
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium
+import numpy as np
+
+from cinema_env.costs import TARGET_SIZE
+from cinema_env.model import STATE_DIM
+from cinema_env.rails import RAIL_PARAM_SIZE, VirtualRail
+
+LOOKAHEAD_M = (1.0, 2.0, 4.0)
+"""Distances ahead of theta* (m) at which the rail is sampled for the observation."""
+RAIL_WINDOW_BEHIND_M = 1.0
+RAIL_WINDOW_AHEAD_M = 5.0
+"""Window of rail (m around theta*) packed into `rail_params`; a horizon must stay inside."""
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Named slices of the observation vector for `n_subjects` subjects and `n_drones` drones."""
+
+    n_subjects: int
+    n_drones: int
+
+    @property
+    def fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """(name, shape) of every field, in order."""
+        k, m = self.n_subjects, self.n_drones
+        return (
+            ("position", (3,)),
+            ("velocity", (3,)),
+            ("attitude", (3,)),
+            ("gimbal", (2,)),
+            ("subjects", (k, 6)),
+            ("rail_progress", (1,)),
+            ("rail_length", (1,)),
+            ("rail_closest", (3,)),
+            ("rail_tangent", (3,)),
+            ("rail_lookahead", (len(LOOKAHEAD_M), 3)),
+            ("beta", (1,)),
+            ("time_remaining_s", (1,)),
+            ("rail_contour_error", (1,)),
+            ("rail_params", (RAIL_PARAM_SIZE,)),
+            ("framing", (k, TARGET_SIZE)),
+            ("others", (m - 1, 3)),
+        )
+
+    @property
+    def slices(self) -> dict[str, slice]:
+        """Field name -> slice into the flat vector."""
+        result, start = {}, 0
+        for name, shape in self.fields:
+            size = int(np.prod(shape))
+            result[name] = slice(start, start + size)
+            start += size
+        return result
+
+    @property
+    def size(self) -> int:
+        return sum(int(np.prod(shape)) for _, shape in self.fields)
+
+    def space(self) -> gymnasium.spaces.Box:
+        """The float32 observation space (unbounded)."""
+        return gymnasium.spaces.Box(-np.inf, np.inf, shape=(self.size,), dtype=np.float32)
+
+    def split(self, observation: np.ndarray) -> dict[str, np.ndarray]:
+        """Each field of one observation, reshaped to its documented shape (float64 views)."""
+        obs = np.asarray(observation, dtype=float)
+        slices = self.slices
+        return {name: obs[slices[name]].reshape(shape) for name, shape in self.fields}
+
+
+def model_state(fields: dict[str, np.ndarray]) -> np.ndarray:
+    """The model's state x (10,) from split observation fields (vz is not part of it)."""
+    x = np.empty(STATE_DIM)
+    x[0:3] = fields["position"]
+    x[3:5] = fields["velocity"][:2]
+    x[5:8] = fields["attitude"]
+    x[8:10] = fields["gimbal"]
+    return x
+
+
+@dataclass
+class DroneView:
+    """What one drone's observation is built from (all world ENU, SI units)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    attitude: np.ndarray
+    gimbal: np.ndarray
+    rail: VirtualRail
+    rail_progress: float
+    beta: float
+    targets: np.ndarray
+    """(TARGET_SIZE, K) framing targets, `cinema_env.costs.targets_array`."""
+
+
+def build_observation(
+    layout: ObservationLayout,
+    drone: DroneView,
+    subject_estimates: np.ndarray,
+    other_positions: np.ndarray,
+    time_remaining_s: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Fill one drone's float32 observation (layout.size,).
+
+    `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
+    `other_positions` (M-1, 3) other drones' positions (world).
+    """
+    obs = np.empty(layout.size, dtype=np.float32) if out is None else out
+    s = layout.slices
+    p = drone.position
+    theta, rail = drone.rail_progress, drone.rail
+    closest = rail.point(theta)
+    obs[s["position"]] = p
+    obs[s["velocity"]] = drone.velocity
+    obs[s["attitude"]] = drone.attitude
+    obs[s["gimbal"]] = drone.gimbal
+    rel_subjects = subject_estimates.copy()
+    rel_subjects[:, 0:3] -= p
+    obs[s["subjects"]] = rel_subjects.ravel()
+    obs[s["rail_progress"]] = theta
+    obs[s["rail_length"]] = rail.length
+    obs[s["rail_closest"]] = closest - p
+    obs[s["rail_tangent"]] = rail.tangent(theta)
+    obs[s["rail_lookahead"]] = (rail.point(theta + np.asarray(LOOKAHEAD_M)) - p).ravel()
+    obs[s["beta"]] = drone.beta
+    obs[s["time_remaining_s"]] = time_remaining_s
+    obs[s["rail_contour_error"]] = np.linalg.norm(closest - p)
+    obs[s["rail_params"]] = rail.solver_parameters(
+        theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
+    )
+    obs[s["framing"]] = drone.targets.T.ravel()
+    obs[s["others"]] = (other_positions - p).ravel()
+    return obs
