@@ -1,0 +1,346 @@
+"""The PyBullet world: one client, the scenario's bodies, the drones' inner loops and gimbals.
+
+Composition in the manner of PyFlyt's Aviary: the World owns the Bullet client and the loop
+rates; bodies (`bodies`), the firmware-like inner loop (`inner_loop`), the gimbal (`gimbal`)
+and the contact bookkeeping (`contacts`) are components. The client is created lazily on the
+first `reset()` and released by `close()`, so a World pickles (before reset) into subprocesses
+and survives thousands of resets with one client.
+
+Frames and units: world ENU, body FLU, SI units. Drone states use model.py's layout
+``[px, py, pz, vx, vy, roll, pitch, yaw, gimbal_pitch, gimbal_yaw]`` and inputs
+``[vz, roll_cmd, pitch_cmd, yaw_rate, gimbal_pitch_rate, gimbal_yaw_rate]``. Actor positions
+are base points (the centre of the actor's footprint, its feet), world ENU (m).
+
+The hot path calls pybullet's module functions with ``physicsClientId`` rather than going
+through `BulletClient`'s attribute wrapper, which costs about 2 microseconds per call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from cinema_env.model import (
+    DEFAULT_PARAMS,
+    GIMBAL_PITCH,
+    GIMBAL_YAW,
+    GRAVITY_M_S2,
+    INPUT_DIM,
+    PITCH,
+    PX,
+    PZ,
+    ROLL,
+    STATE_DIM,
+    U_GIMBAL_PITCH_RATE,
+    U_GIMBAL_YAW_RATE,
+    VX,
+    VY,
+    YAW,
+    QuadrotorParams,
+)
+from cinema_env.scene import Scenario, primitive_obstacles
+from cinema_env.sim.bodies import build_actor, build_drone, build_ground, build_obstacle
+from cinema_env.sim.cameras import lens_offset_m
+from cinema_env.sim.contacts import BodyInfo, ContactCollector, StepContacts
+from cinema_env.sim.gimbal import Gimbal
+from cinema_env.sim.inner_loop import InnerLoop
+
+_IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class DroneFullStates:
+    """Everything the simulator knows about the M drones (world ENU, body FLU, SI units).
+
+    position (M,3) m; velocity (M,3) m/s, world; euler (M,3) roll, pitch, yaw rad;
+    quaternion (M,4) PyBullet (x, y, z, w) world_from_body; body_rates (M,3) p, q, r rad/s in
+    body FLU; gimbal (M,2) pitch, yaw rad relative to the body yaw; rotor_thrusts (M,4) N of
+    rotors FL, FR, RR, RL; model_state (M,10) the model.py layout.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    euler: np.ndarray
+    quaternion: np.ndarray
+    body_rates: np.ndarray
+    gimbal: np.ndarray
+    rotor_thrusts: np.ndarray
+    model_state: np.ndarray
+
+
+class World:
+    """PyBullet simulation of a scenario's drones, actors and obstacles.
+
+    `scenario.physics_hz` sets the physics rate and `scenario.substeps` the physics steps per
+    `step()` (one control step). `gui=True` opens PyBullet's GUI instead of DIRECT mode.
+    """
+
+    def __init__(
+        self, scenario: Scenario, params: QuadrotorParams = DEFAULT_PARAMS, gui: bool = False
+    ) -> None:
+        self.scenario = scenario
+        self.params = params
+        self.gui = gui
+        self._dt = 1.0 / scenario.physics_hz
+        self._substeps = scenario.substeps
+        self._u_max = params.input_scale
+        self._client: BulletClient | None = None
+        self._cid = -1
+        self._drone_ids: tuple[int, ...] = ()
+        self._actor_ids: tuple[int, ...] = ()
+        self._bodies: dict[int, BodyInfo] = {}
+        self._collector: ContactCollector | None = None
+        self._loops = [InnerLoop(params, self._dt) for _ in scenario.drones]
+        self._gimbals = [Gimbal(params) for _ in scenario.drones]
+        self._poses: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
+        self._velocities: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
+        self._actor_positions: list[list[float]] = []
+        self._physics_steps = 0
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Only the construction arguments: an unpickled World is a fresh, un-reset one."""
+        return {"scenario": self.scenario, "params": self.params, "gui": self.gui}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["scenario"], state["params"], state["gui"])  # type: ignore[misc]
+
+    def close(self) -> None:
+        """Disconnect the client; a later `reset()` builds everything again."""
+        if self._client is not None:
+            self._client.disconnect()
+        self._client = None
+        self._cid = -1
+        self._drone_ids = self._actor_ids = ()
+        self._bodies = {}
+        self._collector = None
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _build(self) -> None:
+        client = BulletClient(pb.GUI if self.gui else pb.DIRECT)
+        self._client = client
+        self._cid = client._client
+        client.setGravity(0.0, 0.0, -GRAVITY_M_S2)
+        client.setPhysicsEngineParameter(
+            fixedTimeStep=self._dt, numSubSteps=1, deterministicOverlappingPairs=1
+        )
+        bodies: dict[int, BodyInfo] = {build_ground(client): BodyInfo("ground", "ground", 0)}
+        for i, obstacle in enumerate(primitive_obstacles(self.scenario.obstacles)):
+            bodies[build_obstacle(client, obstacle)] = BodyInfo("obstacle", obstacle.name, i)
+        actor_ids = []
+        for k, actor in enumerate(self.scenario.actors):
+            uid = build_actor(client, actor)
+            bodies[uid] = BodyInfo("actor", actor.name, k)
+            actor_ids.append(uid)
+        drone_ids = []
+        for j, drone in enumerate(self.scenario.drones):
+            uid = build_drone(client, self.params)
+            bodies[uid] = BodyInfo("drone", drone.name, j)
+            drone_ids.append(uid)
+        self._actor_ids = tuple(actor_ids)
+        self._drone_ids = tuple(drone_ids)
+        self._bodies = bodies
+        self._collector = ContactCollector(bodies)
+
+    def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
+        """Pose the drones (M,10 model-layout states, at rest vertically and in rotation) and
+        the actors (K,3 base points, at rest), and set the time to zero.
+
+        The first call creates the client and the bodies; later calls only re-pose them.
+        """
+        states = np.asarray(drone_states, dtype=float)
+        actors = np.asarray(actor_positions, dtype=float)
+        m, k = len(self.scenario.drones), len(self.scenario.actors)
+        if states.shape != (m, STATE_DIM):
+            raise ValueError(f"drone_states must have shape ({m}, {STATE_DIM}), got {states.shape}")
+        if actors.shape != (k, 3):
+            raise ValueError(f"actor_positions must have shape ({k}, 3), got {actors.shape}")
+        if self._client is None:
+            self._build()
+        cid = self._cid
+        self._poses = []
+        self._velocities = []
+        for uid, x, loop, gimbal in zip(
+            self._drone_ids, states.tolist(), self._loops, self._gimbals, strict=True
+        ):
+            orientation = pb.getQuaternionFromEuler(x[ROLL:YAW + 1])
+            position = tuple(x[PX:PZ + 1])
+            velocity = (x[VX], x[VY], 0.0)
+            pb.resetBasePositionAndOrientation(uid, position, orientation, physicsClientId=cid)
+            pb.resetBaseVelocity(uid, velocity, _ZERO3, physicsClientId=cid)
+            self._poses.append((position, orientation))
+            self._velocities.append((velocity, _ZERO3))
+            loop.reset(x[ROLL], x[PITCH])
+            gimbal.reset(x[GIMBAL_PITCH], x[GIMBAL_YAW])
+        self._actor_positions = actors.tolist()
+        for uid, p in zip(self._actor_ids, self._actor_positions, strict=True):
+            pb.resetBasePositionAndOrientation(uid, p, _IDENTITY_QUATERNION, physicsClientId=cid)
+            pb.resetBaseVelocity(uid, _ZERO3, _ZERO3, physicsClientId=cid)
+        self._physics_steps = 0
+        assert self._collector is not None
+        self._collector.pop()
+
+    # -- stepping ----------------------------------------------------------------------------
+
+    def step(
+        self, commands: np.ndarray, actor_positions: np.ndarray, actor_velocities: np.ndarray
+    ) -> StepContacts:
+        """Advance one control step (`substeps` physics steps) and return its collisions.
+
+        commands (M,6): physical input u per drone, clipped to the model's limits.
+        actor_positions (K,3): actor base points at the end of the step (world, m); the actors
+        move linearly from their previous positions across the physics steps, with
+        actor_velocities (K,3) (m/s, world) as their base velocity so contacts see the motion.
+        """
+        if self._collector is None:
+            raise RuntimeError("World.step() called before reset()")
+        u = np.clip(np.asarray(commands, dtype=float), -self._u_max, self._u_max)
+        if u.shape != (len(self._drone_ids), INPUT_DIM):
+            raise ValueError(
+                f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {u.shape}"
+            )
+        cid = self._cid
+        dt = self._dt
+        n = self._substeps
+        loops = self._loops
+        for loop, gimbal, row in zip(loops, self._gimbals, u.tolist(), strict=True):
+            loop.set_command(row[0], row[1], row[2], row[3])
+            gimbal.advance(row[U_GIMBAL_PITCH_RATE], row[U_GIMBAL_YAW_RATE], n * dt)
+
+        actor_ids = self._actor_ids
+        start = self._actor_positions
+        end = np.asarray(actor_positions, dtype=float).reshape(len(actor_ids), 3).tolist()
+        velocities = np.asarray(actor_velocities, dtype=float).reshape(len(actor_ids), 3)
+        for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
+            pb.resetBaseVelocity(uid, v, _ZERO3, physicsClientId=cid)
+        actor_moves = [
+            (uid, p0, (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]))
+            for uid, p0, p1 in zip(actor_ids, start, end, strict=True)
+        ]
+        self._actor_positions = end
+
+        # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
+        # 0.4 microseconds per call); the last argument is always the physicsClientId.
+        uids = self._drone_ids
+        wrenches = [loop.wrench for loop in loops]
+        drone_range = range(len(uids))
+        poses = self._poses
+        twists = self._velocities
+        collector = self._collector
+        get_pose = pb.getBasePositionAndOrientation
+        get_velocity = pb.getBaseVelocity
+        apply_force = pb.applyExternalForce
+        apply_torque = pb.applyExternalTorque
+        reset_pose = pb.resetBasePositionAndOrientation
+        step_simulation = pb.stepSimulation
+        get_contacts = pb.getContactPoints
+        world_frame = pb.WORLD_FRAME
+        for s in range(1, n + 1):
+            w = s / n
+            for uid, p0, dp in actor_moves:
+                reset_pose(
+                    uid, (p0[0] + w * dp[0], p0[1] + w * dp[1], p0[2] + w * dp[2]),
+                    _IDENTITY_QUATERNION, cid,
+                )
+            for j in drone_range:
+                uid = uids[j]
+                position, orientation = poses[j]
+                linear, angular = twists[j]
+                force, torque = wrenches[j](orientation, linear, angular)
+                apply_force(uid, -1, force, position, world_frame, cid)
+                apply_torque(uid, -1, torque, world_frame, cid)
+            step_simulation(cid)
+            self._physics_steps += 1
+            for j in drone_range:
+                poses[j] = get_pose(uids[j], cid)
+                twists[j] = get_velocity(uids[j], cid)
+            contacts = get_contacts(physicsClientId=cid)
+            if contacts:
+                collector.add(contacts, self._physics_steps * dt)
+        return collector.pop()
+
+    # -- read-out ----------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """Simulation time since the last reset (s)."""
+        return self._physics_steps * self._dt
+
+    def drone_states(self) -> np.ndarray:
+        """(M,10) model-layout states: position, horizontal velocity (world), roll, pitch, yaw,
+        gimbal pitch and yaw (relative to the body yaw)."""
+        out = np.empty((len(self._poses), STATE_DIM))
+        for j, ((position, orientation), (linear, _), gimbal) in enumerate(
+            zip(self._poses, self._velocities, self._gimbals, strict=True)
+        ):
+            roll, pitch, yaw = pb.getEulerFromQuaternion(orientation)
+            out[j] = (
+                position[0], position[1], position[2], linear[0], linear[1], roll, pitch, yaw,
+                gimbal.pitch, gimbal.yaw,
+            )
+        return out
+
+    def drone_full_states(self) -> DroneFullStates:
+        """Positions, full velocities, attitude, body rates, gimbal and rotor thrusts."""
+        position = np.array([p for p, _ in self._poses])
+        quaternion = np.array([q for _, q in self._poses])
+        velocity = np.array([v for v, _ in self._velocities])
+        angular = np.array([w for _, w in self._velocities])
+        rotations = np.array(
+            [pb.getMatrixFromQuaternion(q) for _, q in self._poses]
+        ).reshape(-1, 3, 3)
+        body_rates = np.einsum("mji,mj->mi", rotations, angular)
+        return DroneFullStates(
+            position=position,
+            velocity=velocity,
+            euler=np.array([pb.getEulerFromQuaternion(q) for _, q in self._poses]),
+            quaternion=quaternion,
+            body_rates=body_rates,
+            gimbal=np.array([(g.pitch, g.yaw) for g in self._gimbals]),
+            rotor_thrusts=np.array([loop.rotor_thrusts_n for loop in self._loops]),
+            model_state=self.drone_states(),
+        )
+
+    def lens_position(self, drone: int) -> np.ndarray:
+        """World position (3,) of drone `drone`'s optical centre: `lens_offset_m` ahead of the
+        body centre along body +x, clear of the drone's own body."""
+        position, orientation = self._poses[drone]
+        r = pb.getMatrixFromQuaternion(orientation)
+        offset = lens_offset_m(self.params)
+        return np.array(position) + offset * np.array([r[0], r[3], r[6]])
+
+    # -- bodies ------------------------------------------------------------------------------
+
+    @property
+    def client(self) -> BulletClient:
+        """The Bullet client (exists after the first `reset()`)."""
+        if self._client is None:
+            raise RuntimeError("the World has no client before reset()")
+        return self._client
+
+    @property
+    def bodies(self) -> dict[int, BodyInfo]:
+        """PyBullet body unique id -> kind, scenario name and index (maps segmentation masks
+        to "actor k" / "drone j")."""
+        return dict(self._bodies)
+
+    @property
+    def drone_body_ids(self) -> tuple[int, ...]:
+        """Body unique ids of the drones, in scenario order."""
+        return self._drone_ids
+
+    @property
+    def actor_body_ids(self) -> tuple[int, ...]:
+        """Body unique ids of the actors, in scenario order."""
+        return self._actor_ids
