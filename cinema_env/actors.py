@@ -80,9 +80,11 @@ class WaypointWalker:
     then walks leg 0 (waypoint 0 to 1) at up to ``speeds_m_s[0]``, waits ``pauses_s[1]`` at
     waypoint 1, and so on. It stops (speed 0) at every waypoint where it pauses, at the first
     waypoint and at the last one; through the other waypoints it walks without stopping,
-    turning on the spot. Along the path the speed changes with ``|dv/dt| = max_accel_m_s2``
-    (trapezoidal profile, time-optimal under the per-leg speed caps), so the speed is
-    continuous; only the direction jumps at a corner passed at speed. With ``loop=True`` a
+    turning on the spot at a speed of at most ``min(v_in, v_out) (1 + cos α) / 2`` for a turn
+    by α (full speed straight on, half speed at a right angle, a stop to walk back). Along the
+    path the speed changes with ``|dv/dt| = max_accel_m_s2`` (trapezoidal profile,
+    time-optimal under these caps), so the speed is continuous; only the direction jumps at a
+    corner passed at speed. With ``loop=True`` a
     closing leg (last waypoint back to the first, ``speeds_m_s[-1]``) makes the path periodic,
     and the actor stops at the first waypoint on every lap; without it the actor stays on the
     last waypoint once there.
@@ -144,11 +146,16 @@ class WaypointWalker:
         """Phases of one pass (one lap with `loop`), arrival time at each waypoint, duration."""
         n, n_legs, accel = len(points), len(lengths), self.max_accel_m_s2
         # Speed at the end of each leg: zero where the actor stops, else capped by both legs'
-        # speeds and by what acceleration allows from the previous and to the next stop.
+        # speeds scaled by the turn, and by what acceleration allows from the previous and to
+        # the next stop.
         stops = [pauses[(i + 1) % n] > 0 or i == n_legs - 1 for i in range(n_legs)]
+        directions = [(points[(i + 1) % n] - points[i]) / lengths[i] for i in range(n_legs)]
         boundary = np.zeros(n_legs + 1)
         for i in range(n_legs):
-            cap = 0.0 if stops[i] else min(speeds[i], speeds[i + 1])
+            if stops[i]:
+                continue
+            turn = (1.0 + float(directions[i] @ directions[i + 1])) / 2
+            cap = turn * min(speeds[i], speeds[i + 1])
             boundary[i + 1] = min(cap, math.sqrt(boundary[i] ** 2 + 2 * accel * lengths[i]))
         for i in range(n_legs - 1, 0, -1):
             reach = math.sqrt(boundary[i + 1] ** 2 + 2 * accel * lengths[i])
@@ -162,7 +169,8 @@ class WaypointWalker:
                 phases.append(_Phase(t, points[i], np.zeros(3), 0.0, 0.0))
                 t += pauses[i]
             t = self._plan_leg(
-                phases, t, points[i], points[(i + 1) % n], speeds[i], boundary[i], boundary[i + 1]
+                phases, t, points[i], directions[i], lengths[i], speeds[i],
+                boundary[i], boundary[i + 1],
             )
         if not self.loop:
             arrivals[n - 1] = t
@@ -170,13 +178,11 @@ class WaypointWalker:
         return phases, arrivals, t - self.start_time_s
 
     def _plan_leg(
-        self, phases: list[_Phase], t: float, start: np.ndarray, end: np.ndarray,
-        cruise: float, v_in: float, v_out: float,
+        self, phases: list[_Phase], t: float, start: np.ndarray, direction: np.ndarray,
+        length: float, cruise: float, v_in: float, v_out: float,
     ) -> float:
         """Append the accelerate / cruise / decelerate phases of one leg; its end time."""
         accel = self.max_accel_m_s2
-        length = float(np.linalg.norm(end - start))
-        direction = (end - start) / length
         peak = min(cruise, math.sqrt((2 * accel * length + v_in**2 + v_out**2) / 2))
         d_up = (peak**2 - v_in**2) / (2 * accel)
         d_down = (peak**2 - v_out**2) / (2 * accel)

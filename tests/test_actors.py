@@ -38,20 +38,33 @@ def test_rest_to_rest_leg_times_follow_the_trapezoid() -> None:
     np.testing.assert_allclose(walker.position_at(100.0), [4, 0.5, 1], atol=1e-9)  # stays
 
 
-def test_walks_through_a_corner_without_pause_at_speed() -> None:
-    # Each 3 m leg: the corner is passed at the cruise speed 1 m/s; 1 s up, 2.5 s cruise to the
-    # corner at 3.5 s, then 2.5 s cruise and 1 s down to the end at 7 s.
+def test_walks_through_a_right_angle_at_half_speed() -> None:
+    # Each 3 m leg at 1 m/s, accel 1, corner speed 1 * (1 + cos 90 deg) / 2 = 0.5 m/s:
+    # 1 s up (0.5 m), 0.5 s down to 0.5 m/s (0.375 m), so 2.125 s cruise: corner at 3.625 s,
+    # then the mirror image to the end at 7.25 s.
     walker = WaypointWalker([[0, 0], [3, 0], [3, 3]], speeds_m_s=1.0)
-    np.testing.assert_allclose(walker.arrival_times_s, [0.0, 3.5, 7.0], atol=1e-12)
-    np.testing.assert_allclose(walker.position_at(3.5), [3, 0, DEFAULT_ACTOR_HEIGHT_M], atol=1e-9)
-    np.testing.assert_allclose(walker.velocity_at(3.5 - 1e-9), [1, 0, 0], atol=1e-6)
-    np.testing.assert_allclose(walker.velocity_at(3.5 + 1e-9), [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(walker.arrival_times_s, [0.0, 3.625, 7.25], atol=1e-12)
+    np.testing.assert_allclose(
+        walker.position_at(3.625), [3, 0, DEFAULT_ACTOR_HEIGHT_M], atol=1e-9
+    )
+    np.testing.assert_allclose(walker.velocity_at(3.625 - 1e-9), [0.5, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(walker.velocity_at(3.625 + 1e-9), [0, 0.5, 0], atol=1e-6)
+
+
+def test_straight_through_keeps_speed_and_walking_back_stops() -> None:
+    straight = WaypointWalker([[0, 0], [3, 0], [6, 0]], speeds_m_s=1.0)
+    # one 6 m rest-to-rest run: 1 s up, 5 s cruise, 1 s down; the middle point at 3.5 s
+    np.testing.assert_allclose(straight.arrival_times_s, [0.0, 3.5, 7.0], atol=1e-12)
+    back = WaypointWalker([[0, 0], [3, 0], [0, 0]], speeds_m_s=1.0)
+    # two 3 m rest-to-rest legs of 1 + 2 + 1 s
+    np.testing.assert_allclose(back.arrival_times_s, [0.0, 4.0, 8.0], atol=1e-12)
+    np.testing.assert_allclose(back.velocity_at(4.0), 0.0, atol=1e-12)
 
 
 def test_slower_next_leg_is_entered_at_its_speed() -> None:
-    # Leg 0 (10 m) at 2 m/s, leg 1 (10 m) at 0.5 m/s, accel 1: the walker brakes from 2 to
-    # 0.5 m/s before the corner, over (4 - 0.25) / 2 = 1.875 m in 1.5 s.
-    walker = WaypointWalker([[0, 0, 0], [10, 0, 0], [10, 10, 0]], speeds_m_s=[2.0, 0.5])
+    # Straight on: leg 0 (10 m) at 2 m/s, leg 1 (10 m) at 0.5 m/s, accel 1: the walker brakes
+    # from 2 to 0.5 m/s before the middle waypoint, over (4 - 0.25) / 2 = 1.875 m in 1.5 s.
+    walker = WaypointWalker([[0, 0, 0], [10, 0, 0], [20, 0, 0]], speeds_m_s=[2.0, 0.5])
     t_leg0 = 2.0 + (10 - 2.0 - 1.875) / 2.0 + 1.5
     t_leg1 = (10 - 0.125) / 0.5 + 0.5  # enters at cruise speed, brakes 0.125 m in 0.5 s
     np.testing.assert_allclose(walker.arrival_times_s, [0, t_leg0, t_leg0 + t_leg1], atol=1e-9)
