@@ -17,8 +17,9 @@ from cinema_env.scene import ActorSpec, Box, Cylinder
 
 GROUND_COLOR = (0.45, 0.55, 0.40, 1.0)
 DRONE_COLOR = (0.15, 0.15, 0.18, 1.0)
-ROTOR_DISC_THICKNESS_M = 0.005
-"""Thickness of the visual rotor discs (visual only; they have no collision shape)."""
+ROTOR_DISC_SEGMENTS = 12
+"""Polygon sides of the visual rotor discs (a mesh; PyBullet's tessellated cylinders cost about
+a millisecond per body to create)."""
 
 
 def _no_sleep_no_damping(client: BulletClient, body: int) -> None:
@@ -68,20 +69,13 @@ def build_obstacle(client: BulletClient, obstacle: Box | Cylinder) -> int:
 
 
 def build_actor(client: BulletClient, actor: ActorSpec) -> int:
-    """A kinematic (mass 0) capsule of the actor's radius and total height.
-
-    The body frame sits at the actor's base point (the centre of its footprint on the ground),
-    so the capsule spans z in [0, height_m] of that frame.
-    """
-    r, h = actor.radius_m, actor.height_m
-    length = max(h - 2 * r, 0.0)
-    offset = [0.0, 0.0, h / 2]
-    collision = client.createCollisionShape(
-        pb.GEOM_CAPSULE, radius=r, height=length, collisionFramePosition=offset
-    )
+    """A kinematic (mass 0) vertical capsule of the actor's radius and total height, centred
+    on the body frame (the actor's body centre, the point `cinema_env.actors` reports)."""
+    r = actor.radius_m
+    length = max(actor.height_m - 2 * r, 0.0)
+    collision = client.createCollisionShape(pb.GEOM_CAPSULE, radius=r, height=length)
     visual = client.createVisualShape(
-        pb.GEOM_CAPSULE, radius=r, length=length, visualFramePosition=offset,
-        rgbaColor=actor.color,
+        pb.GEOM_CAPSULE, radius=r, length=length, rgbaColor=actor.color
     )
     body = client.createMultiBody(
         baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual
@@ -90,26 +84,51 @@ def build_actor(client: BulletClient, actor: ActorSpec) -> int:
     return body
 
 
-def build_drone(client: BulletClient, params: QuadrotorParams) -> int:
-    """A drone: a box of `body_half_extents_m` with the model's mass and principal inertia at
-    its centre (body FLU), and four visual rotor discs on the X arms (no collision)."""
+def _drone_mesh(params: QuadrotorParams) -> tuple[list[list[float]], list[int]]:
+    """Vertices (body FLU, m) and triangle indices of the drone's look: a flat hull box and four
+    rotor discs on the X arms, both faces of each disc (no collision)."""
     hx, hy, hz = params.body_half_extents_m
-    collision = client.createCollisionShape(pb.GEOM_BOX, halfExtents=[hx, hy, hz])
     d = params.arm_length_m / math.sqrt(2.0)
-    rotor_radius = min(hx, hy) - d
-    rotors = [(d, d), (d, -d), (-d, -d), (-d, d)]
-    visual = client.createVisualShapeArray(
-        shapeTypes=[pb.GEOM_BOX] + [pb.GEOM_CYLINDER] * 4,
-        halfExtents=[[hx - rotor_radius, hy - rotor_radius, hz / 2]] + [[0.0, 0.0, 0.0]] * 4,
-        radii=[0.0] + [rotor_radius] * 4,
-        lengths=[0.0] + [ROTOR_DISC_THICKNESS_M] * 4,
-        visualFramePositions=[[0.0, 0.0, 0.0]] + [[x, y, hz] for x, y in rotors],
+    radius = min(hx, hy) - d
+    ix, iy, iz = hx - radius, hy - radius, hz / 2
+    vertices = [[sx * ix, sy * iy, sz * iz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    # Box faces as pairs of triangles, counter-clockwise seen from outside (vertex = 4x+2y+z).
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    indices = [i for a, b, c, e in faces for i in (a, b, c, a, c, e)]
+    for x, y in ((d, d), (d, -d), (-d, -d), (-d, d)):
+        centre = len(vertices)
+        vertices.append([x, y, hz])
+        vertices.extend(
+            [x + radius * math.cos(a), y + radius * math.sin(a), hz]
+            for a in (2 * math.pi * k / ROTOR_DISC_SEGMENTS for k in range(ROTOR_DISC_SEGMENTS))
+        )
+        for k in range(ROTOR_DISC_SEGMENTS):
+            rim_a = centre + 1 + k
+            rim_b = centre + 1 + (k + 1) % ROTOR_DISC_SEGMENTS
+            indices.extend((centre, rim_a, rim_b, centre, rim_b, rim_a))
+    return vertices, indices
+
+
+def drone_shapes(client: BulletClient, params: QuadrotorParams) -> tuple[int, int]:
+    """Collision shape (a box of `body_half_extents_m`) and visual mesh shared by all drones."""
+    collision = client.createCollisionShape(
+        pb.GEOM_BOX, halfExtents=list(params.body_half_extents_m)
     )
+    vertices, indices = _drone_mesh(params)
+    visual = client.createVisualShape(
+        pb.GEOM_MESH, vertices=vertices, indices=indices, rgbaColor=DRONE_COLOR
+    )
+    return collision, visual
+
+
+def build_drone(client: BulletClient, params: QuadrotorParams, shapes: tuple[int, int]) -> int:
+    """A drone body from `drone_shapes`: the model's mass and principal inertia at the centre of
+    the box (body FLU), no damping, never sleeping."""
+    collision, visual = shapes
     body = client.createMultiBody(
         baseMass=params.mass_kg, baseCollisionShapeIndex=collision,
         baseVisualShapeIndex=visual, baseInertialFramePosition=[0.0, 0.0, 0.0],
     )
     client.changeDynamics(body, -1, localInertiaDiagonal=list(params.inertia_kg_m2))
-    client.changeVisualShape(body, -1, rgbaColor=DRONE_COLOR)
     _no_sleep_no_damping(client, body)
     return body

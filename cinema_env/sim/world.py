@@ -9,7 +9,7 @@ and survives thousands of resets with one client.
 Frames and units: world ENU, body FLU, SI units. Drone states use model.py's layout
 ``[px, py, pz, vx, vy, roll, pitch, yaw, gimbal_pitch, gimbal_yaw]`` and inputs
 ``[vz, roll_cmd, pitch_cmd, yaw_rate, gimbal_pitch_rate, gimbal_yaw_rate]``. Actor positions
-are base points (the centre of the actor's footprint, its feet), world ENU (m).
+are body centres (as `cinema_env.actors` reports them), world ENU (m).
 
 The hot path calls pybullet's module functions with ``physicsClientId`` rather than going
 through `BulletClient`'s attribute wrapper, which costs about 2 microseconds per call.
@@ -43,7 +43,13 @@ from cinema_env.model import (
     QuadrotorParams,
 )
 from cinema_env.scene import Scenario, primitive_obstacles
-from cinema_env.sim.bodies import build_actor, build_drone, build_ground, build_obstacle
+from cinema_env.sim.bodies import (
+    build_actor,
+    build_drone,
+    build_ground,
+    build_obstacle,
+    drone_shapes,
+)
 from cinema_env.sim.cameras import lens_offset_m
 from cinema_env.sim.contacts import BodyInfo, ContactCollector, StepContacts
 from cinema_env.sim.gimbal import Gimbal
@@ -144,8 +150,9 @@ class World:
             bodies[uid] = BodyInfo("actor", actor.name, k)
             actor_ids.append(uid)
         drone_ids = []
+        shapes = drone_shapes(client, self.params)
         for j, drone in enumerate(self.scenario.drones):
-            uid = build_drone(client, self.params)
+            uid = build_drone(client, self.params, shapes)
             bodies[uid] = BodyInfo("drone", drone.name, j)
             drone_ids.append(uid)
         self._actor_ids = tuple(actor_ids)
@@ -155,7 +162,7 @@ class World:
 
     def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
         """Pose the drones (M,10 model-layout states, at rest vertically and in rotation) and
-        the actors (K,3 base points, at rest), and set the time to zero.
+        the actors (K,3 body centres, at rest), and set the time to zero.
 
         The first call creates the client and the bodies; later calls only re-pose them.
         """
@@ -199,7 +206,7 @@ class World:
         """Advance one control step (`substeps` physics steps) and return its collisions.
 
         commands (M,6): physical input u per drone, clipped to the model's limits.
-        actor_positions (K,3): actor base points at the end of the step (world, m); the actors
+        actor_positions (K,3): actor body centres at the end of the step (world, m); the actors
         move linearly from their previous positions across the physics steps, with
         actor_velocities (K,3) (m/s, world) as their base velocity so contacts see the motion.
         """

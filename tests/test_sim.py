@@ -1,0 +1,364 @@
+"""The PyBullet world: inner-loop responses against MATH.md's model, contacts, lifecycle,
+determinism and the pinhole rendering."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import resource
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from cinema_env.model import (
+    DEFAULT_PARAMS,
+    GIMBAL_PITCH,
+    GIMBAL_YAW,
+    GRAVITY_M_S2,
+    PITCH,
+    PX,
+    PY,
+    PZ,
+    ROLL,
+    U_GIMBAL_PITCH_RATE,
+    U_GIMBAL_YAW_RATE,
+    U_PITCH,
+    U_ROLL,
+    U_VZ,
+    U_YAW_RATE,
+    VX,
+    VY,
+    YAW,
+    hover_state,
+)
+from cinema_env.scene import ActorSpec, Box, DroneSpec, Scenario, Shot, WaypointMotion
+from cinema_env.sim import World, bare_loop_steps_per_s, render_view
+
+P = DEFAULT_PARAMS
+
+
+def make_scenario(
+    drone_positions: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 2.0),),
+    n_actors: int = 0,
+    obstacles: tuple[Box, ...] = (),
+    control_hz: float = 30.0,
+) -> Scenario:
+    """A scenario with drones d0, d1, ... at the given positions and actors a0, a1, ..."""
+    shot = Shot(rail_points=((0.0, 0.0, 2.0), (1.0, 0.0, 2.0)), framing=())
+    drones = tuple(DroneSpec(f"d{j}", p, shot) for j, p in enumerate(drone_positions))
+    actors = tuple(
+        ActorSpec(f"a{k}", WaypointMotion(((0.0, 0.0, 0.9),))) for k in range(n_actors)
+    )
+    return Scenario("test", drones, actors, obstacles=obstacles, control_hz=control_hz)
+
+
+def start(scenario: Scenario, actor_positions: np.ndarray | None = None, **state) -> World:
+    """A World reset with hover states at the scenario's start positions (state overrides)."""
+    world = World(scenario)
+    states = np.array([hover_state(np.array(d.start_position)) for d in scenario.drones])
+    for index, value in state.items():
+        states[:, int(index)] = value
+    actors = np.zeros((len(scenario.actors), 3)) if actor_positions is None else actor_positions
+    world.reset(states, actors)
+    return world
+
+
+def fly(world: World, u: np.ndarray, n_steps: int) -> list[np.ndarray]:
+    """Hold input u (M,6) with static actors for n control steps; states after each step."""
+    k = len(world.scenario.actors)
+    actors = np.array([[0.0, 5.0 + 2.0 * i, 0.9] for i in range(k)]).reshape(k, 3)
+    out = []
+    for _ in range(n_steps):
+        world.step(u, actors, np.zeros((k, 3)))
+        out.append(world.drone_states())
+    return out
+
+
+def command(**values: float) -> np.ndarray:
+    """One drone's input (1,6) from named entries: vz, roll, pitch, yaw_rate, gp, gy."""
+    names = {
+        "vz": U_VZ, "roll": U_ROLL, "pitch": U_PITCH, "yaw_rate": U_YAW_RATE,
+        "gp": U_GIMBAL_PITCH_RATE, "gy": U_GIMBAL_YAW_RATE,
+    }
+    u = np.zeros((1, 6))
+    for name, value in values.items():
+        u[0, names[name]] = value
+    return u
+
+
+# -- inner loop vs the model -------------------------------------------------------------------
+
+
+def test_hover_holds_altitude_and_stays_level_for_10_s() -> None:
+    world = start(make_scenario())
+    states = np.array(fly(world, command(), 300))
+    assert world.time_s == pytest.approx(10.0)
+    assert np.max(np.abs(states[:, 0, PZ] - 2.0)) < 0.05
+    assert np.max(np.abs(states[:, 0, [ROLL, PITCH]])) < 1e-3
+    assert np.max(np.abs(states[:, 0, [PX, PY]])) < 0.01
+
+
+@pytest.mark.parametrize(("axis", "u_index"), [(ROLL, U_ROLL), (PITCH, U_PITCH)])
+def test_attitude_step_response_is_first_order_with_tau_a(axis: int, u_index: int) -> None:
+    """Model: angle(t) = cmd (1 - exp(-tau_a t)); 63% at t = 1/tau_a = 0.2 s."""
+    world = start(make_scenario(control_hz=240.0))
+    u = np.zeros((1, 6))
+    u[0, u_index] = step = math.radians(15.0)
+    angle = np.array([s[0, axis] for s in fly(world, u, 480)])
+    t = np.arange(1, 481) / 240.0
+    t63 = t[np.argmax(angle >= (1 - math.exp(-1)) * step)]
+    assert t63 == pytest.approx(1.0 / P.attitude_rate_per_s, rel=0.2)
+    assert angle[-1] == pytest.approx(step, rel=0.02)
+    assert np.max(angle) < 1.02 * step
+
+
+def test_attitude_command_is_clipped_to_max_tilt() -> None:
+    world = start(make_scenario())
+    angle = fly(world, command(pitch=1.0), 60)[-1][0, PITCH]
+    assert angle == pytest.approx(P.max_tilt_rad, rel=0.02)
+
+
+def test_positive_pitch_accelerates_forward_and_positive_roll_to_the_right() -> None:
+    """With yaw = 90 deg body +x is world +y and body -y (right) is world +x."""
+    yaw = math.pi / 2
+    world = start(make_scenario(), **{str(YAW): yaw})
+    forward = fly(world, command(pitch=0.2), 30)[-1][0]
+    assert forward[VY] > 0.5 and abs(forward[VX]) < 0.01 * forward[VY]
+    world.reset(np.array([hover_state(np.array([0.0, 0.0, 2.0]), yaw)]), np.zeros((0, 3)))
+    right = fly(world, command(roll=0.2), 30)[-1][0]
+    assert right[VX] > 0.5 and abs(right[VY]) < 0.01 * right[VX]
+
+
+def test_euler_signs_match_the_model_positive_pitch_is_nose_down() -> None:
+    world = start(make_scenario(), **{str(ROLL): 0.1, str(PITCH): 0.2})
+    full = world.drone_full_states()
+    R = np.array(pb.getMatrixFromQuaternion(full.quaternion[0])).reshape(3, 3)
+    # R = Rz(yaw) Ry(pitch) Rx(roll): body x (nose) has z = -sin(pitch) < 0; body y (left) is
+    # raised by a positive roll, i.e. the right side goes down.
+    assert R[2, 0] == pytest.approx(-math.sin(0.2))
+    assert R[2, 1] == pytest.approx(math.cos(0.2) * math.sin(0.1))
+    assert world.drone_states()[0, [ROLL, PITCH]] == pytest.approx([0.1, 0.2])
+
+
+def test_vertical_speed_command_gives_that_climb_rate() -> None:
+    world = start(make_scenario())
+    z = np.array([s[0, PZ] for s in fly(world, command(vz=0.6), 60)])
+    rate = (z[-1] - z[29]) / (30 / 30.0)
+    assert rate == pytest.approx(0.6, rel=0.02)
+
+
+def test_yaw_rate_command_gives_that_rate() -> None:
+    world = start(make_scenario())
+    yaw = np.unwrap([s[0, YAW] for s in fly(world, command(yaw_rate=1.0), 60)])
+    rate = (yaw[-1] - yaw[29]) / (30 / 30.0)
+    assert rate == pytest.approx(1.0, rel=0.02)
+    assert abs(world.drone_states()[0, PZ] - 2.0) < 0.02
+
+
+def test_terminal_speed_at_constant_tilt_is_g_tan_tilt_over_drag() -> None:
+    """v_inf = g tan(tilt) / C; after 15 s = 6.5 / C the lag leaves exp(-6.5) < 0.2%."""
+    tilt = math.radians(10.0)
+    world = start(make_scenario(drone_positions=((0.0, 0.0, 3.0),)))
+    final = fly(world, command(pitch=tilt), 450)[-1][0]
+    expected = GRAVITY_M_S2 * math.tan(tilt) / P.drag_per_s
+    assert final[VX] == pytest.approx(expected, rel=0.01)
+    assert abs(final[PZ] - 3.0) < 0.05
+
+
+def test_gimbal_is_rate_and_range_limited_and_stabilised() -> None:
+    world = start(make_scenario())
+    dt = 1 / 30.0
+    first = fly(world, command(gp=10.0, gy=-10.0, roll=0.2), 1)[0][0]
+    assert first[GIMBAL_PITCH] == pytest.approx(P.max_gimbal_rate_rad_s * dt)
+    assert first[GIMBAL_YAW] == pytest.approx(-P.max_gimbal_rate_rad_s * dt)
+    later = fly(world, command(gp=10.0, gy=-10.0, roll=0.2), 90)[-1][0]
+    assert later[GIMBAL_PITCH] == pytest.approx(P.gimbal_pitch_range_rad[1])
+    assert later[GIMBAL_YAW] == pytest.approx(P.gimbal_yaw_range_rad[0])
+    back = fly(world, command(gp=-10.0, gy=10.0), 150)[-1][0]
+    assert back[GIMBAL_PITCH] == pytest.approx(P.gimbal_pitch_range_rad[0])
+    assert back[GIMBAL_YAW] == pytest.approx(P.gimbal_yaw_range_rad[1])
+
+
+# -- contacts ----------------------------------------------------------------------------------
+
+
+def collect(world: World, u: np.ndarray, n_steps: int, actor_path=None) -> list:
+    """All collision events of n control steps; `actor_path(i)` gives (positions, velocities)."""
+    k = len(world.scenario.actors)
+    events = []
+    for i in range(n_steps):
+        positions, velocities = (
+            actor_path(i) if actor_path else (np.zeros((k, 3)), np.zeros((k, 3)))
+        )
+        contacts = world.step(u, positions, velocities)
+        pairs = [(e.drone, e.other_name) for e in contacts.events]
+        assert len(pairs) == len(set(pairs)), "one event per drone/other pair per step"
+        events.extend(contacts.events)
+    return events
+
+
+def test_flying_into_a_box_names_the_box() -> None:
+    wall = Box(center=(2.0, 0.0, 2.0), half_extents=(0.2, 2.0, 2.0), name="wall")
+    world = start(make_scenario(obstacles=(wall,)))
+    events = collect(world, command(pitch=P.max_tilt_rad), 90)
+    assert events, "the drone must hit the wall"
+    first = events[0]
+    assert (first.drone, first.other_kind, first.other_name) == (0, "obstacle", "wall")
+    assert first.position[0] == pytest.approx(1.8, abs=0.05)
+    assert 0.0 < first.time_s <= world.time_s
+
+
+def test_descending_into_the_ground_names_the_ground() -> None:
+    world = start(make_scenario(drone_positions=((0.0, 0.0, 0.5),)))
+    events = collect(world, command(vz=-P.max_vertical_speed_m_s), 45)
+    assert events and events[0].other_kind == "ground" and events[0].other_name == "ground"
+    assert events[0].position[2] == pytest.approx(0.0, abs=0.01)
+
+
+def test_a_walking_actor_hitting_a_hovering_drone_names_the_actor() -> None:
+    scenario = make_scenario(drone_positions=((0.0, 0.0, 1.2),), n_actors=1)
+    world = start(scenario, actor_positions=np.array([[2.0, 0.0, 0.9]]))
+    speed = 1.0
+
+    def path(i: int) -> tuple[np.ndarray, np.ndarray]:
+        x = 2.0 - speed * (i + 1) / 30.0
+        return np.array([[x, 0.0, 0.9]]), np.array([[-speed, 0.0, 0.0]])
+
+    events = collect(world, command(), 60, path)
+    assert events and (events[0].other_kind, events[0].other_name) == ("actor", "a0")
+    # Contact when the capsule (radius 0.25) reaches the body's front face (x = 0.165).
+    assert events[0].time_s == pytest.approx(
+        (2.0 - 0.25 - P.body_half_extents_m[0]) / speed, abs=0.1
+    )
+
+
+def test_two_drones_colliding_name_each_other() -> None:
+    world = start(make_scenario(drone_positions=((0.0, 0.0, 2.0), (1.0, 0.0, 2.0))))
+    u = np.zeros((2, 6))
+    u[0, U_PITCH] = P.max_tilt_rad
+    events = collect(world, u, 60)
+    named = {(e.drone, e.other_kind, e.other_name) for e in events}
+    assert (0, "drone", "d1") in named and (1, "drone", "d0") in named
+
+
+# -- lifecycle, pickling, determinism ----------------------------------------------------------
+
+
+def test_no_client_before_reset_and_pickle_round_trip() -> None:
+    scenario = make_scenario(n_actors=1)
+    world = World(scenario)
+    with pytest.raises(RuntimeError):
+        _ = world.client
+    clone = pickle.loads(pickle.dumps(world))
+    assert clone.scenario == scenario and clone.params == world.params
+    a = start(scenario)
+    b = clone
+    b.reset(np.array([hover_state(np.array([0.0, 0.0, 2.0]))]), np.zeros((1, 3)))
+    fly(a, command(pitch=0.1, vz=0.2), 10)
+    fly(b, command(pitch=0.1, vz=0.2), 10)
+    assert np.array_equal(a.drone_states(), b.drone_states())
+    a.close()
+    b.close()
+
+
+def test_same_inputs_give_bit_identical_states_in_two_worlds() -> None:
+    scenario = make_scenario(
+        drone_positions=((0.0, 0.0, 2.0), (3.0, 0.0, 2.0)), n_actors=2,
+        obstacles=(Box((6.0, 0.0, 1.0), (0.5, 0.5, 1.0)),),
+    )
+    rng = np.random.default_rng(0)
+    commands = rng.uniform(-1, 1, (90, 2, 6)) * P.input_scale
+    runs = []
+    for _ in range(2):
+        world = start(scenario, actor_positions=np.array([[0.0, 3.0, 0.9], [0.0, -3.0, 0.9]]))
+        trace = []
+        velocities = np.array([[1.5, 0.0, 0.0], [1.5, 0.0, 0.0]])
+        for i, u in enumerate(commands):
+            x = 0.05 * (i + 1)
+            world.step(u, np.array([[x, 3.0, 0.9], [x, -3.0, 0.9]]), velocities)
+            trace.append(world.drone_states())
+        runs.append(np.array(trace))
+        world.close()
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_1000_resets_reuse_one_client_and_its_bodies() -> None:
+    scenario = make_scenario(n_actors=1)
+    world = start(scenario)
+    client_id = world.client._client
+    bodies = world.client.getNumBodies()
+    for _ in range(1000):
+        world.reset(np.array([hover_state(np.array([0.0, 0.0, 2.0]))]), np.zeros((1, 3)))
+    assert world.client._client == client_id
+    assert world.client.getNumBodies() == bodies
+    world.close()
+    assert not pb.isConnected(client_id)
+
+
+@pytest.mark.slow
+def test_1000_create_reset_close_cycles_leak_no_client_and_no_memory() -> None:
+    scenario = make_scenario(n_actors=1)
+    rss_kb = []
+    ids = set()
+    for i in range(1000):
+        w = start(scenario)
+        ids.add(w.client._client)
+        w.close()
+        if i in (99, 999):
+            rss_kb.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    assert len(ids) <= 2, "a closed World must free its client slot"
+    assert rss_kb[1] - rss_kb[0] < 20_000, "peak memory must stay flat (kB)"
+
+
+def test_step_before_reset_raises() -> None:
+    world = World(make_scenario())
+    with pytest.raises(RuntimeError):
+        world.step(np.zeros((1, 6)), np.zeros((0, 3)), np.zeros((0, 3)))
+
+
+def test_bare_loop_reports_a_positive_rate() -> None:
+    assert bare_loop_steps_per_s(make_scenario(n_actors=2), 20) > 0.0
+
+
+# -- rendering ---------------------------------------------------------------------------------
+
+
+def camera_rotation(yaw: float, pitch_down: float) -> np.ndarray:
+    """R_world_from_optical: columns right, down, forward for a camera heading `yaw` that looks
+    `pitch_down` below the horizon."""
+    cp, sp, cy, sy = math.cos(pitch_down), math.sin(pitch_down), math.cos(yaw), math.sin(yaw)
+    forward = np.array([cp * cy, cp * sy, -sp])
+    right = np.array([sy, -cy, 0.0])
+    return np.column_stack([right, np.cross(forward, right), forward])
+
+
+def test_rendered_pixel_matches_the_pinhole_projection() -> None:
+    targets = [(4.0, 0.5, 1.0), (5.0, -1.2, 2.2), (3.5, 1.0, 0.4)]
+    markers = tuple(
+        Box(center=c, half_extents=(0.04, 0.04, 0.04), name=f"m{i}") for i, c in enumerate(targets)
+    )
+    world = start(make_scenario(drone_positions=((-5.0, -5.0, 1.0),), obstacles=markers))
+    width, height, fx, fy, cx, cy = 200, 150, 160.0, 150.0, 93.0, 70.0
+    position = np.array([0.0, 0.2, 1.5])
+    R = camera_rotation(yaw=0.1, pitch_down=0.15)
+    rgb, seg = render_view(world.client, position, R, fx, fy, cx, cy, width, height)
+    assert rgb.shape == (height, width, 3) and rgb.dtype == np.uint8
+    assert seg.shape == (height, width) and seg.dtype == np.int32
+    ids = {info.name: uid for uid, info in world.bodies.items()}
+    for i, target in enumerate(targets):
+        ray = R.T @ (np.array(target) - position)
+        expected = np.array([fx * ray[0] / ray[2] + cx, fy * ray[1] / ray[2] + cy])
+        rows, cols = np.nonzero(seg == ids[f"m{i}"])
+        assert len(rows) > 0, f"marker {i} must be visible"
+        seen = np.array([cols.mean() + 0.5, rows.mean() + 0.5])  # pixel centres
+        assert np.linalg.norm(seen - expected) < 2.0
+
+
+def test_drone_camera_is_not_blocked_by_its_own_body() -> None:
+    world = start(make_scenario())
+    own = world.drone_body_ids[0]
+    R = camera_rotation(yaw=0.0, pitch_down=math.radians(83.0))
+    _, seg = render_view(world.client, world.lens_position(0), R, 60.0, 60.0, 40.0, 30.0, 80, 60)
+    assert not np.any(seg == own)
+    assert np.any(seg == next(u for u, b in world.bodies.items() if b.kind == "ground"))
