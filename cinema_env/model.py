@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from cinema_env.symbolic import dual
+from cinema_env.symbolic import dual, is_symbolic
 
 GRAVITY_M_S2 = 9.81
 
@@ -128,20 +129,21 @@ class QuadrotorParams:
 DEFAULT_PARAMS = QuadrotorParams()
 
 
-def _scale(params: QuadrotorParams) -> ca.DM:
-    return ca.DM(params.input_scale)
+def action_to_input(action: Any, params: QuadrotorParams = DEFAULT_PARAMS) -> Any:
+    """Physical input u of a normalised action a in [-1, 1]^6 (no clipping).
+
+    Works on one action (6,), on a batch (n, 6) of numpy rows, and on CasADi symbols (6,).
+    """
+    if is_symbolic(action):
+        return action * ca.DM(params.input_scale)
+    return np.asarray(action, dtype=float) * params.input_scale
 
 
-@dual
-def action_to_input(action: ca.SX, params: QuadrotorParams = DEFAULT_PARAMS) -> ca.SX:
-    """Physical input u (6,) of a normalised action a in [-1, 1]^6 (no clipping)."""
-    return action * _scale(params)
-
-
-@dual
-def input_to_action(u: ca.SX, params: QuadrotorParams = DEFAULT_PARAMS) -> ca.SX:
-    """Normalised action a (6,) of a physical input u (no clipping)."""
-    return u / _scale(params)
+def input_to_action(u: Any, params: QuadrotorParams = DEFAULT_PARAMS) -> Any:
+    """Normalised action a of a physical input u (no clipping); shapes as `action_to_input`."""
+    if is_symbolic(u):
+        return u / ca.DM(params.input_scale)
+    return np.asarray(u, dtype=float) / params.input_scale
 
 
 def clip_action(action: np.ndarray) -> np.ndarray:

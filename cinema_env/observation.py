@@ -19,6 +19,7 @@ Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import gymnasium
@@ -65,7 +66,7 @@ class ObservationLayout:
             ("others", (m - 1, 3)),
         )
 
-    @property
+    @functools.cached_property
     def slices(self) -> dict[str, slice]:
         """Field name -> slice into the flat vector."""
         result, start = {}, 0
@@ -75,8 +76,9 @@ class ObservationLayout:
             start += size
         return result
 
-    @property
+    @functools.cached_property
     def size(self) -> int:
+        """Length of the flat observation vector."""
         return sum(int(np.prod(shape)) for _, shape in self.fields)
 
     def space(self) -> gymnasium.spaces.Box:

@@ -64,18 +64,44 @@ class VirtualRail:
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self._window_cache: dict[tuple[float, float, float], np.ndarray] = {}
+        self._knot_spacing = self._theta_samples[1]
+        self._n_pieces = n_samples - 1
+        self._knots = self._theta_samples.tolist()
+        self._coefficients = np.transpose(self._spline.c, (1, 2, 0)).tolist()
+        """Per piece, per axis: the 4 polynomial coefficients, highest order first."""
 
     def point(self, theta: float | np.ndarray) -> np.ndarray:
         """s(theta): world point(s) (3,) or (n, 3); theta is clamped to [0, L]."""
+        if np.ndim(theta) == 0:
+            return self._scalar(float(theta), 0)
         return self._spline(np.clip(theta, 0.0, self.length))
 
     def tangent(self, theta: float | np.ndarray) -> np.ndarray:
         """s'(theta) (3,) or (n, 3): unit length up to the fit's accuracy."""
+        if np.ndim(theta) == 0:
+            return self._scalar(float(theta), 1)
         return self._d1(np.clip(theta, 0.0, self.length))
 
     def curvature_vector(self, theta: float | np.ndarray) -> np.ndarray:
         """s''(theta) (3,) or (n, 3), 1/m."""
+        if np.ndim(theta) == 0:
+            return self._scalar(float(theta), 2)
         return self._d2(np.clip(theta, 0.0, self.length))
+
+    def _scalar(self, theta: float, derivative: int) -> np.ndarray:
+        """One evaluation of the spline's piece polynomial in plain floats (scipy's call costs
+        tens of microseconds, this one about two)."""
+        theta = min(max(theta, 0.0), self.length)
+        i = min(int(theta / self._knot_spacing), self._n_pieces - 1)
+        d = theta - self._knots[i]
+        coefficients = self._coefficients[i]
+        if derivative == 0:
+            values = [((c3 * d + c2) * d + c1) * d + c0 for c3, c2, c1, c0 in coefficients]
+        elif derivative == 1:
+            values = [(3.0 * c3 * d + 2.0 * c2) * d + c1 for c3, c2, c1, _ in coefficients]
+        else:
+            values = [6.0 * c3 * d + 2.0 * c2 for c3, c2, _, _ in coefficients]
+        return np.array(values)
 
     def errors(self, position: np.ndarray, theta: float) -> tuple[float, float]:
         """Lag and contour error (m) of a world position (3,) against s(theta) (eq. 5)."""
@@ -89,25 +115,44 @@ class VirtualRail:
         A dense sample search seeds a few Newton steps on (s - p) . s' = 0.
         """
         p = np.asarray(position, dtype=float)
-        candidates = self._theta_samples
-        samples = self._samples
+        lo_index, hi_index = 0, len(self._theta_samples)
         if near is not None and window_m is not None:
-            mask = np.abs(candidates - near) <= window_m
-            if np.any(mask):
-                candidates, samples = candidates[mask], samples[mask]
-        best = float(candidates[np.argmin(np.sum((samples - p) ** 2, axis=1))])
-        lo, hi = best - 2 * _SAMPLE_SPACING_M, best + 2 * _SAMPLE_SPACING_M
-        theta = best
+            lo_index = max(0, int((near - window_m) / self._knot_spacing))
+            hi_index = min(hi_index, int((near + window_m) / self._knot_spacing) + 2)
+            if lo_index >= hi_index:
+                lo_index, hi_index = 0, len(self._theta_samples)
+        offsets = self._samples[lo_index:hi_index] - p
+        nearest = lo_index + int(np.argmin(np.einsum("ij,ij->i", offsets, offsets)))
+        best = float(self._theta_samples[nearest])
+        return self._newton(p.tolist(), best, best - 2 * _SAMPLE_SPACING_M,
+                            best + 2 * _SAMPLE_SPACING_M)
+
+    def _newton(self, p: list[float], theta: float, lo: float, hi: float) -> float:
+        """Newton steps on g(theta) = (s - p) . s' within [lo, hi] ∩ [0, L], in plain floats."""
+        lo, hi = max(lo, 0.0), min(hi, self.length)
+        px, py, pz = p
         for _ in range(8):
-            r = self._spline(theta) - p
-            d1, d2 = self._d1(theta), self._d2(theta)
-            grad = float(r @ d1)
-            hess = float(d1 @ d1 + r @ d2)
+            i = min(int(theta / self._knot_spacing), self._n_pieces - 1)
+            d = theta - self._knots[i]
+            (a3, a2, a1, a0), (b3, b2, b1, b0), (c3, c2, c1, c0) = self._coefficients[i]
+            rx = ((a3 * d + a2) * d + a1) * d + a0 - px
+            ry = ((b3 * d + b2) * d + b1) * d + b0 - py
+            rz = ((c3 * d + c2) * d + c1) * d + c0 - pz
+            tx = (3 * a3 * d + 2 * a2) * d + a1
+            ty = (3 * b3 * d + 2 * b2) * d + b1
+            tz = (3 * c3 * d + 2 * c2) * d + c1
+            grad = rx * tx + ry * ty + rz * tz
+            hess = (
+                tx * tx + ty * ty + tz * tz
+                + rx * (6 * a3 * d + 2 * a2)
+                + ry * (6 * b3 * d + 2 * b2)
+                + rz * (6 * c3 * d + 2 * c2)
+            )
             if hess <= 1e-9:
                 break
             step = grad / hess
-            theta = float(np.clip(theta - step, max(lo, 0.0), min(hi, self.length)))
-            if abs(step) < 1e-10:
+            theta = min(max(theta - step, lo), hi)
+            if abs(step) < 1e-9:
                 break
         return theta
 

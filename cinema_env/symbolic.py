@@ -114,7 +114,8 @@ class _NumericEvaluator:
             self._inputs[k][:] = value
         self._trigger()
         results = [
-            _unpack(array, shape) for array, shape in zip(self._outputs, self._output_shapes, strict=True)
+            _unpack(array, shape)
+            for array, shape in zip(self._outputs, self._output_shapes, strict=True)
         ]
         return tuple(results) if self._is_tuple else results[0]
 

@@ -1,0 +1,501 @@
+"""`CinemaParallelEnv`: the PettingZoo multi-drone cinematography environment.
+
+One agent per camera drone (`drone_0 … drone_{M-1}`). Each control step the policy gives every
+drone a normalised action a in [-1, 1]^6 (`cinema_env.model.action_to_input` maps it to the
+piloting command); the PyBullet world runs its firmware-like inner loops for
+`scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
+Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
+
+Reward of drone i = -(stage cost + input cost) of MATH.md, evaluated on the simulated (true)
+state with `cinema_env.costs.stage_cost_terms` — the very function the MPCC minimises — minus
+`CostWeights.collision_penalty` on a step with a real collision. Progress along the rail is
+measured at the closest point theta* (so the lag error is zero except beyond the rail's ends)
+and theta_dot is the rate of theta*.
+
+Episodes end for every drone at once: terminated when any drone touches the ground, an
+obstacle, an actor or another drone, or leaves the flight volume (a crash ruins the take);
+truncated at `scenario.duration_s` (and `infos[agent]["TimeLimit.truncated"]` says so, for
+SB3-style bootstrapping).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from cinema_env.actors import (
+    ActorMotion,
+    ConstantVelocityKalmanFilter,
+    RandomWalker,
+    WaypointWalker,
+)
+from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
+from cinema_env.costs import (
+    COST_TERM_NAMES,
+    DEFAULT_WEIGHTS,
+    CostWeights,
+    targets_array,
+)
+from cinema_env.metrics import in_image_mask
+from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
+from cinema_env.observation import DroneView, ObservationLayout, build_observation
+from cinema_env.rails import VirtualRail
+from cinema_env.reward import team_step_terms
+from cinema_env.scene import (
+    ActorSpec,
+    BetaChange,
+    FramingChange,
+    FramingTarget,
+    RailChange,
+    RandomMotion,
+    Scenario,
+    primitive_obstacles,
+)
+from cinema_env.sim import World
+from cinema_env.sim.contacts import CollisionEvent
+
+DEFAULT_SCENARIO = "house"
+"""The library shot used when an env is made with no scenario: two drones, two actors."""
+THETA_SEARCH_WINDOW_M = 1.5
+"""theta* is searched within this distance of the previous theta* (m), so that a rail that
+passes near itself does not make the progress jump."""
+
+
+def resolve_scenario(scenario: str | Path | Scenario | None) -> Scenario:
+    """A Scenario from a library name, a YAML path, a Scenario, or None (the default shot)."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    from scenarios.loader import load  # data loader only: no controller is imported
+
+    return load(DEFAULT_SCENARIO if scenario is None else scenario)
+
+
+def agent_names(n_drones: int) -> list[str]:
+    """`drone_0 … drone_{n-1}`."""
+    return [f"drone_{i}" for i in range(n_drones)]
+
+
+def _make_motion(spec: ActorSpec, scenario: Scenario, seed: int) -> ActorMotion:
+    motion = spec.motion
+    if isinstance(motion, RandomMotion):
+        obstacles = primitive_obstacles(scenario.obstacles)
+        margin = spec.radius_m + 0.1
+
+        def blocked(xy: np.ndarray) -> bool:
+            return any(o.contains_xy(xy, margin) for o in obstacles)
+
+        return RandomWalker(
+            motion.region_min_xy, motion.region_max_xy, motion.speed_m_s, seed=seed,
+            blocked=blocked, height_m=spec.height_m / 2, start_xy=motion.start_xy,
+        )
+    return WaypointWalker(
+        np.asarray(motion.waypoints, dtype=float), motion.speeds_m_s, motion.pauses_s,
+        loop=motion.loop, start_time_s=motion.start_time_s, height_m=spec.height_m / 2,
+    )
+
+
+@dataclass
+class ShotState:
+    """A drone's live shot: rail, beta, framing targets and weights (editable mid-episode)."""
+
+    rail: VirtualRail
+    beta: float
+    framing: tuple[FramingTarget, ...]
+    targets: np.ndarray
+    weights: CostWeights
+    weights_vector: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.weights_vector = self.weights.vector()
+
+
+class CinemaParallelEnv(ParallelEnv):
+    """Multi-drone cinematography in PyBullet, one PettingZoo agent per camera drone.
+
+    scenario: a library name, a YAML path or a `Scenario` (default: the two-drone house shot).
+    render_mode: None, "rgb_array" (an overview tiled with every onboard view) or "human"
+    (PyBullet's GUI). weights: the cost weights of reward and planner. render_width_px: the
+    width of each onboard view in rendered frames.
+    """
+
+    metadata = {"name": "cinema_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        scenario: str | Path | Scenario | None = None,
+        render_mode: str | None = None,
+        weights: CostWeights = DEFAULT_WEIGHTS,
+        intrinsics: Intrinsics = BEBOP2_INTRINSICS,
+        params: QuadrotorParams = DEFAULT_PARAMS,
+        render_width_px: int = 320,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.scenario = resolve_scenario(scenario)
+        self.render_mode = render_mode
+        self.weights = weights
+        self.intrinsics = intrinsics
+        self.params = params
+        self.render_width_px = render_width_px
+        self.metadata = {**self.metadata, "render_fps": self.scenario.control_hz}
+        n_drones, n_subjects = len(self.scenario.drones), len(self.scenario.actors)
+        self.possible_agents = agent_names(n_drones)
+        self.agents: list[str] = []
+        self.layout = ObservationLayout(n_subjects, n_drones)
+        self._observation_spaces = {a: self.layout.space() for a in self.possible_agents}
+        self._action_spaces = {
+            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+            for a in self.possible_agents
+        }
+        self.control_dt_s = 1.0 / self.scenario.control_hz
+        self._world = World(self.scenario, params, gui=render_mode == "human")
+        self._rng = np.random.default_rng()
+        self._motions: list[ActorMotion] = []
+        self._filters: list[ConstantVelocityKalmanFilter] = []
+        self._shots: list[ShotState] = []
+        self._progress = np.zeros(n_drones)
+        self._events: list[Any] = []
+        self._step_count = 0
+        self._subjects_true = np.zeros((n_subjects, 3))
+        self._subject_velocities = np.zeros((n_subjects, 3))
+        self._states = np.zeros((n_drones, 10))
+        self._velocities = np.zeros((n_drones, 3))
+        self._renderer: Any = None
+
+    # -- spaces --------------------------------------------------------------------------------
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The float32 Box of `cinema_env.observation` (the same object on every call)."""
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """Box(-1, 1, (6,), float32): [vz, roll, pitch, yaw rate, gimbal pitch rate, gimbal
+        yaw rate] as fractions of the model's limits."""
+        return self._action_spaces[agent]
+
+    # -- lifecycle -----------------------------------------------------------------------------
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start the shot again; `seed` fixes sensor noise and random actors."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        scenario = self.scenario
+        actor_seeds = self._rng.integers(0, 2**31 - 1, size=len(scenario.actors))
+        self._motions = [
+            _make_motion(spec, scenario, int(s))
+            for spec, s in zip(scenario.actors, actor_seeds, strict=True)
+        ]
+        noise = scenario.sensor_noise.actor_position_std_m
+        self._filters = [
+            ConstantVelocityKalmanFilter(measurement_std_m=max(noise, 1e-3))
+            for _ in scenario.actors
+        ]
+        n_subjects = len(scenario.actors)
+        self._shots = [
+            ShotState(
+                VirtualRail(np.asarray(d.shot.rail_points)), d.shot.beta, d.shot.framing,
+                targets_array(d.shot.framing, n_subjects), self.weights,
+            )
+            for d in scenario.drones
+        ]
+        self._events = sorted(scenario.events, key=lambda e: e.time_s)
+        starts = np.array(
+            [
+                hover_state(np.asarray(d.start_position), d.start_yaw_rad, d.start_gimbal_pitch_rad)
+                for d in scenario.drones
+            ]
+        )
+        self._read_actors()
+        self._world.reset(starts, self._actor_feet())
+        self._step_count = 0
+        self.agents = list(self.possible_agents)
+        for kf, p in zip(self._filters, self._subjects_true, strict=True):
+            kf.update(self._measure(p))
+        self._read_drones()
+        self._progress = np.array(
+            [s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)]
+        )
+        observations = self._observations()
+        infos = {a: {"progress_m": float(self._progress[i])} for i, a in enumerate(self.agents)}
+        return observations, infos
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[
+        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Advance one control step with every live agent's normalised action."""
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        action_array = self._validated_actions(actions)
+        dt = self.control_dt_s
+        for motion in self._motions:
+            motion.step(dt)
+        self._read_actors()
+        contacts = self._world.step(
+            action_to_input(action_array, self.params), self._actor_feet(),
+            self._subject_velocities,
+        )
+        self._step_count += 1
+        time_s = self._step_count * dt
+        self._apply_events(time_s)
+        for kf, p in zip(self._filters, self._subjects_true, strict=True):
+            kf.predict(dt)
+            kf.update(self._measure(p))
+        self._read_drones()
+        previous = self._progress.copy()
+        self._progress = np.array(
+            [
+                shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
+                for shot, p, prev in zip(self._shots, self._states[:, :3], previous, strict=True)
+            ]
+        )
+        theta_dot = (self._progress - previous) / dt
+        volume = self.scenario.flight_volume
+        left_volume = [not volume.contains(p) for p in self._states[:, :3]]
+        crashed = bool(contacts.events) or any(left_volume)
+        out_of_time = time_s >= self.scenario.duration_s - 1e-9
+        observations = self._observations()
+        rewards, terminations, truncations, infos = {}, {}, {}, {}
+        all_terms, all_metrics = self._team_terms(action_array, theta_dot)
+        for i, agent in enumerate(self.agents):
+            events = contacts.for_drone(i)
+            terms, metrics = all_terms[i], all_metrics[i]
+            reward = -terms["total"] - (self.weights.collision_penalty if events else 0.0)
+            rewards[agent] = float(reward)
+            terminations[agent] = crashed
+            truncations[agent] = out_of_time and not crashed
+            infos[agent] = {
+                "costs": terms,
+                "metrics": metrics,
+                "collisions": events,
+                "left_volume": left_volume[i],
+                "true_state": self._states[i].copy(),
+                "true_velocity": self._velocities[i].copy(),
+                "time_s": time_s,
+                "TimeLimit.truncated": truncations[agent],
+            }
+        if crashed or out_of_time:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def close(self) -> None:
+        """Release the PyBullet client (a later reset creates a new one)."""
+        self._world.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    # -- live edits (the director's handles) ---------------------------------------------------
+
+    def set_rail(self, agent: str, points: np.ndarray | Sequence[Sequence[float]]) -> None:
+        """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail."""
+        i = self._index(agent)
+        self._shots[i].rail = VirtualRail(np.asarray(points, dtype=float))
+        self._progress[i] = self._shots[i].rail.closest_theta(self._states[i, :3])
+
+    def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
+        """Replace a drone's framing targets (pixel, distance, subjects, weights)."""
+        i = self._index(agent)
+        shot = self._shots[i]
+        shot.framing = tuple(framing)
+        shot.targets = targets_array(shot.framing, len(self.scenario.actors))
+
+    def set_beta(self, agent: str, beta: float) -> None:
+        """Switch a drone's rail progress weight beta (0: subject-driven, > 0: advance)."""
+        if not np.isfinite(beta) or beta < 0:
+            raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
+        self._shots[self._index(agent)].beta = float(beta)
+
+    def set_weights(self, agent: str, weights: CostWeights) -> None:
+        """Replace a drone's cost weights (reward and, through the policy, the planner)."""
+        shot = self._shots[self._index(agent)]
+        shot.weights = weights
+        shot.weights_vector = weights.vector()
+
+    def shot(self, agent: str) -> ShotState:
+        """A copy of a drone's live shot (rail, beta, framing, weights)."""
+        return copy.copy(self._shots[self._index(agent)])
+
+    # -- rendering -----------------------------------------------------------------------------
+
+    def render(self) -> np.ndarray | None:
+        """rgb_array: uint8 (H, W, 3), the overview beside every drone's onboard view."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called with render_mode=None")
+            return None
+        if self.render_mode == "human":
+            return None
+        from cinema_env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._world, self.intrinsics, self.render_width_px)
+        return self._renderer.frame(self._states)
+
+    @property
+    def world(self) -> World:
+        """The PyBullet world (for renderers and metrics; policies must not read it)."""
+        return self._world
+
+    # -- internals -----------------------------------------------------------------------------
+
+    def _index(self, agent: str) -> int:
+        if agent not in self.possible_agents:
+            raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        if not self._shots:
+            raise RuntimeError("live edits need a reset() first")
+        return self.possible_agents.index(agent)
+
+    def _validated_actions(self, actions: dict[str, np.ndarray]) -> np.ndarray:
+        array = np.zeros((len(self.possible_agents), 6))
+        for agent in self.agents:
+            if agent not in actions:
+                raise ValueError(f"missing action for agent {agent!r}")
+            a = np.asarray(actions[agent], dtype=float)
+            if a.shape != (6,):
+                raise ValueError(f"action for {agent!r} must have shape (6,), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"action for {agent!r} is not finite: {a.tolist()}")
+            array[self.possible_agents.index(agent)] = np.clip(a, -1.0, 1.0)
+        unknown = set(actions) - set(self.possible_agents)
+        if unknown:
+            raise ValueError(f"actions for unknown agents {sorted(unknown)}")
+        return array
+
+    def _read_actors(self) -> None:
+        for k, motion in enumerate(self._motions):
+            self._subjects_true[k] = motion.position
+            self._subject_velocities[k] = motion.velocity
+
+    def _actor_feet(self) -> np.ndarray:
+        feet = self._subjects_true.copy()
+        feet[:, 2] -= np.array([a.height_m / 2 for a in self.scenario.actors])
+        return feet
+
+    def _measure(self, position: np.ndarray) -> np.ndarray:
+        std = self.scenario.sensor_noise.actor_position_std_m
+        return position + self._rng.normal(0.0, std, size=3) if std > 0 else position.copy()
+
+    def _read_drones(self) -> None:
+        full = self._world.drone_full_states()
+        self._states = full.model_state
+        self._velocities = full.velocity
+
+    def _apply_events(self, time_s: float) -> None:
+        while self._events and self._events[0].time_s <= time_s + 1e-9:
+            event = self._events.pop(0)
+            agent = self.possible_agents[event.drone]
+            if isinstance(event, RailChange):
+                self.set_rail(agent, event.rail_points)
+            elif isinstance(event, FramingChange):
+                self.set_framing(agent, event.framing)
+            elif isinstance(event, BetaChange):
+                self.set_beta(agent, event.beta)
+
+    def _team_terms(
+        self, actions: np.ndarray, theta_dots: np.ndarray
+    ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
+        """Every drone's cost terms and ground-truth metrics, in one compiled evaluation."""
+        m, k = len(self.possible_agents), len(self.scenario.actors)
+        shots = self._shots
+        rail_points = np.empty((3, m))
+        rail_tangents = np.empty((3, m))
+        for i, (shot, theta) in enumerate(zip(shots, self._progress, strict=True)):
+            rail_points[:, i] = shot.rail.point(float(theta))
+            rail_tangents[:, i] = shot.rail.tangent(float(theta))
+        targets = np.column_stack([shot.targets.ravel(order="F") for shot in shots])
+        outputs = team_step_terms(
+            self._states.T, actions.T, theta_dots, self._subjects_true.T, targets, rail_points,
+            rail_tangents, np.column_stack([shot.weights_vector for shot in shots]),
+            np.array([shot.beta for shot in shots]), self.intrinsics, self.params,
+        )
+        terms, pixels, depths, distances, other_pixels, other_depths, rail_errors = (
+            np.reshape(value, shape)
+            for value, shape in zip(
+                outputs,
+                [(6, m), (2 * k, m), (k, m), (k, m), (2 * (m - 1), m), (m - 1, m), (2, m)],
+                strict=True,
+            )
+        )
+        all_terms, all_metrics = [], []
+        for i, shot in enumerate(shots):
+            subject_pixels = pixels[:, i].reshape(k, 2).T
+            framed = shot.targets[3] > 0
+            in_frame = in_image_mask(subject_pixels, depths[:, i], self.intrinsics)
+            errors = np.linalg.norm(subject_pixels - shot.targets[0:2], axis=0)
+            errors[depths[:, i] <= 0] = np.nan
+            visible = in_image_mask(
+                other_pixels[:, i].reshape(m - 1, 2).T, other_depths[:, i], self.intrinsics
+            )
+            other_names = [a for n, a in enumerate(self.possible_agents) if n != i]
+            all_terms.append(dict(zip(COST_TERM_NAMES, terms[:, i].tolist(), strict=True)))
+            all_metrics.append(
+                {
+                    "framing_error_px": np.where(framed, errors, np.nan),
+                    "in_frame": in_frame,
+                    "distance_error_m": np.where(framed, distances[:, i] - shot.targets[2], np.nan),
+                    "subject_distances_m": distances[:, i].copy(),
+                    "contour_error_m": float(rail_errors[1, i]),
+                    "lag_error_m": float(rail_errors[0, i]),
+                    "progress_m": float(self._progress[i]),
+                    "rail_length_m": float(shot.rail.length),
+                    "drones_in_view": [
+                        name for name, seen in zip(other_names, visible, strict=True) if seen
+                    ],
+                }
+            )
+        return all_terms, all_metrics
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        noise = self.scenario.sensor_noise
+        estimates = np.array([kf.state for kf in self._filters]).reshape(-1, 6)
+        remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
+        positions = self._states[:, :3]
+        observations = {}
+        for i, agent in enumerate(self.possible_agents):
+            x = self._states[i]
+            position, velocity = x[:3].copy(), self._velocities[i].copy()
+            attitude = x[5:8].copy()
+            if noise.drone_position_std_m > 0:
+                position += self._rng.normal(0.0, noise.drone_position_std_m, 3)
+            if noise.drone_velocity_std_m_s > 0:
+                velocity += self._rng.normal(0.0, noise.drone_velocity_std_m_s, 3)
+            if noise.drone_angle_std_rad > 0:
+                attitude += self._rng.normal(0.0, noise.drone_angle_std_rad, 3)
+            shot = self._shots[i]
+            view = DroneView(
+                position, velocity, attitude, x[8:10], shot.rail, float(self._progress[i]),
+                shot.beta, shot.targets,
+            )
+            observations[agent] = build_observation(
+                self.layout, view, estimates, np.delete(positions, i, axis=0), remaining
+            )
+        return observations
+
+
+def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:
+    """The PettingZoo parallel env (PettingZoo module convention)."""
+    return CinemaParallelEnv(scenario, **kwargs)
+
+
+def env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> Any:
+    """The PettingZoo AEC form of the env, via PettingZoo's parallel-to-AEC wrapper."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(CinemaParallelEnv(scenario, **kwargs))
+
+
+__all__ = ["CinemaParallelEnv", "CollisionEvent", "ShotState", "env", "parallel_env"]
