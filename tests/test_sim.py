@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import pickle
 import resource
+import time
 
 import numpy as np
 import pybullet as pb
@@ -141,11 +142,14 @@ def test_euler_signs_match_the_model_positive_pitch_is_nose_down() -> None:
     assert world.drone_states()[0, [ROLL, PITCH]] == pytest.approx([0.1, 0.2])
 
 
-def test_vertical_speed_command_gives_that_climb_rate() -> None:
-    world = start(make_scenario())
-    z = np.array([s[0, PZ] for s in fly(world, command(vz=0.6), 60)])
+@pytest.mark.parametrize(("vz", "expected"), [(0.6, 0.6), (-0.4, -0.4), (5.0, 1.0)])
+def test_vertical_speed_command_gives_that_climb_rate(vz: float, expected: float) -> None:
+    """Commands beyond max_vertical_speed_m_s (1 m/s) are clipped to it."""
+    world = start(make_scenario(drone_positions=((0.0, 0.0, 3.0),)))
+    z = np.array([s[0, PZ] for s in fly(world, command(vz=vz), 60)])
     rate = (z[-1] - z[29]) / (30 / 30.0)
-    assert rate == pytest.approx(0.6, rel=0.02)
+    assert rate == pytest.approx(expected, rel=0.02)
+    assert world.drone_full_states().velocity[0, 2] == pytest.approx(expected, rel=0.02)
 
 
 def test_yaw_rate_command_gives_that_rate() -> None:
@@ -154,6 +158,7 @@ def test_yaw_rate_command_gives_that_rate() -> None:
     rate = (yaw[-1] - yaw[29]) / (30 / 30.0)
     assert rate == pytest.approx(1.0, rel=0.02)
     assert abs(world.drone_states()[0, PZ] - 2.0) < 0.02
+    assert world.drone_full_states().body_rates[0] == pytest.approx([0.0, 0.0, 1.0], abs=0.02)
 
 
 def test_terminal_speed_at_constant_tilt_is_g_tan_tilt_over_drag() -> None:
@@ -309,6 +314,23 @@ def test_1000_create_reset_close_cycles_leak_no_client_and_no_memory() -> None:
             rss_kb.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
     assert len(ids) <= 2, "a closed World must free its client slot"
     assert rss_kb[1] - rss_kb[0] < 20_000, "peak memory must stay flat (kB)"
+
+
+def test_reset_round_trips_the_state_and_later_resets_are_fast() -> None:
+    scenario = make_scenario(drone_positions=((0.0, 0.0, 2.0), (3.0, 1.0, 1.5)), n_actors=2)
+    x0 = np.array([
+        [0.0, 0.0, 2.0, 0.5, -0.2, 0.05, -0.1, 1.0, 0.3, -0.2],
+        [3.0, 1.0, 1.5, 0.0, 0.0, 0.0, 0.0, -2.0, 0.0, 0.1],
+    ])
+    world = World(scenario)
+    world.reset(x0, np.zeros((2, 3)))
+    assert world.drone_states() == pytest.approx(x0, abs=1e-12)
+    assert world.time_s == 0.0
+    start_s = time.perf_counter()
+    for _ in range(100):
+        world.reset(x0, np.zeros((2, 3)))
+    assert (time.perf_counter() - start_s) / 100 < 2e-3
+    world.close()
 
 
 def test_step_before_reset_raises() -> None:

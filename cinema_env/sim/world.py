@@ -253,6 +253,7 @@ class World:
         step_simulation = pb.stepSimulation
         get_contacts = pb.getContactPoints
         world_frame = pb.WORLD_FRAME
+        steps = self._physics_steps
         for s in range(1, n + 1):
             w = s / n
             for uid, p0, dp in actor_moves:
@@ -268,13 +269,15 @@ class World:
                 apply_force(uid, -1, force, position, world_frame, cid)
                 apply_torque(uid, -1, torque, world_frame, cid)
             step_simulation(cid)
-            self._physics_steps += 1
+            steps += 1
             for j in drone_range:
-                poses[j] = get_pose(uids[j], cid)
-                twists[j] = get_velocity(uids[j], cid)
+                uid = uids[j]
+                poses[j] = get_pose(uid, cid)
+                twists[j] = get_velocity(uid, cid)
             contacts = get_contacts(physicsClientId=cid)
             if contacts:
-                collector.add(contacts, self._physics_steps * dt)
+                collector.add(contacts, steps * dt)
+        self._physics_steps = steps
         return collector.pop()
 
     # -- read-out ----------------------------------------------------------------------------
