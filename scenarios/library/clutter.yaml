@@ -37,16 +37,16 @@ actors:
       start_xy: [2.0, 1.5]
 drones:
   - name: south
-    yaw_deg: 59.0
-    gimbal_pitch_deg: 14.0
+    yaw_deg: 56.0
+    gimbal_pitch_deg: 13.0
     shot:
       rail: [[-6.0, -7.5, 2.5], [0.0, -8.0, 2.5], [6.0, -7.5, 2.5]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
   - name: north
-    yaw_deg: -121.0
-    gimbal_pitch_deg: 14.0
+    yaw_deg: -124.0
+    gimbal_pitch_deg: 13.0
     shot:
       rail: [[6.0, 7.5, 2.5], [0.0, 8.0, 2.5], [-6.0, 7.5, 2.5]]
       beta: 0.0

@@ -28,8 +28,8 @@ actors:
       start_time_s: 1.0
 drones:
   - name: south_near
-    yaw_deg: 72.0
-    gimbal_pitch_deg: 19.0
+    yaw_deg: 68.0
+    gimbal_pitch_deg: 22.0
     shot:
       rail: [[-1.0, -3.5, 2.0], [13.0, -6.0, 2.0]]
       beta: 0.1
@@ -44,8 +44,8 @@ drones:
       framing:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 5.5}
   - name: north_near
-    yaw_deg: -72.0
-    gimbal_pitch_deg: 19.0
+    yaw_deg: -68.0
+    gimbal_pitch_deg: 22.0
     shot:
       rail: [[-1.0, 3.5, 2.0], [13.0, 6.0, 2.0]]
       beta: 0.1

@@ -37,20 +37,20 @@ actors:
       waypoints: [[-6.0, -7.0], [0.0, -5.0], [0.0, -1.0], [-1.2, 0.5],
                   [0.0, -1.0], [0.0, -5.0], [-4.0, -8.0]]
       speeds_m_s: 1.0
-      pauses_s: [0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0]
-      start_time_s: 3.0
+      pauses_s: [0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]
+      start_time_s: 2.5
 drones:
   - name: wide
-    yaw_deg: 51.0
-    gimbal_pitch_deg: 18.0
+    yaw_deg: 53.0
+    gimbal_pitch_deg: 21.0
     shot:
       rail: [[-8.0, -12.0, 2.8], [-1.0, -12.5, 2.8], [6.0, -12.0, 2.8]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
   - name: door
-    yaw_deg: 160.0
-    gimbal_pitch_deg: 12.0
+    yaw_deg: -158.0
+    gimbal_pitch_deg: 10.0
     shot:
       rail: [[4.6, -4.2, 2.8], [4.8, -6.0, 2.5], [5.5, -9.0, 2.2]]
       beta: 0.0
