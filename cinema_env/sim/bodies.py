@@ -22,6 +22,17 @@ ROTOR_DISC_SEGMENTS = 12
 a millisecond per body to create)."""
 
 
+# Collision filter groups: only pairs that involve a drone are ever tested, so actors walking
+# through each other, the ground or a wall cost nothing (pairs collide when group & mask both ways).
+_STATIC_GROUP, _ACTOR_GROUP, _DRONE_GROUP = 0b001, 0b010, 0b100
+_ALL_GROUPS = _STATIC_GROUP | _ACTOR_GROUP | _DRONE_GROUP
+
+
+def _filter(client: BulletClient, body: int, group: int, mask: int) -> int:
+    client.setCollisionFilterGroupMask(body, -1, group, mask)
+    return body
+
+
 def _no_sleep_no_damping(client: BulletClient, body: int) -> None:
     client.changeDynamics(
         body, -1, linearDamping=0.0, angularDamping=0.0,
@@ -36,9 +47,10 @@ def build_ground(client: BulletClient) -> int:
         pb.GEOM_BOX, halfExtents=[50.0, 50.0, 0.001], visualFramePosition=[0, 0, -0.001],
         rgbaColor=GROUND_COLOR,
     )
-    return client.createMultiBody(
+    body = client.createMultiBody(
         baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual
     )
+    return _filter(client, body, _STATIC_GROUP, _DRONE_GROUP)
 
 
 def build_obstacle(client: BulletClient, obstacle: Box | Cylinder) -> int:
@@ -62,10 +74,11 @@ def build_obstacle(client: BulletClient, obstacle: Box | Cylinder) -> int:
         x, y, z = obstacle.base_center
         position = (x, y, z + obstacle.height_m / 2)
         orientation = (0.0, 0.0, 0.0, 1.0)
-    return client.createMultiBody(
+    body = client.createMultiBody(
         baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
         basePosition=position, baseOrientation=orientation,
     )
+    return _filter(client, body, _STATIC_GROUP, _DRONE_GROUP)
 
 
 def build_actor(client: BulletClient, actor: ActorSpec) -> int:
@@ -81,7 +94,7 @@ def build_actor(client: BulletClient, actor: ActorSpec) -> int:
         baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual
     )
     client.changeDynamics(body, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING)
-    return body
+    return _filter(client, body, _ACTOR_GROUP, _DRONE_GROUP)
 
 
 def _drone_mesh(params: QuadrotorParams) -> tuple[list[list[float]], list[int]]:
@@ -131,4 +144,4 @@ def build_drone(client: BulletClient, params: QuadrotorParams, shapes: tuple[int
     )
     client.changeDynamics(body, -1, localInertiaDiagonal=list(params.inertia_kg_m2))
     _no_sleep_no_damping(client, body)
-    return body
+    return _filter(client, body, _DRONE_GROUP, _ALL_GROUPS)
