@@ -21,6 +21,9 @@ SB3-style bootstrapping).
 from __future__ import annotations
 
 import copy
+import logging
+import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +64,8 @@ from cinema_env.scene import (
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
 
+_LOG = logging.getLogger(__name__)
+
 DEFAULT_SCENARIO = "house"
 """The library shot used when an env is made with no scenario: two drones, two actors."""
 THETA_SEARCH_WINDOW_M = 1.5
@@ -75,6 +80,20 @@ def resolve_scenario(scenario: str | Path | Scenario | None) -> Scenario:
     from scenarios.loader import load  # data loader only: no controller is imported
 
     return load(DEFAULT_SCENARIO if scenario is None else scenario)
+
+
+def _has_display() -> bool:
+    """False on a headless Linux machine, where PyBullet's GUI would abort the process.
+
+    There "human" rendering falls back to DIRECT mode with a log line (not a warning, so API
+    checkers that turn warnings into errors still pass).
+    """
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        _LOG.warning("no display: render_mode='human' runs without PyBullet's GUI")
+        return False
+    return True
 
 
 def agent_names(n_drones: int) -> list[str]:
@@ -158,7 +177,7 @@ class CinemaParallelEnv(ParallelEnv):
             for a in self.possible_agents
         }
         self.control_dt_s = 1.0 / self.scenario.control_hz
-        self._world = World(self.scenario, params, gui=render_mode == "human")
+        self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
         self._rng = np.random.default_rng()
         self._motions: list[ActorMotion] = []
         self._filters: list[ConstantVelocityKalmanFilter] = []
@@ -343,7 +362,7 @@ class CinemaParallelEnv(ParallelEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(self._world, self.intrinsics, self.render_width_px)
-        return self._renderer.frame(self._states)
+        return self._renderer.frame(self._states, self._subjects_true)
 
     @property
     def world(self) -> World:

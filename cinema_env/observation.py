@@ -34,6 +34,9 @@ LOOKAHEAD_M = (1.0, 2.0, 4.0)
 RAIL_WINDOW_BEHIND_M = 1.0
 RAIL_WINDOW_AHEAD_M = 5.0
 """Window of rail (m around theta*) packed into `rail_params`; a horizon must stay inside."""
+OBSERVATION_BOUND = 1.0e4
+"""Every entry lies within +-this (m, m/s, rad, px, weights); finite so that checkers and
+learners get a proper Box. Values are never clipped: a set far beyond 10 km is not supported."""
 
 
 @dataclass(frozen=True)
@@ -82,8 +85,10 @@ class ObservationLayout:
         return sum(int(np.prod(shape)) for _, shape in self.fields)
 
     def space(self) -> gymnasium.spaces.Box:
-        """The float32 observation space (unbounded)."""
-        return gymnasium.spaces.Box(-np.inf, np.inf, shape=(self.size,), dtype=np.float32)
+        """The float32 observation space, bounded by +-OBSERVATION_BOUND in every entry."""
+        return gymnasium.spaces.Box(
+            -OBSERVATION_BOUND, OBSERVATION_BOUND, shape=(self.size,), dtype=np.float32
+        )
 
     def split(self, observation: np.ndarray) -> dict[str, np.ndarray]:
         """Each field of one observation, reshaped to its documented shape (float64 views)."""
