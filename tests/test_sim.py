@@ -377,10 +377,17 @@ def test_rendered_pixel_matches_the_pinhole_projection() -> None:
         assert np.linalg.norm(seen - expected) < 2.0
 
 
-def test_drone_camera_is_not_blocked_by_its_own_body() -> None:
+@pytest.mark.parametrize("gimbal_yaw", [P.gimbal_yaw_range_rad[0], 0.0, P.gimbal_yaw_range_rad[1]])
+def test_drone_camera_is_not_blocked_by_its_own_body(gimbal_yaw: float) -> None:
+    """Bebop-like 80 degree horizontal field of view, gimbal at its lowest pitch."""
     world = start(make_scenario())
     own = world.drone_body_ids[0]
-    R = camera_rotation(yaw=0.0, pitch_down=math.radians(83.0))
-    _, seg = render_view(world.client, world.lens_position(0), R, 60.0, 60.0, 40.0, 30.0, 80, 60)
+    R = camera_rotation(yaw=gimbal_yaw, pitch_down=P.gimbal_pitch_range_rad[1])
+    f = 107.0 / math.tan(math.radians(40.0))
+    lens = world.lens_position(0)
+    _, seg = render_view(world.client, lens, R, f, f, 107.0, 60.0, 214, 120, near=0.01)
     assert not np.any(seg == own)
     assert np.any(seg == next(u for u, b in world.bodies.items() if b.kind == "ground"))
+    # Control: the same camera raised 0.3 m above the lens does see the drone below it.
+    _, seg = render_view(world.client, lens + [0, 0, 0.3], R, f, f, 107.0, 60.0, 214, 120)
+    assert np.any(seg == own)

@@ -99,7 +99,8 @@ def build_actor(client: BulletClient, actor: ActorSpec) -> int:
 
 def _drone_mesh(params: QuadrotorParams) -> tuple[list[list[float]], list[int]]:
     """Vertices (body FLU, m) and triangle indices of the drone's look: a flat hull box and four
-    rotor discs on the X arms, both faces of each disc (no collision)."""
+    rotor discs on the X arms, both faces of each disc. The hull is inset by the rotor radius
+    so that hull and discs together fill the collision box's footprint."""
     hx, hy, hz = params.body_half_extents_m
     d = params.arm_length_m / math.sqrt(2.0)
     radius = min(hx, hy) - d
