@@ -357,3 +357,11 @@ def test_a_path_loads_like_its_library_name(tmp_path: Path) -> None:
     path = tmp_path / "dolly.yaml"
     path.write_text(Path(__file__).parents[1].joinpath("scenarios/library/dolly.yaml").read_text())
     assert load(path) == load("dolly") == load(str(path))
+
+
+def test_the_documented_example_loads() -> None:
+    doc = Path(__file__).parents[1].joinpath("docs/scenarios.md").read_text()
+    example = doc.split("## An annotated example")[1].split("```yaml")[1].split("```")[0]
+    scenario = loads(example, source="docs/scenarios.md")
+    assert scenario.drones[0].start_position == (-1.0, -4.0, 2.0)
+    assert isinstance(scenario.events[0], RailChange)
