@@ -1,0 +1,354 @@
+"""The MPCC optimal control problem of eq. 8 for one drone, built once per configuration.
+
+Every run-time quantity is a parameter, so a live rail, framing, beta or weight change, new
+subject estimates and other drones' new plans reach a built solver as numbers (no rebuild).
+
+Augmented state ``z`` (NZ,) = ``[x (10,), theta (m)]``; augmented input ``v`` (nv,) =
+``[a (6,) normalised action, theta_dot (m/s), slacks (K subjects, then J other drones)]``.
+Decision variables are ordered ``w = [z0 v0 z1 v1 ... z_{N-1} v_{N-1} zN]`` and constraints
+``[gap0, path0, gap1, path1, ..., gap_{N-1}, path_{N-1}]`` (the order that fatrop's structure
+detection and hpipm need), where ``path0`` starts with ``z0 - z0_param = 0``.
+
+The ellipsoid constraints of stage k are written on the predicted next state
+``z_{k+1} = F(z_k, v_k)`` with the slacks of stage k, so every future state 1..N is protected,
+the terminal stage needs no inputs (hpipm allows none there) and no slack sits uselessly on the
+fixed initial state.
+
+Slack norm (**choice**; MATH.md writes lambda ||zeta||_inf): the penalty is
+``slack_l1 sum(zeta) + slack_l2 sum(zeta^2)``, an exact L1 penalty plus a small quadratic term.
+It is stage-separable; an infinity norm couples all stages through one extra variable and
+breaks the block structure that fatrop and hpipm exploit.
+
+The objective calls `cinema_env.costs.stage_cost_terms`, the function the env's reward uses:
+stage cost ``J_k + u_k^T R u_k`` for k < N and terminal cost ``a_N J_N`` (zero action and rail
+speed). For Gauss-Newton, `stage_residuals` restates the same cost as a sum of squares plus a
+linear part (``-a_p beta theta_dot``); tests check that both agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from cinema_env.camera import (
+    BEBOP2_INTRINSICS,
+    Intrinsics,
+    camera_rotation,
+    cone_slope,
+    viewing_direction,
+)
+from cinema_env.costs import (
+    DRONE_ELLIPSOID,
+    SUBJECT_ELLIPSOID,
+    TARGET_SIZE,
+    WEIGHT_NAMES,
+    WEIGHT_SIZE,
+    ellipsoid_value,
+    stage_cost_terms,
+)
+from cinema_env.model import (
+    DEFAULT_PARAMS,
+    INPUT_DIM,
+    PX,
+    PZ,
+    STATE_DIM,
+    QuadrotorParams,
+    action_to_input,
+    discrete_step,
+)
+from cinema_env.rails import RAIL_PARAM_SIZE, lag_contour_errors, local_rail
+
+THETA = STATE_DIM
+"""Index of theta (m along the rail) in the augmented state."""
+NZ = STATE_DIM + 1
+THETA_DOT = INPUT_DIM
+"""Index of theta_dot (m/s) in the augmented input; the slacks follow it."""
+N_CONTROLS = INPUT_DIM + 1
+
+
+@dataclass(frozen=True)
+class ProblemConfig:
+    """What fixes the problem's structure: sizes, the planning step and the model constants."""
+
+    n_subjects: int
+    n_others: int
+    horizon: int = 20
+    dt_s: float = 0.1
+    """Planning step Ts (s), integrated with RK4 (MATH.md)."""
+    intrinsics: Intrinsics = BEBOP2_INTRINSICS
+    params: QuadrotorParams = DEFAULT_PARAMS
+
+    @property
+    def n_slacks(self) -> int:
+        return self.n_subjects + self.n_others
+
+    @property
+    def nv(self) -> int:
+        """Augmented input size: action, theta_dot, one slack per subject and other drone."""
+        return N_CONTROLS + self.n_slacks
+
+
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Named slices of the solver's parameter vector (all world ENU, SI units).
+
+    x0 (10,) drone state; theta0 (m); subjects (6, K) columns [position, velocity] (constant
+    velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
+    vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
+    drones' planned positions, column k J + j = drone j at stage k. Matrices are column-major.
+    """
+
+    n_subjects: int
+    n_others: int
+    horizon: int
+
+    @property
+    def fields(self) -> tuple[tuple[str, tuple[int, int]], ...]:
+        k, j, n = self.n_subjects, self.n_others, self.horizon
+        return (
+            ("x0", (STATE_DIM, 1)),
+            ("theta0", (1, 1)),
+            ("subjects", (6, k)),
+            ("rail", (RAIL_PARAM_SIZE, 1)),
+            ("targets", (TARGET_SIZE, k)),
+            ("weights", (WEIGHT_SIZE, 1)),
+            ("beta", (1, 1)),
+            ("others", (3, (n + 1) * j)),
+        )
+
+    @cached_property
+    def slices(self) -> dict[str, slice]:
+        result, start = {}, 0
+        for name, (rows, cols) in self.fields:
+            result[name] = slice(start, start + rows * cols)
+            start += rows * cols
+        return result
+
+    @property
+    def size(self) -> int:
+        return sum(rows * cols for _, (rows, cols) in self.fields)
+
+    def pack(
+        self, x0: np.ndarray, theta0: float, subjects: np.ndarray, rail: np.ndarray,
+        targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The parameter vector (size,).
+
+        subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
+        observation's framing layout); others (N+1, J, 3) world positions per stage.
+        """
+        p = np.empty(self.size) if out is None else out
+        s = self.slices
+        p[s["x0"]] = x0
+        p[s["theta0"]] = theta0
+        p[s["subjects"]] = np.ravel(subjects)
+        p[s["rail"]] = rail
+        p[s["targets"]] = np.ravel(targets)
+        p[s["weights"]] = weights
+        p[s["beta"]] = beta
+        p[s["others"]] = np.ravel(others)
+        return p
+
+    def unpack_symbols(self, p: ca.SX) -> dict[str, ca.SX]:
+        """Each field of a symbolic parameter vector at its documented shape."""
+        return {
+            name: ca.reshape(p[self.slices[name]], rows, cols)
+            for name, (rows, cols) in self.fields
+        }
+
+
+def augmented_step(z: ca.SX, v: ca.SX, dt_s: float, params: QuadrotorParams) -> ca.SX:
+    """F(z, v): the model's RK4 step with the action mapped to physical units, and theta."""
+    x_next = discrete_step(z[:STATE_DIM], action_to_input(v[:INPUT_DIM], params), dt_s, params)
+    return ca.vertcat(x_next, z[THETA] + dt_s * v[THETA_DOT])
+
+
+def _weight(weights: ca.SX, name: str) -> ca.SX:
+    return weights[WEIGHT_NAMES.index(name)]
+
+
+def image_ray_error(
+    rotation: ca.SX, camera_position: ca.SX, subject: ca.SX, pixel: ca.SX,
+    intrinsics: Intrinsics,
+) -> ca.SX:
+    """eps_m (3,) of eq. 1: unit ray to the subject minus unit desired ray (camera frame).
+
+    Residual form of `cinema_env.costs.image_position_cost` (= sum(q_m eps_m^2)); proposed as
+    the shared building block of that function in costs.py.
+    """
+    m_d = ca.vertcat(
+        (pixel[0] - intrinsics.cx) / intrinsics.fx, (pixel[1] - intrinsics.cy) / intrinsics.fy, 1
+    )
+    ray = rotation @ (subject - camera_position)
+    return ray / ca.norm_2(ray) - m_d / ca.norm_2(m_d)
+
+
+def visibility_surface_distance(
+    rotation: ca.SX, camera_position: ca.SX, other_position: ca.SX, intrinsics: Intrinsics,
+    other_radius_m: float,
+) -> ca.SX:
+    """d_surf of eq. 10 where drone j is inside the view cone (depth > 0), else 0 (m).
+
+    Residual form of `cinema_env.costs.visibility_cost` (= Q_v d^2); proposed as its shared
+    building block in costs.py.
+    """
+    r_view = viewing_direction(rotation)
+    r_ij = other_position - camera_position
+    depth = ca.dot(r_ij, r_view)
+    d_surf = ca.norm_2(r_ij - depth * r_view) - depth * cone_slope(intrinsics) - other_radius_m
+    return ca.if_else(ca.logic_and(d_surf < 0, depth > 0), d_surf, 0)
+
+
+def stage_residuals(
+    x: ca.SX, action: ca.SX, theta_dot: ca.SX, subjects: ca.SX, targets: ca.SX,
+    rail_point: ca.SX, rail_tangent: ca.SX, others: ca.SX, weights: ca.SX, beta: ca.SX,
+    intrinsics: Intrinsics, params: QuadrotorParams,
+) -> tuple[ca.SX, ca.SX]:
+    """(r, l) with ||r||^2 + l = total of `cinema_env.costs.stage_cost_terms` (same arguments).
+
+    r stacks sqrt(weight) times: image ray errors (3 per subject), distance errors, the lag
+    error, the contour vector (3,), visibility surface distances, action and theta_dot; l is
+    the linear progress term -a_p beta theta_dot. Gauss-Newton uses 2 J_r^T J_r as Hessian.
+    """
+    rotation = camera_rotation(x)
+    position = x[PX : PZ + 1]
+    q_m = ca.vertcat(*[_weight(weights, f"image_{axis}") for axis in "xyz"])
+    a_image, a_distance = _weight(weights, "a_image"), _weight(weights, "a_distance")
+    a_rail = _weight(weights, "a_rail")
+    residuals = []
+    for k in range(subjects.shape[1]):
+        subject = subjects[:, k]
+        eps = image_ray_error(rotation, position, subject, targets[0:2, k], intrinsics)
+        residuals.append(ca.sqrt(a_image * targets[3, k] * q_m) * eps)
+        distance_error = ca.norm_2(subject - position) - targets[2, k]
+        residuals.append(
+            ca.sqrt(a_distance * targets[4, k] * _weight(weights, "distance_per_m2"))
+            * distance_error
+        )
+    lag, _ = lag_contour_errors(rail_point, rail_tangent, position)
+    normal = rail_tangent / ca.norm_2(rail_tangent)
+    contour_vector = rail_point - position - lag * normal
+    residuals.append(ca.sqrt(a_rail * _weight(weights, "lag_per_m2")) * lag)
+    residuals.append(ca.sqrt(a_rail * _weight(weights, "contour_per_m2")) * contour_vector)
+    for j in range(others.shape[1]):
+        d_surf = visibility_surface_distance(
+            rotation, position, others[:, j], intrinsics, params.bounding_radius_m
+        )
+        residuals.append(ca.sqrt(_weight(weights, "visibility_per_m2")) * d_surf)
+    r_diag = ca.vertcat(*[weights[i] for i, n in enumerate(WEIGHT_NAMES) if n.startswith("input_")])
+    residuals.append(ca.sqrt(r_diag) * action)
+    residuals.append(ca.sqrt(_weight(weights, "theta_dot_per_m2_s2")) * theta_dot)
+    return ca.vertcat(*residuals), -a_rail * beta * theta_dot
+
+
+class MPCCProblem:
+    """Symbolic eq. 8 for one configuration: variables, parameters, cost, constraints.
+
+    `gap_sign` +1 writes the dynamics as ``z_{k+1} - F(z_k, v_k)`` (fatrop), -1 as
+    ``F(z_k, v_k) - z_{k+1}`` (hpipm). Attributes (CasADi SX): ``w``, ``p``, ``f`` (objective),
+    ``g`` (constraints), ``residuals`` and ``linear`` (``f = ||residuals||^2 + linear``).
+    """
+
+    def __init__(self, config: ProblemConfig, gap_sign: float = 1.0) -> None:
+        self.config = config
+        self.gap_sign = gap_sign
+        self.layout = ParameterLayout(config.n_subjects, config.n_others, config.horizon)
+        n, nv, k_subj, j_other = config.horizon, config.nv, config.n_subjects, config.n_others
+        self.state_index = np.array([np.arange(NZ) + k * (NZ + nv) for k in range(n + 1)])
+        """(N+1, NZ) positions of z_k in w."""
+        self.input_index = np.array([np.arange(nv) + NZ + k * (NZ + nv) for k in range(n)])
+        """(N, nv) positions of v_k in w."""
+        self.n_w = (n + 1) * NZ + n * nv
+        self.w = ca.SX.sym("w", self.n_w)
+        self.p = ca.SX.sym("p", self.layout.size)
+        par = self.layout.unpack_symbols(self.p)
+        weights, beta, targets = par["weights"], par["beta"], par["targets"]
+        position, velocity = par["subjects"][0:3, :], par["subjects"][3:6, :]
+        z = [self.w[self.state_index[k]] for k in range(n + 1)]
+        v = [self.w[self.input_index[k]] for k in range(n)]
+        slack_l1, slack_l2 = _weight(weights, "slack_l1"), _weight(weights, "slack_l2")
+
+        def stage_args(k: int, zk: ca.SX, action: ca.SX, theta_dot: ca.SX) -> tuple:
+            rail_point, rail_tangent = local_rail(par["rail"], zk[THETA])
+            others = par["others"][:, k * j_other : (k + 1) * j_other]
+            return (
+                zk[:STATE_DIM], action, theta_dot, position + k * config.dt_s * velocity,
+                targets, rail_point, rail_tangent, others, weights, beta,
+                config.intrinsics, config.params,
+            )
+
+        cost, residuals, linear, constraints, equality = 0, [], 0, [], []
+        for k in range(n):
+            action, theta_dot, slacks = v[k][:INPUT_DIM], v[k][THETA_DOT], v[k][N_CONTROLS:]
+            args = stage_args(k, z[k], action, theta_dot)
+            cost += stage_cost_terms(*args)[-1] + slack_l1 * ca.sum1(slacks)
+            cost += slack_l2 * ca.sumsqr(slacks)
+            r, lin = stage_residuals(*args)
+            residuals += [r, ca.sqrt(slack_l2) * slacks]
+            linear += lin + slack_l1 * ca.sum1(slacks)
+            z_next = augmented_step(z[k], v[k], config.dt_s, config.params)
+            constraints.append(gap_sign * (z[k + 1] - z_next))
+            equality += [True] * NZ
+            if k == 0:
+                constraints.append(z[0] - ca.vertcat(par["x0"], par["theta0"]))
+                equality += [True] * NZ
+            p_next = z_next[PX : PZ + 1]
+            for s in range(k_subj):
+                center = position[:, s] + (k + 1) * config.dt_s * velocity[:, s]
+                constraints.append(
+                    ellipsoid_value(p_next, center, SUBJECT_ELLIPSOID) - 1 + slacks[s]
+                )
+            others_next = par["others"][:, (k + 1) * j_other : (k + 2) * j_other]
+            for j in range(j_other):
+                constraints.append(
+                    ellipsoid_value(p_next, others_next[:, j], DRONE_ELLIPSOID) - 1
+                    + slacks[k_subj + j]
+                )
+            equality += [False] * config.n_slacks
+        a_terminal = _weight(weights, "terminal")
+        zero_action = ca.SX.zeros(INPUT_DIM)
+        terminal_args = stage_args(n, z[n], zero_action, ca.SX(0))
+        cost += a_terminal * stage_cost_terms(*terminal_args)[-1]
+        residuals.append(ca.sqrt(a_terminal) * stage_residuals(*terminal_args)[0])
+        self.f = cost
+        self.g = ca.vertcat(*constraints)
+        self.residuals = ca.vertcat(*residuals)
+        self.linear = linear
+        self.equality = np.array(equality)
+        self.lbg = np.zeros(self.g.shape[0])
+        self.ubg = np.where(self.equality, 0.0, np.inf)
+        self.ng_per_stage = [NZ + config.n_slacks] + [config.n_slacks] * (n - 1) + [0]
+        """Path constraints per stage 0..N (for the structured solvers)."""
+        self.nu_per_stage = [nv] * n + [0]
+
+    def bounds(self, x0: np.ndarray, rail: np.ndarray, rail_speed_m_s: tuple[float, float]
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds (lbw, ubw) on w: actions in [-1, 1], theta_dot in `rail_speed_m_s`,
+        slacks >= 0, theta_k in the rail window intersected with [0, L], and the model's
+        state box on z_1..z_N widened to contain x0 (a slightly out-of-box measured state must
+        not make the plan infeasible). z_0 is free: path0 fixes it.
+        """
+        params = self.config.params
+        center, half, length = float(rail[0]), float(rail[1]), float(rail[2])
+        theta_lo, theta_hi = max(0.0, center - half), min(length, center + half)
+        lbz = np.append(np.minimum(params.state_lower, x0), theta_lo)
+        ubz = np.append(np.maximum(params.state_upper, x0), theta_hi)
+        lbv = np.concatenate(
+            [-np.ones(INPUT_DIM), [rail_speed_m_s[0]], np.zeros(self.config.n_slacks)]
+        )
+        ubv = np.concatenate(
+            [np.ones(INPUT_DIM), [rail_speed_m_s[1]], np.full(self.config.n_slacks, np.inf)]
+        )
+        lbw, ubw = np.empty(self.n_w), np.empty(self.n_w)
+        lbw[self.state_index], ubw[self.state_index] = lbz, ubz
+        lbw[self.state_index[0]], ubw[self.state_index[0]] = -np.inf, np.inf
+        lbw[self.input_index], ubw[self.input_index] = lbv, ubv
+        return lbw, ubw
+
+    def slack_values(self, w: np.ndarray) -> np.ndarray:
+        """(N, K + J) slacks of a solution w."""
+        return w[self.input_index[:, N_CONTROLS:]]
