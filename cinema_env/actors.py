@@ -379,6 +379,10 @@ class ConstantVelocityKalmanFilter:
     noise of standard deviation σ_m = `measurement_std_m`: ``z = p + n``, ``R = σ_m² I₃``.
     The state is set by the first `update` (position = measurement, velocity 0, covariance
     ``diag(σ_m², σ_v0²)`` with σ_v0 = `initial_velocity_std_m_s`) or by `reset`.
+
+    Prior, process and measurement noise are the same on every axis, so the 6x6 covariance
+    stays ``P2 ⊗ I3`` for a 2x2 per-axis covariance P2: the filter propagates P2 in plain floats
+    (the three axes share one gain), which is exact and about twenty times cheaper.
     """
 
     def __init__(
@@ -398,7 +402,8 @@ class ConstantVelocityKalmanFilter:
         self.measurement_std_m = float(measurement_std_m)
         self.initial_velocity_std_m_s = float(initial_velocity_std_m_s)
         self._x: np.ndarray | None = None
-        self._P = np.zeros((6, 6))
+        self._p2 = (0.0, 0.0, 0.0)
+        """Per-axis covariance (var p, cov p-v, var v)."""
 
     @property
     def initialized(self) -> bool:
@@ -424,7 +429,8 @@ class ConstantVelocityKalmanFilter:
     def covariance(self) -> np.ndarray:
         """Covariance (6, 6) of the estimate, ordered as `state` (a copy)."""
         self._require()
-        return self._P.copy()
+        pp, pv, vv = self._p2
+        return np.kron(np.array([[pp, pv], [pv, vv]]), np.eye(3))
 
     def _require(self) -> np.ndarray:
         if self._x is None:
@@ -435,20 +441,19 @@ class ConstantVelocityKalmanFilter:
         """Set the state to a position (3,) and velocity (3,) (default 0) with prior covariance."""
         v = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
         self._x = np.concatenate([np.asarray(position, dtype=float), v])
-        self._P = np.diag(
-            [self.measurement_std_m**2] * 3 + [self.initial_velocity_std_m_s**2] * 3
-        )
+        self._p2 = (self.measurement_std_m**2, 0.0, self.initial_velocity_std_m_s**2)
 
     def predict(self, dt_s: float) -> None:
         """Propagate the estimate by `dt_s` seconds: x ← F x, P ← F P Fᵀ + Q."""
         x = self._require()
-        F = np.eye(6)
-        F[:3, 3:] = dt_s * np.eye(3)
+        x[:3] += dt_s * x[3:]
+        pp, pv, vv = self._p2
         q = self.process_accel_std_m_s2**2
-        block = q * np.array([[dt_s**4 / 4, dt_s**3 / 2], [dt_s**3 / 2, dt_s**2]])
-        Q = np.kron(block, np.eye(3))
-        self._x = F @ x
-        self._P = F @ self._P @ F.T + Q
+        self._p2 = (
+            pp + 2 * dt_s * pv + dt_s * dt_s * vv + q * dt_s**4 / 4,
+            pv + dt_s * vv + q * dt_s**3 / 2,
+            vv + q * dt_s**2,
+        )
 
     def update(self, measured_position: np.ndarray) -> None:
         """Fuse a measured position (3,), world ENU, m (initialises the filter if needed)."""
@@ -456,13 +461,20 @@ class ConstantVelocityKalmanFilter:
         if self._x is None:
             self.reset(z)
             return
-        P = self._P
-        S = P[:3, :3] + self.measurement_std_m**2 * np.eye(3)
-        K = np.linalg.solve(S, P[:3, :]).T
-        self._x = self._x + K @ (z - self._x[:3])
-        I_KH = np.eye(6)
-        I_KH[:, :3] -= K
-        self._P = I_KH @ P @ I_KH.T + self.measurement_std_m**2 * K @ K.T
+        pp, pv, vv = self._p2
+        r = self.measurement_std_m**2
+        s = pp + r
+        k_p, k_v = pp / s, pv / s
+        innovation = z - self._x[:3]
+        self._x[:3] += k_p * innovation
+        self._x[3:] += k_v * innovation
+        # Joseph form (I - K H) P (I - K H)^T + K R K^T, per axis.
+        a = 1.0 - k_p
+        self._p2 = (
+            a * a * pp + k_p * k_p * r,
+            a * (pv - k_v * pp) + k_p * k_v * r,
+            vv - 2 * k_v * pv + k_v * k_v * pp + k_v * k_v * r,
+        )
 
     def predict_positions(self, n_steps: int, dt_s: float) -> np.ndarray:
         """The planner's prediction ``p + k dt v`` for k = 0 .. n_steps - 1, shape (n_steps, 3)."""

@@ -46,7 +46,6 @@ from cinema_env.costs import (
     CostWeights,
     targets_array,
 )
-from cinema_env.metrics import in_image_mask
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
 from cinema_env.observation import DroneView, ObservationLayout, build_observation
 from cinema_env.rails import VirtualRail
@@ -190,6 +189,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._states = np.zeros((n_drones, 10))
         self._velocities = np.zeros((n_drones, 3))
         self._renderer: Any = None
+        self._team_evaluator: Any = None
 
     # -- spaces --------------------------------------------------------------------------------
 
@@ -316,6 +316,7 @@ class CinemaParallelEnv(ParallelEnv):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None
+        state["_team_evaluator"] = None
         return state
 
     # -- live edits (the director's handles) ---------------------------------------------------
@@ -432,47 +433,48 @@ class CinemaParallelEnv(ParallelEnv):
         shots = self._shots
         rail_points = np.empty((3, m))
         rail_tangents = np.empty((3, m))
-        for i, (shot, theta) in enumerate(zip(shots, self._progress, strict=True)):
-            rail_points[:, i] = shot.rail.point(float(theta))
-            rail_tangents[:, i] = shot.rail.tangent(float(theta))
+        for i, (shot, theta) in enumerate(zip(shots, self._progress.tolist(), strict=True)):
+            rail_points[:, i] = shot.rail.point(theta)
+            rail_tangents[:, i] = shot.rail.tangent(theta)
         targets = np.column_stack([shot.targets.ravel(order="F") for shot in shots])
-        outputs = team_step_terms(
-            self._states.T, actions.T, theta_dots, self._subjects_true.T, targets, rail_points,
-            rail_tangents, np.column_stack([shot.weights_vector for shot in shots]),
-            np.array([shot.beta for shot in shots]), self.intrinsics, self.params,
+        weights = np.column_stack([shot.weights_vector for shot in shots])
+        betas = np.array([shot.beta for shot in shots])
+        if self._team_evaluator is None:
+            self._team_evaluator = team_step_terms.evaluator(
+                self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
+                rail_points, rail_tangents, weights, betas, self.intrinsics, self.params,
+            )
+        outputs = self._team_evaluator(
+            self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
+            rail_points, rail_tangents, weights, betas,
         )
-        terms, pixels, depths, distances, other_pixels, other_depths, rail_errors = (
-            np.reshape(value, shape)
+        terms, errors, in_frame, distances, in_view, rail_errors, _ = (
+            np.reshape(value, shape).T.tolist()
             for value, shape in zip(
-                outputs,
-                [(6, m), (2 * k, m), (k, m), (k, m), (2 * (m - 1), m), (m - 1, m), (2, m)],
+                outputs, [(6, m), (k, m), (k, m), (k, m), (m - 1, m), (2, m), (2 * k, m)],
                 strict=True,
             )
         )
         all_terms, all_metrics = [], []
         for i, shot in enumerate(shots):
-            subject_pixels = pixels[:, i].reshape(k, 2).T
             framed = shot.targets[3] > 0
-            in_frame = in_image_mask(subject_pixels, depths[:, i], self.intrinsics)
-            errors = np.linalg.norm(subject_pixels - shot.targets[0:2], axis=0)
-            errors[depths[:, i] <= 0] = np.nan
-            visible = in_image_mask(
-                other_pixels[:, i].reshape(m - 1, 2).T, other_depths[:, i], self.intrinsics
-            )
+            distance_targets = shot.targets[2].tolist()
             other_names = [a for n, a in enumerate(self.possible_agents) if n != i]
-            all_terms.append(dict(zip(COST_TERM_NAMES, terms[:, i].tolist(), strict=True)))
+            all_terms.append(dict(zip(COST_TERM_NAMES, terms[i], strict=True)))
             all_metrics.append(
                 {
-                    "framing_error_px": np.where(framed, errors, np.nan),
-                    "in_frame": in_frame,
-                    "distance_error_m": np.where(framed, distances[:, i] - shot.targets[2], np.nan),
-                    "subject_distances_m": distances[:, i].copy(),
-                    "contour_error_m": float(rail_errors[1, i]),
-                    "lag_error_m": float(rail_errors[0, i]),
+                    "framing_error_px": np.where(framed, errors[i], np.nan),
+                    "in_frame": np.array(in_frame[i], dtype=bool),
+                    "distance_error_m": np.where(
+                        framed, np.subtract(distances[i], distance_targets), np.nan
+                    ),
+                    "subject_distances_m": np.array(distances[i]),
+                    "contour_error_m": rail_errors[i][1],
+                    "lag_error_m": rail_errors[i][0],
                     "progress_m": float(self._progress[i]),
-                    "rail_length_m": float(shot.rail.length),
+                    "rail_length_m": shot.rail.length,
                     "drones_in_view": [
-                        name for name, seen in zip(other_names, visible, strict=True) if seen
+                        name for name, seen in zip(other_names, in_view[i], strict=True) if seen
                     ],
                 }
             )

@@ -8,6 +8,8 @@ new formula: it only arranges the shared ones for M drones.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
 from cinema_env.camera import Intrinsics
@@ -30,9 +32,10 @@ def team_step_terms(
     positions; targets (TARGET_SIZE * K, M) each drone's targets_array flattened column-major;
     rail_points, rail_tangents (3, M) at each drone's theta*; weights (WEIGHT_SIZE, M);
     betas (M,).
-    Returns terms (6, M) in COST_TERM_NAMES order; subject pixels (2K, M) as [u0, v0, u1, …];
-    subject depths (K, M); subject distances (K, M); other-drone pixels (2(M-1), M); other
-    depths (M-1, M); rail errors (2, M) as [lag, contour].
+    Returns terms (6, M) in COST_TERM_NAMES order; framing errors (K, M) in px (NaN behind
+    the camera); subjects in frame (K, M) as 0/1; subject distances (K, M) in m; other drones
+    in view (M-1, M) as 0/1; rail errors (2, M) as [lag, contour]; subject pixels (2K, M) as
+    [u0, v0, u1, …].
     """
     n_drones = states.shape[1]
     n_subjects = subjects.shape[1]
@@ -51,11 +54,29 @@ def team_step_terms(
             x, subjects, others, intrinsics
         )
         lag, contour = lag_contour_errors(rail_points[:, i], rail_tangents[:, i], x[PX : PZ + 1])
+        errors = [
+            ca.if_else(depths[k] > 0, ca.norm_2(pixels[:, k] - target[0:2, k]), math.nan)
+            for k in range(n_subjects)
+        ]
+        in_frame = [_in_image(pixels[:, k], depths[k], intrinsics) for k in range(n_subjects)]
+        in_view = [
+            _in_image(other_pixels[:, j], other_depths[j], intrinsics)
+            for j in range(n_drones - 1)
+        ]
         columns[0].append(ca.vertcat(*terms))
-        columns[1].append(ca.reshape(pixels, 2 * n_subjects, 1))
-        columns[2].append(depths)
+        columns[1].append(ca.vertcat(*errors) if errors else ca.SX(0, 1))
+        columns[2].append(ca.vertcat(*in_frame) if in_frame else ca.SX(0, 1))
         columns[3].append(distances)
-        columns[4].append(ca.reshape(other_pixels, 2 * (n_drones - 1), 1))
-        columns[5].append(other_depths)
-        columns[6].append(ca.vertcat(lag, contour))
+        columns[4].append(ca.vertcat(*in_view) if in_view else ca.SX(0, 1))
+        columns[5].append(ca.vertcat(lag, contour))
+        columns[6].append(ca.reshape(pixels, 2 * n_subjects, 1))
     return tuple(ca.horzcat(*column) for column in columns)
+
+
+def _in_image(pixel: ca.SX, depth: ca.SX, intrinsics: Intrinsics) -> ca.SX:
+    """1 when a projected point is in front of the camera and inside the image, else 0."""
+    inside = ca.logic_and(
+        ca.logic_and(depth > 0, ca.logic_and(pixel[0] >= 0, pixel[0] < intrinsics.width_px)),
+        ca.logic_and(pixel[1] >= 0, pixel[1] < intrinsics.height_px),
+    )
+    return ca.if_else(inside, 1, 0)

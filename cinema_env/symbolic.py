@@ -77,7 +77,25 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
             by_identity[fast_key] = evaluator
         return evaluator(args)
 
+    def evaluator(*args: Any) -> Callable[..., Any]:
+        """A fast numeric callable for arguments shaped like `args` (constants fixed).
+
+        Hot loops call it with the numeric arguments only, in order, skipping the per-call
+        cache look-up of the plain call.
+        """
+        compiled = _NumericEvaluator(fn, args)
+        positions = compiled.numeric_positions
+
+        def call(*numeric: Any) -> Any:
+            full = list(args)
+            for position, value in zip(positions, numeric, strict=True):
+                full[position] = value
+            return compiled(tuple(full))
+
+        return call
+
     wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
+    wrapper.evaluator = evaluator  # type: ignore[attr-defined]
     return wrapper
 
 
@@ -91,6 +109,7 @@ class _NumericEvaluator:
     def __init__(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
         self.keep_alive: list[Any] = []
         self._numeric = [i for i, a in enumerate(args) if _is_numeric(a)]
+        self.numeric_positions = tuple(self._numeric)
         symbols = {i: ca.SX.sym(f"a{i}", *_shape_of(args[i])) for i in self._numeric}
         result = fn(*[symbols.get(i, a) for i, a in enumerate(args)])
         self._is_tuple = isinstance(result, tuple)

@@ -1,0 +1,106 @@
+"""Measure env steps per second against a bare PyBullet loop over the same bodies.
+
+For 1, 2, 4 and 8 drones with 2 walking actors, 240 Hz physics and 30 Hz control, the env is
+stepped with small random actions around zero (the zero action is a level hover), without
+rendering; resets are timed separately and excluded from the step rate. The bare loop
+(`cinema_env.sim.bare_loop_steps_per_s`) builds the same bodies and substeps and only applies
+forces and steps the physics. Prints a table, or JSON with ``--json``:
+``{"results": [{"drones": 4, "actors": 2, "env_steps_per_s": ..., "bare_steps_per_s": ...,
+"ratio": ..., "reset_ms": ...}, ...]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from cinema_env.env import CinemaParallelEnv
+from cinema_env.scene import (
+    ActorSpec,
+    DroneSpec,
+    FlightVolume,
+    FramingTarget,
+    Scenario,
+    Shot,
+    WaypointMotion,
+)
+from cinema_env.sim import bare_loop_steps_per_s
+
+
+def benchmark_scenario(n_drones: int, n_actors: int = 2) -> Scenario:
+    """Drones on parallel 20 m rails 3 m apart beside actors walking along them."""
+    drones = tuple(
+        DroneSpec(
+            f"cam{i}", (0.0, -4.0 - 3.0 * i, 2.0),
+            Shot(
+                ((0.0, -4.0 - 3.0 * i, 2.0), (20.0, -4.0 - 3.0 * i, 2.0)),
+                tuple(FramingTarget(k, (428.0, 240.0), 5.0) for k in range(n_actors)), 0.1,
+            ),
+            start_yaw_rad=np.pi / 2,
+        )
+        for i in range(n_drones)
+    )
+    actors = tuple(
+        ActorSpec(f"walker{k}", WaypointMotion(((0.0, 2.0 * k, 0.9), (20.0, 2.0 * k, 0.9))))
+        for k in range(n_actors)
+    )
+    volume = FlightVolume((-50.0, -80.0, 0.0), (50.0, 50.0, 20.0))
+    return Scenario(
+        f"bench_{n_drones}", drones, actors, duration_s=1e6, flight_volume=volume,
+    )
+
+
+def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
+    """One row of the benchmark."""
+    scenario = benchmark_scenario(n_drones)
+    env = CinemaParallelEnv(scenario)
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    resets = []
+    for r in range(20):
+        start = time.perf_counter()
+        env.reset(seed=seed + r)
+        resets.append(time.perf_counter() - start)
+    actions = rng.normal(0.0, 0.02, size=(steps, n_drones, 6)).astype(np.float32)
+    elapsed = 0.0
+    for k in range(steps):
+        batch = {a: actions[k, i] for i, a in enumerate(env.possible_agents)}
+        start = time.perf_counter()
+        env.step(batch)
+        elapsed += time.perf_counter() - start
+        if not env.agents:
+            env.reset(seed=seed + k)
+    env.close()
+    env_rate = steps / elapsed
+    bare_rate = bare_loop_steps_per_s(scenario, steps)
+    return {
+        "drones": n_drones,
+        "actors": len(scenario.actors),
+        "env_steps_per_s": round(env_rate, 1),
+        "bare_steps_per_s": round(bare_rate, 1),
+        "ratio": round(env_rate / bare_rate, 3),
+        "reset_ms": round(1e3 * float(np.median(resets)), 2),
+    }
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--drones", default="1,2,4,8", help="comma-separated drone counts")
+    parser.add_argument("--steps", type=int, default=3000, help="env steps per row")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def run(args: argparse.Namespace) -> int:
+    counts = [int(n) for n in args.drones.split(",")]
+    results = [measure(n, args.steps) for n in counts]
+    if args.json:
+        print(json.dumps({"results": results}, indent=2))
+        return 0
+    print(f"{'drones':>6} {'actors':>6} {'env steps/s':>12} {'bare steps/s':>13} "
+          f"{'ratio':>6} {'reset ms':>9}")
+    for r in results:
+        print(f"{r['drones']:>6} {r['actors']:>6} {r['env_steps_per_s']:>12.0f} "
+              f"{r['bare_steps_per_s']:>13.0f} {r['ratio']:>6.2f} {r['reset_ms']:>9.2f}")
+    return 0
