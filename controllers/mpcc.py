@@ -136,6 +136,7 @@ class MPCCPolicy:
             slack_tolerance, alarm_slack, alarm_after,
         )
         self.resync_distance_m = resync_distance_m
+        self.control_period_s = control_period
         self.shift_fraction = control_period / dt_s
         self._cache = cache
         self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
@@ -145,7 +146,8 @@ class MPCCPolicy:
     def _config(self, drone: int) -> ProblemConfig:
         others = self.n_drones - 1 if self.cooperation == "sequential" else drone
         return ProblemConfig(
-            self.n_subjects, others, self.horizon, self.dt_s, self.intrinsics, self.params
+            self.n_subjects, others, self.horizon, self.dt_s, self.control_period_s,
+            self.intrinsics, self.params,
         )
 
     @property

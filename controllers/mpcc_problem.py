@@ -12,7 +12,8 @@ detection and hpipm need), where ``path0`` starts with ``z0 - z0_param = 0``.
 The ellipsoid constraints of stage k are written on the predicted next state
 ``z_{k+1} = F(z_k, v_k)`` with the slacks of stage k, so every future state 1..N is protected,
 the terminal stage needs no inputs (hpipm allows none there) and no slack sits uselessly on the
-fixed initial state.
+fixed initial state. When the control period is shorter than the planning step, stage 0 also
+constrains the state one control period ahead (the only piece of a plan that is flown).
 
 Slack norm (**choice**; MATH.md writes lambda ||zeta||_inf): the penalty is
 ``slack_l1 sum(zeta) + slack_l2 sum(zeta^2)``, an exact L1 penalty plus a small quadratic term.
@@ -78,6 +79,11 @@ class ProblemConfig:
     horizon: int = 20
     dt_s: float = 0.1
     """Planning step Ts (s), integrated with RK4 (MATH.md)."""
+    control_period_s: float | None = None
+    """The period at which the plan's first input is actually applied (s), when shorter than
+    dt_s: the state reached after it gets the ellipsoid constraints too (with stage 0's
+    slacks), since only that piece of each plan is ever flown and stage 1 alone lets the
+    executed path cut the ellipsoid between planning stages. None: equal to dt_s."""
     intrinsics: Intrinsics = BEBOP2_INTRINSICS
     params: QuadrotorParams = DEFAULT_PARAMS
 
@@ -257,7 +263,7 @@ class MPCCProblem:
         self.config = config
         self.gap_sign = gap_sign
         self.layout = ParameterLayout(config.n_subjects, config.n_others, config.horizon)
-        n, nv, k_subj, j_other = config.horizon, config.nv, config.n_subjects, config.n_others
+        n, nv, j_other = config.horizon, config.nv, config.n_others
         self.state_index = np.array([np.arange(NZ) + k * (NZ + nv) for k in range(n + 1)])
         """(N+1, NZ) positions of z_k in w."""
         self.input_index = np.array([np.arange(nv) + NZ + k * (NZ + nv) for k in range(n)])
@@ -271,6 +277,7 @@ class MPCCProblem:
         z = [self.w[self.state_index[k]] for k in range(n + 1)]
         v = [self.w[self.input_index[k]] for k in range(n)]
         slack_l1, slack_l2 = _weight(weights, "slack_l1"), _weight(weights, "slack_l2")
+        first_fraction = (config.control_period_s or config.dt_s) / config.dt_s
 
         def stage_args(k: int, zk: ca.SX, action: ca.SX, theta_dot: ca.SX) -> tuple:
             rail_point, rail_tangent = local_rail(par["rail"], zk[THETA])
@@ -296,19 +303,15 @@ class MPCCProblem:
             if k == 0:
                 constraints.append(z[0] - ca.vertcat(par["x0"], par["theta0"]))
                 equality += [True] * NZ
-            p_next = z_next[PX : PZ + 1]
-            for s in range(k_subj):
-                center = position[:, s] + (k + 1) * config.dt_s * velocity[:, s]
+            protected = [(z_next, k + 1.0)]
+            if k == 0 and first_fraction < 1.0:
+                z_first = augmented_step(z[0], v[0], first_fraction * config.dt_s, config.params)
+                protected.insert(0, (z_first, first_fraction))
+            for z_protected, stage in protected:
                 constraints.append(
-                    ellipsoid_value(p_next, center, SUBJECT_ELLIPSOID) - 1 + slacks[s]
+                    self._ellipsoids(z_protected, stage, position, velocity, par["others"], slacks)
                 )
-            others_next = par["others"][:, (k + 1) * j_other : (k + 2) * j_other]
-            for j in range(j_other):
-                constraints.append(
-                    ellipsoid_value(p_next, others_next[:, j], DRONE_ELLIPSOID) - 1
-                    + slacks[k_subj + j]
-                )
-            equality += [False] * config.n_slacks
+                equality += [False] * config.n_slacks
         a_terminal = _weight(weights, "terminal")
         zero_action = ca.SX.zeros(INPUT_DIM)
         terminal_args = stage_args(n, z[n], zero_action, ca.SX(0))
@@ -321,9 +324,36 @@ class MPCCProblem:
         self.equality = np.array(equality)
         self.lbg = np.zeros(self.g.shape[0])
         self.ubg = np.where(self.equality, 0.0, np.inf)
-        self.ng_per_stage = [NZ + config.n_slacks] + [config.n_slacks] * (n - 1) + [0]
+        n_first = 2 if first_fraction < 1.0 else 1
+        self.ng_per_stage = (
+            [NZ + n_first * config.n_slacks] + [config.n_slacks] * (n - 1) + [0]
+        )
         """Path constraints per stage 0..N (for the structured solvers)."""
         self.nu_per_stage = [nv] * n + [0]
+
+    def _ellipsoids(
+        self, z: ca.SX, stage: float, subjects: ca.SX, velocities: ca.SX, others: ca.SX,
+        slacks: ca.SX,
+    ) -> ca.SX:
+        """value - 1 + slack >= 0 rows for every subject and other drone at a (fractional)
+        stage: subjects predicted at stage dt, other drones' plans interpolated linearly."""
+        config = self.config
+        j_other, p = config.n_others, z[PX : PZ + 1]
+        rows = [
+            ellipsoid_value(p, subjects[:, s] + stage * config.dt_s * velocities[:, s],
+                            SUBJECT_ELLIPSOID) - 1 + slacks[s]
+            for s in range(config.n_subjects)
+        ]
+        lower = int(np.floor(stage))
+        frac = stage - lower
+        for j in range(j_other):
+            center = others[:, lower * j_other + j]
+            if frac > 0:
+                center = (1 - frac) * center + frac * others[:, (lower + 1) * j_other + j]
+            rows.append(
+                ellipsoid_value(p, center, DRONE_ELLIPSOID) - 1 + slacks[config.n_subjects + j]
+            )
+        return ca.vertcat(*rows)
 
     def bounds(self, x0: np.ndarray, rail: np.ndarray, rail_speed_m_s: tuple[float, float]
                ) -> tuple[np.ndarray, np.ndarray]:

@@ -78,7 +78,10 @@ class RTISolver:
             "nx": [problem.state_index.shape[1]] * (n + 1),
             "nu": problem.nu_per_stage,
             "ng": problem.ng_per_stage,
-            "hpipm": {"mode": "speed", "iter_max": 50, "warm_start": 1},
+            "hpipm": {
+                "mode": "speed", "iter_max": 50, "res_g_max": 1e-4, "res_b_max": 1e-6,
+                "res_d_max": 1e-6, "res_m_max": 1e-5,
+            },
             "inf": _QP_INFINITY,
             "error_on_fail": False,
         }
@@ -99,13 +102,16 @@ class RTISolver:
         for _ in range(self.cold_iterations if cold else 1):
             hessian, gradient, jac_g, g = self._prepare(w, p)
             g = np.asarray(g).ravel()
-            sol = self._qp(
-                h=hessian, g=gradient, a=jac_g, lba=self._lbg - g, uba=self._ubg - g,
-                lbx=lbw - w, ubx=ubw - w, lam_x0=lam_w, lam_a0=lam_g,
-            )
+            done += 1
+            try:
+                sol = self._qp(
+                    h=hessian, g=gradient, a=jac_g, lba=self._lbg - g, uba=self._ubg - g,
+                    lbx=lbw - w, ubx=ubw - w, lam_x0=lam_w, lam_a0=lam_g,
+                )
+            except RuntimeError as error:  # CasADi rejects ill-posed (e.g. NaN) QP data
+                return SolveResult(w, lam_w, lam_g, False, _first_line(error), done)
             step = np.asarray(sol["x"]).ravel()
             stats = self._qp.stats()
-            done += 1
             if not stats["success"] or not np.all(np.isfinite(step)):
                 success, status = False, str(stats.get("return_status", "qp failed"))
                 break
@@ -130,7 +136,7 @@ class NLPSolver:
                 "expand": True,
                 "print_time": False,
                 "error_on_fail": False,
-                "fatrop": {"print_level": 0, "max_iter": max_iter},
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "mu_init": 1e-2},
             }
         else:
             options = {
@@ -149,10 +155,13 @@ class NLPSolver:
         lbw: np.ndarray, ubw: np.ndarray, cold: bool,
     ) -> SolveResult:
         solver = self._solver
-        sol = solver(
-            x0=guess, p=p, lbx=lbw, ubx=ubw, lbg=self.problem.lbg, ubg=self.problem.ubg,
-            lam_x0=lam_w, lam_g0=lam_g,
-        )
+        try:
+            sol = solver(
+                x0=guess, p=p, lbx=lbw, ubx=ubw, lbg=self.problem.lbg, ubg=self.problem.ubg,
+                lam_x0=lam_w, lam_g0=lam_g,
+            )
+        except RuntimeError as error:  # CasADi rejects ill-posed (e.g. NaN) problem data
+            return SolveResult(guess, lam_w, lam_g, False, _first_line(error), 0)
         stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         success = bool(stats["success"]) and bool(np.all(np.isfinite(w)))
@@ -160,6 +169,10 @@ class NLPSolver:
             w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel(), success,
             str(stats["return_status"]), int(stats.get("iter_count", 0)),
         )
+
+
+def _first_line(error: Exception) -> str:
+    return str(error).strip().splitlines()[-1][:200]
 
 
 def build_solver(problem: MPCCProblem, name: SolverName) -> Solver:

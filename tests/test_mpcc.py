@@ -1,0 +1,304 @@
+"""The MPCC on the paper's model as the plant: framing, rails, separation, fallbacks, rebuilds.
+
+`ModelLoop` flies drones with `discrete_step` at the control rate and builds their observations
+with `cinema_env.observation.build_observation`, the function the env uses; subjects walk at
+constant velocity and their estimates are exact.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from cinema_env.camera import BEBOP2_INTRINSICS, camera_rotation, project
+from cinema_env.costs import (
+    DEFAULT_WEIGHTS,
+    DRONE_ELLIPSOID,
+    SUBJECT_ELLIPSOID,
+    ellipsoid_value,
+    stage_cost_terms,
+    targets_array,
+)
+from cinema_env.model import DEFAULT_PARAMS, action_to_input, discrete_step, hover_state
+from cinema_env.observation import DroneView, ObservationLayout, build_observation
+from cinema_env.rails import VirtualRail, local_rail
+from cinema_env.scene import (
+    ActorSpec,
+    DroneSpec,
+    FramingTarget,
+    Scenario,
+    Shot,
+    WaypointMotion,
+)
+from controllers.mpcc import MPCCPolicy
+from controllers.mpcc_problem import (
+    N_CONTROLS,
+    THETA,
+    THETA_DOT,
+    MPCCProblem,
+    ProblemConfig,
+    stage_residuals,
+)
+
+CONTROL_HZ = 30.0
+
+
+def make_scenario(rails: list[np.ndarray], framing: tuple[FramingTarget, ...], n_subjects: int,
+                  beta: float = 1.0, yaw: float = math.pi / 2) -> Scenario:
+    """Drones starting at their rails' first points; subjects' scripted motion is unused."""
+    actors = tuple(
+        ActorSpec(f"actor_{k}", WaypointMotion(((0.0, 0.0, 0.9), (1.0, 0.0, 0.9))))
+        for k in range(n_subjects)
+    )
+    drones = tuple(
+        DroneSpec(
+            f"drone_{i}", tuple(rail[0]), Shot(tuple(map(tuple, rail)), framing, beta),
+            start_yaw_rad=yaw,
+        )
+        for i, rail in enumerate(rails)
+    )
+    return Scenario("model_loop", drones, actors, control_hz=CONTROL_HZ)
+
+
+class ModelLoop:
+    """Drones on the model, constant-velocity subjects, observations as the env builds them."""
+
+    def __init__(self, scenario: Scenario, subject_positions: np.ndarray,
+                 subject_velocities: np.ndarray, gimbal_pitch: float = 0.2) -> None:
+        self.scenario = scenario
+        self.n_drones, self.n_subjects = len(scenario.drones), len(scenario.actors)
+        self.layout = ObservationLayout(self.n_subjects, self.n_drones)
+        self.rails = [VirtualRail(np.array(d.shot.rail_points)) for d in scenario.drones]
+        self.x = [
+            hover_state(np.array(d.start_position), d.start_yaw_rad, gimbal_pitch)
+            for d in scenario.drones
+        ]
+        self.vz = np.zeros(self.n_drones)
+        self.theta = [rail.closest_theta(x[:3]) for rail, x in zip(self.rails, self.x, strict=True)]
+        self.subjects = np.array(subject_positions, dtype=float)
+        self.velocities = np.array(subject_velocities, dtype=float)
+        self.targets = [targets_array(d.shot.framing, self.n_subjects) for d in scenario.drones]
+        self.dt = 1.0 / scenario.control_hz
+
+    def observations(self) -> dict[str, np.ndarray]:
+        result = {}
+        estimates = np.hstack([self.subjects, self.velocities])
+        for i, x in enumerate(self.x):
+            rail = self.rails[i]
+            self.theta[i] = rail.closest_theta(x[:3], near=self.theta[i], window_m=2.0)
+            view = DroneView(
+                x[:3], np.array([x[3], x[4], self.vz[i]]), x[5:8], x[8:10], rail, self.theta[i],
+                self.scenario.drones[i].shot.beta, self.targets[i],
+            )
+            others = np.array([self.x[j][:3] for j in range(self.n_drones) if j != i])
+            result[f"drone_{i}"] = build_observation(
+                self.layout, view, estimates, others.reshape(-1, 3), 10.0
+            )
+        return result
+
+    def step(self, actions: dict[str, np.ndarray]) -> None:
+        for i in range(self.n_drones):
+            u = action_to_input(np.asarray(actions[f"drone_{i}"], dtype=float))
+            self.vz[i] = u[0]
+            self.x[i] = discrete_step(self.x[i], u, self.dt)
+        self.subjects = self.subjects + self.dt * self.velocities
+
+    def framing_error_px(self, drone: int, subject: int) -> float:
+        x = self.x[drone]
+        pixel, depth = project(camera_rotation(x), x[:3], self.subjects[subject], BEBOP2_INTRINSICS)
+        assert depth > 0, "subject behind the camera"
+        return float(np.linalg.norm(pixel - self.targets[drone][0:2, subject]))
+
+    def contour_error_m(self, drone: int) -> float:
+        return self.rails[drone].errors(self.x[drone][:3], self.theta[drone])[1]
+
+    def min_subject_ellipsoid(self, drone: int) -> float:
+        return min(
+            ellipsoid_value(self.x[drone][:3], s, SUBJECT_ELLIPSOID) for s in self.subjects
+        )
+
+    def drone_ellipsoid(self, i: int, j: int) -> float:
+        return ellipsoid_value(self.x[i][:3], self.x[j][:3], DRONE_ELLIPSOID)
+
+    def stage_cost(self, drone: int, action: np.ndarray, theta_dot: float = 0.0) -> float:
+        """What the env rewards: the total of `stage_cost_terms` on the plant state."""
+        x = self.x[drone]
+        point, tangent = self.rails[drone].point(self.theta[drone]), self.rails[drone].tangent(
+            self.theta[drone]
+        )
+        others = np.array([self.x[j][:3] for j in range(self.n_drones) if j != drone])
+        return stage_cost_terms(
+            x, np.asarray(action, dtype=float), theta_dot, self.subjects.T, self.targets[drone],
+            point, tangent, others.reshape(-1, 3).T, DEFAULT_WEIGHTS.vector(),
+            self.scenario.drones[drone].shot.beta, BEBOP2_INTRINSICS,
+        )[-1]
+
+
+STRAIGHT_RAIL = np.array([[0.0, -2.0, 2.0], [14.0, -2.0, 2.0]])
+ONE_SUBJECT = (FramingTarget(0, (428.0, 240.0), 4.0),)
+
+
+def walking_subject_loop() -> ModelLoop:
+    scenario = make_scenario([STRAIGHT_RAIL], ONE_SUBJECT, n_subjects=1, beta=1.0)
+    return ModelLoop(scenario, [[0.0, 2.0, 0.9]], [[0.8, 0.0, 0.0]])
+
+
+def run(loop: ModelLoop, policy: MPCCPolicy, steps: int) -> list[dict[str, np.ndarray]]:
+    actions = []
+    for _ in range(steps):
+        action = policy.act(loop.observations())
+        loop.step(action)
+        actions.append(action)
+    return actions
+
+
+def _as_sx(value: object) -> object:
+    return ca.SX(value) if isinstance(value, np.ndarray | float) else value
+
+
+def test_residual_form_equals_the_shared_stage_cost(rng: np.random.Generator) -> None:
+    """||r||^2 + l of the Gauss-Newton residuals is the env's stage cost, term for term."""
+    rail = VirtualRail(np.array([[0.0, 0.0, 2.0], [3.0, 1.0, 2.5], [6.0, 0.0, 2.0]]))
+    point, tangent = local_rail(rail.local_parameters(2.0), 2.3)
+    x = hover_state(np.array([1.0, -1.0, 2.2]), yaw=0.4, gimbal_pitch=0.3)
+    x[3:7] = rng.normal(scale=0.3, size=4)
+    subjects = np.array([[4.0, 1.0, 0.9], [3.0, 3.0, 1.0]]).T
+    targets = np.array([[300.0, 200.0, 4.0, 1.0, 0.5], [500.0, 260.0, 3.0, 0.7, 1.0]]).T
+    # The second other drone sits on the optical axis, inside the view cone.
+    ahead = x[:3] + 3.0 * camera_rotation(x)[2, :]
+    others = np.array([[3.0, -0.5, 2.1], ahead]).T
+    args = (x, rng.uniform(-1, 1, 6), 0.7, subjects, targets, point, tangent, others,
+            DEFAULT_WEIGHTS.vector(), 1.5, BEBOP2_INTRINSICS, DEFAULT_PARAMS)
+    terms = stage_cost_terms(*args)
+    assert terms[3] > 0, "the visibility term must be exercised"
+    residuals, linear = stage_residuals(*[_as_sx(a) for a in args])
+    value = float(ca.evalf(ca.sumsqr(residuals) + linear))
+    assert value == pytest.approx(terms[-1], rel=1e-10)
+
+
+def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Generator) -> None:
+    """f(w, p) = sum_k stage_cost_terms + slack penalty + a_N J_N, evaluated independently."""
+    config = ProblemConfig(n_subjects=2, n_others=1, horizon=4, dt_s=0.1)
+    problem = MPCCProblem(config)
+    rail_params = VirtualRail(STRAIGHT_RAIL).local_parameters(1.0)
+    subjects = np.array([[2.0, 2.0, 0.9, 0.5, 0.1, 0.0], [3.0, 2.5, 0.9, -0.2, 0.3, 0.0]])
+    targets = np.array([[300.0, 200.0, 4.0, 1.0, 0.5], [500.0, 260.0, 3.0, 0.7, 1.0]])
+    others = rng.normal(size=(config.horizon + 1, 1, 3)) + np.array([1.0, -3.0, 2.0])
+    weights, beta = DEFAULT_WEIGHTS.vector(), 0.8
+    w = rng.normal(scale=0.2, size=problem.n_w)
+    w[problem.state_index[:, 0:3]] += np.array([1.0, -2.0, 2.0])
+    w[problem.state_index[:, THETA]] = np.linspace(1.0, 1.5, config.horizon + 1)
+    slack_index = problem.input_index[:, N_CONTROLS:]
+    w[slack_index] = np.abs(w[slack_index])
+    p = problem.layout.pack(w[problem.state_index[0, :10]], 1.0, subjects, rail_params, targets,
+                            weights, beta, others)
+    solver_cost = float(ca.Function("f", [problem.w, problem.p], [problem.f])(w, p))
+    expected = 0.0
+    for k in range(config.horizon + 1):
+        z = w[problem.state_index[k]]
+        predicted = (subjects[:, 0:3] + k * config.dt_s * subjects[:, 3:6]).T
+        point, tangent = local_rail(rail_params, z[THETA])
+        if k < config.horizon:
+            v = w[problem.input_index[k]]
+            action, theta_dot, scale = v[:6], v[THETA_DOT], 1.0
+            slacks = v[N_CONTROLS:]
+            expected += DEFAULT_WEIGHTS.slack_l1 * slacks.sum()
+            expected += DEFAULT_WEIGHTS.slack_l2 * (slacks**2).sum()
+        else:
+            action, theta_dot, scale = np.zeros(6), 0.0, DEFAULT_WEIGHTS.terminal
+        expected += scale * stage_cost_terms(
+            z[:10], action, theta_dot, predicted, targets.T, point, tangent, others[k].T,
+            weights, beta, BEBOP2_INTRINSICS,
+        )[-1]
+    assert solver_cost == pytest.approx(expected, rel=1e-10)
+
+
+@pytest.mark.parametrize("solver", ["rti", "fatrop"])
+def test_tracks_the_rail_and_frames_a_walking_subject(solver: str) -> None:
+    loop = walking_subject_loop()
+    policy = MPCCPolicy(loop.scenario, solver=solver)
+    framing, contour, clearance = [], [], []
+    for step in range(120):
+        loop.step(policy.act(loop.observations()))
+        clearance.append(loop.min_subject_ellipsoid(0))
+        if step >= 45:
+            framing.append(loop.framing_error_px(0, 0))
+            contour.append(loop.contour_error_m(0))
+    assert policy.fallback_counts["drone_0"]["none"] == 120
+    assert np.median(framing) < 25.0
+    assert max(framing) < 60.0
+    assert max(contour) < 0.3
+    assert min(clearance) > 1.0
+    assert loop.x[0][0] > 2.0, "beta > 0 and a subject walking along +x: the drone advances"
+
+
+def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
+    rails = [np.array([[-4.0, -4.0, 2.0], [4.0, 4.0, 2.0]]),
+             np.array([[4.0, -4.0, 2.0], [-4.0, 4.0, 2.0]])]
+    framing = (FramingTarget(0, (428.0, 240.0), 5.0),)
+    scenario = make_scenario(rails, framing, n_subjects=1, beta=3.0, yaw=math.pi / 2)
+    loop = ModelLoop(scenario, [[0.0, 5.0, 0.9]], [[0.0, 0.0, 0.0]])
+    policy = MPCCPolicy(scenario, solver="rti")
+    separation = []
+    for _ in range(150):
+        loop.step(policy.act(loop.observations()))
+        separation.append(loop.drone_ellipsoid(0, 1))
+    assert min(separation) > 0.98
+    assert loop.theta[0] > 6.0 and loop.theta[1] > 6.0, "both drones pass the crossing"
+
+
+def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
+    loop = walking_subject_loop()
+    policy = MPCCPolicy(loop.scenario, solver="rti", alarm_after=3)
+    run(loop, policy, 10)
+    policy.inject_failure("drone_0")
+    loop.step(policy.act(loop.observations()))
+    stats = policy.last_stats["drone_0"]
+    assert stats.fallback == "shifted" and not stats.alarm
+    policy.inject_failure("drone_0", steps=policy.horizon + 2)
+    fallbacks = []
+    for _ in range(policy.horizon + 2):
+        action = policy.act(loop.observations())
+        assert np.all(np.abs(action["drone_0"]) <= 1.0) and action["drone_0"].dtype == np.float32
+        loop.step(action)
+        fallbacks.append(policy.last_stats["drone_0"].fallback)
+    assert set(fallbacks) == {"shifted", "hover"}, "the shifted plan runs out, then hover"
+    assert fallbacks[-1] == "hover" and policy.last_stats["drone_0"].alarm
+    run(loop, policy, 3)
+    assert policy.last_stats["drone_0"].fallback == "none"
+    counts = policy.fallback_counts["drone_0"]
+    assert counts["shifted"] + counts["hover"] == policy.horizon + 3
+
+
+def test_a_live_rail_change_takes_effect_without_a_rebuild() -> None:
+    """The drone (framing a subject 4 m away) moves to a rail 1 m further and 0.5 m higher;
+    the distance term pulls it back by about 1/6 m (10 c^2 + 2 (1 - c)^2 is least there)."""
+    loop = walking_subject_loop()
+    policy = MPCCPolicy(loop.scenario, solver="rti")
+    run(loop, policy, 30)
+    builds = policy.solver_builds
+    old_rail = loop.rails[0]
+    loop.rails[0] = old_rail.translated(np.array([0.0, -1.0, 0.5]))
+    loop.theta[0] = loop.rails[0].closest_theta(loop.x[0][:3])
+    run(loop, policy, 60)
+    assert policy.solver_builds == builds
+    assert loop.contour_error_m(0) < 0.3
+    old_contour = old_rail.errors(loop.x[0][:3], old_rail.closest_theta(loop.x[0][:3]))[1]
+    assert old_contour > 0.8
+
+
+def test_rti_and_full_nlp_solvers_reach_similar_closed_loop_costs() -> None:
+    costs = {}
+    for solver in ("rti", "ipopt"):
+        loop = walking_subject_loop()
+        policy = MPCCPolicy(loop.scenario, solver=solver)
+        total = 0.0
+        for _ in range(60):
+            action = policy.act(loop.observations())
+            loop.step(action)
+            total += loop.stage_cost(0, action["drone_0"])
+        costs[solver] = total
+    assert costs["rti"] == pytest.approx(costs["ipopt"], rel=0.05)
