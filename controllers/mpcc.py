@@ -108,7 +108,9 @@ class MPCCPolicy:
 
     `dt_s` is the planning step (s); the env's control period ``1 / scenario.control_hz``
     must not be longer. `rail_speed_m_s` bounds theta_dot (m/s), by default +-max horizontal
-    speed (a negative lower bound lets framing pull the drone back along its rail).
+    speed (a negative lower bound lets framing pull the drone back along its rail). A shifted
+    plan serves as fallback for at most `max_shifted_steps` control steps (it goes stale as
+    the plant departs from it), then the drone brakes to a hover.
     """
 
     def __init__(
@@ -117,7 +119,8 @@ class MPCCPolicy:
         cooperation: Cooperation = "sequential", intrinsics: Intrinsics = BEBOP2_INTRINSICS,
         params: QuadrotorParams = DEFAULT_PARAMS, rail_speed_m_s: tuple[float, float] | None = None,
         slack_tolerance: float = 0.3, alarm_slack: float = 0.6, alarm_after: int = 5,
-        resync_distance_m: float = 1.0, cache: SolverCache = SOLVER_CACHE,
+        resync_distance_m: float = 1.0, max_shifted_steps: int = 5,
+        cache: SolverCache = SOLVER_CACHE,
     ) -> None:
         control_period = 1.0 / scenario.control_hz
         if dt_s < control_period - 1e-9:
@@ -136,6 +139,7 @@ class MPCCPolicy:
             slack_tolerance, alarm_slack, alarm_after,
         )
         self.resync_distance_m = resync_distance_m
+        self.max_shifted_steps = max_shifted_steps
         self.control_period_s = control_period
         self.shift_fraction = control_period / dt_s
         self._cache = cache
@@ -247,6 +251,9 @@ class MPCCPolicy:
         solver = self._solvers[drone]
         problem = solver.problem
         x0 = model_state(fields)
+        if memory.plan is not None:  # observed yaw wraps at +-pi; the planned yaw does not
+            planned_yaw = memory.plan[problem.state_index[0, YAW]]
+            x0[YAW] = planned_yaw + (x0[YAW] - planned_yaw + np.pi) % (2 * np.pi) - np.pi
         rail = fields["rail_params"].copy()
         theta0 = self._theta0(memory, problem, rail, float(fields["rail_progress"][0]))
         subjects = fields["subjects"].copy()
@@ -278,7 +285,7 @@ class MPCCPolicy:
             fallback = "none"
         else:
             memory.streak += 1
-            if memory.plan is not None and memory.plan_age < self.horizon:
+            if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
                 action = memory.plan[problem.input_index[0, :INPUT_DIM]]
                 fallback = "shifted"
             else:

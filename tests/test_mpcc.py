@@ -258,9 +258,10 @@ def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
     loop.step(policy.act(loop.observations()))
     stats = policy.last_stats["drone_0"]
     assert stats.fallback == "shifted" and not stats.alarm
-    policy.inject_failure("drone_0", steps=policy.horizon + 2)
+    n_failures = policy.max_shifted_steps + 3
+    policy.inject_failure("drone_0", steps=n_failures)
     fallbacks = []
-    for _ in range(policy.horizon + 2):
+    for _ in range(n_failures):
         action = policy.act(loop.observations())
         assert np.all(np.abs(action["drone_0"]) <= 1.0) and action["drone_0"].dtype == np.float32
         loop.step(action)
@@ -270,7 +271,7 @@ def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
     run(loop, policy, 3)
     assert policy.last_stats["drone_0"].fallback == "none"
     counts = policy.fallback_counts["drone_0"]
-    assert counts["shifted"] + counts["hover"] == policy.horizon + 3
+    assert counts["shifted"] + counts["hover"] == n_failures + 1
 
 
 def test_a_live_rail_change_takes_effect_without_a_rebuild() -> None:

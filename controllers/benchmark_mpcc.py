@@ -1,0 +1,121 @@
+"""Closed-loop MPCC benchmark in the PyBullet env: solve times, safety and shot quality.
+
+For each number of drones (the first d drones of the library shot ``four_drones``: two actors
+walking side by side, pairs of rails that cross and force avoidance, N = 20) and each solver,
+the env runs `steps` control steps under `MPCCPolicy`. Reported per run:
+solve_ms_* over every drone solve (median, p95, max), step_ms_median for one whole control
+step of Algorithm 2 (all drones planning in sequence), collisions (steps with a physical
+contact), min_separation_m between drone centres, framing_error_px_median over framed
+subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of the env's cost
+total) and fallbacks (drone steps that did not apply a fresh plan).
+
+``cinema bench-mpcc --json`` prints ``{"results": [...]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from cinema_env.env import CinemaParallelEnv
+from cinema_env.scene import Scenario
+from controllers.mpcc import MPCCPolicy
+from controllers.mpcc_solvers import SOLVER_NAMES, SolverName
+from scenarios.loader import load
+
+BENCHMARK_SCENARIO = "four_drones"
+
+
+def benchmark_scenario(n_drones: int) -> Scenario:
+    """The first `n_drones` drones of the benchmark shot (2 subjects)."""
+    scenario = load(BENCHMARK_SCENARIO)
+    if not 1 <= n_drones <= len(scenario.drones):
+        raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
+    events = tuple(e for e in scenario.events if e.drone < n_drones)
+    return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
+
+
+def run_one(n_drones: int, solver: SolverName, steps: int, seed: int = 0) -> dict[str, Any]:
+    """One closed-loop run; the solver is built (or taken from the cache) before timing."""
+    scenario = benchmark_scenario(n_drones)
+    policy = MPCCPolicy(scenario, solver=solver, horizon=20)
+    env = CinemaParallelEnv(scenario)
+    observations, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    solve_ms, step_ms, framing, contour = [], [], [], []
+    collisions, fallbacks, cost = 0, 0, 0.0
+    min_separation = np.inf
+    for _ in range(steps):
+        start = time.perf_counter()
+        actions = policy.act(observations)
+        step_ms.append(1e3 * (time.perf_counter() - start))
+        for stats in policy.last_stats.values():
+            solve_ms.append(1e3 * stats.solve_time_s)
+            fallbacks += stats.fallback != "none"
+        observations, _, terminations, truncations, infos = env.step(actions)
+        positions = np.array([info["true_state"][:3] for info in infos.values()])
+        for i in range(len(positions)):
+            for j in range(i + 1, len(positions)):
+                min_separation = min(min_separation, np.linalg.norm(positions[i] - positions[j]))
+        collisions += any(info["collisions"] for info in infos.values())
+        for info in infos.values():
+            cost += info["costs"]["total"]
+            errors = np.asarray(info["metrics"]["framing_error_px"], dtype=float)
+            framing.extend(errors[np.isfinite(errors)].tolist())
+            contour.append(info["metrics"]["contour_error_m"])
+        if any(terminations.values()) or any(truncations.values()):
+            break
+    env.close()
+    return {
+        "drones": n_drones,
+        "solver": solver,
+        "steps": len(step_ms),
+        "solve_ms_median": float(np.median(solve_ms)),
+        "solve_ms_p95": float(np.percentile(solve_ms, 95)),
+        "solve_ms_max": float(np.max(solve_ms)),
+        "step_ms_median": float(np.median(step_ms)),
+        "collisions": int(collisions),
+        "min_separation_m": float(min_separation) if n_drones > 1 else None,
+        "framing_error_px_median": float(np.median(framing)) if framing else None,
+        "contour_error_m_rms": float(np.sqrt(np.mean(np.square(contour)))),
+        "closed_loop_cost": float(cost),
+        "fallbacks": int(fallbacks),
+    }
+
+
+def run_benchmark(
+    drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
+    steps: int = 300,
+) -> dict[str, list[dict[str, Any]]]:
+    """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s)."""
+    return {"results": [run_one(d, s, steps) for d in drones for s in solvers]}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``cinema bench-mpcc``."""
+    parser.add_argument("--drones", type=int, nargs="+", default=[1, 2, 3, 4])
+    parser.add_argument("--solvers", nargs="+", choices=SOLVER_NAMES, default=list(SOLVER_NAMES))
+    parser.add_argument("--steps", type=int, default=300, help="control steps per run")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark and print it; 0 on success."""
+    report = run_benchmark(args.drones, args.solvers, args.steps)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    columns = ("drones", "solver", "solve_ms_median", "solve_ms_p95", "solve_ms_max",
+               "step_ms_median", "collisions", "min_separation_m", "framing_error_px_median",
+               "contour_error_m_rms", "closed_loop_cost", "fallbacks")
+    print(" ".join(f"{c:>12.12}" for c in columns))
+    for row in report["results"]:
+        cells = [row[c] for c in columns]
+        print(" ".join(f"{c:>12.3f}" if isinstance(c, float) else f"{c!s:>12}" for c in cells))
+    return 0
