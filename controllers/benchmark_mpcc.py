@@ -41,10 +41,12 @@ def benchmark_scenario(n_drones: int) -> Scenario:
     return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
 
 
-def run_one(n_drones: int, solver: SolverName, steps: int, seed: int = 0) -> dict[str, Any]:
+def run_one(
+    n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1
+) -> dict[str, Any]:
     """One closed-loop run; the solver is built (or taken from the cache) before timing."""
     scenario = benchmark_scenario(n_drones)
-    policy = MPCCPolicy(scenario, solver=solver, horizon=20)
+    policy = MPCCPolicy(scenario, solver=solver, horizon=20, rti_steps=rti_steps)
     env = CinemaParallelEnv(scenario)
     observations, _ = env.reset(seed=seed)
     policy.reset(seed)
@@ -75,6 +77,7 @@ def run_one(n_drones: int, solver: SolverName, steps: int, seed: int = 0) -> dic
     return {
         "drones": n_drones,
         "solver": solver,
+        "rti_steps": rti_steps if solver == "rti" else None,
         "steps": len(step_ms),
         "solve_ms_median": float(np.median(solve_ms)),
         "solve_ms_p95": float(np.percentile(solve_ms, 95)),
@@ -91,10 +94,10 @@ def run_one(n_drones: int, solver: SolverName, steps: int, seed: int = 0) -> dic
 
 def run_benchmark(
     drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
-    steps: int = 300,
+    steps: int = 300, rti_steps: int = 1,
 ) -> dict[str, list[dict[str, Any]]]:
     """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s)."""
-    return {"results": [run_one(d, s, steps) for d in drones for s in solvers]}
+    return {"results": [run_one(d, s, steps, 0, rti_steps) for d in drones for s in solvers]}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -102,12 +105,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", type=int, nargs="+", default=[1, 2, 3, 4])
     parser.add_argument("--solvers", nargs="+", choices=SOLVER_NAMES, default=list(SOLVER_NAMES))
     parser.add_argument("--steps", type=int, default=300, help="control steps per run")
+    parser.add_argument("--rti-steps", type=int, default=1, help="Gauss-Newton steps per RTI")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; 0 on success."""
-    report = run_benchmark(args.drones, args.solvers, args.steps)
+    report = run_benchmark(args.drones, args.solvers, args.steps, args.rti_steps)
     if args.json:
         print(json.dumps(report, indent=2))
         return 0

@@ -110,7 +110,8 @@ class MPCCPolicy:
     must not be longer. `rail_speed_m_s` bounds theta_dot (m/s), by default +-max horizontal
     speed (a negative lower bound lets framing pull the drone back along its rail). A shifted
     plan serves as fallback for at most `max_shifted_steps` control steps (it goes stale as
-    the plant departs from it), then the drone brakes to a hover.
+    the plant departs from it), then the drone brakes to a hover. The RTI takes `rti_steps`
+    Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from).
     """
 
     def __init__(
@@ -119,7 +120,8 @@ class MPCCPolicy:
         cooperation: Cooperation = "sequential", intrinsics: Intrinsics = BEBOP2_INTRINSICS,
         params: QuadrotorParams = DEFAULT_PARAMS, rail_speed_m_s: tuple[float, float] | None = None,
         slack_tolerance: float = 0.3, alarm_slack: float = 0.6, alarm_after: int = 5,
-        resync_distance_m: float = 1.0, max_shifted_steps: int = 5,
+        resync_distance_m: float = 1.0, max_shifted_steps: int = 5, rti_steps: int = 1,
+        rti_cold_steps: int = 10,
         cache: SolverCache = SOLVER_CACHE,
     ) -> None:
         control_period = 1.0 / scenario.control_hz
@@ -140,6 +142,7 @@ class MPCCPolicy:
         )
         self.resync_distance_m = resync_distance_m
         self.max_shifted_steps = max_shifted_steps
+        self.rti_steps, self.rti_cold_steps = rti_steps, rti_cold_steps
         self.control_period_s = control_period
         self.shift_fraction = control_period / dt_s
         self._cache = cache
@@ -272,7 +275,9 @@ class MPCCPolicy:
         lam_w = np.zeros(problem.n_w) if cold or memory.lam_w is None else memory.lam_w
         lam_g = np.zeros(problem.g.shape[0]) if cold or memory.lam_g is None else memory.lam_g
         start = time.perf_counter()
-        result = solver.solve(guess, lam_w, lam_g, p, lbw, ubw, cold)
+        result = solver.solve(
+            guess, lam_w, lam_g, p, lbw, ubw, self.rti_cold_steps if cold else self.rti_steps
+        )
         solve_time = time.perf_counter() - start
         slacks = problem.slack_values(result.w)
         max_slack = float(np.max(slacks, initial=0.0)) if result.success else float("nan")

@@ -1,6 +1,7 @@
 """Solvers for `MPCCProblem`: real-time iteration (Gauss-Newton SQP + hpipm) and full NLPs.
 
-* ``"rti"``: one SQP step per control step (Diehl's real-time iteration). One CasADi Function
+* ``"rti"``: real-time iteration (Diehl): by default one Gauss-Newton SQP step per control
+  step (`MPCCPolicy(rti_steps=...)`). One CasADi Function
   evaluates, at the shifted guess, the exact cost gradient, the Gauss-Newton Hessian
   ``2 J_r^T J_r`` of the residual form (block diagonal per stage), the constraints and their
   Jacobian; hpipm (Riccati-based interior point, ``mode: speed``) solves the structured QP in
@@ -46,20 +47,17 @@ class Solver(Protocol):
 
     def solve(
         self, guess: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray, p: np.ndarray,
-        lbw: np.ndarray, ubw: np.ndarray, cold: bool,
+        lbw: np.ndarray, ubw: np.ndarray, sqp_steps: int,
     ) -> SolveResult:
         """Improve `guess` (warm start with multipliers) for parameters p within the bounds;
-        `cold` says the guess is not a shifted plan (the RTI then takes several steps)."""
+        `sqp_steps` Gauss-Newton steps for the RTI (the NLP solvers iterate to convergence)."""
         ...
 
 
 class RTISolver:
     """Gauss-Newton SQP steps with a structured QP solved by hpipm."""
 
-    def __init__(
-        self, problem: MPCCProblem, cold_iterations: int = 10,
-        hessian_regularization: float = 1e-8,
-    ) -> None:
+    def __init__(self, problem: MPCCProblem, hessian_regularization: float = 1e-8) -> None:
         if problem.gap_sign != -1.0:
             raise ValueError("hpipm needs the gaps as F(z_k, v_k) - z_{k+1} (gap_sign = -1)")
         self.problem = problem
@@ -91,15 +89,14 @@ class RTISolver:
             options,
         )
         self._lbg, self._ubg = problem.lbg, problem.ubg
-        self.cold_iterations = cold_iterations
 
     def solve(
         self, guess: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray, p: np.ndarray,
-        lbw: np.ndarray, ubw: np.ndarray, cold: bool,
+        lbw: np.ndarray, ubw: np.ndarray, sqp_steps: int,
     ) -> SolveResult:
         w = guess.copy()
         success, status, done = True, "ok", 0
-        for _ in range(self.cold_iterations if cold else 1):
+        for _ in range(sqp_steps):
             hessian, gradient, jac_g, g = self._prepare(w, p)
             g = np.asarray(g).ravel()
             done += 1
@@ -152,7 +149,7 @@ class NLPSolver:
 
     def solve(
         self, guess: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray, p: np.ndarray,
-        lbw: np.ndarray, ubw: np.ndarray, cold: bool,
+        lbw: np.ndarray, ubw: np.ndarray, sqp_steps: int,
     ) -> SolveResult:
         solver = self._solver
         try:
