@@ -1,7 +1,7 @@
 """Solvers for `MPCCProblem`: real-time iteration (Gauss-Newton SQP + hpipm) and full NLPs.
 
-* ``"rti"``: real-time iteration (Diehl): by default one Gauss-Newton SQP step per control
-  step (`MPCCPolicy(rti_steps=...)`). One CasADi Function
+* ``"rti"``: real-time iteration (Diehl): a fixed number of Gauss-Newton SQP steps per control
+  step (`MPCCPolicy(rti_steps=...)`, 2 by default). One CasADi Function
   evaluates, at the shifted guess, the exact cost gradient, the Gauss-Newton Hessian
   ``2 J_r^T J_r`` of the residual form (block diagonal per stage), the constraints and their
   Jacobian; hpipm (Riccati-based interior point, ``mode: speed``) solves the structured QP in
