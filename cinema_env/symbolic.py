@@ -6,16 +6,35 @@ builds a `casadi.Function` from the same code over fresh ``SX`` symbols (cached 
 later calls evaluate it. Arguments that are not numbers (frozen dataclasses such as
 `Intrinsics`, ints, strings) are treated as build-time constants and become part of the cache
 key. Outputs come back as Python floats (1x1), 1-D arrays (column vectors) or 2-D arrays.
+
+`native` compiles a Function that runs in a hot loop to machine code (CasADi's C code
+generation and the system's C compiler, cached on disk), about ten times faster than CasADi's
+virtual machine.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
+
+_LOG = logging.getLogger(__name__)
+
+NATIVE_CACHE_ENV = "CINEMA_ENV_NATIVE_CACHE"
+"""Environment variable naming the folder of compiled Functions (default: a per-user folder
+under the system's temporary directory); set it to "off" to keep CasADi's virtual machine."""
+_COMPILE_FLAGS = ("-O2", "-shared", "-fPIC", "-ffp-contract=off")
+"""No fused multiply-adds: the compiled code rounds like the virtual machine."""
 
 Symbolic = ca.SX | ca.MX
 _SYMBOLIC_TYPES = (ca.SX, ca.MX)
@@ -97,6 +116,41 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
     wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
     wrapper.evaluator = evaluator  # type: ignore[attr-defined]
     return wrapper
+
+
+def native(function: ca.Function) -> ca.Function:
+    """`function` as compiled machine code with the same inputs and outputs, or `function`
+    itself when no C compiler is found, the cache folder is not writable or compilation fails.
+
+    The generated C source is hashed; its shared library is built once (by any process) into
+    the cache folder, under a temporary name renamed into place, and loaded from there.
+    """
+    setting = os.environ.get(NATIVE_CACHE_ENV, "")
+    compiler = shutil.which(os.environ.get("CC", "cc"))
+    if setting == "off" or compiler is None:
+        return function
+    folder = Path(setting) if setting else Path(tempfile.gettempdir()) / f"cinema_env-{os.getuid()}"
+    generator = ca.CodeGenerator(f"{function.name()}.c")
+    generator.add(function)
+    source = generator.dump()
+    digest = hashlib.sha256(source.encode()).hexdigest()[:24]
+    library = folder / f"{function.name()}_{digest}.so"
+    try:
+        if not library.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=folder) as work:
+                c_file = Path(work) / "f.c"
+                c_file.write_text(source)
+                built = Path(work) / "f.so"
+                subprocess.run(
+                    [compiler, *_COMPILE_FLAGS, "-o", str(built), str(c_file)],
+                    check=True, capture_output=True,
+                )
+                os.replace(built, library)
+        return ca.external(function.name(), str(library))
+    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
+        _LOG.debug("keeping CasADi's virtual machine for %s: %s", function.name(), error)
+        return function
 
 
 class _NumericEvaluator:

@@ -1,8 +1,9 @@
 """A bare PyBullet loop over the World's bodies: the speed limit the env is compared against.
 
-Same client settings, bodies and substeps as `World`, constant hover forces on the drones,
-`stepSimulation()`, and nothing else: no inner loop, no state read-out, no contacts, no actor
-motion.
+Same client settings, bodies and substeps as `World`, and per drone per physics step the same
+two calls the World makes to apply its inner loop's wrench (a force at the centre of mass and
+a torque, world frame; here a constant hover force and zero torque), then `stepSimulation()`,
+and nothing else: no inner loop, no state read-out, no contacts, no actor motion.
 """
 
 from __future__ import annotations
@@ -31,17 +32,20 @@ def bare_loop_steps_per_s(
         cid = world.client._client
         ids = world.drone_body_ids
         hover = (0.0, 0.0, params.mass_kg * GRAVITY_M_S2)
-        origin = (0.0, 0.0, 0.0)
-        link_frame = pb.LINK_FRAME
+        zero = (0.0, 0.0, 0.0)
+        centres = [tuple(d.start_position) for d in scenario.drones]
+        world_frame = pb.WORLD_FRAME
         apply_force = pb.applyExternalForce
+        apply_torque = pb.applyExternalTorque
         step_simulation = pb.stepSimulation
         substeps = scenario.substeps
         start = time.perf_counter()
         for _ in range(n_steps):
             for _ in range(substeps):
-                for uid in ids:
-                    apply_force(uid, -1, hover, origin, link_frame, physicsClientId=cid)
-                step_simulation(physicsClientId=cid)
+                for uid, centre in zip(ids, centres, strict=True):
+                    apply_force(uid, -1, hover, centre, world_frame, cid)
+                    apply_torque(uid, -1, zero, world_frame, cid)
+                step_simulation(cid)
         return n_steps / (time.perf_counter() - start)
     finally:
         world.close()

@@ -16,15 +16,22 @@ What a Parrot autopilot does with a piloting command, run at the physics rate:
 Frames: world ENU, body FLU; Euler angles are PyBullet's (roll about x, then pitch about y,
 then yaw about z, R = Rz(yaw) Ry(pitch) Rx(roll)), which match model.py's signs: positive pitch
 about body +y (left) puts the nose down, positive roll about body +x puts the right side down.
-Everything is plain Python floats: per-drone scalar control is several times faster that way
-than with small numpy arrays.
+The loop is written once over CasADi symbols and compiled into one `casadi.Function` for all M
+drones of a World; `InnerLoops.advance` evaluates it through CasADi's buffer API on
+preallocated arrays (a couple of microseconds per physics step for the whole team, against about
+13 per drone for the same arithmetic in Python floats).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
+import casadi as ca
+import numpy as np
+
 from cinema_env.model import GRAVITY_M_S2, QuadrotorParams
+from cinema_env.symbolic import native
 
 ATTITUDE_NATURAL_FREQUENCY_RAD_S = 25.0
 """Bandwidth of the attitude PD (rad/s): five times tau_a, below the rotor lag's 1/0.03 s."""
@@ -37,167 +44,194 @@ VERTICAL_SPEED_GAIN_PER_S = 5.0
 MIN_TILT_COMPENSATION = 0.5
 """Floor on cos(roll) cos(pitch) in the collective's tilt compensation."""
 
-Wrench = tuple[tuple[float, float, float], tuple[float, float, float]]
+MEASUREMENT_SIZE = 10
+"""Per drone: PyBullet quaternion (x, y, z, w) world_from_body, world linear velocity (m/s),
+world angular velocity (rad/s), as `getBasePositionAndOrientation` / `getBaseVelocity` give
+them."""
+COMMAND_SIZE = 4
+"""Per drone: vz (m/s, world up), roll (rad), pitch (rad), yaw rate (rad/s)."""
+LOOP_STATE_SIZE = 6
+"""Per drone: roll and pitch reference (rad), lagged thrusts of rotors FL, FR, RR, RL (N)."""
+WRENCH_SIZE = 6
+"""Per drone: force (N) and torque (N m) on the centre of mass, world ENU."""
 
 
-class InnerLoop:
-    """Attitude / yaw-rate / vertical-speed controller, mixer and rotor lag of one drone.
+def _drone_step(
+    params: QuadrotorParams, dt_s: float, measurement: ca.SX, command: ca.SX, state: ca.SX
+) -> tuple[ca.SX, ca.SX]:
+    """One physics step of one drone's loop: (wrench (6,), next loop state (6,))."""
+    ixx, iyy, izz = params.inertia_kg_m2
+    d = params.arm_length_m / math.sqrt(2.0)
+    c = params.yaw_torque_per_thrust_m
+    wn = ATTITUDE_NATURAL_FREQUENCY_RAD_S
+    kp = wn * wn
+    kd = 2.0 * ATTITUDE_DAMPING * wn
+    tau_a = params.attitude_rate_per_s
+    # Reference-rate coefficient: kd ref' plus the feed-forward -tau_a ref'.
+    k_ref_rate = (kd - tau_a) * tau_a
+    g_roll = ixx / (4.0 * d)  # rotor thrust per rad/s^2 of roll acceleration
+    g_pitch = iyy / (4.0 * d)
+    g_yaw = izz / (4.0 * c)
+    quarter_mass = params.mass_kg / 4.0
+    f_max = params.max_thrust_to_weight * params.mass_kg * GRAVITY_M_S2 / 4.0
+    alpha = 1.0 - math.exp(-dt_s / params.rotor_time_constant_s)
+    drag = params.mass_kg * params.drag_per_s
+    decay = math.exp(-tau_a * dt_s)
 
-    `set_command` latches the physical input (vz m/s, roll rad, pitch rad, yaw rate rad/s);
-    `wrench` is called once per physics step with the body's pose and velocity and returns the
-    force (N) and torque (N m) to apply to the body's centre of mass, both in world ENU.
-    Gyroscopic coupling (omega x I omega, below 1e-4 N m at the model's rates) is left to the
-    PD to reject.
-    """
+    qx, qy, qz, qw = (measurement[i] for i in range(4))
+    # Rotation matrix world_from_body.
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx_, wy_, wz_ = qw * qx, qw * qy, qw * qz
+    r00 = 1.0 - 2.0 * (yy + zz)
+    r01 = 2.0 * (xy - wz_)
+    r02 = 2.0 * (xz + wy_)
+    r10 = 2.0 * (xy + wz_)
+    r11 = 1.0 - 2.0 * (xx + zz)
+    r12 = 2.0 * (yz - wx_)
+    r20 = 2.0 * (xz - wy_)
+    r21 = 2.0 * (yz + wx_)
+    r22 = 1.0 - 2.0 * (xx + yy)
+    cos_pitch = ca.sqrt(r21 * r21 + r22 * r22)
+    roll = ca.atan2(r21, r22)
+    pitch = ca.atan2(-r20, cos_pitch)
+    sin_roll = r21 / cos_pitch
+    cos_roll = r22 / cos_pitch
+    # Body rates (p, q, r) = R^T omega_world, then Euler rates.
+    vx, vy, vz = measurement[4], measurement[5], measurement[6]
+    wx, wy, wz = measurement[7], measurement[8], measurement[9]
+    p = r00 * wx + r10 * wy + r20 * wz
+    q = r01 * wx + r11 * wy + r21 * wz
+    r = r02 * wx + r12 * wy + r22 * wz
+    s = q * sin_roll + r * cos_roll
+    roll_rate = p - s * r20 / cos_pitch
+    pitch_rate = q * cos_roll - r * sin_roll
+    yaw_rate = s / cos_pitch
 
-    __slots__ = (
-        "_k", "_mass", "_ref_decay",
-        "_cmd_vz", "_cmd_roll", "_cmd_pitch", "_cmd_yaw_rate",
-        "_ref_roll", "_ref_pitch", "_f0", "_f1", "_f2", "_f3",
+    # Reference model (exact discretisation of ref' = tau_a (cmd - ref)), PD + feed-forward.
+    cmd_vz, cmd_roll, cmd_pitch, cmd_yaw_rate = (command[i] for i in range(4))
+    ref_roll = cmd_roll + (state[0] - cmd_roll) * decay
+    roll_acc = k_ref_rate * (cmd_roll - ref_roll) + kp * (ref_roll - roll) - kd * roll_rate
+    ref_pitch = cmd_pitch + (state[1] - cmd_pitch) * decay
+    pitch_acc = k_ref_rate * (cmd_pitch - ref_pitch) + kp * (ref_pitch - pitch) - kd * pitch_rate
+    yaw_acc = YAW_RATE_GAIN_PER_S * (cmd_yaw_rate - yaw_rate)
+    # Body angular acceleration W(roll, pitch) (Euler accelerations), as rotor thrusts.
+    ax = g_roll * (roll_acc + r20 * yaw_acc)
+    ay = g_pitch * (cos_roll * pitch_acc + sin_roll * cos_pitch * yaw_acc)
+    az = g_yaw * (cos_roll * cos_pitch * yaw_acc - sin_roll * pitch_acc)
+
+    # Collective from the vertical-speed loop, compensated for tilt.
+    tilt = ca.fmax(r22, MIN_TILT_COMPENSATION)
+    quarter = quarter_mass * (GRAVITY_M_S2 + VERTICAL_SPEED_GAIN_PER_S * (cmd_vz - vz)) / tilt
+
+    # X mixer: rotors FL (+d,+d, spin +), FR (+d,-d, -), RR (-d,-d, +), RL (-d,+d, -);
+    # saturation, then the first-order rotor lag.
+    demands = (
+        quarter + ax - ay + az,
+        quarter - ax - ay - az,
+        quarter - ax + ay + az,
+        quarter + ax + ay - az,
+    )
+    f0, f1, f2, f3 = (
+        state[2 + i] + alpha * (ca.fmin(ca.fmax(f, 0.0), f_max) - state[2 + i])
+        for i, f in enumerate(demands)
     )
 
-    def __init__(self, params: QuadrotorParams, dt_s: float) -> None:
-        """Gains from the params' inertia and rates; `dt_s` is the physics step (s)."""
-        ixx, iyy, izz = params.inertia_kg_m2
-        d = params.arm_length_m / math.sqrt(2.0)
-        c = params.yaw_torque_per_thrust_m
-        wn = ATTITUDE_NATURAL_FREQUENCY_RAD_S
-        kp = wn * wn
-        kd = 2.0 * ATTITUDE_DAMPING * wn
-        tau_a = params.attitude_rate_per_s
-        self._mass = params.mass_kg
-        self._ref_decay = math.exp(-tau_a * dt_s)
-        # Constants of `wrench`, in the order it unpacks them.
-        self._k = (
-            tau_a,
-            kp,
-            kd - tau_a,  # reference-rate coefficient: kd ref' plus the feed-forward -tau_a ref'
-            kd,
-            YAW_RATE_GAIN_PER_S,
-            ixx / (4.0 * d),  # rotor thrust per rad/s^2 of roll acceleration
-            iyy / (4.0 * d),
-            izz / (4.0 * c),
-            params.mass_kg / 4.0,
-            VERTICAL_SPEED_GAIN_PER_S,
-            params.max_thrust_to_weight * params.mass_kg * GRAVITY_M_S2 / 4.0,
-            1.0 - math.exp(-dt_s / params.rotor_time_constant_s),
-            d,
-            c,
-            params.mass_kg * params.drag_per_s,
-        )
-        self.reset(0.0, 0.0)
+    # Wrench of the lagged rotor thrusts, rotated to the world; drag is horizontal, world.
+    total = f0 + f1 + f2 + f3
+    bx = d * (f0 - f1 - f2 + f3)
+    by = d * (f2 + f3 - f0 - f1)
+    bz = c * (f0 - f1 + f2 - f3)
+    wrench = ca.vertcat(
+        total * r02 - drag * vx,
+        total * r12 - drag * vy,
+        total * r22,
+        r00 * bx + r01 * by + r02 * bz,
+        r10 * bx + r11 * by + r12 * bz,
+        r20 * bx + r21 * by + r22 * bz,
+    )
+    return wrench, ca.vertcat(ref_roll, ref_pitch, f0, f1, f2, f3)
 
-    def reset(self, roll: float, pitch: float) -> None:
-        """Start from the given attitude (rad): reference there, zero command, rotors at the
-        thrust that holds the weight."""
-        self._cmd_vz = self._cmd_roll = self._cmd_pitch = self._cmd_yaw_rate = 0.0
-        self._ref_roll, self._ref_pitch = roll, pitch
+
+@functools.lru_cache(maxsize=32)
+def _team_function(params: QuadrotorParams, dt_s: float, n_drones: int) -> ca.Function:
+    """The loops of `n_drones` drones as one (`native`) Function (measurements, commands,
+    states) -> (wrenches, next states), every argument flat with the drones one after
+    another."""
+    measurements = ca.SX.sym("measurements", MEASUREMENT_SIZE * n_drones)
+    commands = ca.SX.sym("commands", COMMAND_SIZE * n_drones)
+    states = ca.SX.sym("states", LOOP_STATE_SIZE * n_drones)
+    wrenches, next_states = [], []
+    for j in range(n_drones):
+        wrench, next_state = _drone_step(
+            params, dt_s,
+            measurements[MEASUREMENT_SIZE * j : MEASUREMENT_SIZE * (j + 1)],
+            commands[COMMAND_SIZE * j : COMMAND_SIZE * (j + 1)],
+            states[LOOP_STATE_SIZE * j : LOOP_STATE_SIZE * (j + 1)],
+        )
+        wrenches.append(wrench)
+        next_states.append(next_state)
+    return native(ca.Function(
+        f"inner_loops_{n_drones}", [measurements, commands, states],
+        [ca.vertcat(*wrenches), ca.vertcat(*next_states)],
+    ))
+
+
+class InnerLoops:
+    """Attitude / yaw-rate / vertical-speed controllers, mixers and rotor lags of M drones.
+
+    The World writes each drone's PyBullet read-out into `measurements` (M * MEASUREMENT_SIZE)
+    and its latched physical command into `commands` (M * COMMAND_SIZE); `advance` runs one
+    physics step of every loop and leaves the force (N) and torque (N m) to apply to each
+    body's centre of mass, world ENU, in `wrenches` (M * WRENCH_SIZE). Gyroscopic coupling
+    (omega x I omega, below 1e-4 N m at the model's rates) is left to the PD to reject.
+    """
+
+    __slots__ = ("measurements", "commands", "wrenches", "_states", "_current", "_buffers",
+                 "_triggers", "_hover_weight")
+
+    def __init__(self, params: QuadrotorParams, dt_s: float, n_drones: int) -> None:
+        """`dt_s` is the physics step (s)."""
+        self.measurements = np.zeros(MEASUREMENT_SIZE * n_drones)
+        self.commands = np.zeros(COMMAND_SIZE * n_drones)
+        self.wrenches = np.zeros(WRENCH_SIZE * n_drones)
+        self._hover_weight = params.mass_kg * GRAVITY_M_S2 / 4.0
+        # Two loop-state arrays and two bound evaluations, one reading each and writing the
+        # other, so that no state is copied: `_current` names the array holding the state.
+        self._states = (np.zeros(LOOP_STATE_SIZE * n_drones), np.zeros(LOOP_STATE_SIZE * n_drones))
+        self._current = 0
+        function = _team_function(params, dt_s, n_drones)
+        buffers, triggers = [], []
+        for source, target in ((0, 1), (1, 0)):
+            buffer, trigger = function.buffer()
+            arguments = (self.measurements, self.commands, self._states[source])
+            for k, array in enumerate(arguments):
+                buffer.set_arg(k, memoryview(array))
+            for k, array in enumerate((self.wrenches, self._states[target])):
+                buffer.set_res(k, memoryview(array))
+            buffers.append(buffer)
+            triggers.append(trigger)
+        self._buffers = tuple(buffers)
+        """Kept alive: the triggers evaluate into them."""
+        self._triggers = tuple(triggers)
+
+    def reset(self, drone: int, roll: float, pitch: float) -> None:
+        """Start drone `drone` from the given attitude (rad): reference there, zero command,
+        rotors at the thrust that holds the weight."""
         tilt = max(math.cos(roll) * math.cos(pitch), MIN_TILT_COMPENSATION)
-        hover = self._mass * GRAVITY_M_S2 / (4.0 * tilt)
-        self._f0 = self._f1 = self._f2 = self._f3 = hover
-
-    def set_command(self, vz: float, roll: float, pitch: float, yaw_rate: float) -> None:
-        """Latch a (clipped) piloting command: vz (m/s, world up), roll, pitch (rad), yaw rate
-        (rad/s)."""
-        self._cmd_vz = vz
-        self._cmd_roll = roll
-        self._cmd_pitch = pitch
-        self._cmd_yaw_rate = yaw_rate
-
-    def wrench(
-        self,
-        orientation: tuple[float, float, float, float],
-        linear_velocity: tuple[float, float, float],
-        angular_velocity: tuple[float, float, float],
-    ) -> Wrench:
-        """Advance the loop one physics step; the (force, torque) on the body in world ENU.
-
-        `orientation` is PyBullet's quaternion (x, y, z, w); velocities are world-frame (m/s,
-        rad/s) as `getBaseVelocity` returns them.
-        """
-        tau_a, kp, k_ref_rate, kd, k_yaw, g_roll, g_pitch, g_yaw, quarter_mass, k_vz, f_max, \
-            alpha, d, c, drag = self._k
-        qx, qy, qz, qw = orientation
-        # Rotation matrix world_from_body.
-        xx, yy, zz = qx * qx, qy * qy, qz * qz
-        xy, xz, yz = qx * qy, qx * qz, qy * qz
-        wx_, wy_, wz_ = qw * qx, qw * qy, qw * qz
-        r00 = 1.0 - 2.0 * (yy + zz)
-        r01 = 2.0 * (xy - wz_)
-        r02 = 2.0 * (xz + wy_)
-        r10 = 2.0 * (xy + wz_)
-        r11 = 1.0 - 2.0 * (xx + zz)
-        r12 = 2.0 * (yz - wx_)
-        r20 = 2.0 * (xz - wy_)
-        r21 = 2.0 * (yz + wx_)
-        r22 = 1.0 - 2.0 * (xx + yy)
-        cos_pitch = math.sqrt(r21 * r21 + r22 * r22)
-        roll = math.atan2(r21, r22)
-        pitch = math.atan2(-r20, cos_pitch)
-        sin_roll = r21 / cos_pitch
-        cos_roll = r22 / cos_pitch
-        # Body rates (p, q, r) = R^T omega_world, then Euler rates.
-        wx, wy, wz = angular_velocity
-        p = r00 * wx + r10 * wy + r20 * wz
-        q = r01 * wx + r11 * wy + r21 * wz
-        r = r02 * wx + r12 * wy + r22 * wz
-        s = q * sin_roll + r * cos_roll
-        roll_rate = p - s * r20 / cos_pitch
-        pitch_rate = q * cos_roll - r * sin_roll
-        yaw_rate = s / cos_pitch
-
-        # Reference model (exact discretisation of ref' = tau_a (cmd - ref)), PD + feed-forward.
-        decay = self._ref_decay
-        cmd = self._cmd_roll
-        ref = cmd + (self._ref_roll - cmd) * decay
-        self._ref_roll = ref
-        roll_acc = k_ref_rate * tau_a * (cmd - ref) + kp * (ref - roll) - kd * roll_rate
-        cmd = self._cmd_pitch
-        ref = cmd + (self._ref_pitch - cmd) * decay
-        self._ref_pitch = ref
-        pitch_acc = k_ref_rate * tau_a * (cmd - ref) + kp * (ref - pitch) - kd * pitch_rate
-        yaw_acc = k_yaw * (self._cmd_yaw_rate - yaw_rate)
-        # Body angular acceleration W(roll, pitch) (Euler accelerations), as rotor thrusts.
-        ax = g_roll * (roll_acc + r20 * yaw_acc)
-        ay = g_pitch * (cos_roll * pitch_acc + sin_roll * cos_pitch * yaw_acc)
-        az = g_yaw * (cos_roll * cos_pitch * yaw_acc - sin_roll * pitch_acc)
-
-        # Collective from the vertical-speed loop, compensated for tilt.
-        vx, vy, vz = linear_velocity
-        tilt = r22 if r22 > MIN_TILT_COMPENSATION else MIN_TILT_COMPENSATION
-        quarter = quarter_mass * (GRAVITY_M_S2 + k_vz * (self._cmd_vz - vz)) / tilt
-
-        # X mixer: rotors FL (+d,+d, spin +), FR (+d,-d, -), RR (-d,-d, +), RL (-d,+d, -);
-        # saturation, then the first-order rotor lag.
-        f = quarter + ax - ay + az
-        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
-        f0 = self._f0 + alpha * (f - self._f0)
-        f = quarter - ax - ay - az
-        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
-        f1 = self._f1 + alpha * (f - self._f1)
-        f = quarter - ax + ay + az
-        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
-        f2 = self._f2 + alpha * (f - self._f2)
-        f = quarter + ax + ay - az
-        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
-        f3 = self._f3 + alpha * (f - self._f3)
-        self._f0, self._f1, self._f2, self._f3 = f0, f1, f2, f3
-
-        # Wrench of the lagged rotor thrusts, rotated to the world; drag is horizontal, world.
-        total = f0 + f1 + f2 + f3
-        bx = d * (f0 - f1 - f2 + f3)
-        by = d * (f2 + f3 - f0 - f1)
-        bz = c * (f0 - f1 + f2 - f3)
-        return (
-            (total * r02 - drag * vx, total * r12 - drag * vy, total * r22),
-            (
-                r00 * bx + r01 * by + r02 * bz,
-                r10 * bx + r11 * by + r12 * bz,
-                r20 * bx + r21 * by + r22 * bz,
-            ),
+        hover = self._hover_weight / tilt
+        self.commands[COMMAND_SIZE * drone : COMMAND_SIZE * (drone + 1)] = 0.0
+        self._states[self._current][LOOP_STATE_SIZE * drone : LOOP_STATE_SIZE * (drone + 1)] = (
+            roll, pitch, hover, hover, hover, hover,
         )
+
+    def advance(self) -> None:
+        """One physics step of every loop from the current `measurements` and `commands`."""
+        current = self._current
+        self._triggers[current]()
+        self._current = 1 - current
 
     @property
-    def rotor_thrusts_n(self) -> tuple[float, float, float, float]:
-        """Current (lagged) thrusts of rotors FL, FR, RR, RL (N)."""
-        return (self._f0, self._f1, self._f2, self._f3)
+    def rotor_thrusts_n(self) -> np.ndarray:
+        """(M, 4) current (lagged) thrusts of rotors FL, FR, RR, RL (N)."""
+        return self._states[self._current].reshape(-1, LOOP_STATE_SIZE)[:, 2:].copy()

@@ -17,6 +17,7 @@ through `BulletClient`'s attribute wrapper, which costs about 2 microseconds per
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,10 +54,17 @@ from cinema_env.sim.bodies import (
 from cinema_env.sim.cameras import lens_offset_m
 from cinema_env.sim.contacts import BodyInfo, ContactCollector, StepContacts
 from cinema_env.sim.gimbal import Gimbal
-from cinema_env.sim.inner_loop import InnerLoop
+from cinema_env.sim.inner_loop import (
+    COMMAND_SIZE,
+    MEASUREMENT_SIZE,
+    WRENCH_SIZE,
+    InnerLoops,
+)
 
 _IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 _ZERO3 = (0.0, 0.0, 0.0)
+_MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
+"""One drone's `InnerLoops.measurements` row, packed straight from PyBullet's tuples."""
 
 
 @dataclass(frozen=True)
@@ -101,10 +109,11 @@ class World:
         self._actor_ids: tuple[int, ...] = ()
         self._bodies: dict[int, BodyInfo] = {}
         self._collector: ContactCollector | None = None
-        self._loops = [InnerLoop(params, self._dt) for _ in scenario.drones]
+        self._loops = InnerLoops(params, self._dt, len(scenario.drones))
         self._gimbals = [Gimbal(params) for _ in scenario.drones]
-        self._poses: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
-        self._velocities: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
+        self._positions: list[tuple[float, ...]] = []
+        """Drone centres of mass (m, world) at the last read-out; their orientations and
+        velocities are the rows of `self._loops.measurements`."""
         self._actor_positions: list[list[float]] = []
         self._physics_steps = 0
 
@@ -176,19 +185,21 @@ class World:
         if self._client is None:
             self._build()
         cid = self._cid
-        self._poses = []
-        self._velocities = []
-        for uid, x, loop, gimbal in zip(
-            self._drone_ids, states.tolist(), self._loops, self._gimbals, strict=True
+        self._positions = []
+        loops = self._loops
+        for j, (uid, x, gimbal) in enumerate(
+            zip(self._drone_ids, states.tolist(), self._gimbals, strict=True)
         ):
             orientation = pb.getQuaternionFromEuler(x[ROLL:YAW + 1])
             position = tuple(x[PX:PZ + 1])
             velocity = (x[VX], x[VY], 0.0)
             pb.resetBasePositionAndOrientation(uid, position, orientation, physicsClientId=cid)
             pb.resetBaseVelocity(uid, velocity, _ZERO3, physicsClientId=cid)
-            self._poses.append((position, orientation))
-            self._velocities.append((velocity, _ZERO3))
-            loop.reset(x[ROLL], x[PITCH])
+            self._positions.append(position)
+            _MEASUREMENT.pack_into(
+                loops.measurements, 8 * MEASUREMENT_SIZE * j, *orientation, *velocity, *_ZERO3
+            )
+            loops.reset(j, x[ROLL], x[PITCH])
             gimbal.reset(x[GIMBAL_PITCH], x[GIMBAL_YAW])
         self._actor_positions = actors.tolist()
         for uid, p in zip(self._actor_ids, self._actor_positions, strict=True):
@@ -221,8 +232,8 @@ class World:
         dt = self._dt
         n = self._substeps
         loops = self._loops
-        for loop, gimbal, row in zip(loops, self._gimbals, u.tolist(), strict=True):
-            loop.set_command(row[0], row[1], row[2], row[3])
+        loops.commands[:] = u[:, :COMMAND_SIZE].ravel()
+        for gimbal, row in zip(self._gimbals, u.tolist(), strict=True):
             gimbal.advance(row[U_GIMBAL_PITCH_RATE], row[U_GIMBAL_YAW_RATE], n * dt)
 
         actor_ids = self._actor_ids
@@ -238,12 +249,17 @@ class World:
         self._actor_positions = end
 
         # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
-        # 0.4 microseconds per call); the last argument is always the physicsClientId.
+        # 0.4 microseconds per call); the last argument is always the physicsClientId. The
+        # read-out is packed into the inner loops' measurement buffer for the next step.
         uids = self._drone_ids
-        wrenches = [loop.wrench for loop in loops]
-        drone_range = range(len(uids))
-        poses = self._poses
-        twists = self._velocities
+        drone_rows = [
+            (j, uid, WRENCH_SIZE * j, 8 * MEASUREMENT_SIZE * j) for j, uid in enumerate(uids)
+        ]
+        positions = self._positions
+        advance = loops.advance
+        wrenches = loops.wrenches
+        measurements = loops.measurements
+        pack = _MEASUREMENT.pack_into
         collector = self._collector
         get_pose = pb.getBasePositionAndOrientation
         get_velocity = pb.getBaseVelocity
@@ -261,19 +277,17 @@ class World:
                     uid, (p0[0] + w * dp[0], p0[1] + w * dp[1], p0[2] + w * dp[2]),
                     _IDENTITY_QUATERNION, cid,
                 )
-            for j in drone_range:
-                uid = uids[j]
-                position, orientation = poses[j]
-                linear, angular = twists[j]
-                force, torque = wrenches[j](orientation, linear, angular)
-                apply_force(uid, -1, force, position, world_frame, cid)
-                apply_torque(uid, -1, torque, world_frame, cid)
+            advance()
+            w = wrenches.tolist()
+            for j, uid, k, _ in drone_rows:
+                apply_force(uid, -1, w[k : k + 3], positions[j], world_frame, cid)
+                apply_torque(uid, -1, w[k + 3 : k + 6], world_frame, cid)
             step_simulation(cid)
             steps += 1
-            for j in drone_range:
-                uid = uids[j]
-                poses[j] = get_pose(uid, cid)
-                twists[j] = get_velocity(uid, cid)
+            for j, uid, _, offset in drone_rows:
+                positions[j], orientation = get_pose(uid, cid)
+                linear, angular = get_velocity(uid, cid)
+                pack(measurements, offset, *orientation, *linear, *angular)
             contacts = get_contacts(physicsClientId=cid)
             if contacts:
                 collector.add(contacts, steps * dt)
@@ -290,43 +304,49 @@ class World:
     def drone_states(self) -> np.ndarray:
         """(M,10) model-layout states: position, horizontal velocity (world), roll, pitch, yaw,
         gimbal pitch and yaw (relative to the body yaw)."""
-        out = np.empty((len(self._poses), STATE_DIM))
-        for j, ((position, orientation), (linear, _), gimbal) in enumerate(
-            zip(self._poses, self._velocities, self._gimbals, strict=True)
-        ):
-            roll, pitch, yaw = pb.getEulerFromQuaternion(orientation)
-            out[j] = (
-                position[0], position[1], position[2], linear[0], linear[1], roll, pitch, yaw,
-                gimbal.pitch, gimbal.yaw,
-            )
-        return out
+        euler = pb.getEulerFromQuaternion
+        return np.array(
+            [
+                (*p, r[4], r[5], *euler(r[0:4]), g.pitch, g.yaw)
+                for p, r, g in zip(self._positions, self._measurement_rows(), self._gimbals,
+                                   strict=True)
+            ],
+            dtype=float,
+        ).reshape(-1, STATE_DIM)
+
+    def drone_velocities(self) -> np.ndarray:
+        """(M,3) linear velocities of the drones (m/s, world)."""
+        return self._loops.measurements.reshape(-1, MEASUREMENT_SIZE)[:, 4:7].copy()
+
+    def _measurement_rows(self) -> list[list[float]]:
+        return self._loops.measurements.reshape(-1, MEASUREMENT_SIZE).tolist()
 
     def drone_full_states(self) -> DroneFullStates:
         """Positions, full velocities, attitude, body rates, gimbal and rotor thrusts."""
-        position = np.array([p for p, _ in self._poses])
-        quaternion = np.array([q for _, q in self._poses])
-        velocity = np.array([v for v, _ in self._velocities])
-        angular = np.array([w for _, w in self._velocities])
+        rows = self._loops.measurements.reshape(-1, MEASUREMENT_SIZE)
+        quaternion = rows[:, 0:4].copy()
+        angular = rows[:, 7:10]
         rotations = np.array(
-            [pb.getMatrixFromQuaternion(q) for _, q in self._poses]
+            [pb.getMatrixFromQuaternion(q) for q in quaternion.tolist()]
         ).reshape(-1, 3, 3)
         body_rates = np.einsum("mji,mj->mi", rotations, angular)
         return DroneFullStates(
-            position=position,
-            velocity=velocity,
-            euler=np.array([pb.getEulerFromQuaternion(q) for _, q in self._poses]),
+            position=np.array(self._positions, dtype=float).reshape(-1, 3),
+            velocity=self.drone_velocities(),
+            euler=np.array([pb.getEulerFromQuaternion(q) for q in quaternion.tolist()]),
             quaternion=quaternion,
             body_rates=body_rates,
             gimbal=np.array([(g.pitch, g.yaw) for g in self._gimbals]),
-            rotor_thrusts=np.array([loop.rotor_thrusts_n for loop in self._loops]),
+            rotor_thrusts=self._loops.rotor_thrusts_n,
             model_state=self.drone_states(),
         )
 
     def lens_position(self, drone: int) -> np.ndarray:
         """World position (3,) of drone `drone`'s optical centre: `lens_offset_m` ahead of the
         body centre along body +x, clear of the drone's own body."""
-        position, orientation = self._poses[drone]
+        orientation = self._measurement_rows()[drone][0:4]
         r = pb.getMatrixFromQuaternion(orientation)
+        position = self._positions[drone]
         offset = lens_offset_m(self.params)
         return np.array(position) + offset * np.array([r[0], r[3], r[6]])
 

@@ -1,0 +1,224 @@
+"""The optimised paths agree with straightforward references.
+
+The compiled inner loop of all drones (`cinema_env.sim.inner_loop.InnerLoops`) against the
+plain-Python loop it replaced, kept here as the reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as pb
+
+from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams
+from cinema_env.sim.inner_loop import (
+    COMMAND_SIZE,
+    MIN_TILT_COMPENSATION,
+    WRENCH_SIZE,
+    InnerLoops,
+)
+
+ATTITUDE_NATURAL_FREQUENCY_RAD_S = 25.0
+ATTITUDE_DAMPING = 0.9
+YAW_RATE_GAIN_PER_S = 15.0
+VERTICAL_SPEED_GAIN_PER_S = 5.0
+
+Wrench = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+class ReferenceInnerLoop:
+    """The inner loop of one drone in plain Python floats, as the sim ran it before it was
+    compiled (the reference that `InnerLoops` must reproduce).
+
+    `set_command` latches the physical input (vz m/s, roll rad, pitch rad, yaw rate rad/s);
+    `wrench` is called once per physics step with the body's pose and velocity and returns the
+    force (N) and torque (N m) to apply to the body's centre of mass, both in world ENU.
+    Gyroscopic coupling (omega x I omega, below 1e-4 N m at the model's rates) is left to the
+    PD to reject.
+    """
+
+    __slots__ = (
+        "_k", "_mass", "_ref_decay",
+        "_cmd_vz", "_cmd_roll", "_cmd_pitch", "_cmd_yaw_rate",
+        "_ref_roll", "_ref_pitch", "_f0", "_f1", "_f2", "_f3",
+    )
+
+    def __init__(self, params: QuadrotorParams, dt_s: float) -> None:
+        """Gains from the params' inertia and rates; `dt_s` is the physics step (s)."""
+        ixx, iyy, izz = params.inertia_kg_m2
+        d = params.arm_length_m / math.sqrt(2.0)
+        c = params.yaw_torque_per_thrust_m
+        wn = ATTITUDE_NATURAL_FREQUENCY_RAD_S
+        kp = wn * wn
+        kd = 2.0 * ATTITUDE_DAMPING * wn
+        tau_a = params.attitude_rate_per_s
+        self._mass = params.mass_kg
+        self._ref_decay = math.exp(-tau_a * dt_s)
+        # Constants of `wrench`, in the order it unpacks them.
+        self._k = (
+            tau_a,
+            kp,
+            kd - tau_a,  # reference-rate coefficient: kd ref' plus the feed-forward -tau_a ref'
+            kd,
+            YAW_RATE_GAIN_PER_S,
+            ixx / (4.0 * d),  # rotor thrust per rad/s^2 of roll acceleration
+            iyy / (4.0 * d),
+            izz / (4.0 * c),
+            params.mass_kg / 4.0,
+            VERTICAL_SPEED_GAIN_PER_S,
+            params.max_thrust_to_weight * params.mass_kg * GRAVITY_M_S2 / 4.0,
+            1.0 - math.exp(-dt_s / params.rotor_time_constant_s),
+            d,
+            c,
+            params.mass_kg * params.drag_per_s,
+        )
+        self.reset(0.0, 0.0)
+
+    def reset(self, roll: float, pitch: float) -> None:
+        """Start from the given attitude (rad): reference there, zero command, rotors at the
+        thrust that holds the weight."""
+        self._cmd_vz = self._cmd_roll = self._cmd_pitch = self._cmd_yaw_rate = 0.0
+        self._ref_roll, self._ref_pitch = roll, pitch
+        tilt = max(math.cos(roll) * math.cos(pitch), MIN_TILT_COMPENSATION)
+        hover = self._mass * GRAVITY_M_S2 / (4.0 * tilt)
+        self._f0 = self._f1 = self._f2 = self._f3 = hover
+
+    def set_command(self, vz: float, roll: float, pitch: float, yaw_rate: float) -> None:
+        """Latch a (clipped) piloting command: vz (m/s, world up), roll, pitch (rad), yaw rate
+        (rad/s)."""
+        self._cmd_vz = vz
+        self._cmd_roll = roll
+        self._cmd_pitch = pitch
+        self._cmd_yaw_rate = yaw_rate
+
+    def wrench(
+        self,
+        orientation: tuple[float, float, float, float],
+        linear_velocity: tuple[float, float, float],
+        angular_velocity: tuple[float, float, float],
+    ) -> Wrench:
+        """Advance the loop one physics step; the (force, torque) on the body in world ENU.
+
+        `orientation` is PyBullet's quaternion (x, y, z, w); velocities are world-frame (m/s,
+        rad/s) as `getBaseVelocity` returns them.
+        """
+        tau_a, kp, k_ref_rate, kd, k_yaw, g_roll, g_pitch, g_yaw, quarter_mass, k_vz, f_max, \
+            alpha, d, c, drag = self._k
+        qx, qy, qz, qw = orientation
+        # Rotation matrix world_from_body.
+        xx, yy, zz = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wx_, wy_, wz_ = qw * qx, qw * qy, qw * qz
+        r00 = 1.0 - 2.0 * (yy + zz)
+        r01 = 2.0 * (xy - wz_)
+        r02 = 2.0 * (xz + wy_)
+        r10 = 2.0 * (xy + wz_)
+        r11 = 1.0 - 2.0 * (xx + zz)
+        r12 = 2.0 * (yz - wx_)
+        r20 = 2.0 * (xz - wy_)
+        r21 = 2.0 * (yz + wx_)
+        r22 = 1.0 - 2.0 * (xx + yy)
+        cos_pitch = math.sqrt(r21 * r21 + r22 * r22)
+        roll = math.atan2(r21, r22)
+        pitch = math.atan2(-r20, cos_pitch)
+        sin_roll = r21 / cos_pitch
+        cos_roll = r22 / cos_pitch
+        # Body rates (p, q, r) = R^T omega_world, then Euler rates.
+        wx, wy, wz = angular_velocity
+        p = r00 * wx + r10 * wy + r20 * wz
+        q = r01 * wx + r11 * wy + r21 * wz
+        r = r02 * wx + r12 * wy + r22 * wz
+        s = q * sin_roll + r * cos_roll
+        roll_rate = p - s * r20 / cos_pitch
+        pitch_rate = q * cos_roll - r * sin_roll
+        yaw_rate = s / cos_pitch
+
+        # Reference model (exact discretisation of ref' = tau_a (cmd - ref)), PD + feed-forward.
+        decay = self._ref_decay
+        cmd = self._cmd_roll
+        ref = cmd + (self._ref_roll - cmd) * decay
+        self._ref_roll = ref
+        roll_acc = k_ref_rate * tau_a * (cmd - ref) + kp * (ref - roll) - kd * roll_rate
+        cmd = self._cmd_pitch
+        ref = cmd + (self._ref_pitch - cmd) * decay
+        self._ref_pitch = ref
+        pitch_acc = k_ref_rate * tau_a * (cmd - ref) + kp * (ref - pitch) - kd * pitch_rate
+        yaw_acc = k_yaw * (self._cmd_yaw_rate - yaw_rate)
+        # Body angular acceleration W(roll, pitch) (Euler accelerations), as rotor thrusts.
+        ax = g_roll * (roll_acc + r20 * yaw_acc)
+        ay = g_pitch * (cos_roll * pitch_acc + sin_roll * cos_pitch * yaw_acc)
+        az = g_yaw * (cos_roll * cos_pitch * yaw_acc - sin_roll * pitch_acc)
+
+        # Collective from the vertical-speed loop, compensated for tilt.
+        vx, vy, vz = linear_velocity
+        tilt = r22 if r22 > MIN_TILT_COMPENSATION else MIN_TILT_COMPENSATION
+        quarter = quarter_mass * (GRAVITY_M_S2 + k_vz * (self._cmd_vz - vz)) / tilt
+
+        # X mixer: rotors FL (+d,+d, spin +), FR (+d,-d, -), RR (-d,-d, +), RL (-d,+d, -);
+        # saturation, then the first-order rotor lag.
+        f = quarter + ax - ay + az
+        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
+        f0 = self._f0 + alpha * (f - self._f0)
+        f = quarter - ax - ay - az
+        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
+        f1 = self._f1 + alpha * (f - self._f1)
+        f = quarter - ax + ay + az
+        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
+        f2 = self._f2 + alpha * (f - self._f2)
+        f = quarter + ax + ay - az
+        f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
+        f3 = self._f3 + alpha * (f - self._f3)
+        self._f0, self._f1, self._f2, self._f3 = f0, f1, f2, f3
+
+        # Wrench of the lagged rotor thrusts, rotated to the world; drag is horizontal, world.
+        total = f0 + f1 + f2 + f3
+        bx = d * (f0 - f1 - f2 + f3)
+        by = d * (f2 + f3 - f0 - f1)
+        bz = c * (f0 - f1 + f2 - f3)
+        return (
+            (total * r02 - drag * vx, total * r12 - drag * vy, total * r22),
+            (
+                r00 * bx + r01 * by + r02 * bz,
+                r10 * bx + r11 * by + r12 * bz,
+                r20 * bx + r21 * by + r22 * bz,
+            ),
+        )
+
+
+def test_compiled_inner_loops_match_the_python_reference_over_a_run() -> None:
+    """Three drones, random attitudes, velocities and commands (including saturating ones),
+    200 physics steps with the loops' internal states carried along."""
+    rng = np.random.default_rng(3)
+    dt = 1.0 / 240.0
+    n = 3
+    compiled = InnerLoops(DEFAULT_PARAMS, dt, n)
+    references = [ReferenceInnerLoop(DEFAULT_PARAMS, dt) for _ in range(n)]
+    for j, reference in enumerate(references):
+        roll, pitch = rng.uniform(-0.3, 0.3, 2)
+        compiled.reset(j, roll, pitch)
+        reference.reset(roll, pitch)
+    for step in range(200):
+        if step % 20 == 0:
+            commands = rng.uniform(-1.0, 1.0, (n, COMMAND_SIZE)) * [2.0, 0.6, 0.6, 2.0]
+            compiled.commands[:] = commands.ravel()
+            for reference, row in zip(references, commands.tolist(), strict=True):
+                reference.set_command(*row)
+        rows = []
+        for _ in range(n):
+            orientation = pb.getQuaternionFromEuler(rng.uniform(-0.5, 0.5, 3).tolist())
+            rows.append([*orientation, *rng.normal(0.0, 2.0, 6)])
+        compiled.measurements[:] = np.ravel(rows)
+        compiled.advance()
+        expected = [
+            reference.wrench(tuple(r[0:4]), tuple(r[4:7]), tuple(r[7:10]))
+            for reference, r in zip(references, rows, strict=True)
+        ]
+        np.testing.assert_allclose(
+            compiled.wrenches.reshape(n, WRENCH_SIZE), np.reshape(expected, (n, WRENCH_SIZE)),
+            rtol=0.0, atol=1e-9,
+        )
+        np.testing.assert_allclose(
+            compiled.rotor_thrusts_n,
+            [(r._f0, r._f1, r._f2, r._f3) for r in references], rtol=0.0, atol=1e-9,
+        )
