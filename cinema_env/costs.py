@@ -19,7 +19,7 @@ import numpy as np
 
 from cinema_env.camera import Intrinsics, camera_rotation, cone_slope, viewing_direction
 from cinema_env.model import DEFAULT_PARAMS, PX, PZ, QuadrotorParams
-from cinema_env.rails import lag_contour_errors
+from cinema_env.rails import lag_contour_errors, lag_contour_vector
 from cinema_env.scene import FramingTarget
 from cinema_env.symbolic import dual
 
@@ -112,21 +112,34 @@ def targets_array(framing: tuple[FramingTarget, ...], n_subjects: int) -> np.nda
     return array
 
 
-@dual
-def image_position_cost(
-    rotation: ca.SX, camera_position: ca.SX, subject: ca.SX, pixel: ca.SX, q_m: ca.SX,
+def image_ray_error(
+    rotation: ca.SX, camera_position: ca.SX, subject: ca.SX, pixel: ca.SX,
     intrinsics: Intrinsics,
 ) -> ca.SX:
-    """c_i of eq. 1: eps_m^T Q_m eps_m with eps_m the difference of the unit rays (3,).
+    """eps_m (3,) of eq. 1: unit ray to the subject minus the unit desired ray (camera frame).
 
-    `rotation` R_c (3,3), positions (3,) world, `pixel` (2,) desired (u, v), `q_m` (3,) diag.
+    `rotation` R_c (3,3), positions (3,) world, `pixel` (2,) the desired (u, v).
     """
     m_d = ca.vertcat(
         (pixel[0] - intrinsics.cx) / intrinsics.fx, (pixel[1] - intrinsics.cy) / intrinsics.fy, 1
     )
     ray = rotation @ (subject - camera_position)
-    eps = ray / ca.norm_2(ray) - m_d / ca.norm_2(m_d)
+    return ray / ca.norm_2(ray) - m_d / ca.norm_2(m_d)
+
+
+@dual
+def image_position_cost(
+    rotation: ca.SX, camera_position: ca.SX, subject: ca.SX, pixel: ca.SX, q_m: ca.SX,
+    intrinsics: Intrinsics,
+) -> ca.SX:
+    """c_i of eq. 1: eps_m^T Q_m eps_m with `q_m` (3,) the diagonal of Q_m."""
+    eps = image_ray_error(rotation, camera_position, subject, pixel, intrinsics)
     return ca.sum1(q_m * eps**2)
+
+
+def distance_error(camera_position: ca.SX, subject: ca.SX, distance_m: ca.SX) -> ca.SX:
+    """||p_s - p_c|| - sigma_d (m), the residual of eq. 2."""
+    return ca.norm_2(subject - camera_position) - distance_m
 
 
 @dual
@@ -134,7 +147,7 @@ def distance_cost(
     camera_position: ca.SX, subject: ca.SX, distance_m: ca.SX, q_sigma: ca.SX
 ) -> ca.SX:
     """c_d of eq. 2: Q_sigma (||p_s - p_c|| - sigma_d)^2."""
-    return q_sigma * (ca.norm_2(subject - camera_position) - distance_m) ** 2
+    return q_sigma * distance_error(camera_position, subject, distance_m) ** 2
 
 
 @dual
@@ -154,19 +167,31 @@ def rail_cost(
     return lag_weight * lag**2 + contour_weight * contour**2 - beta * theta_dot
 
 
+def visibility_surface_distance(
+    rotation: ca.SX, camera_position: ca.SX, other_position: ca.SX, intrinsics: Intrinsics,
+    other_radius_m: float,
+) -> ca.SX:
+    """d_surf of eq. 10 (m) while drone j is inside the view cone (in front), else 0.
+
+    r_view = R_c^T e_z; depth c = r_ij . r_view; d_surf = |r_ij - c r_view| - c slope - r_j.
+    """
+    r_view = viewing_direction(rotation)
+    r_ij = other_position - camera_position
+    depth = ca.dot(r_ij, r_view)
+    d_surf = ca.norm_2(r_ij - depth * r_view) - depth * cone_slope(intrinsics) - other_radius_m
+    return ca.if_else(ca.logic_and(d_surf < 0, depth > 0), d_surf, 0)
+
+
 @dual
 def visibility_cost(
     rotation: ca.SX, camera_position: ca.SX, other_position: ca.SX, q_v: ca.SX,
     intrinsics: Intrinsics, other_radius_m: float,
 ) -> ca.SX:
     """c_v of eq. 10 (Appendix D): Q_v d_surf^2 when drone j is inside the view cone, else 0."""
-    r_view = viewing_direction(rotation)
-    r_ij = other_position - camera_position
-    depth = ca.dot(r_ij, r_view)
-    cone_radius = depth * cone_slope(intrinsics)
-    d_surf = ca.norm_2(r_ij - depth * r_view) - cone_radius - other_radius_m
-    inside = ca.logic_and(d_surf < 0, depth > 0)
-    return ca.if_else(inside, q_v * d_surf**2, 0)
+    d_surf = visibility_surface_distance(
+        rotation, camera_position, other_position, intrinsics, other_radius_m
+    )
+    return q_v * d_surf**2
 
 
 @dual
@@ -215,12 +240,53 @@ def stage_cost_terms(
             rotation, position, others[:, j], _w(weights, "visibility_per_m2"), intrinsics,
             params.bounding_radius_m,
         )
-    r_diag = ca.vertcat(
-        *[weights[WEIGHT_NAMES.index(n)] for n in WEIGHT_NAMES if n.startswith("input_")]
-    )
-    effort = input_cost(action, r_diag) + _w(weights, "theta_dot_per_m2_s2") * theta_dot**2
+    theta_dot_weight = _w(weights, "theta_dot_per_m2_s2")
+    effort = input_cost(action, _input_weights(weights)) + theta_dot_weight * theta_dot**2
     total = image + distance + rail + visibility + effort
     return image, distance, rail, visibility, effort, total
 
 
 COST_TERM_NAMES = ("image", "distance", "rail", "visibility", "input", "total")
+
+
+def _input_weights(weights: ca.SX) -> ca.SX:
+    return ca.vertcat(*[weights[i] for i, n in enumerate(WEIGHT_NAMES) if n.startswith("input_")])
+
+
+def stage_residuals(
+    x: ca.SX, action: ca.SX, theta_dot: ca.SX, subjects: ca.SX, targets: ca.SX,
+    rail_point: ca.SX, rail_tangent: ca.SX, others: ca.SX, weights: ca.SX, beta: ca.SX,
+    intrinsics: Intrinsics, params: QuadrotorParams = DEFAULT_PARAMS,
+) -> tuple[ca.SX, ca.SX]:
+    """(r, l) with ||r||^2 + l = the total of `stage_cost_terms` (same arguments).
+
+    The sum-of-squares form Gauss-Newton needs: r stacks sqrt(weight) times the image ray
+    errors (3 per subject), the distance errors, the lag error, the contour vector (3,), the
+    visibility surface distances, the action and theta_dot, all from the same building blocks
+    as the cost terms; l = -a_p beta theta_dot is the linear progress term.
+    """
+    rotation = camera_rotation(x)
+    position = x[PX : PZ + 1]
+    q_m = ca.vertcat(_w(weights, "image_x"), _w(weights, "image_y"), _w(weights, "image_z"))
+    a_image, a_distance = _w(weights, "a_image"), _w(weights, "a_distance")
+    a_rail = _w(weights, "a_rail")
+    residuals = []
+    for k in range(subjects.shape[1]):
+        subject = subjects[:, k]
+        eps = image_ray_error(rotation, position, subject, targets[0:2, k], intrinsics)
+        residuals.append(ca.sqrt(a_image * targets[3, k] * q_m) * eps)
+        residuals.append(
+            ca.sqrt(a_distance * targets[4, k] * _w(weights, "distance_per_m2"))
+            * distance_error(position, subject, targets[2, k])
+        )
+    lag, contour_vector = lag_contour_vector(rail_point, rail_tangent, position)
+    residuals.append(ca.sqrt(a_rail * _w(weights, "lag_per_m2")) * lag)
+    residuals.append(ca.sqrt(a_rail * _w(weights, "contour_per_m2")) * contour_vector)
+    for j in range(others.shape[1]):
+        d_surf = visibility_surface_distance(
+            rotation, position, others[:, j], intrinsics, params.bounding_radius_m
+        )
+        residuals.append(ca.sqrt(_w(weights, "visibility_per_m2")) * d_surf)
+    residuals.append(ca.sqrt(_input_weights(weights)) * action)
+    residuals.append(ca.sqrt(_w(weights, "theta_dot_per_m2_s2")) * theta_dot)
+    return ca.vertcat(*residuals), -a_rail * beta * theta_dot

@@ -217,15 +217,23 @@ def _arc_length_table(chord: CubicSpline) -> tuple[float, np.ndarray, np.ndarray
 
 
 @dual
+def lag_contour_vector(
+    rail_point: ca.SX, rail_tangent: ca.SX, position: ca.SX
+) -> tuple[ca.SX, ca.SX]:
+    """Lag error e_l = r.n (m) and the contour vector r - e_l n (3,) of eq. 5, r = s - p."""
+    r = rail_point - position
+    n = rail_tangent / ca.norm_2(rail_tangent)
+    lag = ca.dot(r, n)
+    return lag, r - lag * n
+
+
+@dual
 def lag_contour_errors(
     rail_point: ca.SX, rail_tangent: ca.SX, position: ca.SX
 ) -> tuple[ca.SX, ca.SX]:
     """Lag and contour error (m) of eq. 5: r = s - p, n = s'/|s'|, e_l = r.n, e_c = |r - e_l n|."""
-    r = rail_point - position
-    n = rail_tangent / ca.norm_2(rail_tangent)
-    lag = ca.dot(r, n)
-    contour = ca.norm_2(r - lag * n)
-    return lag, contour
+    lag, contour_vector = lag_contour_vector(rail_point, rail_tangent, position)
+    return lag, ca.norm_2(contour_vector)
 
 
 @dual

@@ -22,8 +22,9 @@ breaks the block structure that fatrop and hpipm exploit.
 
 The objective calls `cinema_env.costs.stage_cost_terms`, the function the env's reward uses:
 stage cost ``J_k + u_k^T R u_k`` for k < N and terminal cost ``a_N J_N`` (zero action and rail
-speed). For Gauss-Newton, `stage_residuals` restates the same cost as a sum of squares plus a
-linear part (``-a_p beta theta_dot``); tests check that both agree.
+speed). For Gauss-Newton, `cinema_env.costs.stage_residuals` gives the same cost as a sum of
+squares plus a linear part (``-a_p beta theta_dot``), built from the same blocks; tests check
+that both agree.
 """
 
 from __future__ import annotations
@@ -37,9 +38,6 @@ import numpy as np
 from cinema_env.camera import (
     BEBOP2_INTRINSICS,
     Intrinsics,
-    camera_rotation,
-    cone_slope,
-    viewing_direction,
 )
 from cinema_env.costs import (
     DRONE_ELLIPSOID,
@@ -49,6 +47,7 @@ from cinema_env.costs import (
     WEIGHT_SIZE,
     ellipsoid_value,
     stage_cost_terms,
+    stage_residuals,
 )
 from cinema_env.model import (
     DEFAULT_PARAMS,
@@ -60,7 +59,7 @@ from cinema_env.model import (
     action_to_input,
     discrete_step,
 )
-from cinema_env.rails import RAIL_PARAM_SIZE, lag_contour_errors, local_rail
+from cinema_env.rails import RAIL_PARAM_SIZE, local_rail
 
 THETA = STATE_DIM
 """Index of theta (m along the rail) in the augmented state."""
@@ -175,80 +174,6 @@ def augmented_step(z: ca.SX, v: ca.SX, dt_s: float, params: QuadrotorParams) -> 
 
 def _weight(weights: ca.SX, name: str) -> ca.SX:
     return weights[WEIGHT_NAMES.index(name)]
-
-
-def image_ray_error(
-    rotation: ca.SX, camera_position: ca.SX, subject: ca.SX, pixel: ca.SX,
-    intrinsics: Intrinsics,
-) -> ca.SX:
-    """eps_m (3,) of eq. 1: unit ray to the subject minus unit desired ray (camera frame).
-
-    Residual form of `cinema_env.costs.image_position_cost` (= sum(q_m eps_m^2)); proposed as
-    the shared building block of that function in costs.py.
-    """
-    m_d = ca.vertcat(
-        (pixel[0] - intrinsics.cx) / intrinsics.fx, (pixel[1] - intrinsics.cy) / intrinsics.fy, 1
-    )
-    ray = rotation @ (subject - camera_position)
-    return ray / ca.norm_2(ray) - m_d / ca.norm_2(m_d)
-
-
-def visibility_surface_distance(
-    rotation: ca.SX, camera_position: ca.SX, other_position: ca.SX, intrinsics: Intrinsics,
-    other_radius_m: float,
-) -> ca.SX:
-    """d_surf of eq. 10 where drone j is inside the view cone (depth > 0), else 0 (m).
-
-    Residual form of `cinema_env.costs.visibility_cost` (= Q_v d^2); proposed as its shared
-    building block in costs.py.
-    """
-    r_view = viewing_direction(rotation)
-    r_ij = other_position - camera_position
-    depth = ca.dot(r_ij, r_view)
-    d_surf = ca.norm_2(r_ij - depth * r_view) - depth * cone_slope(intrinsics) - other_radius_m
-    return ca.if_else(ca.logic_and(d_surf < 0, depth > 0), d_surf, 0)
-
-
-def stage_residuals(
-    x: ca.SX, action: ca.SX, theta_dot: ca.SX, subjects: ca.SX, targets: ca.SX,
-    rail_point: ca.SX, rail_tangent: ca.SX, others: ca.SX, weights: ca.SX, beta: ca.SX,
-    intrinsics: Intrinsics, params: QuadrotorParams,
-) -> tuple[ca.SX, ca.SX]:
-    """(r, l) with ||r||^2 + l = total of `cinema_env.costs.stage_cost_terms` (same arguments).
-
-    r stacks sqrt(weight) times: image ray errors (3 per subject), distance errors, the lag
-    error, the contour vector (3,), visibility surface distances, action and theta_dot; l is
-    the linear progress term -a_p beta theta_dot. Gauss-Newton uses 2 J_r^T J_r as Hessian.
-    """
-    rotation = camera_rotation(x)
-    position = x[PX : PZ + 1]
-    q_m = ca.vertcat(*[_weight(weights, f"image_{axis}") for axis in "xyz"])
-    a_image, a_distance = _weight(weights, "a_image"), _weight(weights, "a_distance")
-    a_rail = _weight(weights, "a_rail")
-    residuals = []
-    for k in range(subjects.shape[1]):
-        subject = subjects[:, k]
-        eps = image_ray_error(rotation, position, subject, targets[0:2, k], intrinsics)
-        residuals.append(ca.sqrt(a_image * targets[3, k] * q_m) * eps)
-        distance_error = ca.norm_2(subject - position) - targets[2, k]
-        residuals.append(
-            ca.sqrt(a_distance * targets[4, k] * _weight(weights, "distance_per_m2"))
-            * distance_error
-        )
-    lag, _ = lag_contour_errors(rail_point, rail_tangent, position)
-    normal = rail_tangent / ca.norm_2(rail_tangent)
-    contour_vector = rail_point - position - lag * normal
-    residuals.append(ca.sqrt(a_rail * _weight(weights, "lag_per_m2")) * lag)
-    residuals.append(ca.sqrt(a_rail * _weight(weights, "contour_per_m2")) * contour_vector)
-    for j in range(others.shape[1]):
-        d_surf = visibility_surface_distance(
-            rotation, position, others[:, j], intrinsics, params.bounding_radius_m
-        )
-        residuals.append(ca.sqrt(_weight(weights, "visibility_per_m2")) * d_surf)
-    r_diag = ca.vertcat(*[weights[i] for i, n in enumerate(WEIGHT_NAMES) if n.startswith("input_")])
-    residuals.append(ca.sqrt(r_diag) * action)
-    residuals.append(ca.sqrt(_weight(weights, "theta_dot_per_m2_s2")) * theta_dot)
-    return ca.vertcat(*residuals), -a_rail * beta * theta_dot
 
 
 class MPCCProblem:

@@ -20,6 +20,7 @@ from cinema_env.costs import (
     SUBJECT_ELLIPSOID,
     ellipsoid_value,
     stage_cost_terms,
+    stage_residuals,
     targets_array,
 )
 from cinema_env.model import DEFAULT_PARAMS, action_to_input, discrete_step, hover_state
@@ -40,7 +41,6 @@ from controllers.mpcc_problem import (
     THETA_DOT,
     MPCCProblem,
     ProblemConfig,
-    stage_residuals,
 )
 
 CONTROL_HZ = 30.0
