@@ -18,6 +18,7 @@ SUBCOMMANDS: dict[str, str] = {
     "bench-env": "scenarios.bench_env",
     "train": "scenarios.train",
     "bench": "scenarios.bench",
+    "run": "scenarios.run",
 }
 
 
