@@ -5,10 +5,12 @@ observation (and return-scale) normalisation by `VecNormalize`, TensorBoard logs
 checkpoints, an evaluation callback on held-out seeds and resumable runs. A one-drone scenario
 trains on the registered Gymnasium env `cinema_env/SingleDrone-v0`; a multi-drone scenario
 trains one shared policy for every drone through `controllers.vec_adapter.ParallelVecEnv`
-(each drone a slot; timesteps count drone-steps). No reward shaping or curriculum is applied:
+(each drone a slot; timesteps count drone-steps). By default no reward shaping is applied:
 VecNormalize's reward scaling only divides the reward by a running return std for the
-learner's benefit, and every number reported (evaluation callback, `evaluate_policy_on`) is
-the env's true reward.
+learner's benefit. One documented shaping option, off by default: `TerminationPenalty`
+(``--termination-penalty P``) subtracts P from the learner's reward on a terminating step
+(crash or leaving the flight volume, not the time limit). Every number reported (evaluation
+callback, `evaluate_policy_on`, the Monitor's episode returns) is the env's true reward.
 
 A run directory (``--out``) holds::
 
@@ -52,9 +54,11 @@ from stable_baselines3.common.vec_env import (
     DummyVecEnv,
     SubprocVecEnv,
     VecEnv,
+    VecEnvWrapper,
     VecMonitor,
     VecNormalize,
 )
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 from tqdm import tqdm
 
 import cinema_env
@@ -126,6 +130,8 @@ class TrainConfig:
     checkpoint_freq: int = 25_000
     progress_bar: bool = True
     torch_threads: int = 1
+    termination_penalty: float = 0.0
+    """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
 
     def command(self) -> str:
         """The ``cinema train`` command line that reproduces this run."""
@@ -137,6 +143,8 @@ class TrainConfig:
         ]
         if self.dummy:
             parts.append("--dummy")
+        if self.termination_penalty:
+            parts += ["--termination-penalty", str(self.termination_penalty)]
         return shlex.join(parts)
 
 
@@ -280,6 +288,29 @@ class ProgressBar(BaseCallback):
         self._bar.close()
 
 
+class TerminationPenalty(VecEnvWrapper):
+    """Training-reward shaping: subtract `penalty` on a step that terminates the episode.
+
+    The env's collision penalty (100) is less than what a weak policy pays in framing cost in a
+    few seconds, and leaving the flight volume costs nothing extra, so early learners find that
+    ending the take early pays. This penalty (applied below VecNormalize, above VecMonitor, so
+    monitored returns stay the env's) makes a crash cost more than flying on. Time-limit
+    truncations are not penalised.
+    """
+
+    def __init__(self, venv: VecEnv, penalty: float) -> None:
+        super().__init__(venv)
+        self.penalty = penalty
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        terminated = dones & ~np.array([i.get("TimeLimit.truncated", False) for i in infos])
+        return observations, rewards - self.penalty * terminated, dones, infos
+
+
 def latest_snapshot(out: Path) -> tuple[int, Path] | None:
     """(timesteps, zip) of the newest CheckpointCallback snapshot under ``out/periodic``."""
     found = [
@@ -343,6 +374,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     subprocess = config.n_envs > 1 and not config.dummy
     training_env = make_vec_env(config.scenario, config.n_envs, subprocess=subprocess)
+    if config.termination_penalty:
+        training_env = TerminationPenalty(training_env, config.termination_penalty)
     slots = training_env.num_envs // config.n_envs
     evaluation_env = VecNormalize(
         make_vec_env(config.scenario, 1, subprocess=False, held_out=config.eval_episodes),
@@ -374,6 +407,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "seed": config.seed, "n_envs": config.n_envs, "slots_per_env": slots,
         "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
+        "termination_penalty": config.termination_penalty,
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
     }

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-episodes", type=int, default=5, help="held-out seeds per eval")
     parser.add_argument("--checkpoint-freq", type=int, default=25_000,
                         help="timesteps per periodic snapshot")
+    parser.add_argument("--termination-penalty", type=float, default=0.0,
+                        help="shaping, off by default: training reward -P on a crash step")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--out", type=Path, required=True, help="run directory")
 
@@ -39,11 +41,14 @@ def run(args: argparse.Namespace) -> int:
         if getattr(args, name) < 1:
             print(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
             return 2
+    if not args.termination_penalty >= 0:
+        print(f"--termination-penalty must be >= 0, got {args.termination_penalty}")
+        return 2
     config = TrainConfig(
         algo=args.algo, out=args.out, scenario=args.scenario, steps=args.steps, seed=args.seed,
         n_envs=args.n_envs, dummy=args.dummy, resume=args.resume, eval_freq=args.eval_freq,
         eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
-        progress_bar=not args.no_progress,
+        progress_bar=not args.no_progress, termination_penalty=args.termination_penalty,
     )
     record = train(config)
     summary = record["final_eval"]
