@@ -47,7 +47,7 @@ from cinema_env.costs import (
     targets_array,
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
-from cinema_env.observation import DroneView, ObservationLayout, build_observation
+from cinema_env.observation import LOOKAHEAD_M, DroneView, ObservationLayout, build_observations
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
@@ -190,6 +190,14 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = np.zeros((n_drones, 3))
         self._renderer: Any = None
         self._team_evaluator: Any = None
+        self._scenario_rails: list[VirtualRail] = []
+        """The scenario's own rails, built on the first reset and shared by later ones."""
+        self._team_constants: tuple[np.ndarray, ...] | None = None
+        """Stacked targets, weights, betas and framed masks of every shot; None after an edit."""
+        self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
+        self._actor_half_heights = np.array([a.height_m / 2 for a in self.scenario.actors])
+        volume = self.scenario.flight_volume
+        self._volume_corners = (np.asarray(volume.min_corner), np.asarray(volume.max_corner))
 
     # -- spaces --------------------------------------------------------------------------------
 
@@ -211,24 +219,33 @@ class CinemaParallelEnv(ParallelEnv):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         scenario = self.scenario
-        actor_seeds = self._rng.integers(0, 2**31 - 1, size=len(scenario.actors))
-        self._motions = [
-            _make_motion(spec, scenario, int(s))
-            for spec, s in zip(scenario.actors, actor_seeds, strict=True)
-        ]
+        actor_seeds = self._rng.integers(0, 2**31 - 1, size=len(scenario.actors)).tolist()
+        if self._motions:
+            for motion, s in zip(self._motions, actor_seeds, strict=True):
+                motion.reset(s)
+        else:
+            self._motions = [
+                _make_motion(spec, scenario, s)
+                for spec, s in zip(scenario.actors, actor_seeds, strict=True)
+            ]
         noise = scenario.sensor_noise.actor_position_std_m
         self._filters = [
             ConstantVelocityKalmanFilter(measurement_std_m=max(noise, 1e-3))
             for _ in scenario.actors
         ]
         n_subjects = len(scenario.actors)
+        if not self._scenario_rails:
+            self._scenario_rails = [
+                VirtualRail(np.asarray(d.shot.rail_points)) for d in scenario.drones
+            ]
         self._shots = [
             ShotState(
-                VirtualRail(np.asarray(d.shot.rail_points)), d.shot.beta, d.shot.framing,
-                targets_array(d.shot.framing, n_subjects), self.weights,
+                rail, d.shot.beta, d.shot.framing, targets_array(d.shot.framing, n_subjects),
+                self.weights,
             )
-            for d in scenario.drones
+            for d, rail in zip(scenario.drones, self._scenario_rails, strict=True)
         ]
+        self._team_constants = None
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         starts = np.array(
             [
@@ -246,7 +263,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._progress = np.array(
             [s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)]
         )
-        observations = self._observations()
+        observations = self._observations(self._progress.tolist())
         infos = {a: {"progress_m": float(self._progress[i])} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -268,43 +285,49 @@ class CinemaParallelEnv(ParallelEnv):
         )
         self._step_count += 1
         time_s = self._step_count * dt
-        self._apply_events(time_s)
+        if self._events:
+            self._apply_events(time_s)
         for kf, p in zip(self._filters, self._subjects_true, strict=True):
             kf.predict(dt)
             kf.update(self._measure(p))
         self._read_drones()
-        previous = self._progress.copy()
-        self._progress = np.array(
-            [
-                shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
-                for shot, p, prev in zip(self._shots, self._states[:, :3], previous, strict=True)
-            ]
-        )
+        positions = self._states[:, :3]
+        previous = self._progress.tolist()
+        progress = [
+            shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
+            for shot, p, prev in zip(self._shots, positions, previous, strict=True)
+        ]
+        self._progress = np.array(progress)
         theta_dot = (self._progress - previous) / dt
-        volume = self.scenario.flight_volume
-        left_volume = [not volume.contains(p) for p in self._states[:, :3]]
+        low, high = self._volume_corners
+        left_volume = (~np.all((positions >= low) & (positions <= high), axis=1)).tolist()
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
-        observations = self._observations()
-        rewards, terminations, truncations, infos = {}, {}, {}, {}
-        all_terms, all_metrics = self._team_terms(action_array, theta_dot)
-        for i, agent in enumerate(self.agents):
-            events = contacts.for_drone(i)
-            terms, metrics = all_terms[i], all_metrics[i]
-            reward = -terms["total"] - (self.weights.collision_penalty if events else 0.0)
-            rewards[agent] = float(reward)
-            terminations[agent] = crashed
-            truncations[agent] = out_of_time and not crashed
-            infos[agent] = {
-                "costs": terms,
-                "metrics": metrics,
-                "collisions": events,
+        observations = self._observations(progress)
+        all_terms, all_metrics = self._team_terms(action_array, theta_dot, progress)
+        truncated = out_of_time and not crashed
+        penalty = self.weights.collision_penalty
+        events = [contacts.for_drone(i) for i in range(len(self.possible_agents))]
+        states, velocities = self._states.copy(), self._velocities.copy()
+        rewards = {
+            agent: -terms["total"] - (penalty if drone_events else 0.0)
+            for agent, terms, drone_events in zip(self.agents, all_terms, events, strict=True)
+        }
+        terminations = dict.fromkeys(self.agents, crashed)
+        truncations = dict.fromkeys(self.agents, truncated)
+        infos = {
+            agent: {
+                "costs": all_terms[i],
+                "metrics": all_metrics[i],
+                "collisions": events[i],
                 "left_volume": left_volume[i],
-                "true_state": self._states[i].copy(),
-                "true_velocity": self._velocities[i].copy(),
+                "true_state": states[i],
+                "true_velocity": velocities[i],
                 "time_s": time_s,
-                "TimeLimit.truncated": truncations[agent],
+                "TimeLimit.truncated": truncated,
             }
+            for i, agent in enumerate(self.agents)
+        }
         if crashed or out_of_time:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
@@ -333,18 +356,21 @@ class CinemaParallelEnv(ParallelEnv):
         shot = self._shots[i]
         shot.framing = tuple(framing)
         shot.targets = targets_array(shot.framing, len(self.scenario.actors))
+        self._team_constants = None
 
     def set_beta(self, agent: str, beta: float) -> None:
         """Switch a drone's rail progress weight beta (0: subject-driven, > 0: advance)."""
         if not np.isfinite(beta) or beta < 0:
             raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
         self._shots[self._index(agent)].beta = float(beta)
+        self._team_constants = None
 
     def set_weights(self, agent: str, weights: CostWeights) -> None:
         """Replace a drone's cost weights (reward and, through the policy, the planner)."""
         shot = self._shots[self._index(agent)]
         shot.weights = weights
         shot.weights_vector = weights.vector()
+        self._team_constants = None
 
     def shot(self, agent: str) -> ShotState:
         """A copy of a drone's live shot (rail, beta, framing, weights)."""
@@ -380,6 +406,21 @@ class CinemaParallelEnv(ParallelEnv):
         return self.possible_agents.index(agent)
 
     def _validated_actions(self, actions: dict[str, np.ndarray]) -> np.ndarray:
+        """(M, 6) clipped actions; every live agent's action must be there, (6,) and finite.
+
+        The common case (exactly the live agents, all of them) is checked on the stacked
+        array; anything else, or a failed check, goes through the per-agent checks that name
+        the offending agent.
+        """
+        if len(actions) == len(self.possible_agents) and self.agents == self.possible_agents:
+            try:
+                array = np.array([actions[a] for a in self.possible_agents], dtype=float)
+            except (KeyError, ValueError):
+                array = None
+            if array is not None and array.shape == (len(self.possible_agents), 6) and bool(
+                np.isfinite(array).all()
+            ):
+                return np.clip(array, -1.0, 1.0, out=array)
         array = np.zeros((len(self.possible_agents), 6))
         for agent in self.agents:
             if agent not in actions:
@@ -402,7 +443,7 @@ class CinemaParallelEnv(ParallelEnv):
 
     def _actor_feet(self) -> np.ndarray:
         feet = self._subjects_true.copy()
-        feet[:, 2] -= np.array([a.height_m / 2 for a in self.scenario.actors])
+        feet[:, 2] -= self._actor_half_heights
         return feet
 
     def _measure(self, position: np.ndarray) -> np.ndarray:
@@ -410,9 +451,8 @@ class CinemaParallelEnv(ParallelEnv):
         return position + self._rng.normal(0.0, std, size=3) if std > 0 else position.copy()
 
     def _read_drones(self) -> None:
-        full = self._world.drone_full_states()
-        self._states = full.model_state
-        self._velocities = full.velocity
+        self._states = self._world.drone_states()
+        self._velocities = self._world.drone_velocities()
 
     def _apply_events(self, time_s: float) -> None:
         while self._events and self._events[0].time_s <= time_s + 1e-9:
@@ -426,85 +466,102 @@ class CinemaParallelEnv(ParallelEnv):
                 self.set_beta(agent, event.beta)
 
     def _team_terms(
-        self, actions: np.ndarray, theta_dots: np.ndarray
+        self, actions: np.ndarray, theta_dots: np.ndarray, progress: list[float]
     ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
-        """Every drone's cost terms and ground-truth metrics, in one compiled evaluation."""
+        """Every drone's cost terms and ground-truth metrics, in one compiled evaluation.
+
+        `progress` is every drone's theta* (m), at which the rails are evaluated.
+        """
         m, k = len(self.possible_agents), len(self.scenario.actors)
         shots = self._shots
-        rail_points = np.empty((3, m))
-        rail_tangents = np.empty((3, m))
-        for i, (shot, theta) in enumerate(zip(shots, self._progress.tolist(), strict=True)):
-            rail_points[:, i] = shot.rail.point(theta)
-            rail_tangents[:, i] = shot.rail.tangent(theta)
-        targets = np.column_stack([shot.targets.ravel(order="F") for shot in shots])
-        weights = np.column_stack([shot.weights_vector for shot in shots])
-        betas = np.array([shot.beta for shot in shots])
+        if self._team_constants is None:
+            self._team_constants = (
+                np.column_stack([shot.targets.ravel(order="F") for shot in shots]),
+                np.column_stack([shot.weights_vector for shot in shots]),
+                np.array([shot.beta for shot in shots]),
+                np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, k),
+                np.array([shot.targets[2] for shot in shots]).reshape(m, k),
+            )
+        targets, weights, betas, framed, distance_targets = self._team_constants
+        frames = np.array(
+            [
+                shot.rail.frame(theta, LOOKAHEAD_M)[0:6]
+                for shot, theta in zip(shots, progress, strict=True)
+            ]
+        )
+        rail_points, rail_tangents = frames[:, 0:3].T, frames[:, 3:6].T
         if self._team_evaluator is None:
             self._team_evaluator = team_step_terms.evaluator(
                 self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
                 rail_points, rail_tangents, weights, betas, self.intrinsics, self.params,
             )
-        outputs = self._team_evaluator(
-            self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
-            rail_points, rail_tangents, weights, betas,
-        )
         terms, errors, in_frame, distances, in_view, rail_errors, _ = (
-            np.reshape(value, shape).T.tolist()
+            np.reshape(value, shape).T
             for value, shape in zip(
-                outputs, [(6, m), (k, m), (k, m), (k, m), (m - 1, m), (2, m), (2 * k, m)],
+                self._team_evaluator(
+                    self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
+                    rail_points, rail_tangents, weights, betas,
+                ),
+                [(6, m), (k, m), (k, m), (k, m), (m - 1, m), (2, m), (2 * k, m)],
                 strict=True,
             )
         )
-        all_terms, all_metrics = [], []
-        for i, shot in enumerate(shots):
-            framed = shot.targets[3] > 0
-            distance_targets = shot.targets[2].tolist()
-            other_names = [a for n, a in enumerate(self.possible_agents) if n != i]
-            all_terms.append(dict(zip(COST_TERM_NAMES, terms[i], strict=True)))
-            all_metrics.append(
-                {
-                    "framing_error_px": np.where(framed, errors[i], np.nan),
-                    "in_frame": np.array(in_frame[i], dtype=bool),
-                    "distance_error_m": np.where(
-                        framed, np.subtract(distances[i], distance_targets), np.nan
-                    ),
-                    "subject_distances_m": np.array(distances[i]),
-                    "contour_error_m": rail_errors[i][1],
-                    "lag_error_m": rail_errors[i][0],
-                    "progress_m": float(self._progress[i]),
-                    "rail_length_m": shot.rail.length,
-                    "drones_in_view": [
-                        name for name, seen in zip(other_names, in_view[i], strict=True) if seen
-                    ],
-                }
-            )
+        framing_errors = np.where(framed, errors, np.nan)
+        distance_errors = np.where(framed, distances - distance_targets, np.nan)
+        subject_distances = distances.copy()
+        frame_mask = in_frame != 0
+        view_mask = (in_view != 0).tolist()
+        lag_contour = rail_errors.tolist()
+        all_terms = [dict(zip(COST_TERM_NAMES, row, strict=True)) for row in terms.tolist()]
+        all_metrics = [
+            {
+                "framing_error_px": framing_errors[i],
+                "in_frame": frame_mask[i],
+                "distance_error_m": distance_errors[i],
+                "subject_distances_m": subject_distances[i],
+                "contour_error_m": lag_contour[i][1],
+                "lag_error_m": lag_contour[i][0],
+                "progress_m": progress[i],
+                "rail_length_m": shot.rail.length,
+                "drones_in_view": [
+                    self.possible_agents[j]
+                    for j, seen in zip(self._others[i], view_mask[i], strict=True) if seen
+                ],
+            }
+            for i, shot in enumerate(shots)
+        ]
         return all_terms, all_metrics
 
-    def _observations(self) -> dict[str, np.ndarray]:
+    def _observations(self, progress: list[float]) -> dict[str, np.ndarray]:
+        """Every drone's observation at theta* = `progress` (m), with the sensor noise."""
         noise = self.scenario.sensor_noise
         estimates = np.array([kf.state for kf in self._filters]).reshape(-1, 6)
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
-        positions = self._states[:, :3]
-        observations = {}
-        for i, agent in enumerate(self.possible_agents):
-            x = self._states[i]
-            position, velocity = x[:3].copy(), self._velocities[i].copy()
-            attitude = x[5:8].copy()
-            if noise.drone_position_std_m > 0:
-                position += self._rng.normal(0.0, noise.drone_position_std_m, 3)
-            if noise.drone_velocity_std_m_s > 0:
-                velocity += self._rng.normal(0.0, noise.drone_velocity_std_m_s, 3)
-            if noise.drone_angle_std_rad > 0:
-                attitude += self._rng.normal(0.0, noise.drone_angle_std_rad, 3)
-            shot = self._shots[i]
-            view = DroneView(
-                position, velocity, attitude, x[8:10], shot.rail, float(self._progress[i]),
+        states = self._states
+        m = len(self.possible_agents)
+        own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:8]], axis=1)
+        # One draw per noisy field and drone, in the order drone 0 position, velocity,
+        # attitude, drone 1 position, ... (the fields without noise draw nothing).
+        stds = [
+            noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad
+        ]
+        noisy = [f for f, std in enumerate(stds) if std > 0]
+        if noisy:
+            draws = self._rng.standard_normal((m, len(noisy), 3))
+            for column, f in enumerate(noisy):
+                own[:, 3 * f : 3 * f + 3] += stds[f] * draws[:, column]
+        views = [
+            DroneView(
+                own[i, 0:3], own[i, 3:6], own[i, 6:9], states[i, 8:10], shot.rail, progress[i],
                 shot.beta, shot.targets,
             )
-            observations[agent] = build_observation(
-                self.layout, view, estimates, np.delete(positions, i, axis=0), remaining
-            )
-        return observations
+            for i, shot in enumerate(self._shots)
+        ]
+        rows = build_observations(
+            self.layout, views, estimates, states[self._others, 0:3].reshape(m, -1, 3),
+            remaining,
+        )
+        return dict(zip(self.possible_agents, rows, strict=True))
 
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:

@@ -20,6 +20,7 @@ Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import gymnasium
@@ -135,29 +136,53 @@ def build_observation(
     `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
     `other_positions` (M-1, 3) other drones' positions (world).
     """
-    obs = np.empty(layout.size, dtype=np.float32) if out is None else out
+    others = np.asarray(other_positions, dtype=float).reshape(1, -1, 3)
+    row = build_observations(layout, [drone], subject_estimates, others, time_remaining_s)[0]
+    if out is None:
+        return row
+    out[:] = row
+    return out
+
+
+def build_observations(
+    layout: ObservationLayout,
+    drones: Sequence[DroneView],
+    subject_estimates: np.ndarray,
+    other_positions: np.ndarray,
+    time_remaining_s: float,
+) -> np.ndarray:
+    """Every drone's float32 observation at once, (N, layout.size) for N views.
+
+    `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
+    `other_positions` (N, M-1, 3): for each view, the other drones' positions (world).
+    """
+    n = len(drones)
     s = layout.slices
-    p = drone.position
-    theta, rail = drone.rail_progress, drone.rail
-    closest = rail.point(theta)
-    obs[s["position"]] = p
-    obs[s["velocity"]] = drone.velocity
-    obs[s["attitude"]] = drone.attitude
-    obs[s["gimbal"]] = drone.gimbal
-    rel_subjects = subject_estimates.copy()
-    rel_subjects[:, 0:3] -= p
-    obs[s["subjects"]] = rel_subjects.ravel()
-    obs[s["rail_progress"]] = theta
-    obs[s["rail_length"]] = rail.length
-    obs[s["rail_closest"]] = closest - p
-    obs[s["rail_tangent"]] = rail.tangent(theta)
-    obs[s["rail_lookahead"]] = (rail.point(theta + np.asarray(LOOKAHEAD_M)) - p).ravel()
-    obs[s["beta"]] = drone.beta
-    obs[s["time_remaining_s"]] = time_remaining_s
-    obs[s["rail_contour_error"]] = np.linalg.norm(closest - p)
-    obs[s["rail_params"]] = rail.solver_parameters(
-        theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
-    )
-    obs[s["framing"]] = drone.targets.T.ravel()
-    obs[s["others"]] = (other_positions - p).ravel()
-    return obs
+    obs = np.empty((n, layout.size))
+    p = np.array([d.position for d in drones], dtype=float).reshape(n, 3)
+    obs[:, s["position"]] = p
+    obs[:, s["velocity"]] = [d.velocity for d in drones]
+    obs[:, s["attitude"]] = [d.attitude for d in drones]
+    obs[:, s["gimbal"]] = [d.gimbal for d in drones]
+    subjects = np.repeat(np.asarray(subject_estimates, dtype=float)[None], n, axis=0)
+    subjects[:, :, 0:3] -= p[:, None, :]
+    obs[:, s["subjects"]] = subjects.reshape(n, -1)
+    frames = np.array(
+        [d.rail.frame(d.rail_progress, LOOKAHEAD_M) for d in drones], dtype=float
+    ).reshape(n, -1, 3)
+    closest = frames[:, 0] - p
+    obs[:, s["rail_progress"]] = [[d.rail_progress] for d in drones]
+    obs[:, s["rail_length"]] = [[d.rail.length] for d in drones]
+    obs[:, s["rail_closest"]] = closest
+    obs[:, s["rail_tangent"]] = frames[:, 1]
+    obs[:, s["rail_lookahead"]] = (frames[:, 2:] - p[:, None, :]).reshape(n, -1)
+    obs[:, s["beta"]] = [[d.beta] for d in drones]
+    obs[:, s["time_remaining_s"]] = time_remaining_s
+    obs[:, s["rail_contour_error"]] = np.sqrt(np.einsum("ij,ij->i", closest, closest))[:, None]
+    obs[:, s["rail_params"]] = [
+        d.rail.solver_parameters(d.rail_progress, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M)
+        for d in drones
+    ]
+    obs[:, s["framing"]] = [d.targets.T.ravel() for d in drones]
+    obs[:, s["others"]] = (np.asarray(other_positions, dtype=float) - p[:, None, :]).reshape(n, -1)
+    return obs.astype(np.float32)

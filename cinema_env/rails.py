@@ -69,6 +69,7 @@ class VirtualRail:
         self._knots = self._theta_samples.tolist()
         self._coefficients = np.transpose(self._spline.c, (1, 2, 0)).tolist()
         """Per piece, per axis: the 4 polynomial coefficients, highest order first."""
+        self._last_frame: tuple[float, tuple[float, ...], list[float]] | None = None
 
     def point(self, theta: float | np.ndarray) -> np.ndarray:
         """s(theta): world point(s) (3,) or (n, 3); theta is clamped to [0, L]."""
@@ -91,17 +92,35 @@ class VirtualRail:
     def _scalar(self, theta: float, derivative: int) -> np.ndarray:
         """One evaluation of the spline's piece polynomial in plain floats (scipy's call costs
         tens of microseconds, this one about two)."""
+        return np.array(self._piece(theta, derivative))
+
+    def frame(self, theta: float, ahead_m: tuple[float, ...] = ()) -> list[float]:
+        """s(theta), s'(theta), then s(theta + a) for each a in `ahead_m` (m), as one flat list
+        of 6 + 3 len(ahead_m) plain floats (world, m; every theta clamped to [0, L]).
+
+        The last result is kept, so that the env's observation and reward share one
+        evaluation per step.
+        """
+        last = self._last_frame
+        if last is not None and last[0] == theta and last[1] == ahead_m:
+            return last[2]
+        values = self._piece(theta, 0) + self._piece(theta, 1)
+        for a in ahead_m:
+            values += self._piece(theta + a, 0)
+        self._last_frame = (theta, ahead_m, values)
+        return values
+
+    def _piece(self, theta: float, derivative: int) -> list[float]:
+        """s(theta), s'(theta) or s''(theta) (3,) in plain floats, theta clamped to [0, L]."""
         theta = min(max(theta, 0.0), self.length)
         i = min(int(theta / self._knot_spacing), self._n_pieces - 1)
         d = theta - self._knots[i]
         coefficients = self._coefficients[i]
         if derivative == 0:
-            values = [((c3 * d + c2) * d + c1) * d + c0 for c3, c2, c1, c0 in coefficients]
-        elif derivative == 1:
-            values = [(3.0 * c3 * d + 2.0 * c2) * d + c1 for c3, c2, c1, _ in coefficients]
-        else:
-            values = [6.0 * c3 * d + 2.0 * c2 for c3, c2, _, _ in coefficients]
-        return np.array(values)
+            return [((c3 * d + c2) * d + c1) * d + c0 for c3, c2, c1, c0 in coefficients]
+        if derivative == 1:
+            return [(3.0 * c3 * d + 2.0 * c2) * d + c1 for c3, c2, c1, _ in coefficients]
+        return [6.0 * c3 * d + 2.0 * c2 for c3, c2, _, _ in coefficients]
 
     def errors(self, position: np.ndarray, theta: float) -> tuple[float, float]:
         """Lag and contour error (m) of a world position (3,) against s(theta) (eq. 5)."""

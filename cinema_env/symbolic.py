@@ -100,9 +100,9 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
         """A fast numeric callable for arguments shaped like `args` (constants fixed).
 
         Hot loops call it with the numeric arguments only, in order, skipping the per-call
-        cache look-up of the plain call.
+        cache look-up of the plain call; the formula runs as `native` machine code.
         """
-        compiled = _NumericEvaluator(fn, args)
+        compiled = _NumericEvaluator(fn, args, compile_native=True)
         positions = compiled.numeric_positions
 
         def call(*numeric: Any) -> Any:
@@ -157,10 +157,13 @@ class _NumericEvaluator:
     """A compiled `casadi.Function` of one formula, evaluated through CasADi's buffer API.
 
     The buffer API skips SWIG's per-call conversions: inputs are copied into preallocated
-    column-major arrays and the generated virtual machine runs in about a microsecond.
+    column-major arrays and the generated virtual machine runs in about a microsecond (or
+    `native` code with `compile_native`).
     """
 
-    def __init__(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    def __init__(
+        self, fn: Callable[..., Any], args: tuple[Any, ...], compile_native: bool = False
+    ) -> None:
         self.keep_alive: list[Any] = []
         self._numeric = [i for i, a in enumerate(args) if _is_numeric(a)]
         self.numeric_positions = tuple(self._numeric)
@@ -169,6 +172,8 @@ class _NumericEvaluator:
         self._is_tuple = isinstance(result, tuple)
         outputs = [ca.densify(ca.SX(o)) for o in (result if self._is_tuple else (result,))]
         self.function = ca.Function(fn.__name__, [symbols[i] for i in self._numeric], outputs)
+        if compile_native:
+            self.function = native(self.function)
         self._input_shapes = [_shape_of(args[i]) for i in self._numeric]
         self._inputs = [np.zeros(r * c) for r, c in self._input_shapes]
         self._output_shapes = [o.shape for o in outputs]

@@ -1,7 +1,8 @@
 """The optimised paths agree with straightforward references.
 
 The compiled inner loop of all drones (`cinema_env.sim.inner_loop.InnerLoops`) against the
-plain-Python loop it replaced, kept here as the reference.
+plain-Python loop it replaced, and the batched observation builder against the field-by-field
+single-drone one; both references are kept here only.
 """
 
 from __future__ import annotations
@@ -11,7 +12,18 @@ import math
 import numpy as np
 import pybullet as pb
 
+from cinema_env.costs import targets_array
 from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams
+from cinema_env.observation import (
+    LOOKAHEAD_M,
+    RAIL_WINDOW_AHEAD_M,
+    RAIL_WINDOW_BEHIND_M,
+    DroneView,
+    ObservationLayout,
+    build_observations,
+)
+from cinema_env.rails import VirtualRail
+from cinema_env.scene import FramingTarget
 from cinema_env.sim.inner_loop import (
     COMMAND_SIZE,
     MIN_TILT_COMPENSATION,
@@ -222,3 +234,63 @@ def test_compiled_inner_loops_match_the_python_reference_over_a_run() -> None:
             compiled.rotor_thrusts_n,
             [(r._f0, r._f1, r._f2, r._f3) for r in references], rtol=0.0, atol=1e-9,
         )
+
+
+def reference_observation(
+    layout: ObservationLayout, drone: DroneView, subject_estimates: np.ndarray,
+    other_positions: np.ndarray, time_remaining_s: float,
+) -> np.ndarray:
+    """One drone's observation, field by field with the rail's array evaluations."""
+    obs = np.empty(layout.size, dtype=np.float32)
+    s = layout.slices
+    p = drone.position
+    theta, rail = drone.rail_progress, drone.rail
+    closest = rail.point(theta)
+    obs[s["position"]] = p
+    obs[s["velocity"]] = drone.velocity
+    obs[s["attitude"]] = drone.attitude
+    obs[s["gimbal"]] = drone.gimbal
+    rel_subjects = subject_estimates.copy()
+    rel_subjects[:, 0:3] -= p
+    obs[s["subjects"]] = rel_subjects.ravel()
+    obs[s["rail_progress"]] = theta
+    obs[s["rail_length"]] = rail.length
+    obs[s["rail_closest"]] = closest - p
+    obs[s["rail_tangent"]] = rail.tangent(theta)
+    obs[s["rail_lookahead"]] = (rail.point(theta + np.asarray(LOOKAHEAD_M)) - p).ravel()
+    obs[s["beta"]] = drone.beta
+    obs[s["time_remaining_s"]] = time_remaining_s
+    obs[s["rail_contour_error"]] = np.linalg.norm(closest - p)
+    obs[s["rail_params"]] = rail.solver_parameters(
+        theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
+    )
+    obs[s["framing"]] = drone.targets.T.ravel()
+    obs[s["others"]] = (other_positions - p).ravel()
+    return obs
+
+
+def test_batched_observations_match_the_field_by_field_reference() -> None:
+    """Three drones on different rails (one theta* past the rail's end), two subjects."""
+    rng = np.random.default_rng(5)
+    layout = ObservationLayout(n_subjects=2, n_drones=3)
+    rails = [
+        VirtualRail(np.array([[0.0, 0.0, 2.0], [5.0, 1.0, 2.5], [9.0, -2.0, 3.0]])),
+        VirtualRail(np.array([[0.0, -3.0, 2.0], [12.0, -3.0, 2.0]])),
+        VirtualRail(np.array([[1.0, 1.0, 1.0], [2.0, 3.0, 1.5], [0.0, 5.0, 2.0]])),
+    ]
+    framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
+    views = [
+        DroneView(
+            rng.normal(0.0, 3.0, 3), rng.normal(0.0, 1.0, 3), rng.normal(0.0, 0.2, 3),
+            rng.normal(0.0, 0.2, 2), rail, theta, beta, targets_array(framing, 2),
+        )
+        for rail, theta, beta in zip(rails, (0.3, 7.5, rails[2].length - 0.5), (0.0, 1.0, 2.0),
+                                     strict=True)
+    ]
+    estimates = rng.normal(0.0, 2.0, (2, 6))
+    positions = np.array([v.position for v in views])
+    others = np.array([np.delete(positions, i, axis=0) for i in range(3)])
+    batch = build_observations(layout, views, estimates, others, 12.5)
+    for view, row, other in zip(views, batch, others, strict=True):
+        expected = reference_observation(layout, view, estimates, other, 12.5)
+        np.testing.assert_allclose(row, expected, rtol=1e-6, atol=1e-6)
