@@ -24,7 +24,6 @@ from cinema_env.scene import FramingTarget
 from controllers.base import HoverPolicy
 from controllers.heuristic import HeuristicPolicy
 from controllers.mpcc import MPCCPolicy
-from scenarios.loader import load
 
 DT = 1.0 / 30.0
 """Control period of the library shots used here (30 Hz)."""
