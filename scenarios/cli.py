@@ -16,6 +16,7 @@ from collections.abc import Sequence
 SUBCOMMANDS: dict[str, str] = {
     "demo": "scenarios.demo",
     "bench-env": "scenarios.bench_env",
+    "fly": "scenarios.fly",
     "bench-mpcc": "controllers.benchmark_mpcc",
     "train": "scenarios.train",
     "bench": "scenarios.bench",

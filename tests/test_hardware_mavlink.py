@@ -8,6 +8,7 @@ a loaded machine.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import socket
 import subprocess
@@ -15,7 +16,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import replace
 
 import numpy as np
@@ -36,6 +37,7 @@ from cinema_env.model import DEFAULT_PARAMS, action_to_input, discrete_step, hov
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FlightVolume, Scenario, WaypointMotion
 from controllers.mpcc import MPCCPolicy
+from scenarios import cli
 
 
 class Vehicle:
@@ -53,11 +55,15 @@ class Vehicle:
         return self._summary
 
 
-@contextmanager
 def vehicle(link: MavlinkLink, start: tuple[float, ...] = (0.0, 0.0, 2.0, 0.0, 0.0),
-            *extra: str) -> Iterator[Vehicle]:
+            *extra: str) -> AbstractContextManager[Vehicle]:
+    return vehicle_on_port(link.port, start, *extra)
+
+
+@contextmanager
+def vehicle_on_port(port: int, start: tuple[float, ...], *extra: str) -> Iterator[Vehicle]:
     command = [
-        sys.executable, "-m", "cinema_env.hardware.vehicle_sim", "--link-port", str(link.port),
+        sys.executable, "-m", "cinema_env.hardware.vehicle_sim", "--link-port", str(port),
         "--start", *(str(v) for v in start), "--max-duration-s", "90", "--land-speed", "3", *extra,
     ]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
@@ -173,7 +179,7 @@ def test_garbage_bad_crc_old_timestamps_and_old_sequence_numbers_are_ignored() -
 
 
 def test_watchdog_levels_the_drone_and_a_dead_vehicle_is_detected() -> None:
-    link = make_link(heartbeat_timeout_s=1.5)
+    link = make_link(heartbeat_timeout_s=1.0)
     safe = SafeLink(link, SafetyConfig(watchdog_s=0.3))
     with vehicle(link) as sim:
         link.open(timeout_s=20)
@@ -214,19 +220,23 @@ def test_geofence_breach_makes_the_vehicle_land() -> None:
     assert summary["state"][0] < 1.5  # type: ignore[index]  # braked near the fence
 
 
-def test_dry_run_sends_nothing_but_reads_telemetry() -> None:
-    link = make_link()
-    safe = SafeLink(link, dry_run=True)
-    with vehicle(link) as sim:
-        assert wait_for(lambda: link.telemetry() is not None, 20)
-        safe.take_control()
-        safe.send_input(np.array([0.5, 0.1, 0.1, 0.0, 0.0, 0.0]))
-        time.sleep(0.5)
-        safe.stop()
+def test_cinema_fly_dry_run_flies_the_policy_but_sends_nothing(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    caplog.set_level(logging.INFO)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:  # a free port for the CLI
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    start = start_pose(scenarios.load("dolly"))
+    with vehicle_on_port(port, start) as sim:
+        code = cli.main([
+            "fly", "dolly", "--mavlink-port", str(port), "--policy", "heuristic",
+            "--duration", "1.0", "--dry-run",
+        ])
         summary = sim.summary()
+    assert code == 0
     assert summary["received"] == {} and not summary["armed"]
-    assert link.would_send["SET_ATTITUDE_TARGET"] > 10
-    assert link.would_send["HEARTBEAT"] >= 1
+    assert "would have sent" in caplog.text and "SET_ATTITUDE_TARGET" in caplog.text
 
 
 # -- runner, closed loop ----------------------------------------------------------------------
