@@ -46,7 +46,10 @@ class CostWeights:
     distance_per_m2: float = 2.0
     lag_per_m2: float = 2.0
     contour_per_m2: float = 10.0
-    visibility_per_m2: float = 20.0
+    visibility_per_m2: float = 2.0
+    """Q_v. d_surf grows with depth (the cone widens), so a drone far inside the view costs
+    Q_v (0.8 depth)^2: 2 keeps framing the primary goal (20 made far drones give up framing
+    entirely in the library's multi-drone shots)."""
     input_vz: float = 0.2
     input_roll: float = 0.2
     input_pitch: float = 0.2

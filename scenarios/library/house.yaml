@@ -7,7 +7,7 @@ name: house
 description: >-
   Two drones, two actors walking into and out of a 6 x 5 m house through its door; the door
   drone refocuses from the first to the second actor at 12 s and the wide drone switches to
-  a two-shot at 16 s.
+  a two-shot of the pair walking out in single file at 16 s.
 duration_s: 30.0
 control_hz: 30.0
 physics_hz: 240.0
@@ -47,7 +47,7 @@ drones:
       rail: [[-8.0, -12.0, 2.8], [-1.0, -12.5, 2.8], [6.0, -12.0, 2.8]]
       beta: 0.0
       framing:
-        - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 9.0}
   - name: door
     yaw_deg: -158.0
     gimbal_pitch_deg: 10.0
@@ -63,8 +63,8 @@ events:
     framing:
       - {subject: 1, pixel: [571.0, 200.0], distance_m: 5.0}
   - type: framing_change      # the wide drone frames both actors as they come out
-    time_s: 16.0
+    time_s: 16.0              # in single file towards it: both near the image centre
     drone: 0
     framing:
-      - {subject: 0, pixel: [285.0, 240.0], distance_m: 7.0}
-      - {subject: 1, pixel: [571.0, 240.0], distance_m: 7.0}
+      - {subject: 0, pixel: [428.0, 250.0], distance_m: 7.0}
+      - {subject: 1, pixel: [428.0, 230.0], distance_m: 8.5}
