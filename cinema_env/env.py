@@ -195,7 +195,6 @@ class CinemaParallelEnv(ParallelEnv):
         self._team_constants: tuple[np.ndarray, ...] | None = None
         """Stacked targets, weights, betas and framed masks of every shot; None after an edit."""
         self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
-        self._actor_half_heights = np.array([a.height_m / 2 for a in self.scenario.actors])
         volume = self.scenario.flight_volume
         self._volume_corners = (np.asarray(volume.min_corner), np.asarray(volume.max_corner))
 
@@ -254,7 +253,7 @@ class CinemaParallelEnv(ParallelEnv):
             ]
         )
         self._read_actors()
-        self._world.reset(starts, self._actor_feet())
+        self._world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
         for kf, p in zip(self._filters, self._subjects_true, strict=True):
@@ -264,6 +263,12 @@ class CinemaParallelEnv(ParallelEnv):
             [s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)]
         )
         observations = self._observations(self._progress.tolist())
+        if self._team_evaluator is None:
+            # Build (and compile) the reward's evaluator here rather than in the first step.
+            self._team_terms(
+                np.zeros((len(self.possible_agents), 6)), np.zeros(len(self.possible_agents)),
+                self._progress.tolist(),
+            )
         infos = {a: {"progress_m": float(self._progress[i])} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -280,7 +285,7 @@ class CinemaParallelEnv(ParallelEnv):
             motion.step(dt)
         self._read_actors()
         contacts = self._world.step(
-            action_to_input(action_array, self.params), self._actor_feet(),
+            action_to_input(action_array, self.params), self._subjects_true,
             self._subject_velocities,
         )
         self._step_count += 1
@@ -440,11 +445,6 @@ class CinemaParallelEnv(ParallelEnv):
         for k, motion in enumerate(self._motions):
             self._subjects_true[k] = motion.position
             self._subject_velocities[k] = motion.velocity
-
-    def _actor_feet(self) -> np.ndarray:
-        feet = self._subjects_true.copy()
-        feet[:, 2] -= self._actor_half_heights
-        return feet
 
     def _measure(self, position: np.ndarray) -> np.ndarray:
         std = self.scenario.sensor_noise.actor_position_std_m

@@ -85,6 +85,22 @@ class ObservationLayout:
         """Length of the flat observation vector."""
         return sum(int(np.prod(shape)) for _, shape in self.fields)
 
+    @functools.cached_property
+    def relative_axes(self) -> np.ndarray:
+        """(3, size) 0/1 matrix: row a marks the entries that hold a world position's axis a
+        made relative to the drone ("rel" fields: subjects' positions, rail_closest,
+        rail_lookahead, others), so that ``absolute - position @ relative_axes`` is relative."""
+        mask = np.zeros((3, self.size))
+        s = self.slices
+        relative = {
+            "subjects": 6, "rail_closest": 3, "rail_lookahead": 3, "others": 3,
+        }
+        for name, stride in relative.items():
+            start, stop = s[name].start, s[name].stop
+            for axis in range(3):
+                mask[axis, start + axis : stop : stride] = 1.0
+        return mask
+
     def space(self) -> gymnasium.spaces.Box:
         """The float32 observation space, bounded by +-OBSERVATION_BOUND in every entry."""
         return gymnasium.spaces.Box(
@@ -156,33 +172,27 @@ def build_observations(
     `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
     `other_positions` (N, M-1, 3): for each view, the other drones' positions (world).
     """
-    n = len(drones)
-    s = layout.slices
-    obs = np.empty((n, layout.size))
-    p = np.array([d.position for d in drones], dtype=float).reshape(n, 3)
-    obs[:, s["position"]] = p
-    obs[:, s["velocity"]] = [d.velocity for d in drones]
-    obs[:, s["attitude"]] = [d.attitude for d in drones]
-    obs[:, s["gimbal"]] = [d.gimbal for d in drones]
-    subjects = np.repeat(np.asarray(subject_estimates, dtype=float)[None], n, axis=0)
-    subjects[:, :, 0:3] -= p[:, None, :]
-    obs[:, s["subjects"]] = subjects.reshape(n, -1)
-    frames = np.array(
-        [d.rail.frame(d.rail_progress, LOOKAHEAD_M) for d in drones], dtype=float
-    ).reshape(n, -1, 3)
-    closest = frames[:, 0] - p
-    obs[:, s["rail_progress"]] = [[d.rail_progress] for d in drones]
-    obs[:, s["rail_length"]] = [[d.rail.length] for d in drones]
-    obs[:, s["rail_closest"]] = closest
-    obs[:, s["rail_tangent"]] = frames[:, 1]
-    obs[:, s["rail_lookahead"]] = (frames[:, 2:] - p[:, None, :]).reshape(n, -1)
-    obs[:, s["beta"]] = [[d.beta] for d in drones]
-    obs[:, s["time_remaining_s"]] = time_remaining_s
-    obs[:, s["rail_contour_error"]] = np.sqrt(np.einsum("ij,ij->i", closest, closest))[:, None]
-    obs[:, s["rail_params"]] = [
-        d.rail.solver_parameters(d.rail_progress, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M)
-        for d in drones
+    subjects = np.asarray(subject_estimates, dtype=float).ravel().tolist()
+    others = np.asarray(other_positions, dtype=float).reshape(len(drones), -1).tolist()
+    # Absolute values row by row in plain floats, then the "rel" entries shifted by the
+    # drone's position in one product.
+    rows = [
+        [
+            *d.position, *d.velocity, *d.attitude, *d.gimbal, *subjects,
+            d.rail_progress, d.rail.length,
+            *d.rail.frame(d.rail_progress, LOOKAHEAD_M),
+            d.beta, time_remaining_s, 0.0,
+            *d.rail.solver_parameters(
+                d.rail_progress, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
+            ).tolist(),
+            *d.targets.T.ravel().tolist(), *other,
+        ]
+        for d, other in zip(drones, others, strict=True)
     ]
-    obs[:, s["framing"]] = [d.targets.T.ravel() for d in drones]
-    obs[:, s["others"]] = (np.asarray(other_positions, dtype=float) - p[:, None, :]).reshape(n, -1)
+    obs = np.array(rows, dtype=float).reshape(len(drones), layout.size)
+    obs -= obs[:, layout.slices["position"]] @ layout.relative_axes
+    closest = obs[:, layout.slices["rail_closest"]]
+    obs[:, layout.slices["rail_contour_error"]] = np.sqrt(
+        np.einsum("ij,ij->i", closest, closest)
+    )[:, None]
     return obs.astype(np.float32)

@@ -2,9 +2,11 @@
 
 For 1, 2, 4 and 8 drones with 2 walking actors, 240 Hz physics and 30 Hz control, the env is
 stepped with small random actions around zero (the zero action is a level hover), without
-rendering; resets are timed separately and excluded from the step rate. The bare loop
-(`cinema_env.sim.bare_loop_steps_per_s`) builds the same bodies and substeps and only applies
-forces and steps the physics. Prints a table, or JSON with ``--json``:
+rendering; resets are timed separately and excluded from the step rate (the median of 20
+resets after the first, which builds the client). The bare loop
+(`cinema_env.sim.bare_loop_steps_per_s`) builds the same bodies and substeps and only makes the
+World's two wrench calls per drone (force and torque) and steps the physics: no inner loop,
+state read-out, contacts or actor motion. Prints a table, or JSON with ``--json``:
 ``{"results": [{"drones": 4, "actors": 2, "env_steps_per_s": ..., "bare_steps_per_s": ...,
 "ratio": ..., "reset_ms": ...}, ...]}``.
 """

@@ -114,7 +114,8 @@ class World:
         self._positions: list[tuple[float, ...]] = []
         """Drone centres of mass (m, world) at the last read-out; their orientations and
         velocities are the rows of `self._loops.measurements`."""
-        self._actor_positions: list[list[float]] = []
+        self._actor_positions = np.zeros((len(scenario.actors), 3))
+        """Actor body centres (m, world) at the end of the last step."""
         self._physics_steps = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -201,8 +202,8 @@ class World:
             )
             loops.reset(j, x[ROLL], x[PITCH])
             gimbal.reset(x[GIMBAL_PITCH], x[GIMBAL_YAW])
-        self._actor_positions = actors.tolist()
-        for uid, p in zip(self._actor_ids, self._actor_positions, strict=True):
+        self._actor_positions = actors.copy()
+        for uid, p in zip(self._actor_ids, actors.tolist(), strict=True):
             pb.resetBasePositionAndOrientation(uid, p, _IDENTITY_QUATERNION, physicsClientId=cid)
             pb.resetBaseVelocity(uid, _ZERO3, _ZERO3, physicsClientId=cid)
         self._physics_steps = 0
@@ -238,14 +239,13 @@ class World:
 
         actor_ids = self._actor_ids
         start = self._actor_positions
-        end = np.asarray(actor_positions, dtype=float).reshape(len(actor_ids), 3).tolist()
+        end = np.array(actor_positions, dtype=float).reshape(len(actor_ids), 3)
         velocities = np.asarray(actor_velocities, dtype=float).reshape(len(actor_ids), 3)
         for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
             pb.resetBaseVelocity(uid, v, _ZERO3, physicsClientId=cid)
-        actor_moves = [
-            (uid, p0, (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]))
-            for uid, p0, p1 in zip(actor_ids, start, end, strict=True)
-        ]
+        # Actor positions at the end of every physics step, (substeps, K, 3) as lists.
+        fractions = np.arange(1, n + 1)[:, None, None] / n
+        actor_path = (start + fractions * (end - start)).tolist()
         self._actor_positions = end
 
         # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
@@ -270,13 +270,9 @@ class World:
         get_contacts = pb.getContactPoints
         world_frame = pb.WORLD_FRAME
         steps = self._physics_steps
-        for s in range(1, n + 1):
-            w = s / n
-            for uid, p0, dp in actor_moves:
-                reset_pose(
-                    uid, (p0[0] + w * dp[0], p0[1] + w * dp[1], p0[2] + w * dp[2]),
-                    _IDENTITY_QUATERNION, cid,
-                )
+        for actor_positions_now in actor_path:
+            for uid, p in zip(actor_ids, actor_positions_now, strict=True):
+                reset_pose(uid, p, _IDENTITY_QUATERNION, cid)
             advance()
             w = wrenches.tolist()
             for j, uid, k, _ in drone_rows:
