@@ -311,6 +311,14 @@ class TerminationPenalty(VecEnvWrapper):
         return observations, rewards - self.penalty * terminated, dones, infos
 
 
+def _shaped(venv: VecEnv, config: TrainConfig) -> VecEnv:
+    """`venv` under the configured shaping (training and evaluation stacks must match for
+    VecNormalize's synchronisation; evaluation returns are read below it, from VecMonitor)."""
+    if config.termination_penalty:
+        return TerminationPenalty(venv, config.termination_penalty)
+    return venv
+
+
 def latest_snapshot(out: Path) -> tuple[int, Path] | None:
     """(timesteps, zip) of the newest CheckpointCallback snapshot under ``out/periodic``."""
     found = [
@@ -373,12 +381,15 @@ def train(config: TrainConfig) -> dict[str, Any]:
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
     subprocess = config.n_envs > 1 and not config.dummy
-    training_env = make_vec_env(config.scenario, config.n_envs, subprocess=subprocess)
-    if config.termination_penalty:
-        training_env = TerminationPenalty(training_env, config.termination_penalty)
+    training_env = _shaped(
+        make_vec_env(config.scenario, config.n_envs, subprocess=subprocess), config
+    )
     slots = training_env.num_envs // config.n_envs
     evaluation_env = VecNormalize(
-        make_vec_env(config.scenario, 1, subprocess=False, held_out=config.eval_episodes),
+        _shaped(
+            make_vec_env(config.scenario, 1, subprocess=False, held_out=config.eval_episodes),
+            config,
+        ),
         training=False, norm_reward=False,
     )
     snapshot = latest_snapshot(out) if config.resume else None
