@@ -168,7 +168,12 @@ class ReferenceInnerLoop:
         quarter = quarter_mass * (GRAVITY_M_S2 + k_vz * (self._cmd_vz - vz)) / tilt
 
         # X mixer: rotors FL (+d,+d, spin +), FR (+d,-d, -), RR (-d,-d, +), RL (-d,+d, -);
-        # saturation, then the first-order rotor lag.
+        # yaw cut to what fits after collective, roll and pitch; saturation; rotor lag.
+        b0, b1 = quarter + ax - ay, quarter - ax - ay
+        b2, b3 = quarter - ax + ay, quarter + ax + ay
+        yaw_max = min(f_max - b0, f_max - b2, b1, b3)
+        yaw_min = max(-b0, -b2, b1 - f_max, b3 - f_max)
+        az = max(min(az, max(yaw_max, 0.0)), min(yaw_min, 0.0))
         f = quarter + ax - ay + az
         f = 0.0 if f < 0.0 else (f_max if f > f_max else f)
         f0 = self._f0 + alpha * (f - self._f0)

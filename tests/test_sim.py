@@ -161,6 +161,21 @@ def test_yaw_rate_command_gives_that_rate() -> None:
     assert world.drone_full_states().body_rates[0] == pytest.approx([0.0, 0.0, 1.0], abs=0.02)
 
 
+def test_hard_yaw_switching_at_full_tilt_costs_neither_altitude_nor_attitude() -> None:
+    """Full roll and pitch with the yaw rate flipped between its limits every 0.1 s: yaw has
+    the mixer's lowest priority, so the climb command still holds and the tilt stays within
+    10 % of the command (before yaw desaturation the drone sank 0.8 m in 2 s)."""
+    world = start(make_scenario())
+    tilt, max_rate = world.params.max_tilt_rad, world.params.max_yaw_rate_rad_s
+    states = []
+    for k in range(60):
+        yaw_rate = max_rate if (k // 3) % 2 == 0 else -max_rate
+        states += fly(world, command(vz=0.2, roll=tilt, pitch=tilt, yaw_rate=yaw_rate), 1)
+    heights = np.array([s[0, PZ] for s in states])
+    assert heights[-1] - heights[0] == pytest.approx(0.2 * 59 / 30.0, abs=0.1)
+    assert np.max(np.abs([s[0, [ROLL, PITCH]] for s in states])) < 1.1 * tilt
+
+
 def test_terminal_speed_at_constant_tilt_is_g_tan_tilt_over_drag() -> None:
     """v_inf = g tan(tilt) / C; after 15 s = 6.5 / C the lag leaves exp(-6.5) < 0.2%."""
     tilt = math.radians(10.0)

@@ -9,7 +9,9 @@ What a Parrot autopilot does with a piloting command, run at the physics rate:
 - yaw: a rate loop on the Euler yaw rate;
 - vertical: a velocity loop on world vz whose collective thrust is divided by
   cos(roll) cos(pitch) so tilting does not lose altitude;
-- an X mixer to four rotor thrusts, each saturated to [0, max_thrust_to_weight m g / 4] and
+- an X mixer to four rotor thrusts, yaw with the lowest priority (its differential thrust is
+  cut to what fits after collective, roll and pitch, so hard yaw-rate commands never cost
+  altitude or attitude), each thrust saturated to [0, max_thrust_to_weight m g / 4] and
   lagged first-order with `rotor_time_constant_s`; the wrench applied to the body comes from
   the lagged thrusts.
 
@@ -124,14 +126,15 @@ def _drone_step(
     tilt = ca.fmax(r22, MIN_TILT_COMPENSATION)
     quarter = quarter_mass * (GRAVITY_M_S2 + VERTICAL_SPEED_GAIN_PER_S * (cmd_vz - vz)) / tilt
 
-    # X mixer: rotors FL (+d,+d, spin +), FR (+d,-d, -), RR (-d,-d, +), RL (-d,+d, -);
-    # saturation, then the first-order rotor lag.
-    demands = (
-        quarter + ax - ay + az,
-        quarter - ax - ay - az,
-        quarter - ax + ay + az,
-        quarter + ax + ay - az,
-    )
+    # X mixer: rotors FL (+d,+d, spin +), FR (+d,-d, -), RR (-d,-d, +), RL (-d,+d, -).
+    # Yaw has the lowest priority (as in PX4's and Parrot's mixers): its differential thrust
+    # is cut to what fits in [0, f_max] on every rotor after collective, roll and pitch.
+    b0, b1, b2, b3 = quarter + ax - ay, quarter - ax - ay, quarter - ax + ay, quarter + ax + ay
+    yaw_max = ca.fmin(ca.fmin(f_max - b0, f_max - b2), ca.fmin(b1, b3))
+    yaw_min = ca.fmax(ca.fmax(-b0, -b2), ca.fmax(b1 - f_max, b3 - f_max))
+    az = ca.fmax(ca.fmin(az, ca.fmax(yaw_max, 0.0)), ca.fmin(yaw_min, 0.0))
+    # Saturation, then the first-order rotor lag.
+    demands = (b0 + az, b1 - az, b2 + az, b3 - az)
     f0, f1, f2, f3 = (
         state[2 + i] + alpha * (ca.fmin(ca.fmax(f, 0.0), f_max) - state[2 + i])
         for i, f in enumerate(demands)
