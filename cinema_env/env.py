@@ -47,7 +47,13 @@ from cinema_env.costs import (
     targets_array,
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
-from cinema_env.observation import LOOKAHEAD_M, DroneView, ObservationLayout, build_observations
+from cinema_env.observation import (
+    LOOKAHEAD_M,
+    THETA_SEARCH_WINDOW_M,
+    DroneView,
+    ObservationLayout,
+    build_observations,
+)
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
@@ -67,9 +73,6 @@ _LOG = logging.getLogger(__name__)
 
 DEFAULT_SCENARIO = "house"
 """The library shot used when an env is made with no scenario: two drones, two actors."""
-THETA_SEARCH_WINDOW_M = 1.5
-"""theta* is searched within this distance of the previous theta* (m), so that a rail that
-passes near itself does not make the progress jump."""
 
 
 def resolve_scenario(scenario: str | Path | Scenario | None) -> Scenario:

@@ -18,12 +18,14 @@ import numpy as np
 from cinema_env.actors import ConstantVelocityKalmanFilter
 from cinema_env.costs import targets_array
 from cinema_env.hardware.link import DroneState
-from cinema_env.observation import DroneView, ObservationLayout, build_observation
+from cinema_env.observation import (
+    THETA_SEARCH_WINDOW_M,
+    DroneView,
+    ObservationLayout,
+    build_observation,
+)
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import BetaChange, FramingChange, RailChange, Scenario
-
-THETA_SEARCH_WINDOW_M = 1.5
-"""As the env: theta* is searched within this distance (m) of its previous value."""
 
 
 @dataclass
