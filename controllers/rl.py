@@ -32,6 +32,7 @@ import math
 import pickle
 import re
 import shlex
+import subprocess as sp
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -232,6 +233,21 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
     }
 
 
+def code_version() -> dict[str, Any]:
+    """The git commit of this checkout and its uncommitted changes under the code directories
+    (the env is developed concurrently: a run is reproducible only on the same code)."""
+    root = CHECKPOINTS_DIR.parent
+
+    def git(*args: str) -> str:
+        return sp.run(["git", *args], cwd=root, capture_output=True, text=True).stdout.strip()
+
+    try:
+        dirty = git("status", "--porcelain", "--", "cinema_env", "controllers", "scenarios")
+        return {"commit": git("rev-parse", "HEAD"), "dirty": dirty.splitlines()}
+    except OSError:
+        return {"commit": None, "dirty": []}
+
+
 def _mean(values: Sequence[float] | np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else math.nan
 
@@ -418,7 +434,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "seed": config.seed, "n_envs": config.n_envs, "slots_per_env": slots,
         "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
-        "termination_penalty": config.termination_penalty,
+        "termination_penalty": config.termination_penalty, "code": code_version(),
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
     }
