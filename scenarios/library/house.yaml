@@ -52,16 +52,16 @@ drones:
     yaw_deg: -158.0
     gimbal_pitch_deg: 10.0
     shot:
-      rail: [[4.6, -4.2, 2.8], [4.8, -6.0, 2.5], [5.5, -9.0, 2.2]]
+      rail: [[6.2, -4.0, 2.8], [6.5, -6.0, 2.5], [7.0, -9.0, 2.2]]
       beta: 0.0
       framing:
-        - {subject: 0, pixel: [285.0, 200.0], distance_m: 5.0}
+        - {subject: 0, pixel: [285.0, 200.0], distance_m: 6.5}
 events:
   - type: framing_change      # refocus: the door drone follows the second actor in
     time_s: 12.0
     drone: 1
     framing:
-      - {subject: 1, pixel: [571.0, 200.0], distance_m: 5.0}
+      - {subject: 1, pixel: [571.0, 200.0], distance_m: 6.5}
   - type: framing_change      # the wide drone frames both actors as they come out
     time_s: 16.0              # in single file towards it: both near the image centre
     drone: 0
