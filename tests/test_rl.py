@@ -34,7 +34,10 @@ from controllers.vec_adapter import HELD_OUT_SEED_BASE, ParallelVecEnv, SeedStre
 from scenarios import load
 from scenarios.cli import main
 
-COMMITTED = ["ppo_dolly", "sac_dolly", "ppo_two_drone_visibility", "sac_two_drone_visibility"]
+COMMITTED = [
+    "ppo_dolly", "ppo_dolly_shaped", "sac_dolly", "ppo_two_drone_visibility",
+    "sac_two_drone_visibility",
+]
 
 
 def short(name: str, duration_s: float) -> Scenario:
