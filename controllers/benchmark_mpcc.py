@@ -42,7 +42,7 @@ def benchmark_scenario(n_drones: int) -> Scenario:
 
 
 def run_one(
-    n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 2
+    n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1
 ) -> dict[str, Any]:
     """One closed-loop run; the solver is built (or taken from the cache) before timing."""
     scenario = benchmark_scenario(n_drones)
@@ -94,7 +94,7 @@ def run_one(
 
 def run_benchmark(
     drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
-    steps: int = 300, rti_steps: int = 2,
+    steps: int = 300, rti_steps: int = 1,
 ) -> dict[str, list[dict[str, Any]]]:
     """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s)."""
     return {"results": [run_one(d, s, steps, 0, rti_steps) for d in drones for s in solvers]}
@@ -105,7 +105,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", type=int, nargs="+", default=[1, 2, 3, 4])
     parser.add_argument("--solvers", nargs="+", choices=SOLVER_NAMES, default=list(SOLVER_NAMES))
     parser.add_argument("--steps", type=int, default=300, help="control steps per run")
-    parser.add_argument("--rti-steps", type=int, default=2, help="Gauss-Newton steps per RTI")
+    parser.add_argument("--rti-steps", type=int, default=1, help="Gauss-Newton steps per RTI")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 

@@ -111,9 +111,10 @@ class MPCCPolicy:
     speed (a negative lower bound lets framing pull the drone back along its rail). A shifted
     plan serves as fallback for at most `max_shifted_steps` control steps (it goes stale as
     the plant departs from it), then the drone brakes to a hover. The RTI takes `rti_steps`
-    Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from); with
-    one step, the benchmark's four-drone shot lags the converged NLP and crashes a drone, two
-    steps match it.
+    Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from). One
+    step is the real-time iteration proper; in the four-drone benchmark it flies with no
+    collision and a lower closed-loop cost than two (a crash seen with one step came from the
+    simulator's yaw mixing, since fixed).
     """
 
     def __init__(
@@ -122,7 +123,7 @@ class MPCCPolicy:
         cooperation: Cooperation = "sequential", intrinsics: Intrinsics = BEBOP2_INTRINSICS,
         params: QuadrotorParams = DEFAULT_PARAMS, rail_speed_m_s: tuple[float, float] | None = None,
         slack_tolerance: float = 0.3, alarm_slack: float = 0.6, alarm_after: int = 5,
-        resync_distance_m: float = 1.0, max_shifted_steps: int = 5, rti_steps: int = 2,
+        resync_distance_m: float = 1.0, max_shifted_steps: int = 5, rti_steps: int = 1,
         rti_cold_steps: int = 10,
         cache: SolverCache = SOLVER_CACHE,
     ) -> None:
