@@ -134,3 +134,13 @@ def test_local_and_ray_executors_give_identical_results(tmp_path) -> None:
     payload = json.loads((tmp_path / "results.json").read_text())
     assert len(payload["records"]) == 4 and payload["versions"]["casadi"].startswith("3.8")
     assert markdown_table(local).count("\n") == 4
+
+
+def test_mutual_visibility_from_segmentation_masks_matches_geometry_when_in_plain_view() -> None:
+    """two_drone_visibility starts with the close-up drone in the middle of the wide drone's
+    image: the rendered mask sees it, as the geometric test does."""
+    geometric = run_episode(EpisodeSpec("two_drone_visibility", "hover", 0, max_steps=3))
+    masked = run_episode(EpisodeSpec("two_drone_visibility", "hover", 0, max_steps=3, masks=True))
+    for record in (geometric, masked):
+        assert record["drones"]["drone_1"]["mutual_visibility_fraction"] == 1.0
+        assert record["drones"]["drone_0"]["mutual_visibility_fraction"] == 0.0
