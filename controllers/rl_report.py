@@ -36,7 +36,6 @@ def plot_curves(runs: Sequence[Path], png: Path) -> None:
         mean, std = results.mean(axis=1), results.std(axis=1)
         axes.plot(steps, mean, marker="o", markersize=3, label=run.name)
         axes.fill_between(steps, mean - std, mean + std, alpha=0.2)
-    axes.set_yscale("symlog", linthresh=100.0)
     axes.set_xlabel("timesteps (drone-steps)")
     axes.set_ylabel("held-out return per drone (env reward)")
     axes.grid(alpha=0.3)
