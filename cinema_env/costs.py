@@ -63,8 +63,11 @@ class CostWeights:
     """lambda on the L1 norm of the ellipsoid slacks (stage-separable exact penalty)."""
     slack_l2: float = 1.0e3
     """Quadratic slack penalty added to the L1 term for a strictly convex slack subproblem."""
-    collision_penalty: float = 100.0
-    """Explicit reward penalty per control step with a real collision (env only)."""
+    collision_penalty: float = 1.0e4
+    """Explicit reward penalty (env only) on the step a drone collides or leaves the flight
+    volume. Every stage cost is positive, so ending a take early saves the cost of the rest of
+    it: the penalty must dwarf what a poor but complete take costs, or learners crash on
+    purpose (they did at 100). 1e4 is 3-4 orders above a well-framed step's cost."""
 
     def vector(self) -> np.ndarray:
         """The weights as numbers in field order (WEIGHT_SIZE,), the solver's parameter."""

@@ -8,9 +8,9 @@ Kalman filter per actor; every drone gets the observation of `cinema_env.observa
 
 Reward of drone i = -(stage cost + input cost) of MATH.md, evaluated on the simulated (true)
 state with `cinema_env.costs.stage_cost_terms` — the very function the MPCC minimises — minus
-`CostWeights.collision_penalty` on a step with a real collision. Progress along the rail is
-measured at the closest point theta* (so the lag error is zero except beyond the rail's ends)
-and theta_dot is the rate of theta*.
+`CostWeights.collision_penalty` on a step with a real collision or a flight out of the
+volume. Progress along the rail is measured at the closest point theta* (so the lag error is
+zero except beyond the rail's ends) and theta_dot is the rate of theta*.
 
 Episodes end for every drone at once: terminated when any drone touches the ground, an
 obstacle, an actor or another drone, or leaves the flight volume (a crash ruins the take);
@@ -318,8 +318,10 @@ class CinemaParallelEnv(ParallelEnv):
         events = [contacts.for_drone(i) for i in range(len(self.possible_agents))]
         states, velocities = self._states.copy(), self._velocities.copy()
         rewards = {
-            agent: -terms["total"] - (penalty if drone_events else 0.0)
-            for agent, terms, drone_events in zip(self.agents, all_terms, events, strict=True)
+            agent: -terms["total"] - (penalty if drone_events or left_volume[i] else 0.0)
+            for i, (agent, terms, drone_events) in enumerate(
+                zip(self.agents, all_terms, events, strict=True)
+            )
         }
         terminations = dict.fromkeys(self.agents, crashed)
         truncations = dict.fromkeys(self.agents, truncated)

@@ -143,11 +143,12 @@ def test_leaving_the_flight_volume_terminates() -> None:
     env.reset(seed=0)
     up = {"drone_0": np.array([1.0, 0, 0, 0, 0, 0], dtype=np.float32)}
     for _ in range(90):
-        _, _, terminations, _, infos = env.step(up)
+        _, rewards, terminations, _, infos = env.step(up)
         if terminations["drone_0"]:
             break
     assert terminations["drone_0"] and infos["drone_0"]["left_volume"]
     assert infos["drone_0"]["true_state"][2] > 2.5
+    assert rewards["drone_0"] <= -env.weights.collision_penalty
 
 
 def test_truncation_at_the_duration_marks_time_limit() -> None:
