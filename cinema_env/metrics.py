@@ -8,7 +8,6 @@ depth and camera distance, and every other drone's pixel and depth. Frames as in
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from cinema_env.camera import Intrinsics, camera_rotation, project
 from cinema_env.model import PX, PZ
@@ -43,15 +42,4 @@ def framing_geometry(
         ca.vertcat(*subject_distances) if subject_distances else ca.SX(0, 1),
         ca.horzcat(*other_pixels) if other_pixels else ca.SX(2, 0),
         ca.vertcat(*other_depths) if other_depths else ca.SX(0, 1),
-    )
-
-
-def in_image_mask(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """Boolean (n,) mask: in front of the camera and inside the image, for pixels (2,n)."""
-    pixels = np.asarray(pixels, dtype=float).reshape(2, -1)
-    depths = np.atleast_1d(np.asarray(depths, dtype=float))
-    return (
-        (depths > 0)
-        & (pixels[0] >= 0) & (pixels[0] < intrinsics.width_px)
-        & (pixels[1] >= 0) & (pixels[1] < intrinsics.height_px)
     )
