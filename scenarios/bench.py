@@ -9,11 +9,12 @@ the same seeds give the same records with either, except wall-clock timings.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
-from scenarios.loader import names
-from scenarios.policies import DEFAULT_POLICIES
+from scenarios.loader import ScenarioError, load, names
+from scenarios.policies import DEFAULT_POLICIES, POLICY_NAMES
 from scenarios.report import markdown_table, write_report
 from scenarios.suite import episode_specs, run_suite
 
@@ -35,9 +36,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="allow rl:PATH checkpoints from outside checkpoints/")
 
 
+def _check(scenario_names: list[str], policies: list[str]) -> str | None:
+    """The first problem with the requested scenarios or policies, before any worker starts."""
+    for name in scenario_names:
+        try:
+            load(name)
+        except (ScenarioError, FileNotFoundError) as error:
+            return str(error)
+    for policy in policies:
+        if not (policy in POLICY_NAMES or policy.startswith("rl:")):
+            return f"unknown policy {policy!r}; known: {', '.join(POLICY_NAMES)} or rl:PATH"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     scenario_names = args.scenarios.split(",") if args.scenarios else names()
     policies = args.policies.split(",") if args.policies else list(DEFAULT_POLICIES)
+    problem = _check(scenario_names, policies)
+    if problem is not None:
+        print(f"cinema bench: {problem}", file=sys.stderr)
+        return 2
     specs = episode_specs(
         scenario_names, policies, range(args.seeds), max_steps=args.max_steps, masks=args.masks,
         trusted=args.trusted,

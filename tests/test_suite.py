@@ -144,3 +144,12 @@ def test_mutual_visibility_from_segmentation_masks_matches_geometry_when_in_plai
     for record in (geometric, masked):
         assert record["drones"]["drone_1"]["mutual_visibility_fraction"] == 1.0
         assert record["drones"]["drone_0"]["mutual_visibility_fraction"] == 0.0
+
+
+def test_bench_cli_names_a_bad_scenario_or_policy_before_running(tmp_path, capsys) -> None:
+    from scenarios.cli import main
+
+    assert main(["bench", "--scenarios", "nope", "--out", str(tmp_path)]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(["bench", "--scenarios", "dolly", "--policies", "mpc", "--out", str(tmp_path)]) == 2
+    assert "unknown policy 'mpc'" in capsys.readouterr().err
