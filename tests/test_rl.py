@@ -35,7 +35,7 @@ from scenarios import load
 from scenarios.cli import main
 
 COMMITTED = [
-    "ppo_dolly", "ppo_dolly_shaped", "sac_dolly", "ppo_two_drone_visibility",
+    "ppo_dolly", "sac_dolly", "ppo_two_drone_visibility",
     "sac_two_drone_visibility",
 ]
 
