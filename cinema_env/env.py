@@ -52,6 +52,7 @@ from cinema_env.observation import (
     THETA_SEARCH_WINDOW_M,
     DroneView,
     ObservationLayout,
+    agent_names,
     build_observations,
 )
 from cinema_env.rails import VirtualRail
@@ -98,12 +99,8 @@ def _has_display() -> bool:
     return True
 
 
-def agent_names(n_drones: int) -> list[str]:
-    """`drone_0 … drone_{n-1}`."""
-    return [f"drone_{i}" for i in range(n_drones)]
-
-
-def _make_motion(spec: ActorSpec, scenario: Scenario, seed: int) -> ActorMotion:
+def make_actor_motion(spec: ActorSpec, scenario: Scenario, seed: int) -> ActorMotion:
+    """The seeded motion generator of an actor (random walks avoid the scenario's obstacles)."""
     motion = spec.motion
     if isinstance(motion, RandomMotion):
         obstacles = primitive_obstacles(scenario.obstacles)
@@ -227,7 +224,7 @@ class CinemaParallelEnv(ParallelEnv):
                 motion.reset(s)
         else:
             self._motions = [
-                _make_motion(spec, scenario, s)
+                make_actor_motion(spec, scenario, s)
                 for spec, s in zip(scenario.actors, actor_seeds, strict=True)
             ]
         noise = scenario.sensor_noise.actor_position_std_m

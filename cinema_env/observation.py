@@ -43,6 +43,24 @@ OBSERVATION_BOUND = 1.0e4
 learners get a proper Box. Values are never clipped: a set far beyond 10 km is not supported."""
 
 
+def agent_name(index: int) -> str:
+    """The agent name of drone `index`: ``drone_<index>``."""
+    return f"drone_{index}"
+
+
+def agent_names(n_drones: int) -> list[str]:
+    """`drone_0 … drone_{n-1}`."""
+    return [agent_name(i) for i in range(n_drones)]
+
+
+def agent_index(agent: str) -> int:
+    """Drone index of an agent name ``drone_<i>``."""
+    prefix, _, number = agent.rpartition("_")
+    if prefix != "drone" or not number.isdigit():
+        raise ValueError(f"agent names are 'drone_<index>', got {agent!r}")
+    return int(number)
+
+
 @dataclass(frozen=True)
 class ObservationLayout:
     """Named slices of the observation vector for `n_subjects` subjects and `n_drones` drones."""

@@ -60,14 +60,6 @@ class PolicyStats:
     """Persistent trouble (several fallbacks in a row or a large slack): a runner may land."""
 
 
-def agent_index(agent: str) -> int:
-    """Drone index of an agent name ``drone_<i>``."""
-    prefix, _, number = agent.rpartition("_")
-    if prefix != "drone" or not number.isdigit():
-        raise ValueError(f"agent names are 'drone_<index>', got {agent!r}")
-    return int(number)
-
-
 def velocity_tracking_action(
     velocity_xy: np.ndarray, yaw_rad: float, velocity_xy_ref: np.ndarray, vz_ref_m_s: float,
     gain_per_s: float, params: QuadrotorParams = DEFAULT_PARAMS,

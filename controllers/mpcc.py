@@ -44,10 +44,10 @@ from cinema_env.model import (
     YAW,
     QuadrotorParams,
 )
-from cinema_env.observation import ObservationLayout, model_state
+from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
 from cinema_env.rails import local_rail
 from cinema_env.scene import Scenario
-from controllers.base import Fallback, PolicyStats, agent_index, brake_action
+from controllers.base import Fallback, PolicyStats, brake_action
 from controllers.mpcc_problem import (
     N_CONTROLS,
     THETA,
@@ -168,7 +168,7 @@ class MPCCPolicy:
     @property
     def fallback_counts(self) -> dict[str, dict[str, int]]:
         """Per agent: how many steps used each of "none", "shifted", "hover"."""
-        return {f"drone_{i}": dict(m.counts) for i, m in enumerate(self._memory)}
+        return {agent_name(i): dict(m.counts) for i, m in enumerate(self._memory)}
 
     def plans(self) -> dict[str, np.ndarray]:
         """Each drone's latest planned positions (N+1, 3), world ENU, at t + k dt_s."""
@@ -176,7 +176,7 @@ class MPCCPolicy:
         for i, memory in enumerate(self._memory):
             if memory.plan is not None:
                 problem = self._solvers[i].problem
-                result[f"drone_{i}"] = memory.plan[problem.state_index[:, PX : PZ + 1]]
+                result[agent_name(i)] = memory.plan[problem.state_index[:, PX : PZ + 1]]
         return result
 
     def inject_failure(self, agent: str, steps: int = 1) -> None:
@@ -197,8 +197,8 @@ class MPCCPolicy:
                 memory.plan_age += 1
         actions, stats = {}, {}
         for i in sorted(fields):
-            action, stats[f"drone_{i}"] = self._act_one(i, fields[i])
-            actions[f"drone_{i}"] = action.astype(np.float32)
+            action, stats[agent_name(i)] = self._act_one(i, fields[i])
+            actions[agent_name(i)] = action.astype(np.float32)
         self.last_stats = stats
         return actions
 

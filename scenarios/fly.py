@@ -17,11 +17,12 @@ import logging
 import threading
 import time
 
-from cinema_env.env import _make_motion, resolve_scenario
+from cinema_env.env import make_actor_motion, resolve_scenario
 from cinema_env.hardware.mavlink import FLAVORS, MavlinkConfig, MavlinkLink, ThrustMap
 from cinema_env.hardware.runner import HardwareRunner
 from cinema_env.hardware.safety import SafeLink, SafetyConfig
 from cinema_env.hardware.subjects import MocapSubjects
+from cinema_env.observation import agent_names
 from cinema_env.scene import Scenario
 
 _LOG = logging.getLogger("cinema.fly")
@@ -56,7 +57,7 @@ def _policy(name: str, scenario: Scenario) -> object:
 def _play_script(scenario: Scenario, subjects: MocapSubjects, runner: HardwareRunner,
                  stop: threading.Event) -> None:
     """Push the scripted actors' positions at 100 Hz, at the runner's shot time."""
-    motions = [_make_motion(spec, scenario, seed=i) for i, spec in enumerate(scenario.actors)]
+    motions = [make_actor_motion(spec, scenario, seed=i) for i, spec in enumerate(scenario.actors)]
     shot_time = 0.0
     while not stop.wait(0.01):
         start = runner.start_time_s
@@ -72,7 +73,7 @@ def _play_script(scenario: Scenario, subjects: MocapSubjects, runner: HardwareRu
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     scenario = resolve_scenario(args.scenario)
-    agents = [f"drone_{i}" for i in range(len(scenario.drones))]
+    agents = agent_names(len(scenario.drones))
     if len(args.mavlink_port) != len(agents):
         _LOG.error("%s has %d drones: give %d --mavlink-port", scenario.name, len(agents),
                    len(agents))

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.base import HoverPolicy, RandomPolicy, agent_index
+from cinema_env.observation import agent_index
+from controllers.base import HoverPolicy, RandomPolicy
 from controllers.heuristic import HeuristicPolicy
 from tests.test_mpcc import ModelLoop, walking_subject_loop
 

@@ -22,6 +22,7 @@ from cinema_env.observation import (
     THETA_SEARCH_WINDOW_M,
     DroneView,
     ObservationLayout,
+    agent_names,
     build_observation,
 )
 from cinema_env.rails import VirtualRail
@@ -42,7 +43,7 @@ class ShotObserver:
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
-        self.agents = [f"drone_{i}" for i in range(len(scenario.drones))]
+        self.agents = agent_names(len(scenario.drones))
         self.layout = ObservationLayout(len(scenario.actors), len(scenario.drones))
         self.time_s = 0.0
         self.progress = np.zeros(len(scenario.drones))
