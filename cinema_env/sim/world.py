@@ -110,12 +110,19 @@ class World:
         self._bodies: dict[int, BodyInfo] = {}
         self._collector: ContactCollector | None = None
         self._loops = InnerLoops(params, self._dt, len(scenario.drones))
+        self._pack_measurements = struct.Struct(
+            f"{MEASUREMENT_SIZE * len(scenario.drones)}d"
+        ).pack_into
+        """Packs every drone's read-out (`InnerLoops.measurements`) at once."""
         self._gimbals = [Gimbal(params) for _ in scenario.drones]
         self._positions: list[tuple[float, ...]] = []
         """Drone centres of mass (m, world) at the last read-out; their orientations and
         velocities are the rows of `self._loops.measurements`."""
         self._actor_positions = np.zeros((len(scenario.actors), 3))
         """Actor body centres (m, world) at the end of the last step."""
+        self._path_fractions = np.arange(1, self._substeps + 1)[:, None, None] / self._substeps
+        """(substeps, 1, 1): the fraction of a control step done at the end of each physics
+        step, at which the actors' linear motion is sampled."""
         self._physics_steps = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -224,42 +231,42 @@ class World:
         """
         if self._collector is None:
             raise RuntimeError("World.step() called before reset()")
-        u = np.clip(np.asarray(commands, dtype=float), -self._u_max, self._u_max)
+        u_max = self._u_max
+        u = np.minimum(np.maximum(np.asarray(commands, dtype=float), -u_max), u_max)
         if u.shape != (len(self._drone_ids), INPUT_DIM):
             raise ValueError(
                 f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {u.shape}"
             )
         cid = self._cid
         dt = self._dt
-        n = self._substeps
         loops = self._loops
         loops.commands[:] = u[:, :COMMAND_SIZE].ravel()
+        duration = self._substeps * dt
         for gimbal, row in zip(self._gimbals, u.tolist(), strict=True):
-            gimbal.advance(row[U_GIMBAL_PITCH_RATE], row[U_GIMBAL_YAW_RATE], n * dt)
+            gimbal.advance(row[U_GIMBAL_PITCH_RATE], row[U_GIMBAL_YAW_RATE], duration)
 
         actor_ids = self._actor_ids
         start = self._actor_positions
         end = np.array(actor_positions, dtype=float).reshape(len(actor_ids), 3)
         velocities = np.asarray(actor_velocities, dtype=float).reshape(len(actor_ids), 3)
+        reset_velocity = pb.resetBaseVelocity
         for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
-            pb.resetBaseVelocity(uid, v, _ZERO3, physicsClientId=cid)
+            reset_velocity(uid, v, _ZERO3, cid)
         # Actor positions at the end of every physics step, (substeps, K, 3) as lists.
-        fractions = np.arange(1, n + 1)[:, None, None] / n
-        actor_path = (start + fractions * (end - start)).tolist()
+        actor_path = (start + self._path_fractions * (end - start)).tolist()
         self._actor_positions = end
 
         # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
         # 0.4 microseconds per call); the last argument is always the physicsClientId. The
-        # read-out is packed into the inner loops' measurement buffer for the next step.
+        # read-out of every drone is packed at once into the inner loops' measurement buffer
+        # for the next step.
         uids = self._drone_ids
-        drone_rows = [
-            (j, uid, WRENCH_SIZE * j, 8 * MEASUREMENT_SIZE * j) for j, uid in enumerate(uids)
-        ]
+        drone_rows = [(uid, WRENCH_SIZE * j) for j, uid in enumerate(uids)]
         positions = self._positions
         advance = loops.advance
         wrenches = loops.wrenches
         measurements = loops.measurements
-        pack = _MEASUREMENT.pack_into
+        pack = self._pack_measurements
         collector = self._collector
         get_pose = pb.getBasePositionAndOrientation
         get_velocity = pb.getBaseVelocity
@@ -275,15 +282,19 @@ class World:
                 reset_pose(uid, p, _IDENTITY_QUATERNION, cid)
             advance()
             w = wrenches.tolist()
-            for j, uid, k, _ in drone_rows:
-                apply_force(uid, -1, w[k : k + 3], positions[j], world_frame, cid)
+            for (uid, k), centre in zip(drone_rows, positions, strict=True):
+                apply_force(uid, -1, w[k : k + 3], centre, world_frame, cid)
                 apply_torque(uid, -1, w[k + 3 : k + 6], world_frame, cid)
             step_simulation(cid)
             steps += 1
-            for j, uid, _, offset in drone_rows:
+            read: list[float] = []
+            for j, uid in enumerate(uids):
                 positions[j], orientation = get_pose(uid, cid)
                 linear, angular = get_velocity(uid, cid)
-                pack(measurements, offset, *orientation, *linear, *angular)
+                read += orientation
+                read += linear
+                read += angular
+            pack(measurements, 0, *read)
             contacts = get_contacts(physicsClientId=cid)
             if contacts:
                 collector.add(contacts, steps * dt)
