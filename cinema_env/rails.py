@@ -170,9 +170,11 @@ class VirtualRail:
             if hess <= 1e-9:
                 break
             step = grad / hess
-            theta = min(max(theta - step, lo), hi)
-            if abs(step) < 1e-9:
-                break
+            clamped = min(max(theta - step, lo), hi)
+            # A bound that holds theta where it was is a fixed point: later steps repeat.
+            if abs(step) < 1e-9 or clamped == theta:
+                return clamped
+            theta = clamped
         return theta
 
     def translated(self, offset: np.ndarray) -> VirtualRail:
