@@ -43,6 +43,8 @@ from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import (
     COST_TERM_NAMES,
     DEFAULT_WEIGHTS,
+    TARGET_SIZE,
+    WEIGHT_SIZE,
     CostWeights,
     targets_array,
 )
@@ -193,7 +195,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: tuple[np.ndarray, ...] | None = None
-        """Stacked targets, weights, betas and framed masks of every shot; None after an edit."""
+        """Every shot's framed masks and distance targets (M, K), with the evaluator's inputs
+        of targets, weights and betas written; None after an edit."""
         self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
         volume = self.scenario.flight_volume
         self._volume_corners = (np.asarray(volume.min_corner), np.asarray(volume.max_corner))
@@ -472,41 +475,44 @@ class CinemaParallelEnv(ParallelEnv):
     ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
         """Every drone's cost terms and ground-truth metrics, in one compiled evaluation.
 
-        `progress` is every drone's theta* (m), at which the rails are evaluated.
+        `progress` is every drone's theta* (m), at which the rails are evaluated. The
+        evaluator's inputs are flat column-major arrays (`team_step_terms`' shapes), filled in
+        place; the shots' constants are written only after an edit.
         """
         m, k = len(self.possible_agents), len(self.scenario.actors)
         shots = self._shots
+        if self._team_evaluator is None:
+            self._team_evaluator = team_step_terms.evaluator(
+                self._states.T, actions.T, theta_dots, self._subjects_true.T,
+                np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
+                np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
+            )
+            self._team_constants = None
+        evaluator = self._team_evaluator
+        inputs = evaluator.inputs
         if self._team_constants is None:
             self._team_constants = (
-                np.column_stack([shot.targets.ravel(order="F") for shot in shots]),
-                np.column_stack([shot.weights_vector for shot in shots]),
-                np.array([shot.beta for shot in shots]),
                 np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, k),
                 np.array([shot.targets[2] for shot in shots]).reshape(m, k),
             )
-        targets, weights, betas, framed, distance_targets = self._team_constants
-        frames = np.array(
-            [
-                shot.rail.frame(theta, LOOKAHEAD_M)[0:6]
-                for shot, theta in zip(shots, progress, strict=True)
-            ]
-        )
-        rail_points, rail_tangents = frames[:, 0:3].T, frames[:, 3:6].T
-        if self._team_evaluator is None:
-            self._team_evaluator = team_step_terms.evaluator(
-                self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
-                rail_points, rail_tangents, weights, betas, self.intrinsics, self.params,
-            )
+            inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
+            inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
+            inputs[8][:] = [shot.beta for shot in shots]
+        framed, distance_targets = self._team_constants
+        frames = [
+            shot.rail.frame(theta, LOOKAHEAD_M) for shot, theta in zip(shots, progress, strict=True)
+        ]
+        inputs[0][:] = self._states.ravel()
+        inputs[1][:] = actions.ravel()
+        inputs[2][:] = theta_dots
+        inputs[3][:] = self._subjects_true.ravel()
+        inputs[5][:] = [v for frame in frames for v in frame[0:3]]
+        inputs[6][:] = [v for frame in frames for v in frame[3:6]]
+        evaluator.evaluate()
+        # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows).
         terms, errors, in_frame, distances, in_view, rail_errors, _ = (
-            np.reshape(value, shape).T
-            for value, shape in zip(
-                self._team_evaluator(
-                    self._states.T, actions.T, theta_dots, self._subjects_true.T, targets,
-                    rail_points, rail_tangents, weights, betas,
-                ),
-                [(6, m), (k, m), (k, m), (k, m), (m - 1, m), (2, m), (2 * k, m)],
-                strict=True,
-            )
+            value.reshape(m, -1) if value.size else value.reshape(m, 0)
+            for value in evaluator.outputs
         )
         framing_errors = np.where(framed, errors, np.nan)
         distance_errors = np.where(framed, distances - distance_targets, np.nan)

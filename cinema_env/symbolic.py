@@ -96,22 +96,11 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
             by_identity[fast_key] = evaluator
         return evaluator(args)
 
-    def evaluator(*args: Any) -> Callable[..., Any]:
-        """A fast numeric callable for arguments shaped like `args` (constants fixed).
-
-        Hot loops call it with the numeric arguments only, in order, skipping the per-call
-        cache look-up of the plain call; the formula runs as `native` machine code.
-        """
-        compiled = _NumericEvaluator(fn, args, compile_native=True)
-        positions = compiled.numeric_positions
-
-        def call(*numeric: Any) -> Any:
-            full = list(args)
-            for position, value in zip(positions, numeric, strict=True):
-                full[position] = value
-            return compiled(tuple(full))
-
-        return call
+    def evaluator(*args: Any) -> _NumericEvaluator:
+        """The formula for arguments shaped like `args` (constants fixed) as `native` machine
+        code, for hot loops that fill its `inputs` and read its `outputs` in place around
+        `evaluate()`, skipping the per-call look-up and conversions of the plain call."""
+        return _NumericEvaluator(fn, args, compile_native=True)
 
     wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
     wrapper.evaluator = evaluator  # type: ignore[attr-defined]
@@ -166,7 +155,6 @@ class _NumericEvaluator:
     ) -> None:
         self.keep_alive: list[Any] = []
         self._numeric = [i for i, a in enumerate(args) if _is_numeric(a)]
-        self.numeric_positions = tuple(self._numeric)
         symbols = {i: ca.SX.sym(f"a{i}", *_shape_of(args[i])) for i in self._numeric}
         result = fn(*[symbols.get(i, a) for i, a in enumerate(args)])
         self._is_tuple = isinstance(result, tuple)
@@ -175,25 +163,31 @@ class _NumericEvaluator:
         if compile_native:
             self.function = native(self.function)
         self._input_shapes = [_shape_of(args[i]) for i in self._numeric]
-        self._inputs = [np.zeros(r * c) for r, c in self._input_shapes]
+        self.inputs = tuple(np.zeros(r * c) for r, c in self._input_shapes)
+        """One flat column-major array per numeric argument, in order."""
         self._output_shapes = [o.shape for o in outputs]
-        self._outputs = [np.zeros(r * c) for r, c in self._output_shapes]
+        self.outputs = tuple(np.zeros(r * c) for r, c in self._output_shapes)
+        """One flat column-major array per output, overwritten by every evaluation."""
         self._buffer, self._trigger = self.function.buffer()
-        for k, array in enumerate(self._inputs):
+        for k, array in enumerate(self.inputs):
             self._buffer.set_arg(k, memoryview(array))
-        for k, array in enumerate(self._outputs):
+        for k, array in enumerate(self.outputs):
             self._buffer.set_res(k, memoryview(array))
+
+    def evaluate(self) -> None:
+        """Evaluate on the current `inputs` into `outputs`."""
+        self._trigger()
 
     def __call__(self, args: tuple[Any, ...]) -> Any:
         for k, i in enumerate(self._numeric):
             value = args[i]
             if isinstance(value, np.ndarray) and value.ndim == 2:
                 value = value.ravel(order="F")
-            self._inputs[k][:] = value
+            self.inputs[k][:] = value
         self._trigger()
         results = [
             _unpack(array, shape)
-            for array, shape in zip(self._outputs, self._output_shapes, strict=True)
+            for array, shape in zip(self.outputs, self._output_shapes, strict=True)
         ]
         return tuple(results) if self._is_tuple else results[0]
 
