@@ -193,24 +193,28 @@ def build_observations(
     `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
     `other_positions` (N, M-1, 3): for each view, the other drones' positions (world).
     """
-    subjects = np.asarray(subject_estimates, dtype=float).ravel().tolist()
-    others = np.asarray(other_positions, dtype=float).reshape(len(drones), -1).tolist()
-    # Absolute values row by row in plain floats, then the "rel" entries shifted by the
-    # drone's position in one product.
-    rows = [
+    n = len(drones)
+    slices = layout.slices
+    obs = np.empty((n, layout.size))
+    # Field blocks for all views at once; the rail and framing block (contiguous from
+    # rail_progress to framing) row by row in plain floats. Then the "rel" entries are
+    # shifted by the drone's position in one product.
+    for name in ("position", "velocity", "attitude", "gimbal"):
+        obs[:, slices[name]] = [getattr(d, name) for d in drones]
+    obs[:, slices["subjects"]] = np.asarray(subject_estimates, dtype=float).ravel()
+    obs[:, slices["rail_progress"].start : slices["framing"].stop] = [
         [
-            *d.position, *d.velocity, *d.attitude, *d.gimbal, *subjects,
             d.rail_progress, d.rail.length,
             *d.rail.frame(d.rail_progress, LOOKAHEAD_M),
             d.beta, time_remaining_s, 0.0,
             *d.rail.solver_parameters(
                 d.rail_progress, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
             ).tolist(),
-            *d.targets.T.ravel().tolist(), *other,
+            *d.targets.T.ravel().tolist(),
         ]
-        for d, other in zip(drones, others, strict=True)
+        for d in drones
     ]
-    obs = np.array(rows, dtype=float).reshape(len(drones), layout.size)
+    obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
     obs -= obs[:, layout.slices["position"]] @ layout.relative_axes
     closest = obs[:, layout.slices["rail_closest"]]
     obs[:, layout.slices["rail_contour_error"]] = np.sqrt(
