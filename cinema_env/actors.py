@@ -401,7 +401,8 @@ class ConstantVelocityKalmanFilter:
         self.process_accel_std_m_s2 = float(process_accel_std_m_s2)
         self.measurement_std_m = float(measurement_std_m)
         self.initial_velocity_std_m_s = float(initial_velocity_std_m_s)
-        self._x: np.ndarray | None = None
+        self._x: list[float] | None = None
+        """(p, v) in plain floats (the arithmetic of 3-vectors is cheaper so, and the same)."""
         self._p2 = (0.0, 0.0, 0.0)
         """Per-axis covariance (var p, cov p-v, var v)."""
 
@@ -413,17 +414,17 @@ class ConstantVelocityKalmanFilter:
     @property
     def state(self) -> np.ndarray:
         """Estimated (p, v) (6,), world ENU, m and m/s (a copy)."""
-        return self._require().copy()
+        return np.array(self._require())
 
     @property
     def position(self) -> np.ndarray:
         """Estimated position (3,), world ENU, m."""
-        return self._require()[:3].copy()
+        return np.array(self._require()[:3])
 
     @property
     def velocity(self) -> np.ndarray:
         """Estimated velocity (3,), world ENU, m/s."""
-        return self._require()[3:].copy()
+        return np.array(self._require()[3:])
 
     @property
     def covariance(self) -> np.ndarray:
@@ -432,7 +433,7 @@ class ConstantVelocityKalmanFilter:
         pp, pv, vv = self._p2
         return np.kron(np.array([[pp, pv], [pv, vv]]), np.eye(3))
 
-    def _require(self) -> np.ndarray:
+    def _require(self) -> list[float]:
         if self._x is None:
             raise RuntimeError("the Kalman filter has no state yet: call reset() or update()")
         return self._x
@@ -440,13 +441,13 @@ class ConstantVelocityKalmanFilter:
     def reset(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """Set the state to a position (3,) and velocity (3,) (default 0) with prior covariance."""
         v = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
-        self._x = np.concatenate([np.asarray(position, dtype=float), v])
+        self._x = np.concatenate([np.asarray(position, dtype=float), v]).tolist()
         self._p2 = (self.measurement_std_m**2, 0.0, self.initial_velocity_std_m_s**2)
 
     def predict(self, dt_s: float) -> None:
         """Propagate the estimate by `dt_s` seconds: x ← F x, P ← F P Fᵀ + Q."""
-        x = self._require()
-        x[:3] += dt_s * x[3:]
+        px, py, pz, vx, vy, vz = self._require()
+        self._x = [px + dt_s * vx, py + dt_s * vy, pz + dt_s * vz, vx, vy, vz]
         pp, pv, vv = self._p2
         q = self.process_accel_std_m_s2**2
         self._p2 = (
@@ -461,13 +462,17 @@ class ConstantVelocityKalmanFilter:
         if self._x is None:
             self.reset(z)
             return
+        zx, zy, zz = z.tolist()
+        px, py, pz, vx, vy, vz = self._x
         pp, pv, vv = self._p2
         r = self.measurement_std_m**2
         s = pp + r
         k_p, k_v = pp / s, pv / s
-        innovation = z - self._x[:3]
-        self._x[:3] += k_p * innovation
-        self._x[3:] += k_v * innovation
+        ix, iy, iz = zx - px, zy - py, zz - pz
+        self._x = [
+            px + k_p * ix, py + k_p * iy, pz + k_p * iz,
+            vx + k_v * ix, vy + k_v * iy, vz + k_v * iz,
+        ]
         # Joseph form (I - K H) P (I - K H)^T + K R K^T, per axis.
         a = 1.0 - k_p
         self._p2 = (
@@ -478,6 +483,6 @@ class ConstantVelocityKalmanFilter:
 
     def predict_positions(self, n_steps: int, dt_s: float) -> np.ndarray:
         """The planner's prediction ``p + k dt v`` for k = 0 .. n_steps - 1, shape (n_steps, 3)."""
-        x = self._require()
+        x = np.array(self._require())
         k = np.arange(n_steps, dtype=float)[:, None]
         return x[:3] + k * dt_s * x[3:]

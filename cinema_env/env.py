@@ -199,7 +199,9 @@ class CinemaParallelEnv(ParallelEnv):
         of targets, weights and betas written; None after an edit."""
         self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
         volume = self.scenario.flight_volume
-        self._volume_corners = (np.asarray(volume.min_corner), np.asarray(volume.max_corner))
+        self._volume_corners = (
+            tuple(float(v) for v in volume.min_corner), tuple(float(v) for v in volume.max_corner)
+        )
 
     # -- spaces --------------------------------------------------------------------------------
 
@@ -308,7 +310,10 @@ class CinemaParallelEnv(ParallelEnv):
         self._progress = np.array(progress)
         theta_dot = (self._progress - previous) / dt
         low, high = self._volume_corners
-        left_volume = (~np.all((positions >= low) & (positions <= high), axis=1)).tolist()
+        left_volume = [
+            not (low[0] <= x <= high[0] and low[1] <= y <= high[1] and low[2] <= z <= high[2])
+            for x, y, z in positions.tolist()
+        ]
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         observations = self._observations(progress)
@@ -430,7 +435,7 @@ class CinemaParallelEnv(ParallelEnv):
             if array is not None and array.shape == (len(self.possible_agents), 6) and bool(
                 np.isfinite(array).all()
             ):
-                return np.clip(array, -1.0, 1.0, out=array)
+                return np.minimum(np.maximum(array, -1.0, out=array), 1.0, out=array)
         array = np.zeros((len(self.possible_agents), 6))
         for agent in self.agents:
             if agent not in actions:
