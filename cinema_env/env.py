@@ -52,10 +52,9 @@ from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, h
 from cinema_env.observation import (
     LOOKAHEAD_M,
     THETA_SEARCH_WINDOW_M,
-    DroneView,
     ObservationLayout,
     agent_names,
-    build_observations,
+    observation_rows,
 )
 from cinema_env.rails import TeamThetaSearch, VirtualRail
 from cinema_env.reward import team_step_terms
@@ -555,7 +554,9 @@ class CinemaParallelEnv(ParallelEnv):
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
         states = self._states
         m = len(self.possible_agents)
-        own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:8]], axis=1)
+        own = np.concatenate(
+            [states[:, 0:3], self._velocities, states[:, 5:8], states[:, 8:10]], axis=1
+        )
         # One draw per noisy field and drone, in the order drone 0 position, velocity,
         # attitude, drone 1 position, ... (the fields without noise draw nothing).
         stds = [
@@ -566,16 +567,11 @@ class CinemaParallelEnv(ParallelEnv):
             draws = self._rng.standard_normal((m, len(noisy), 3))
             for column, f in enumerate(noisy):
                 own[:, 3 * f : 3 * f + 3] += stds[f] * draws[:, column]
-        views = [
-            DroneView(
-                own[i, 0:3], own[i, 3:6], own[i, 6:9], states[i, 8:10], shot.rail, progress[i],
-                shot.beta, shot.targets,
-            )
-            for i, shot in enumerate(self._shots)
-        ]
-        rows = build_observations(
-            self.layout, views, estimates, states[self._others, 0:3].reshape(m, -1, 3),
-            remaining,
+        shots = self._shots
+        rows = observation_rows(
+            self.layout, own, [shot.rail for shot in shots], progress,
+            [shot.beta for shot in shots], [shot.targets for shot in shots], estimates,
+            states[self._others, 0:3].reshape(m, -1, 3), remaining,
         )
         return dict(zip(self.possible_agents, rows, strict=True))
 

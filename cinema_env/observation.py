@@ -193,26 +193,50 @@ def build_observations(
     `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
     `other_positions` (N, M-1, 3): for each view, the other drones' positions (world).
     """
-    n = len(drones)
+    own = np.array(
+        [np.concatenate([d.position, d.velocity, d.attitude, d.gimbal]) for d in drones],
+        dtype=float,
+    ).reshape(len(drones), -1)
+    return observation_rows(
+        layout, own, [d.rail for d in drones], [d.rail_progress for d in drones],
+        [d.beta for d in drones], [d.targets for d in drones], subject_estimates,
+        other_positions, time_remaining_s,
+    )
+
+
+def observation_rows(
+    layout: ObservationLayout,
+    own: np.ndarray,
+    rails: Sequence[VirtualRail],
+    rail_progress: Sequence[float],
+    betas: Sequence[float],
+    targets: Sequence[np.ndarray],
+    subject_estimates: np.ndarray,
+    other_positions: np.ndarray,
+    time_remaining_s: float,
+) -> np.ndarray:
+    """`build_observations` from arrays: (N, layout.size) float32 for N drones.
+
+    `own` (N, 11): position, velocity, attitude, gimbal of each drone (world; the layout's
+    leading fields, in its order);
+    per drone its rail, theta* (m), beta and (TARGET_SIZE, K) framing targets;
+    `subject_estimates` (K, 6) and `other_positions` (N, M-1, 3) as in `build_observations`.
+    """
+    n = len(rails)
     slices = layout.slices
     obs = np.empty((n, layout.size))
-    # Field blocks for all views at once; the rail and framing block (contiguous from
+    # Field blocks for all drones at once; the rail and framing block (contiguous from
     # rail_progress to framing) row by row in plain floats. Then the "rel" entries are
     # shifted by the drone's position in one product.
-    for name in ("position", "velocity", "attitude", "gimbal"):
-        obs[:, slices[name]] = [getattr(d, name) for d in drones]
+    obs[:, slices["position"].start : slices["gimbal"].stop] = own
     obs[:, slices["subjects"]] = np.asarray(subject_estimates, dtype=float).ravel()
     obs[:, slices["rail_progress"].start : slices["framing"].stop] = [
         [
-            d.rail_progress, d.rail.length,
-            *d.rail.frame(d.rail_progress, LOOKAHEAD_M),
-            d.beta, time_remaining_s, 0.0,
-            *d.rail.solver_parameters(
-                d.rail_progress, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
-            ).tolist(),
-            *d.targets.T.ravel().tolist(),
+            theta, rail.length, *rail.frame(theta, LOOKAHEAD_M), beta, time_remaining_s, 0.0,
+            *rail.solver_parameters(theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M).tolist(),
+            *target.T.ravel().tolist(),
         ]
-        for d in drones
+        for rail, theta, beta, target in zip(rails, rail_progress, betas, targets, strict=True)
     ]
     obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
     obs -= obs[:, layout.slices["position"]] @ layout.relative_axes
