@@ -56,7 +56,7 @@ from cinema_env.observation import (
     agent_names,
     observation_rows,
 )
-from cinema_env.rails import TeamThetaSearch, VirtualRail
+from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
     ActorSpec,
@@ -191,8 +191,6 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = np.zeros((n_drones, 3))
         self._renderer: Any = None
         self._team_evaluator: Any = None
-        self._theta_search: TeamThetaSearch | None = None
-        """theta* search over the live rails (rebuilt when a rail is replaced)."""
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: tuple[np.ndarray, ...] | None = None
@@ -304,11 +302,10 @@ class CinemaParallelEnv(ParallelEnv):
         self._read_drones()
         positions = self._states[:, :3]
         previous = self._progress.tolist()
-        rails = [shot.rail for shot in self._shots]
-        search = self._theta_search
-        if search is None or any(a is not b for a, b in zip(search.rails, rails, strict=True)):
-            search = self._theta_search = TeamThetaSearch(rails)
-        progress = search.closest_thetas(positions, previous, THETA_SEARCH_WINDOW_M)
+        progress = [
+            shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
+            for shot, p, prev in zip(self._shots, positions, previous, strict=True)
+        ]
         self._progress = np.array(progress)
         theta_dot = (self._progress - previous) / dt
         low, high = self._volume_corners

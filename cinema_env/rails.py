@@ -13,8 +13,6 @@ already built solver.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -66,7 +64,7 @@ class VirtualRail:
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self._window_cache: dict[tuple[float, float, float], np.ndarray] = {}
-        self._knot_spacing = float(self._theta_samples[1])
+        self._knot_spacing = self._theta_samples[1]
         self._n_pieces = n_samples - 1
         self._knots = self._theta_samples.tolist()
         self._coefficients = np.transpose(self._spline.c, (1, 2, 0)).tolist()
@@ -213,57 +211,6 @@ class VirtualRail:
             cached = self.local_parameters(q, behind_m + _WINDOW_QUANTUM_M, ahead_m)
             self._window_cache[key] = cached
         return cached
-
-
-class TeamThetaSearch:
-    """`VirtualRail.closest_theta` with `near` and `window_m` for M drones on M rails at once.
-
-    The dense sample search of every drone runs in one vectorised pass over the rails' samples
-    stacked into one table (padded to the longest rail); each drone's window, the first-index
-    tie rule and the Newton refinement are those of `closest_theta`, so the results are the
-    same numbers.
-    """
-
-    def __init__(self, rails: Sequence[VirtualRail]) -> None:
-        self.rails = tuple(rails)
-        longest = max(len(r._theta_samples) for r in self.rails)
-        self._table = np.full((len(self.rails), longest, 3), np.inf)
-        for m, rail in enumerate(self.rails):
-            self._table[m, : len(rail._samples)] = rail._samples
-        self._rows = np.arange(len(self.rails))[:, None]
-
-    def closest_thetas(
-        self, positions: np.ndarray, nears: Sequence[float], window_m: float
-    ) -> list[float]:
-        """theta* (m) of world positions (M, 3), each within `window_m` of its `nears` (m)."""
-        bounds = []
-        for rail, near in zip(self.rails, nears, strict=True):
-            spacing = rail._knot_spacing
-            lo = max(0, int((near - window_m) / spacing))
-            hi = min(len(rail._theta_samples), int((near + window_m) / spacing) + 2)
-            bounds.append((lo, hi))
-        width = max(hi - lo for lo, hi in bounds)
-        if width <= 0:
-            return [r.closest_theta(p) for r, p in zip(self.rails, positions, strict=True)]
-        lows = np.array([lo for lo, _ in bounds])
-        highs = np.array([hi for _, hi in bounds])
-        columns = lows[:, None] + np.arange(width)
-        offsets = self._table[self._rows, np.minimum(columns, self._table.shape[1] - 1)]
-        offsets -= positions[:, None, :]
-        distances = np.einsum("mij,mij->mi", offsets, offsets)
-        distances[columns >= highs[:, None]] = np.inf
-        nearest = (lows + np.argmin(distances, axis=1)).tolist()
-        result = []
-        for rail, p, (lo, hi), index in zip(
-            self.rails, positions.tolist(), bounds, nearest, strict=True
-        ):
-            if lo >= hi:
-                result.append(rail.closest_theta(np.array(p)))
-                continue
-            best = float(rail._theta_samples[index])
-            result.append(rail._newton(p, best, best - 2 * _SAMPLE_SPACING_M,
-                                       best + 2 * _SAMPLE_SPACING_M))
-        return result
 
 
 def _chord_spline(points: np.ndarray) -> CubicSpline:

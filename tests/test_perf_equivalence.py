@@ -22,7 +22,7 @@ from cinema_env.observation import (
     ObservationLayout,
     build_observations,
 )
-from cinema_env.rails import TeamThetaSearch, VirtualRail
+from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingTarget
 from cinema_env.sim.inner_loop import (
     COMMAND_SIZE,
@@ -299,25 +299,3 @@ def test_batched_observations_match_the_field_by_field_reference() -> None:
     for view, row, other in zip(views, batch, others, strict=True):
         expected = reference_observation(layout, view, estimates, other, 12.5)
         np.testing.assert_allclose(row, expected, rtol=1e-6, atol=1e-6)
-
-
-def test_team_theta_search_matches_closest_theta() -> None:
-    """The vectorised search gives every drone the number `closest_theta` gives it, on rails
-    of different lengths, with windows clipped at the rails' ends and a window past the end."""
-    rng = np.random.default_rng(3)
-    rails = [
-        VirtualRail(np.array([[0.0, 0.0, 2.0], [6.0, 1.0, 2.5], [9.0, 5.0, 2.0]])),
-        VirtualRail(np.array([[0.0, -3.0, 2.0], [20.0, -3.0, 2.0]])),
-        VirtualRail(np.array([[1.0, 1.0, 1.0], [1.5, 1.2, 1.1]])),
-    ]
-    search = TeamThetaSearch(rails)
-    for _ in range(200):
-        nears = [float(rng.uniform(-1.0, r.length + 2.0)) for r in rails]
-        positions = np.array(
-            [r.point(min(max(t, 0.0), r.length)) for r, t in zip(rails, nears, strict=True)]
-        ) + rng.normal(0.0, 0.5, size=(3, 3))
-        expected = [
-            r.closest_theta(p, near=t, window_m=1.5)
-            for r, p, t in zip(rails, positions, nears, strict=True)
-        ]
-        assert search.closest_thetas(positions, nears, 1.5) == expected
