@@ -64,7 +64,8 @@ class VirtualRail:
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self._window_cache: dict[tuple[float, float, float], np.ndarray] = {}
-        self._knot_spacing = self._theta_samples[1]
+        self._knot_spacing = float(self._theta_samples[1])
+        self._n_samples = n_samples
         self._n_pieces = n_samples - 1
         self._knots = self._theta_samples.tolist()
         self._coefficients = np.transpose(self._spline.c, (1, 2, 0)).tolist()
@@ -104,9 +105,31 @@ class VirtualRail:
         last = self._last_frame
         if last is not None and last[0] == theta and last[1] == ahead_m:
             return last[2]
-        values = self._piece(theta, 0) + self._piece(theta, 1)
+        # `_piece` inlined: one piece look-up serves s and s'.
+        length, spacing, last_piece = self.length, self._knot_spacing, self._n_pieces - 1
+        knots, coefficients = self._knots, self._coefficients
+        t = min(max(theta, 0.0), length)
+        i = min(int(t / spacing), last_piece)
+        d = t - knots[i]
+        (a3, a2, a1, a0), (b3, b2, b1, b0), (c3, c2, c1, c0) = coefficients[i]
+        values = [
+            ((a3 * d + a2) * d + a1) * d + a0,
+            ((b3 * d + b2) * d + b1) * d + b0,
+            ((c3 * d + c2) * d + c1) * d + c0,
+            (3.0 * a3 * d + 2.0 * a2) * d + a1,
+            (3.0 * b3 * d + 2.0 * b2) * d + b1,
+            (3.0 * c3 * d + 2.0 * c2) * d + c1,
+        ]
         for a in ahead_m:
-            values += self._piece(theta + a, 0)
+            t = min(max(theta + a, 0.0), length)
+            i = min(int(t / spacing), last_piece)
+            d = t - knots[i]
+            (a3, a2, a1, a0), (b3, b2, b1, b0), (c3, c2, c1, c0) = coefficients[i]
+            values += (
+                ((a3 * d + a2) * d + a1) * d + a0,
+                ((b3 * d + b2) * d + b1) * d + b0,
+                ((c3 * d + c2) * d + c1) * d + c0,
+            )
         self._last_frame = (theta, ahead_m, values)
         return values
 
@@ -134,15 +157,15 @@ class VirtualRail:
         A dense sample search seeds a few Newton steps on (s - p) . s' = 0.
         """
         p = np.asarray(position, dtype=float)
-        lo_index, hi_index = 0, len(self._theta_samples)
+        lo_index, hi_index = 0, self._n_samples
         if near is not None and window_m is not None:
             lo_index = max(0, int((near - window_m) / self._knot_spacing))
             hi_index = min(hi_index, int((near + window_m) / self._knot_spacing) + 2)
             if lo_index >= hi_index:
-                lo_index, hi_index = 0, len(self._theta_samples)
+                lo_index, hi_index = 0, self._n_samples
         offsets = self._samples[lo_index:hi_index] - p
-        nearest = lo_index + int(np.argmin(np.einsum("ij,ij->i", offsets, offsets)))
-        best = float(self._theta_samples[nearest])
+        nearest = lo_index + int(np.einsum("ij,ij->i", offsets, offsets).argmin())
+        best = self._knots[nearest]
         return self._newton(p.tolist(), best, best - 2 * _SAMPLE_SPACING_M,
                             best + 2 * _SAMPLE_SPACING_M)
 
