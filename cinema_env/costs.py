@@ -12,7 +12,7 @@ solver built once takes new values without a rebuild: weights travel as `CostWei
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass, fields
+from dataclasses import dataclass, fields
 
 import casadi as ca
 import numpy as np
@@ -71,7 +71,7 @@ class CostWeights:
 
     def vector(self) -> np.ndarray:
         """The weights as numbers in field order (WEIGHT_SIZE,), the solver's parameter."""
-        return np.array(astuple(self), dtype=float)
+        return np.array([getattr(self, f.name) for f in fields(self)], dtype=float)
 
     def replace(self, **changes: float) -> CostWeights:
         """A copy with some weights changed; unknown names raise ValueError."""

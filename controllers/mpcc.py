@@ -41,8 +41,11 @@ from cinema_env.model import (
     INPUT_DIM,
     PX,
     PZ,
+    STATE_DIM,
     YAW,
     QuadrotorParams,
+    action_to_input,
+    discrete_step,
 )
 from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
 from cinema_env.rails import local_rail
@@ -51,9 +54,9 @@ from controllers.base import Fallback, PolicyStats, brake_action
 from controllers.mpcc_problem import (
     N_CONTROLS,
     THETA,
+    THETA_DOT,
     MPCCProblem,
     ProblemConfig,
-    augmented_step,
 )
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
 
@@ -196,8 +199,9 @@ class MPCCPolicy:
                 memory.plan = self._shift(i, memory.plan)
                 memory.plan_age += 1
         actions, stats = {}, {}
+        weights = self.weights.vector()
         for i in sorted(fields):
-            action, stats[agent_name(i)] = self._act_one(i, fields[i])
+            action, stats[agent_name(i)] = self._act_one(i, fields[i], weights)
             actions[agent_name(i)] = action.astype(np.float32)
         self.last_stats = stats
         return actions
@@ -207,8 +211,12 @@ class MPCCPolicy:
         the stage after the last one simulated with the last input held."""
         problem = self._solvers[drone].problem
         z, v = w[problem.state_index], w[problem.input_index]
-        z_after = augmented_step(z[-1], v[-1], self.dt_s, self.params)
-        z_ext = np.vstack([z, np.asarray(z_after).ravel()])
+        x_after = discrete_step(
+            z[-1, :STATE_DIM], action_to_input(v[-1, :INPUT_DIM], self.params), self.dt_s,
+            self.params,
+        )
+        theta_after = z[-1, THETA] + self.dt_s * v[-1, THETA_DOT]
+        z_ext = np.vstack([z, np.append(x_after, theta_after)])
         v_ext = np.vstack([v, v[-1]])
         s = self.shift_fraction
         shifted = np.empty_like(w)
@@ -252,7 +260,9 @@ class MPCCPolicy:
         lo, hi = max(0.0, rail[0] - rail[1]), min(rail[2], rail[0] + rail[1])
         return float(np.clip(theta, lo, hi))
 
-    def _act_one(self, drone: int, fields: dict[str, np.ndarray]) -> tuple[np.ndarray, PolicyStats]:
+    def _act_one(
+        self, drone: int, fields: dict[str, np.ndarray], weights: np.ndarray
+    ) -> tuple[np.ndarray, PolicyStats]:
         memory = self._memory[drone]
         solver = self._solvers[drone]
         problem = solver.problem
@@ -265,7 +275,7 @@ class MPCCPolicy:
         subjects = fields["subjects"].copy()
         subjects[:, 0:3] += fields["position"]
         p = problem.layout.pack(
-            x0, theta0, subjects, rail, fields["framing"], self.weights.vector(),
+            x0, theta0, subjects, rail, fields["framing"], weights,
             float(fields["beta"][0]), self._others(drone, fields),
         )
         if memory.fail_next > 0:

@@ -4,7 +4,7 @@ Every run-time quantity is a parameter, so a live rail, framing, beta or weight 
 subject estimates and other drones' new plans reach a built solver as numbers (no rebuild).
 
 Augmented state ``z`` (NZ,) = ``[x (10,), theta (m)]``; augmented input ``v`` (nv,) =
-``[a (6,) normalised action, theta_dot (m/s), slacks (K subjects, then J other drones)]``.
+``[a (6,) normalised action, theta_dot (m/s), zeta (one slack, when there is an ellipsoid)]``.
 Decision variables are ordered ``w = [z0 v0 z1 v1 ... z_{N-1} v_{N-1} zN]`` and constraints
 ``[gap0, path0, gap1, path1, ..., gap_{N-1}, path_{N-1}]`` (the order that fatrop's structure
 detection and hpipm need), where ``path0`` starts with ``z0 - z0_param = 0``.
@@ -15,10 +15,14 @@ the terminal stage needs no inputs (hpipm allows none there) and no slack sits u
 fixed initial state. When the control period is shorter than the planning step, stage 0 also
 constrains the state one control period ahead (the only piece of a plan that is flown).
 
-Slack norm (**choice**; MATH.md writes lambda ||zeta||_inf): the penalty is
-``slack_l1 sum(zeta) + slack_l2 sum(zeta^2)``, an exact L1 penalty plus a small quadratic term.
-It is stage-separable; an infinity norm couples all stages through one extra variable and
-breaks the block structure that fatrop and hpipm exploit.
+Slack norm (**choice**; MATH.md writes lambda ||zeta||_inf): each stage has one slack zeta_k
+shared by all its ellipsoid rows (every subject and every other drone), so zeta_k is the
+stage's largest violation: the infinity norm over the ellipsoids of a stage. Over the stages
+the penalty is ``slack_l1 sum_k zeta_k + slack_l2 sum_k zeta_k^2``, an exact L1 penalty plus a
+small quadratic term. It is stage-separable (one infinity norm over the whole horizon couples
+all stages through one extra variable and breaks the block structure that fatrop and hpipm
+exploit), and one slack instead of one per ellipsoid keeps the QP's input dimension at 8 for
+any number of drones, which is what the structured solvers' cost grows with.
 
 The objective calls `cinema_env.costs.stage_cost_terms`, the function the env's reward uses:
 stage cost ``J_k + u_k^T R u_k`` for k < N and terminal cost ``a_N J_N`` (zero action and rail
@@ -87,12 +91,18 @@ class ProblemConfig:
     params: QuadrotorParams = DEFAULT_PARAMS
 
     @property
-    def n_slacks(self) -> int:
+    def n_ellipsoids(self) -> int:
+        """Ellipsoid rows per protected state: every subject, then every other drone."""
         return self.n_subjects + self.n_others
 
     @property
+    def n_slacks(self) -> int:
+        """Slacks per stage: one shared by all ellipsoids of the stage (none without any)."""
+        return min(1, self.n_ellipsoids)
+
+    @property
     def nv(self) -> int:
-        """Augmented input size: action, theta_dot, one slack per subject and other drone."""
+        """Augmented input size: action, theta_dot and the stage's slack."""
         return N_CONTROLS + self.n_slacks
 
 
@@ -236,7 +246,7 @@ class MPCCProblem:
                 constraints.append(
                     self._ellipsoids(z_protected, stage, position, velocity, par["others"], slacks)
                 )
-                equality += [False] * config.n_slacks
+                equality += [False] * config.n_ellipsoids
         a_terminal = _weight(weights, "terminal")
         zero_action = ca.SX.zeros(INPUT_DIM)
         terminal_args = stage_args(n, z[n], zero_action, ca.SX(0))
@@ -251,22 +261,24 @@ class MPCCProblem:
         self.ubg = np.where(self.equality, 0.0, np.inf)
         n_first = 2 if first_fraction < 1.0 else 1
         self.ng_per_stage = (
-            [NZ + n_first * config.n_slacks] + [config.n_slacks] * (n - 1) + [0]
+            [NZ + n_first * config.n_ellipsoids] + [config.n_ellipsoids] * (n - 1) + [0]
         )
         """Path constraints per stage 0..N (for the structured solvers)."""
         self.nu_per_stage = [nv] * n + [0]
+        self._bound_templates: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     def _ellipsoids(
         self, z: ca.SX, stage: float, subjects: ca.SX, velocities: ca.SX, others: ca.SX,
         slacks: ca.SX,
     ) -> ca.SX:
-        """value - 1 + slack >= 0 rows for every subject and other drone at a (fractional)
-        stage: subjects predicted at stage dt, other drones' plans interpolated linearly."""
+        """value - 1 + zeta >= 0 rows for every subject and other drone at a (fractional)
+        stage, all with the stage's one slack: subjects predicted at stage dt, other drones'
+        plans interpolated linearly."""
         config = self.config
         j_other, p = config.n_others, z[PX : PZ + 1]
         rows = [
             ellipsoid_value(p, subjects[:, s] + stage * config.dt_s * velocities[:, s],
-                            SUBJECT_ELLIPSOID) - 1 + slacks[s]
+                            SUBJECT_ELLIPSOID) - 1 + ca.sum1(slacks)
             for s in range(config.n_subjects)
         ]
         lower = int(np.floor(stage))
@@ -276,7 +288,7 @@ class MPCCProblem:
             if frac > 0:
                 center = (1 - frac) * center + frac * others[:, (lower + 1) * j_other + j]
             rows.append(
-                ellipsoid_value(p, center, DRONE_ELLIPSOID) - 1 + slacks[config.n_subjects + j]
+                ellipsoid_value(p, center, DRONE_ELLIPSOID) - 1 + ca.sum1(slacks)
             )
         return ca.vertcat(*rows)
 
@@ -287,23 +299,34 @@ class MPCCProblem:
         state box on z_1..z_N widened to contain x0 (a slightly out-of-box measured state must
         not make the plan infeasible). z_0 is free: path0 fixes it.
         """
+        template = self._bound_templates.get(rail_speed_m_s)
+        if template is None:
+            template = self._bound_templates[rail_speed_m_s] = self._bound_template(
+                rail_speed_m_s
+            )
+        lbw, ubw = template[0].copy(), template[1].copy()
         params = self.config.params
+        states = self.state_index[1:, :STATE_DIM]
+        lbw[states] = np.minimum(params.state_lower, x0)
+        ubw[states] = np.maximum(params.state_upper, x0)
         center, half, length = float(rail[0]), float(rail[1]), float(rail[2])
-        theta_lo, theta_hi = max(0.0, center - half), min(length, center + half)
-        lbz = np.append(np.minimum(params.state_lower, x0), theta_lo)
-        ubz = np.append(np.maximum(params.state_upper, x0), theta_hi)
+        thetas = self.state_index[1:, THETA]
+        lbw[thetas], ubw[thetas] = max(0.0, center - half), min(length, center + half)
+        return lbw, ubw
+
+    def _bound_template(self, rail_speed_m_s: tuple[float, float]
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds that depend on neither x0 nor the rail: inputs, slacks, free z_0."""
         lbv = np.concatenate(
             [-np.ones(INPUT_DIM), [rail_speed_m_s[0]], np.zeros(self.config.n_slacks)]
         )
         ubv = np.concatenate(
             [np.ones(INPUT_DIM), [rail_speed_m_s[1]], np.full(self.config.n_slacks, np.inf)]
         )
-        lbw, ubw = np.empty(self.n_w), np.empty(self.n_w)
-        lbw[self.state_index], ubw[self.state_index] = lbz, ubz
-        lbw[self.state_index[0]], ubw[self.state_index[0]] = -np.inf, np.inf
+        lbw, ubw = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
         lbw[self.input_index], ubw[self.input_index] = lbv, ubv
         return lbw, ubw
 
     def slack_values(self, w: np.ndarray) -> np.ndarray:
-        """(N, K + J) slacks of a solution w."""
+        """(N, 1) stage slacks of a solution w ((N, 0) without ellipsoids)."""
         return w[self.input_index[:, N_CONTROLS:]]

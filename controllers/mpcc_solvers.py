@@ -1,7 +1,7 @@
 """Solvers for `MPCCProblem`: real-time iteration (Gauss-Newton SQP + hpipm) and full NLPs.
 
 * ``"rti"``: real-time iteration (Diehl): a fixed number of Gauss-Newton SQP steps per control
-  step (`MPCCPolicy(rti_steps=...)`, 2 by default). One CasADi Function
+  step (`MPCCPolicy(rti_steps=...)`, 1 by default). Compiled code
   evaluates, at the shifted guess, the exact cost gradient, the Gauss-Newton Hessian
   ``2 J_r^T J_r`` of the residual form (block diagonal per stage), the constraints and their
   Jacobian; hpipm (Riccati-based interior point, ``mode: speed``) solves the structured QP in
@@ -21,6 +21,7 @@ from typing import Literal, Protocol
 import casadi as ca
 import numpy as np
 
+from cinema_env.symbolic import native
 from controllers.mpcc_problem import MPCCProblem
 
 SolverName = Literal["rti", "fatrop", "ipopt"]
@@ -28,6 +29,16 @@ SOLVER_NAMES: tuple[SolverName, ...] = ("rti", "fatrop", "ipopt")
 _QP_INFINITY = 1e3
 """Infinite QP bounds are replaced by this step size: hpipm's interior point then converges in
 about 10 iterations, where CasADi's default 1e8 makes it run out of its iteration budget."""
+
+
+HPIPM_OPTIONS = {
+    "mode": "speed", "iter_max": 50, "mu0": 0.1, "res_g_max": 1e-4, "res_b_max": 1e-6,
+    "res_d_max": 1e-6, "res_m_max": 1e-5,
+}
+"""hpipm's interior point in the RTI. `speed` mode removes rare 17 ms QPs. The initial barrier
+mu0 = 0.1 (speed mode's default is 10) suits these warm-started QPs, whose step is small:
+in the two-drone benchmark run the median solve fell from 2.6 ms (mu0 = 10) and 2.9 ms
+(mu0 = 1) to 2.0 ms with the same closed-loop cost; 1e-3 was slower again (2.4 ms)."""
 
 
 @dataclass
@@ -55,67 +66,92 @@ class Solver(Protocol):
 
 
 class RTISolver:
-    """Gauss-Newton SQP steps with a structured QP solved by hpipm."""
+    """Gauss-Newton SQP steps with a structured QP solved by hpipm.
+
+    One SQP step is one CasADi Function (`mpcc_rti_step`, an MX graph of two calls): an SX
+    function evaluates, at the iterate w, everything the QP needs in the step dw (the
+    Gauss-Newton Hessian, the cost gradient, the constraint Jacobian and the bounds shifted by
+    w and g(w)), and hpipm solves that QP. The SX function is compiled to machine code once
+    per configuration (`cinema_env.symbolic.native`, cached on disk; about 20 s the first
+    time): 0.05 ms per evaluation instead of 0.45 ms in CasADi's virtual machine. The step runs
+    through CasADi's buffer API over preallocated numpy arrays: SWIG's conversion of each
+    argument to a CasADi matrix and back costs about 0.7 ms per step with this problem's
+    sizes. The buffer's statistics are the QP's (success, return status, iterations). (A
+    buffer of the bare QP Function gives wrong steps from its second call on: the hpipm
+    interface adds into its outputs; the MX wrapper's buffer does not.)
+    """
 
     def __init__(self, problem: MPCCProblem, hessian_regularization: float = 1e-8) -> None:
         if problem.gap_sign != -1.0:
             raise ValueError("hpipm needs the gaps as F(z_k, v_k) - z_{k+1} (gap_sign = -1)")
         self.problem = problem
         w, p = problem.w, problem.p
+        lbw, ubw = ca.SX.sym("lbw", problem.n_w), ca.SX.sym("ubw", problem.n_w)
         jac_r = ca.jacobian(problem.residuals, w)
         hessian = 2 * ca.mtimes(jac_r.T, jac_r) + hessian_regularization * ca.SX.eye(problem.n_w)
-        gradient = ca.gradient(problem.f, w)
         jac_g = ca.jacobian(problem.g, w)
-        self._prepare = ca.Function(
-            "mpcc_rti_prepare", [w, p], [hessian, gradient, jac_g, problem.g],
+        prepare = ca.Function(
+            "mpcc_rti_prepare", [w, p, lbw, ubw],
+            [hessian, ca.gradient(problem.f, w), jac_g, problem.lbg - problem.g,
+             problem.ubg - problem.g, lbw - w, ubw - w],
             {"cse": True},
         )
+        prepare = native(prepare)
         n = problem.config.horizon
         options = {
             "N": n,
             "nx": [problem.state_index.shape[1]] * (n + 1),
             "nu": problem.nu_per_stage,
             "ng": problem.ng_per_stage,
-            "hpipm": {
-                "mode": "speed", "iter_max": 50, "res_g_max": 1e-4, "res_b_max": 1e-6,
-                "res_d_max": 1e-6, "res_m_max": 1e-5,
-            },
+            "hpipm": HPIPM_OPTIONS,
             "inf": _QP_INFINITY,
             "error_on_fail": False,
         }
-        self._qp = ca.conic(
-            "mpcc_qp", "hpipm",
-            {"h": self._prepare.sparsity_out(0), "a": self._prepare.sparsity_out(2)},
+        qp = ca.conic(
+            "mpcc_qp", "hpipm", {"h": prepare.sparsity_out(0), "a": prepare.sparsity_out(2)},
             options,
         )
-        self._lbg, self._ubg = problem.lbg, problem.ubg
+        symbols = [
+            ca.MX.sym(name, size)
+            for name, size in (("w", problem.n_w), ("p", problem.layout.size),
+                               ("lbw", problem.n_w), ("ubw", problem.n_w),
+                               ("lam_x0", problem.n_w), ("lam_a0", problem.g.shape[0]))
+        ]
+        h, g, a, lba, uba, lbx, ubx = prepare(*symbols[:4])
+        sol = qp(h=h, g=g, a=a, lba=lba, uba=uba, lbx=lbx, ubx=ubx,
+                 lam_x0=symbols[4], lam_a0=symbols[5])
+        self.step_function = ca.Function(
+            "mpcc_rti_step", symbols, [symbols[0] + sol["x"], sol["lam_x"], sol["lam_a"]]
+        )
+        self._inputs = [np.zeros(s.nnz()) for s in map(self.step_function.sparsity_in, range(6))]
+        self._outputs = [np.zeros(s.nnz()) for s in map(self.step_function.sparsity_out, range(3))]
+        self._buffer, self._run = self.step_function.buffer()
+        for i, array in enumerate(self._inputs):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(self._outputs):
+            self._buffer.set_res(i, memoryview(array))
 
     def solve(
         self, guess: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray, p: np.ndarray,
         lbw: np.ndarray, ubw: np.ndarray, sqp_steps: int,
     ) -> SolveResult:
-        w = guess.copy()
+        w_in, p_in, lbw_in, ubw_in, lam_x_in, lam_a_in = self._inputs
+        w_out, lam_x_out, lam_a_out = self._outputs
+        w_in[:], p_in[:], lbw_in[:], ubw_in[:] = guess, p, lbw, ubw
+        lam_x_in[:], lam_a_in[:] = lam_w, lam_g
         success, status, done = True, "ok", 0
         for _ in range(sqp_steps):
-            hessian, gradient, jac_g, g = self._prepare(w, p)
-            g = np.asarray(g).ravel()
+            if not (np.all(np.isfinite(w_in)) and np.all(np.isfinite(p_in))):
+                success, status = False, "non-finite QP data"
+                break
+            self._run()
             done += 1
-            try:
-                sol = self._qp(
-                    h=hessian, g=gradient, a=jac_g, lba=self._lbg - g, uba=self._ubg - g,
-                    lbx=lbw - w, ubx=ubw - w, lam_x0=lam_w, lam_a0=lam_g,
-                )
-            except RuntimeError as error:  # CasADi rejects ill-posed (e.g. NaN) QP data
-                return SolveResult(w, lam_w, lam_g, False, _first_line(error), done)
-            step = np.asarray(sol["x"]).ravel()
-            stats = self._qp.stats()
-            if not stats["success"] or not np.all(np.isfinite(step)):
+            stats = self._buffer.stats()
+            if not stats["success"] or not np.all(np.isfinite(w_out)):
                 success, status = False, str(stats.get("return_status", "qp failed"))
                 break
-            w = w + step
-            lam_w = np.asarray(sol["lam_x"]).ravel()
-            lam_g = np.asarray(sol["lam_a"]).ravel()
-        return SolveResult(w, lam_w, lam_g, success, status, done)
+            w_in[:], lam_x_in[:], lam_a_in[:] = w_out, lam_x_out, lam_a_out
+        return SolveResult(w_in.copy(), lam_x_in.copy(), lam_a_in.copy(), success, status, done)
 
 
 class NLPSolver:
