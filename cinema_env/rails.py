@@ -70,6 +70,12 @@ class VirtualRail:
         self._knots = self._theta_samples.tolist()
         self._coefficients = np.transpose(self._spline.c, (1, 2, 0)).tolist()
         """Per piece, per axis: the 4 polynomial coefficients, highest order first."""
+        self._newton_coefficients = [
+            tuple(v for c3, c2, c1, c0 in piece for v in (c3, c2, c1, c0, 3 * c3, 2 * c2, 6 * c3))
+            for piece in self._coefficients
+        ]
+        """Per piece: for x, y, z in turn c3, c2, c1, c0 and the derivatives' 3 c3, 2 c2, 6 c3
+        (the same products `_newton` would form)."""
         self._last_frame: tuple[float, tuple[float, ...], list[float]] | None = None
 
     def point(self, theta: float | np.ndarray) -> np.ndarray:
@@ -173,22 +179,25 @@ class VirtualRail:
         """Newton steps on g(theta) = (s - p) . s' within [lo, hi] ∩ [0, L], in plain floats."""
         lo, hi = max(lo, 0.0), min(hi, self.length)
         px, py, pz = p
+        spacing, last_piece, knots = self._knot_spacing, self._n_pieces - 1, self._knots
+        coefficients = self._newton_coefficients
         for _ in range(8):
-            i = min(int(theta / self._knot_spacing), self._n_pieces - 1)
-            d = theta - self._knots[i]
-            (a3, a2, a1, a0), (b3, b2, b1, b0), (c3, c2, c1, c0) = self._coefficients[i]
+            i = min(int(theta / spacing), last_piece)
+            d = theta - knots[i]
+            (a3, a2, a1, a0, a3x3, a2x2, a3x6, b3, b2, b1, b0, b3x3, b2x2, b3x6,
+             c3, c2, c1, c0, c3x3, c2x2, c3x6) = coefficients[i]
             rx = ((a3 * d + a2) * d + a1) * d + a0 - px
             ry = ((b3 * d + b2) * d + b1) * d + b0 - py
             rz = ((c3 * d + c2) * d + c1) * d + c0 - pz
-            tx = (3 * a3 * d + 2 * a2) * d + a1
-            ty = (3 * b3 * d + 2 * b2) * d + b1
-            tz = (3 * c3 * d + 2 * c2) * d + c1
+            tx = (a3x3 * d + a2x2) * d + a1
+            ty = (b3x3 * d + b2x2) * d + b1
+            tz = (c3x3 * d + c2x2) * d + c1
             grad = rx * tx + ry * ty + rz * tz
             hess = (
                 tx * tx + ty * ty + tz * tz
-                + rx * (6 * a3 * d + 2 * a2)
-                + ry * (6 * b3 * d + 2 * b2)
-                + rz * (6 * c3 * d + 2 * c2)
+                + rx * (a3x6 * d + a2x2)
+                + ry * (b3x6 * d + b2x2)
+                + rz * (c3x6 * d + c2x2)
             )
             if hess <= 1e-9:
                 break
