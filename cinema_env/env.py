@@ -130,9 +130,13 @@ class ShotState:
     targets: np.ndarray
     weights: CostWeights
     weights_vector: np.ndarray = field(init=False)
+    framing_row: list[float] = field(init=False)
+    """`targets` subject by subject, as the observation's framing field holds it (kept in step
+    with `targets` by `CinemaParallelEnv.set_framing`, as `weights_vector` with `weights`)."""
 
     def __post_init__(self) -> None:
         self.weights_vector = self.weights.vector()
+        self.framing_row = self.targets.T.ravel().tolist()
 
 
 class CinemaParallelEnv(ParallelEnv):
@@ -370,6 +374,7 @@ class CinemaParallelEnv(ParallelEnv):
         shot = self._shots[i]
         shot.framing = tuple(framing)
         shot.targets = targets_array(shot.framing, len(self.scenario.actors))
+        shot.framing_row = shot.targets.T.ravel().tolist()
         self._team_constants = None
 
     def set_beta(self, agent: str, beta: float) -> None:
@@ -567,7 +572,7 @@ class CinemaParallelEnv(ParallelEnv):
         shots = self._shots
         rows = observation_rows(
             self.layout, own, [shot.rail for shot in shots], progress,
-            [shot.beta for shot in shots], [shot.targets for shot in shots], estimates,
+            [shot.beta for shot in shots], [shot.framing_row for shot in shots], estimates,
             states[self._others, 0:3].reshape(m, -1, 3), remaining,
         )
         return dict(zip(self.possible_agents, rows, strict=True))

@@ -199,7 +199,8 @@ def build_observations(
     ).reshape(len(drones), -1)
     return observation_rows(
         layout, own, [d.rail for d in drones], [d.rail_progress for d in drones],
-        [d.beta for d in drones], [d.targets for d in drones], subject_estimates,
+        [d.beta for d in drones], [d.targets.T.ravel().tolist() for d in drones],
+        subject_estimates,
         other_positions, time_remaining_s,
     )
 
@@ -210,7 +211,7 @@ def observation_rows(
     rails: Sequence[VirtualRail],
     rail_progress: Sequence[float],
     betas: Sequence[float],
-    targets: Sequence[np.ndarray],
+    framing_rows: Sequence[Sequence[float]],
     subject_estimates: np.ndarray,
     other_positions: np.ndarray,
     time_remaining_s: float,
@@ -219,7 +220,8 @@ def observation_rows(
 
     `own` (N, 11): position, velocity, attitude, gimbal of each drone (world; the layout's
     leading fields, in its order);
-    per drone its rail, theta* (m), beta and (TARGET_SIZE, K) framing targets;
+    per drone its rail, theta* (m), beta and framing field (TARGET_SIZE K,): its
+    (TARGET_SIZE, K) targets subject by subject;
     `subject_estimates` (K, 6) and `other_positions` (N, M-1, 3) as in `build_observations`.
     """
     n = len(rails)
@@ -234,9 +236,11 @@ def observation_rows(
         [
             theta, rail.length, *rail.frame(theta, LOOKAHEAD_M), beta, time_remaining_s, 0.0,
             *rail.solver_parameters(theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M).tolist(),
-            *target.T.ravel().tolist(),
+            *framing,
         ]
-        for rail, theta, beta, target in zip(rails, rail_progress, betas, targets, strict=True)
+        for rail, theta, beta, framing in zip(
+            rails, rail_progress, betas, framing_rows, strict=True
+        )
     ]
     obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
     obs -= obs[:, layout.slices["position"]] @ layout.relative_axes
