@@ -139,6 +139,8 @@ class WaypointWalker:
         )
         self._phase_starts = [p.start_time_s for p in self._phases]
         self._t = 0.0
+        self._current: tuple[float, _Phase, float] | None = None
+        """(time, phase, time in phase) of the last `position` / `velocity` read."""
 
     def _plan(
         self, points: np.ndarray, speeds: np.ndarray, pauses: np.ndarray, lengths: np.ndarray
@@ -233,15 +235,24 @@ class WaypointWalker:
         """Time since the last reset (s)."""
         return self._t
 
+    def _current_phase(self) -> tuple[_Phase, float]:
+        """`_phase_at` the current time, looked up once per time."""
+        current = self._current
+        if current is None or current[0] != self._t:
+            current = self._current = (self._t, *self._phase_at(self._t))
+        return current[1], current[2]
+
     @property
     def position(self) -> np.ndarray:
         """Current position (3,), world ENU, m."""
-        return self.position_at(self._t)
+        phase, tau = self._current_phase()
+        return phase.start_point + phase.distance(tau) * phase.direction
 
     @property
     def velocity(self) -> np.ndarray:
         """Current velocity (3,), world ENU, m/s."""
-        return self.velocity_at(self._t)
+        phase, tau = self._current_phase()
+        return phase.speed(tau) * phase.direction
 
 
 class RandomWalker:
