@@ -264,8 +264,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
-        for kf, p in zip(self._filters, self._subjects_true, strict=True):
-            kf.update(self._measure(p))
+        for kf, z in zip(self._filters, self._measurements(), strict=True):
+            kf.update(z)
         self._read_drones()
         self._progress = np.array(
             [s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)]
@@ -300,9 +300,9 @@ class CinemaParallelEnv(ParallelEnv):
         time_s = self._step_count * dt
         if self._events:
             self._apply_events(time_s)
-        for kf, p in zip(self._filters, self._subjects_true, strict=True):
+        for kf, z in zip(self._filters, self._measurements(), strict=True):
             kf.predict(dt)
-            kf.update(self._measure(p))
+            kf.update(z)
         self._read_drones()
         positions = self._states[:, :3]
         previous = self._progress.tolist()
@@ -460,9 +460,13 @@ class CinemaParallelEnv(ParallelEnv):
             self._subjects_true[k] = motion.position
             self._subject_velocities[k] = motion.velocity
 
-    def _measure(self, position: np.ndarray) -> np.ndarray:
+    def _measurements(self) -> np.ndarray:
+        """(K, 3) mocap-like measurements of the actors' true positions (m, world): one draw
+        of the noise for all (the same numbers as one draw of 3 per actor, in actor order)."""
         std = self.scenario.sensor_noise.actor_position_std_m
-        return position + self._rng.normal(0.0, std, size=3) if std > 0 else position.copy()
+        if std > 0:
+            return self._subjects_true + self._rng.normal(0.0, std, size=self._subjects_true.shape)
+        return self._subjects_true.copy()
 
     def _read_drones(self) -> None:
         self._states = self._world.drone_states()
