@@ -323,7 +323,10 @@ class CinemaParallelEnv(ParallelEnv):
         all_terms, all_metrics = self._team_terms(action_array, theta_dot, progress)
         truncated = out_of_time and not crashed
         penalty = self.weights.collision_penalty
-        events = [contacts.for_drone(i) for i in range(len(self.possible_agents))]
+        events = (
+            [contacts.for_drone(i) for i in range(len(self.possible_agents))]
+            if contacts.events else [()] * len(self.possible_agents)
+        )
         states, velocities = self._states.copy(), self._velocities.copy()
         rewards = {
             agent: -terms["total"] - (penalty if drone_events or left_volume[i] else 0.0)

@@ -243,9 +243,9 @@ def observation_rows(
         )
     ]
     obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
-    obs -= obs[:, layout.slices["position"]] @ layout.relative_axes
-    closest = obs[:, layout.slices["rail_closest"]]
-    obs[:, layout.slices["rail_contour_error"]] = np.sqrt(
-        np.einsum("ij,ij->i", closest, closest)
-    )[:, None]
+    obs -= obs[:, slices["position"]] @ layout.relative_axes
+    closest = obs[:, slices["rail_closest"]]
+    np.sqrt(
+        np.einsum("ij,ij->i", closest, closest), out=obs[:, slices["rail_contour_error"].start]
+    )
     return obs.astype(np.float32)
