@@ -9,6 +9,8 @@ contact), min_separation_m between drone centres, framing_error_px_median over f
 subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of the env's cost
 total) and fallbacks (drone steps that did not apply a fresh plan).
 
+``--cooperation priority`` replaces Algorithm 2's sequential consensus by priority planning
+(drone i avoids and looks around only drones 0..i-1; paper Fig. 4), for comparison.
 ``cinema bench-mpcc --json`` prints ``{"results": [...]}``.
 """
 
@@ -25,7 +27,7 @@ import numpy as np
 
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Scenario
-from controllers.mpcc import MPCCPolicy
+from controllers.mpcc import Cooperation, MPCCPolicy
 from controllers.mpcc_solvers import SOLVER_NAMES, SolverName
 from scenarios.loader import load
 
@@ -42,11 +44,14 @@ def benchmark_scenario(n_drones: int) -> Scenario:
 
 
 def run_one(
-    n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1
+    n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1,
+    cooperation: Cooperation = "sequential",
 ) -> dict[str, Any]:
     """One closed-loop run; the solver is built (or taken from the cache) before timing."""
     scenario = benchmark_scenario(n_drones)
-    policy = MPCCPolicy(scenario, solver=solver, horizon=20, rti_steps=rti_steps)
+    policy = MPCCPolicy(
+        scenario, solver=solver, horizon=20, rti_steps=rti_steps, cooperation=cooperation
+    )
     env = CinemaParallelEnv(scenario)
     observations, _ = env.reset(seed=seed)
     policy.reset(seed)
@@ -78,6 +83,7 @@ def run_one(
         "drones": n_drones,
         "solver": solver,
         "rti_steps": rti_steps if solver == "rti" else None,
+        "cooperation": cooperation,
         "steps": len(step_ms),
         "solve_ms_median": float(np.median(solve_ms)),
         "solve_ms_p95": float(np.percentile(solve_ms, 95)),
@@ -94,10 +100,14 @@ def run_one(
 
 def run_benchmark(
     drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
-    steps: int = 300, rti_steps: int = 1,
+    steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
 ) -> dict[str, list[dict[str, Any]]]:
     """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s)."""
-    return {"results": [run_one(d, s, steps, 0, rti_steps) for d in drones for s in solvers]}
+    return {
+        "results": [
+            run_one(d, s, steps, 0, rti_steps, cooperation) for d in drones for s in solvers
+        ]
+    }
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -106,12 +116,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solvers", nargs="+", choices=SOLVER_NAMES, default=list(SOLVER_NAMES))
     parser.add_argument("--steps", type=int, default=300, help="control steps per run")
     parser.add_argument("--rti-steps", type=int, default=1, help="Gauss-Newton steps per RTI")
+    parser.add_argument(
+        "--cooperation", choices=("sequential", "priority"), default="sequential",
+        help="Algorithm 2 (every drone avoids all others) or priority planning (paper Fig. 4)",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; 0 on success."""
-    report = run_benchmark(args.drones, args.solvers, args.steps, args.rti_steps)
+    report = run_benchmark(
+        args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation
+    )
     if args.json:
         print(json.dumps(report, indent=2))
         return 0

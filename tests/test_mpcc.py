@@ -250,6 +250,26 @@ def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
     assert loop.theta[0] > 6.0 and loop.theta[1] > 6.0, "both drones pass the crossing"
 
 
+def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> None:
+    """Paper Fig. 4: drone 0 plans as if alone, drone 1 avoids drone 0's published plan."""
+    rails = [np.array([[-4.0, -4.0, 2.0], [4.0, 4.0, 2.0]]),
+             np.array([[4.0, -4.0, 2.0], [-4.0, 4.0, 2.0]])]
+    framing = (FramingTarget(0, (428.0, 240.0), 5.0),)
+    scenario = make_scenario(rails, framing, n_subjects=1, beta=3.0, yaw=math.pi / 2)
+    loop = ModelLoop(scenario, [[0.0, 5.0, 0.9]], [[0.0, 0.0, 0.0]])
+    policy = MPCCPolicy(scenario, solver="rti", cooperation="priority")
+    assert [s.problem.config.n_others for s in policy._solvers] == [0, 1]
+    separation, contour = [], []
+    for _ in range(150):
+        loop.step(policy.act(loop.observations()))
+        separation.append(loop.drone_ellipsoid(0, 1))
+        contour.append([loop.contour_error_m(0), loop.contour_error_m(1)])
+    assert min(separation) > 0.98
+    assert loop.theta[0] > 6.0 and loop.theta[1] > 6.0, "both drones pass the crossing"
+    deviation = np.max(contour, axis=0)
+    assert deviation[1] > deviation[0], "the drone that yields leaves its rail further"
+
+
 def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
     loop = walking_subject_loop()
     policy = MPCCPolicy(loop.scenario, solver="rti", alarm_after=3)
