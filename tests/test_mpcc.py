@@ -42,6 +42,7 @@ from controllers.mpcc_problem import (
     MPCCProblem,
     ProblemConfig,
 )
+from controllers.mpcc_solvers import RTISolver
 
 CONTROL_HZ = 30.0
 
@@ -292,6 +293,25 @@ def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
     assert policy.last_stats["drone_0"].fallback == "none"
     counts = policy.fallback_counts["drone_0"]
     assert counts["shifted"] + counts["hover"] == n_failures + 1
+
+
+def test_an_rti_solve_depends_only_on_its_inputs() -> None:
+    """The RTI's buffers carry nothing from one solve to the next: a solve repeated after
+    twenty others, and the same solve by a freshly built solver, agree exactly."""
+    loop = walking_subject_loop()
+    policy = MPCCPolicy(loop.scenario, solver="rti")
+    solver = policy._solvers[0]
+    calls = []
+    original = solver.solve
+    solver.solve = lambda *args: calls.append(args) or original(*args)  # type: ignore[method-assign]
+    run(loop, policy, 20)
+    first = original(*calls[5])
+    assert first.success
+    again = original(*calls[5])
+    fresh = RTISolver(MPCCProblem(solver.problem.config, gap_sign=-1.0)).solve(*calls[5])
+    for result in (again, fresh):
+        np.testing.assert_array_equal(result.w, first.w)
+        np.testing.assert_array_equal(result.lam_g, first.lam_g)
 
 
 def test_a_live_rail_change_takes_effect_without_a_rebuild() -> None:
