@@ -201,6 +201,8 @@ class CinemaParallelEnv(ParallelEnv):
         """Every shot's framed masks and distance targets (M, K), with the evaluator's inputs
         of targets, weights and betas written; None after an edit."""
         self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
+        self._others_index = np.array(self._others, dtype=np.intp).reshape(n_drones, -1)
+        """(M, M-1): row i indexes the drones other than i, in order."""
         volume = self.scenario.flight_volume
         self._volume_corners = (
             tuple(float(v) for v in volume.min_corner), tuple(float(v) for v in volume.max_corner)
@@ -563,9 +565,7 @@ class CinemaParallelEnv(ParallelEnv):
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
         states = self._states
         m = len(self.possible_agents)
-        own = np.concatenate(
-            [states[:, 0:3], self._velocities, states[:, 5:8], states[:, 8:10]], axis=1
-        )
+        own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:10]], axis=1)
         # One draw per noisy field and drone, in the order drone 0 position, velocity,
         # attitude, drone 1 position, ... (the fields without noise draw nothing).
         stds = [
@@ -580,7 +580,7 @@ class CinemaParallelEnv(ParallelEnv):
         rows = observation_rows(
             self.layout, own, [shot.rail for shot in shots], progress,
             [shot.beta for shot in shots], [shot.framing_row for shot in shots], estimates,
-            states[self._others, 0:3].reshape(m, -1, 3), remaining,
+            states[self._others_index, 0:3], remaining,
         )
         return dict(zip(self.possible_agents, rows, strict=True))
 
