@@ -17,6 +17,7 @@ through `BulletClient`'s attribute wrapper, which costs about 2 microseconds per
 
 from __future__ import annotations
 
+import os
 import struct
 from dataclasses import dataclass
 from typing import Any
@@ -65,6 +66,17 @@ _IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 _ZERO3 = (0.0, 0.0, 0.0)
 _MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
 """One drone's `InnerLoops.measurements` row, packed straight from PyBullet's tuples."""
+
+
+class _QuietClient(BulletClient):
+    """A `BulletClient` that connects without an options string: given one, even an empty
+    one, PyBullet prints ``argv[0]=`` on the process's stdout, which corrupts the JSON that
+    ``cinema bench-env --json`` and ``cinema bench-mpcc --json`` print there."""
+
+    def __init__(self, connection_mode: int) -> None:
+        self._shapes: dict[Any, Any] = {}
+        self._pid = os.getpid()
+        self._client = pb.connect(connection_mode)
 
 
 @dataclass(frozen=True)
@@ -151,7 +163,7 @@ class World:
         self.close()
 
     def _build(self) -> None:
-        client = BulletClient(pb.GUI if self.gui else pb.DIRECT)
+        client = _QuietClient(pb.GUI if self.gui else pb.DIRECT)
         self._client = client
         self._cid = client._client
         client.setGravity(0.0, 0.0, -GRAVITY_M_S2)
