@@ -307,13 +307,14 @@ class CinemaParallelEnv(ParallelEnv):
             kf.update(z)
         self._read_drones()
         positions = self._states[:, :3]
-        previous = self._progress.tolist()
+        previous_array = self._progress
+        previous = previous_array.tolist()
         progress = [
             shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
             for shot, p, prev in zip(self._shots, positions, previous, strict=True)
         ]
         self._progress = np.array(progress)
-        theta_dot = (self._progress - previous) / dt
+        theta_dot = (self._progress - previous_array) / dt
         low, high = self._volume_corners
         left_volume = [
             not (low[0] <= x <= high[0] and low[1] <= y <= high[1] and low[2] <= z <= high[2])
