@@ -126,6 +126,7 @@ def native(function: ca.Function) -> ca.Function:
     library = folder / f"{function.name()}_{digest}.so"
     try:
         if not library.exists():
+            _LOG.info("compiling %s to C once (cached in %s)", function.name(), folder)
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=folder) as work:
                 c_file = Path(work) / "f.c"

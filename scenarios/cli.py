@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -34,6 +35,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = {name: subparsers.add_parser(name) for name in SUBCOMMANDS}
     chosen = next((a for a in args_in if not a.startswith("-")), None)
     if chosen in SUBCOMMANDS:
+        _report_compilation()
         module = importlib.import_module(SUBCOMMANDS[chosen])
         sub = commands[chosen]
         sub.description = (module.__doc__ or "").strip().splitlines()[0]
@@ -42,3 +44,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(module.run(args))
     parser.parse_args(args_in)
     return 2
+
+
+def _report_compilation() -> None:
+    """Show on stderr when a CasADi Function is compiled to C (seconds, once per machine),
+    so a first run that pauses says why."""
+    logger = logging.getLogger("cinema_env.symbolic")
+    if logger.handlers:
+        return
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("cinema: %(message)s"))
+    logger.setLevel(logging.INFO)
+    logger.addHandler(handler)
