@@ -21,9 +21,11 @@ import dataclasses
 import json
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Scenario
@@ -101,13 +103,52 @@ def run_one(
 def run_benchmark(
     drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
     steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
+    progress: bool = False,
 ) -> dict[str, list[dict[str, Any]]]:
-    """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s)."""
-    return {
-        "results": [
-            run_one(d, s, steps, 0, rti_steps, cooperation) for d in drones for s in solvers
-        ]
-    }
+    """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s).
+    `progress` draws a bar on stderr, one tick per run."""
+    runs = [(d, s) for d in drones for s in solvers]
+    results = []
+    for d, s in tqdm(runs, desc="bench-mpcc", unit="run", disable=not progress):
+        results.append(run_one(d, s, steps, 0, rti_steps, cooperation))
+    return {"results": results}
+
+
+def plot_timings(results: list[dict[str, Any]], path: Path) -> None:
+    """Solve time per drone (median, p95 whiskers) and planning time per control step against
+    the number of drones, one line per solver, log scale (as the paper's Fig. 7)."""
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (solve_axis, step_axis) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for solver in dict.fromkeys(r["solver"] for r in results):
+        rows = sorted((r for r in results if r["solver"] == solver), key=lambda r: r["drones"])
+        drones = [r["drones"] for r in rows]
+        median = np.array([r["solve_ms_median"] for r in rows])
+        p95 = np.array([r["solve_ms_p95"] for r in rows])
+        solve_axis.errorbar(drones, median, yerr=[np.zeros_like(median), p95 - median],
+                            marker="o", capsize=3, label=solver)
+        step_axis.plot(drones, [r["step_ms_median"] for r in rows], marker="o", label=solver)
+    counts = sorted({r["drones"] for r in results})
+    for axis, title in ((solve_axis, "solve per drone (median, p95)"),
+                        (step_axis, "Algorithm 2 step, all drones (median)")):
+        axis.set_yscale("log")
+        axis.set_xticks(counts)
+        axis.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        axis.set_xlabel("drones")
+        axis.set_ylabel("ms")
+        axis.set_title(title)
+        axis.grid(True, which="both", alpha=0.3)
+        axis.legend()
+    step_axis.axhline(1e3 / 30, color="grey", linestyle="--", linewidth=1)
+    step_axis.annotate("30 Hz control period", (1, 1e3 / 30), fontsize=8, color="grey",
+                       xytext=(0, 3), textcoords="offset points")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -121,13 +162,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="Algorithm 2 (every drone avoids all others) or priority planning (paper Fig. 4)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--plot", type=Path, help="also write a timing plot (PNG) here")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; 0 on success."""
     report = run_benchmark(
-        args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation
+        args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation,
+        progress=not args.no_progress,
     )
+    if args.plot is not None:
+        plot_timings(report["results"], args.plot)
     if args.json:
         print(json.dumps(report, indent=2))
         return 0

@@ -7,7 +7,9 @@ constant velocity and their estimates are exact.
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -343,3 +345,22 @@ def test_rti_and_full_nlp_solvers_reach_similar_closed_loop_costs() -> None:
             total += loop.stage_cost(0, action["drone_0"])
         costs[solver] = total
     assert costs["rti"] == pytest.approx(costs["ipopt"], rel=0.05)
+
+
+def test_bench_mpcc_prints_only_json_on_stdout_and_writes_its_plot(
+    capfd: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from scenarios.cli import main
+
+    plot = tmp_path / "timings.png"
+    code = main(["bench-mpcc", "--json", "--steps", "10", "--drones", "1", "2",
+                 "--solvers", "rti", "--plot", str(plot), "--no-progress"])
+    assert code == 0
+    report = json.loads(capfd.readouterr().out)
+    rows = report["results"]
+    runs = [(r["drones"], r["solver"], r["steps"]) for r in rows]
+    assert runs == [(1, "rti", 10), (2, "rti", 10)]
+    for row in rows:
+        assert 0 < row["solve_ms_median"] <= row["solve_ms_p95"] <= row["solve_ms_max"]
+        assert row["collisions"] == 0 and row["cooperation"] == "sequential"
+    assert plot.stat().st_size > 10_000
