@@ -238,13 +238,19 @@ def test_tracks_the_rail_and_frames_a_walking_subject(solver: str) -> None:
     assert loop.x[0][0] > 2.0, "beta > 0 and a subject walking along +x: the drone advances"
 
 
-def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
+def crossing_rails_loop() -> ModelLoop:
+    """Two drones on rails that cross at the origin, both framing a subject standing at
+    (0, 5, 0.9) and advancing (beta = 3)."""
     rails = [np.array([[-4.0, -4.0, 2.0], [4.0, 4.0, 2.0]]),
              np.array([[4.0, -4.0, 2.0], [-4.0, 4.0, 2.0]])]
     framing = (FramingTarget(0, (428.0, 240.0), 5.0),)
     scenario = make_scenario(rails, framing, n_subjects=1, beta=3.0, yaw=math.pi / 2)
-    loop = ModelLoop(scenario, [[0.0, 5.0, 0.9]], [[0.0, 0.0, 0.0]])
-    policy = MPCCPolicy(scenario, solver="rti")
+    return ModelLoop(scenario, [[0.0, 5.0, 0.9]], [[0.0, 0.0, 0.0]])
+
+
+def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
+    loop = crossing_rails_loop()
+    policy = MPCCPolicy(loop.scenario, solver="rti")
     separation = []
     for _ in range(150):
         loop.step(policy.act(loop.observations()))
@@ -255,12 +261,8 @@ def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
 
 def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> None:
     """Paper Fig. 4: drone 0 plans as if alone, drone 1 avoids drone 0's published plan."""
-    rails = [np.array([[-4.0, -4.0, 2.0], [4.0, 4.0, 2.0]]),
-             np.array([[4.0, -4.0, 2.0], [-4.0, 4.0, 2.0]])]
-    framing = (FramingTarget(0, (428.0, 240.0), 5.0),)
-    scenario = make_scenario(rails, framing, n_subjects=1, beta=3.0, yaw=math.pi / 2)
-    loop = ModelLoop(scenario, [[0.0, 5.0, 0.9]], [[0.0, 0.0, 0.0]])
-    policy = MPCCPolicy(scenario, solver="rti", cooperation="priority")
+    loop = crossing_rails_loop()
+    policy = MPCCPolicy(loop.scenario, solver="rti", cooperation="priority")
     assert [s.problem.config.n_others for s in policy._solvers] == [0, 1]
     separation, contour = [], []
     for _ in range(150):
