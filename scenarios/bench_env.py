@@ -6,9 +6,13 @@ rendering; resets are timed separately and excluded from the step rate (the medi
 resets after the first, which builds the client). The bare loop
 (`cinema_env.sim.bare_loop_steps_per_s`) builds the same bodies and substeps and only makes the
 World's two wrench calls per drone (force and torque) and steps the physics: no inner loop,
-state read-out, contacts or actor motion. Prints a table, or JSON with ``--json``:
-``{"results": [{"drones": 4, "actors": 2, "env_steps_per_s": ..., "bare_steps_per_s": ...,
-"ratio": ..., "reset_ms": ...}, ...]}``.
+state read-out, contacts or actor motion. The floor loop (`cinema_env.sim.
+floor_loop_steps_per_s`) adds only the PyBullet calls the World's physics loop cannot do
+without (actor poses, per-drone state reads, one contact query per physics step): no env can
+beat it while those calls go through Python, and ``floor_ratio`` (floor / bare) bounds
+``ratio``. Prints a table, or JSON with ``--json``: ``{"results": [{"drones": 4, "actors": 2,
+"env_steps_per_s": ..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ...,
+"floor_steps_per_s": ..., "floor_ratio": ...}, ...]}``.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from cinema_env.scene import (
     Shot,
     WaypointMotion,
 )
-from cinema_env.sim import bare_loop_steps_per_s
+from cinema_env.sim import bare_loop_steps_per_s, floor_loop_steps_per_s
 
 
 def benchmark_scenario(n_drones: int, n_actors: int = 2) -> Scenario:
@@ -78,6 +82,7 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
     env.close()
     env_rate = steps / elapsed
     bare_rate = bare_loop_steps_per_s(scenario, steps)
+    floor_rate = floor_loop_steps_per_s(scenario, steps)
     return {
         "drones": n_drones,
         "actors": len(scenario.actors),
@@ -85,6 +90,8 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
         "bare_steps_per_s": round(bare_rate, 1),
         "ratio": round(env_rate / bare_rate, 3),
         "reset_ms": round(1e3 * float(np.median(resets)), 2),
+        "floor_steps_per_s": round(floor_rate, 1),
+        "floor_ratio": round(floor_rate / bare_rate, 3),
     }
 
 
@@ -101,8 +108,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"results": results}, indent=2))
         return 0
     print(f"{'drones':>6} {'actors':>6} {'env steps/s':>12} {'bare steps/s':>13} "
-          f"{'ratio':>6} {'reset ms':>9}")
+          f"{'ratio':>6} {'reset ms':>9} {'floor steps/s':>14} {'floor ratio':>12}")
     for r in results:
         print(f"{r['drones']:>6} {r['actors']:>6} {r['env_steps_per_s']:>12.0f} "
-              f"{r['bare_steps_per_s']:>13.0f} {r['ratio']:>6.2f} {r['reset_ms']:>9.2f}")
+              f"{r['bare_steps_per_s']:>13.0f} {r['ratio']:>6.2f} {r['reset_ms']:>9.2f} "
+              f"{r['floor_steps_per_s']:>14.0f} {r['floor_ratio']:>12.2f}")
     return 0

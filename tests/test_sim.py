@@ -3,6 +3,7 @@ determinism and the pinhole rendering."""
 
 from __future__ import annotations
 
+import json
 import math
 import pickle
 import resource
@@ -34,7 +35,7 @@ from cinema_env.model import (
     hover_state,
 )
 from cinema_env.scene import ActorSpec, Box, DroneSpec, Scenario, Shot, WaypointMotion
-from cinema_env.sim import World, bare_loop_steps_per_s, render_view
+from cinema_env.sim import World, bare_loop_steps_per_s, floor_loop_steps_per_s, render_view
 
 P = DEFAULT_PARAMS
 
@@ -356,6 +357,23 @@ def test_step_before_reset_raises() -> None:
 
 def test_bare_loop_reports_a_positive_rate() -> None:
     assert bare_loop_steps_per_s(make_scenario(n_actors=2), 20) > 0.0
+
+
+def test_floor_loop_reports_a_positive_rate() -> None:
+    assert floor_loop_steps_per_s(make_scenario(n_actors=2), 20) > 0.0
+
+
+def test_bench_env_prints_its_json_rows(capfd: pytest.CaptureFixture[str]) -> None:
+    from scenarios.cli import main
+
+    assert main(["bench-env", "--json", "--steps", "20", "--drones", "1,2"]) == 0
+    rows = json.loads(capfd.readouterr().out)["results"]
+    assert [(r["drones"], r["actors"]) for r in rows] == [(1, 2), (2, 2)]
+    for row in rows:
+        for key in ("env_steps_per_s", "bare_steps_per_s", "reset_ms", "floor_steps_per_s"):
+            assert row[key] > 0.0
+        assert row["ratio"] == pytest.approx(row["env_steps_per_s"] / row["bare_steps_per_s"],
+                                             abs=1e-3)
 
 
 # -- rendering ---------------------------------------------------------------------------------

@@ -1,9 +1,16 @@
-"""A bare PyBullet loop over the World's bodies: the speed limit the env is compared against.
+"""Bare PyBullet loops over the World's bodies: what the env's speed is measured against.
 
-Same client settings, bodies and substeps as `World`, and per drone per physics step the same
-two calls the World makes to apply its inner loop's wrench (a force at the centre of mass and
-a torque, world frame; here a constant hover force and zero torque), then `stepSimulation()`,
-and nothing else: no inner loop, no state read-out, no contacts, no actor motion.
+`bare_loop_steps_per_s`, the benchmark's reference: same client settings, bodies and substeps
+as `World`, and per drone per physics step the same two calls the World makes to apply its
+inner loop's wrench (a force at the centre of mass and a torque, world frame; here a constant
+hover force and zero torque), then `stepSimulation()`, and nothing else: no inner loop, no
+state read-out, no contacts, no actor motion.
+
+`floor_loop_steps_per_s`: the PyBullet calls the World's physics loop cannot do without, and
+nothing else: per physics step each actor's kinematic pose (moving along a line, as in the
+env), the two wrench calls per drone, `stepSimulation()`, the two state reads per drone its
+inner loop needs (pose, velocity) and one contact query. No inner loop, observation, reward or
+bookkeeping: an upper bound on the env's speed for as long as those calls go through Python.
 """
 
 from __future__ import annotations
@@ -46,6 +53,51 @@ def bare_loop_steps_per_s(
                     apply_force(uid, -1, hover, centre, world_frame, cid)
                     apply_torque(uid, -1, zero, world_frame, cid)
                 step_simulation(cid)
+        return n_steps / (time.perf_counter() - start)
+    finally:
+        world.close()
+
+
+def floor_loop_steps_per_s(
+    scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
+) -> float:
+    """Control steps per second (wall clock) of the floor loop, timed over `n_steps` steps."""
+    world = World(scenario, params)
+    try:
+        drones = np.array(
+            [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]
+        )
+        actors = np.array([[0.0, 2.0 * k, 0.9] for k in range(len(scenario.actors))]).reshape(-1, 3)
+        world.reset(drones, actors)
+        cid = world.client._client
+        ids = world.drone_body_ids
+        actor_ids = world.actor_body_ids
+        hover = (0.0, 0.0, params.mass_kg * GRAVITY_M_S2)
+        zero = (0.0, 0.0, 0.0)
+        identity = (0.0, 0.0, 0.0, 1.0)
+        centres = [tuple(d.start_position) for d in scenario.drones]
+        world_frame = pb.WORLD_FRAME
+        apply_force, apply_torque = pb.applyExternalForce, pb.applyExternalTorque
+        get_pose, get_velocity = pb.getBasePositionAndOrientation, pb.getBaseVelocity
+        reset_pose, get_contacts = pb.resetBasePositionAndOrientation, pb.getContactPoints
+        step_simulation = pb.stepSimulation
+        substeps = scenario.substeps
+        step_m = 1.0 / scenario.physics_hz  # actors walk side by side at 1 m/s along +x
+        lanes = [(uid, 2.0 * lane) for lane, uid in enumerate(actor_ids)]
+        start = time.perf_counter()
+        for k in range(n_steps):
+            for s in range(substeps):
+                x = (k * substeps + s) * step_m
+                for uid, y in lanes:
+                    reset_pose(uid, (x, y, 0.9), identity, cid)
+                for uid, centre in zip(ids, centres, strict=True):
+                    apply_force(uid, -1, hover, centre, world_frame, cid)
+                    apply_torque(uid, -1, zero, world_frame, cid)
+                step_simulation(cid)
+                for uid in ids:
+                    get_pose(uid, cid)
+                    get_velocity(uid, cid)
+                get_contacts(physicsClientId=cid)
         return n_steps / (time.perf_counter() - start)
     finally:
         world.close()
