@@ -33,7 +33,7 @@ _LOG = logging.getLogger(__name__)
 NATIVE_CACHE_ENV = "CINEMA_ENV_NATIVE_CACHE"
 """Environment variable naming the folder of compiled Functions (default: a per-user folder
 under the system's temporary directory); set it to "off" to keep CasADi's virtual machine."""
-_COMPILE_FLAGS = ("-O2", "-shared", "-fPIC", "-ffp-contract=off")
+_COMPILE_FLAGS = ("-shared", "-fPIC", "-ffp-contract=off")
 """No fused multiply-adds: the compiled code rounds like the virtual machine."""
 
 Symbolic = ca.SX | ca.MX
@@ -107,11 +107,13 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def native(function: ca.Function) -> ca.Function:
+def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
     """`function` as compiled machine code with the same inputs and outputs, or `function`
     itself when no C compiler is found, the cache folder is not writable or compilation fails.
 
-    The generated C source is hashed; its shared library is built once (by any process) into
+    `optimization` is gcc's level: "-O1" builds large generated functions (the MPCC's
+    preparation: 1.6 MB of C) in two thirds of -O2's time and runs them as fast. The generated
+    C source and the flags are hashed; its shared library is built once (by any process) into
     the cache folder, under a temporary name renamed into place, and loaded from there.
     """
     setting = os.environ.get(NATIVE_CACHE_ENV, "")
@@ -122,7 +124,8 @@ def native(function: ca.Function) -> ca.Function:
     generator = ca.CodeGenerator(f"{function.name()}.c")
     generator.add(function)
     source = generator.dump()
-    digest = hashlib.sha256(source.encode()).hexdigest()[:24]
+    flags = (optimization, *_COMPILE_FLAGS)
+    digest = hashlib.sha256((source + " ".join(flags)).encode()).hexdigest()[:24]
     library = folder / f"{function.name()}_{digest}.so"
     try:
         if not library.exists():
@@ -133,7 +136,7 @@ def native(function: ca.Function) -> ca.Function:
                 c_file.write_text(source)
                 built = Path(work) / "f.so"
                 subprocess.run(
-                    [compiler, *_COMPILE_FLAGS, "-o", str(built), str(c_file)],
+                    [compiler, *flags, "-o", str(built), str(c_file)],
                     check=True, capture_output=True,
                 )
                 os.replace(built, library)

@@ -72,10 +72,10 @@ class RTISolver:
     function evaluates, at the iterate w, everything the QP needs in the step dw (the
     Gauss-Newton Hessian, the cost gradient, the constraint Jacobian and the bounds shifted by
     w and g(w)), and hpipm solves that QP. The SX function is compiled to machine code once
-    per configuration (`cinema_env.symbolic.native`, cached on disk; about 20 s the first
-    time): 0.05 ms per evaluation instead of 0.45 ms in CasADi's virtual machine. The step runs
-    through CasADi's buffer API over preallocated numpy arrays: SWIG's conversion of each
-    argument to a CasADi matrix and back costs about 0.7 ms per step with this problem's
+    per configuration (`cinema_env.symbolic.native` at -O1, cached on disk; about 12 s the
+    first time): 0.05 ms per evaluation instead of 0.45 ms in CasADi's virtual machine. The
+    step runs through CasADi's buffer API over preallocated numpy arrays: SWIG's conversion of
+    each argument to a CasADi matrix and back costs about 0.7 ms per step with this problem's
     sizes. The buffer's statistics are the QP's (success, return status, iterations). (A
     buffer of the bare QP Function gives wrong steps from its second call on: the hpipm
     interface adds into its outputs; the MX wrapper's buffer does not.)
@@ -96,7 +96,7 @@ class RTISolver:
              problem.ubg - problem.g, lbw - w, ubw - w],
             {"cse": True},
         )
-        prepare = native(prepare)
+        prepare = native(prepare, optimization="-O1")
         n = problem.config.horizon
         options = {
             "N": n,
