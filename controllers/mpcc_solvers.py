@@ -15,7 +15,9 @@ All take and return the same `SolveResult`; none raises on a failed solve.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Literal, Protocol
 
 import casadi as ca
@@ -31,10 +33,10 @@ _QP_INFINITY = 1e3
 about 10 iterations, where CasADi's default 1e8 makes it run out of its iteration budget."""
 
 
-HPIPM_OPTIONS = {
+HPIPM_OPTIONS: Mapping[str, str | int | float] = MappingProxyType({
     "mode": "speed", "iter_max": 50, "mu0": 0.1, "res_g_max": 1e-4, "res_b_max": 1e-6,
     "res_d_max": 1e-6, "res_m_max": 1e-5,
-}
+})
 """hpipm's interior point in the RTI. `speed` mode removes rare 17 ms QPs. The initial barrier
 mu0 = 0.1 (speed mode's default is 10) suits these warm-started QPs, whose step is small:
 in the two-drone benchmark run the median solve fell from 2.6 ms (mu0 = 10) and 2.9 ms
@@ -103,7 +105,7 @@ class RTISolver:
             "nx": [problem.state_index.shape[1]] * (n + 1),
             "nu": problem.nu_per_stage,
             "ng": problem.ng_per_stage,
-            "hpipm": HPIPM_OPTIONS,
+            "hpipm": dict(HPIPM_OPTIONS),
             "inf": _QP_INFINITY,
             "error_on_fail": False,
         }
