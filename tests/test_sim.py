@@ -36,6 +36,7 @@ from cinema_env.model import (
 )
 from cinema_env.scene import ActorSpec, Box, DroneSpec, Scenario, Shot, WaypointMotion
 from cinema_env.sim import World, bare_loop_steps_per_s, floor_loop_steps_per_s, render_view
+from cinema_env.sim.tick_plugin import TICK_PLUGIN_ENV
 
 P = DEFAULT_PARAMS
 
@@ -424,3 +425,46 @@ def test_drone_camera_is_not_blocked_by_its_own_body(gimbal_yaw: float) -> None:
     # Control: the same camera raised 0.3 m above the lens does see the drone below it.
     _, seg = render_view(world.client, lens + [0, 0, 0.3], R, f, f, 107.0, 60.0, 214, 120)
     assert np.any(seg == own)
+
+
+# -- the physics loop in PyBullet's tick -------------------------------------------------------
+
+
+def test_tick_plugin_steps_bit_identically_to_the_python_loop(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Two worlds alive at once, one stepping in the plugin and one in Python: the same drone
+    states, inner-loop buffers and collision events (a drone hitting another, the ground and
+    an actor walking into it) at every step."""
+    scenario = make_scenario(
+        drone_positions=((0.0, 0.0, 2.0), (0.6, 0.0, 2.0), (3.0, 3.0, 1.0)), n_actors=2
+    )
+    worlds = {}
+    for mode in ("plugin", "python"):
+        monkeypatch.setenv(TICK_PLUGIN_ENV, "" if mode == "plugin" else "off")
+        worlds[mode] = start(scenario, np.array([[3.0, 1.0, 0.9], [8.0, 8.0, 0.9]]))
+    if worlds["plugin"]._tick is None:
+        pytest.skip("the tick plugin does not build here (no C++ compiler or another pybullet)")
+    assert worlds["python"]._tick is None
+    rng = np.random.default_rng(0)
+    u_max = np.asarray(P.input_scale)
+    events = {mode: [] for mode in worlds}
+    for k in range(90):
+        u = rng.uniform(-0.3, 0.3, (3, 6)) * u_max
+        u[0, 2], u[1, 2] = 0.3 * u_max[2], -0.3 * u_max[2]  # drones 0 and 1 pitch apart, then
+        if k > 20:  # everything sinks to the ground
+            u[:, 0] = -u_max[0]
+        actors = np.array([[3.0, 3.0 - 0.05 * k, 0.9], [8.0, 8.0, 0.9]])
+        for mode, world in worlds.items():
+            contacts = world.step(u, actors, np.array([[0.0, -1.5, 0.0], [0.0, 0.0, 0.0]]))
+            events[mode].extend(
+                (e.drone, e.other_kind, e.other_name, e.time_s, tuple(e.position))
+                for e in contacts.events
+            )
+        plugin, python = worlds["plugin"], worlds["python"]
+        np.testing.assert_array_equal(plugin.drone_states(), python.drone_states())
+        np.testing.assert_array_equal(plugin._loops.wrenches, python._loops.wrenches)
+    assert events["plugin"] == events["python"]
+    assert {kind for _, kind, *_ in events["python"]} == {"actor", "drone", "ground"}
+    for world in worlds.values():
+        world.close()

@@ -29,7 +29,7 @@ def bare_loop_steps_per_s(
     scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> float:
     """Control steps per second (wall clock) of the bare loop, timed over `n_steps` steps."""
-    world = World(scenario, params)
+    world = World(scenario, params, tick_plugin=False)
     try:
         drones = np.array(
             [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]
@@ -62,7 +62,7 @@ def floor_loop_steps_per_s(
     scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> float:
     """Control steps per second (wall clock) of the floor loop, timed over `n_steps` steps."""
-    world = World(scenario, params)
+    world = World(scenario, params, tick_plugin=False)
     try:
         drones = np.array(
             [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]

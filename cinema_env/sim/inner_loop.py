@@ -158,9 +158,14 @@ def _drone_step(
 
 @functools.lru_cache(maxsize=32)
 def _team_function(params: QuadrotorParams, dt_s: float, n_drones: int) -> ca.Function:
-    """The loops of `n_drones` drones as one (`native`) Function (measurements, commands,
-    states) -> (wrenches, next states), every argument flat with the drones one after
-    another."""
+    """`team_loop_function` as `native` machine code."""
+    return native(team_loop_function(params, dt_s, n_drones))
+
+
+@functools.lru_cache(maxsize=32)
+def team_loop_function(params: QuadrotorParams, dt_s: float, n_drones: int) -> ca.Function:
+    """The loops of `n_drones` drones as one SX Function (measurements, commands, states) ->
+    (wrenches, next states), every argument flat with the drones one after another."""
     measurements = ca.SX.sym("measurements", MEASUREMENT_SIZE * n_drones)
     commands = ca.SX.sym("commands", COMMAND_SIZE * n_drones)
     states = ca.SX.sym("states", LOOP_STATE_SIZE * n_drones)
@@ -174,10 +179,10 @@ def _team_function(params: QuadrotorParams, dt_s: float, n_drones: int) -> ca.Fu
         )
         wrenches.append(wrench)
         next_states.append(next_state)
-    return native(ca.Function(
+    return ca.Function(
         f"inner_loops_{n_drones}", [measurements, commands, states],
         [ca.vertcat(*wrenches), ca.vertcat(*next_states)],
-    ))
+    )
 
 
 class InnerLoops:
@@ -227,6 +232,20 @@ class InnerLoops:
         self._states[self._current][LOOP_STATE_SIZE * drone : LOOP_STATE_SIZE * (drone + 1)] = (
             roll, pitch, hover, hover, hover, hover,
         )
+
+    @property
+    def state_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two loop-state arrays (M * LOOP_STATE_SIZE): `advance` reads the one numbered
+        `current_state` and writes the other (for `cinema_env.sim.tick_plugin`)."""
+        return self._states
+
+    @property
+    def current_state(self) -> int:
+        return self._current
+
+    @current_state.setter
+    def current_state(self, index: int) -> None:
+        self._current = index
 
     def advance(self) -> None:
         """One physics step of every loop from the current `measurements` and `commands`."""

@@ -60,7 +60,9 @@ from cinema_env.sim.inner_loop import (
     MEASUREMENT_SIZE,
     WRENCH_SIZE,
     InnerLoops,
+    team_loop_function,
 )
+from cinema_env.sim.tick_plugin import TickPlugin
 
 _IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -103,15 +105,22 @@ class World:
     """PyBullet simulation of a scenario's drones, actors and obstacles.
 
     `scenario.physics_hz` sets the physics rate and `scenario.substeps` the physics steps per
-    `step()` (one control step). `gui=True` opens PyBullet's GUI instead of DIRECT mode.
+    `step()` (one control step). `gui=True` opens PyBullet's GUI instead of DIRECT mode. The
+    per-physics-step work (actor poses, inner loops, wrenches, read-out, contacts) runs in
+    PyBullet's tick through `cinema_env.sim.tick_plugin` where it builds, else in Python; both
+    give bit-identical results (tests/test_sim.py).
     """
 
     def __init__(
-        self, scenario: Scenario, params: QuadrotorParams = DEFAULT_PARAMS, gui: bool = False
+        self, scenario: Scenario, params: QuadrotorParams = DEFAULT_PARAMS, gui: bool = False,
+        tick_plugin: bool = True,
     ) -> None:
         self.scenario = scenario
         self.params = params
         self.gui = gui
+        self.tick_plugin = tick_plugin
+        """Run the physics-step loop in PyBullet's tick (`cinema_env.sim.tick_plugin`) where
+        the plugin builds and loads; False (and in the GUI) keeps it in Python."""
         self._dt = 1.0 / scenario.physics_hz
         self._substeps = scenario.substeps
         self._u_max = params.input_scale
@@ -121,6 +130,8 @@ class World:
         self._actor_ids: tuple[int, ...] = ()
         self._bodies: dict[int, BodyInfo] = {}
         self._collector: ContactCollector | None = None
+        self._tick: TickPlugin | None = None
+        """The physics-step loop in PyBullet's tick, where it builds and loads (else Python)."""
         self._loops = InnerLoops(params, self._dt, len(scenario.drones))
         self._pack_measurements = struct.Struct(
             f"{MEASUREMENT_SIZE * len(scenario.drones)}d"
@@ -141,15 +152,21 @@ class World:
 
     def __getstate__(self) -> dict[str, Any]:
         """Only the construction arguments: an unpickled World is a fresh, un-reset one."""
-        return {"scenario": self.scenario, "params": self.params, "gui": self.gui}
+        return {"scenario": self.scenario, "params": self.params, "gui": self.gui,
+                "tick_plugin": self.tick_plugin}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["scenario"], state["params"], state["gui"])  # type: ignore[misc]
+        self.__init__(  # type: ignore[misc]
+            state["scenario"], state["params"], state["gui"], state["tick_plugin"]
+        )
 
     def close(self) -> None:
         """Disconnect the client; a later `reset()` builds everything again."""
         if self._client is not None:
             self._client.disconnect()
+        if self._tick is not None:
+            self._tick.release()
+            self._tick = None
         self._client = None
         self._cid = -1
         self._drone_ids = self._actor_ids = ()
@@ -188,6 +205,16 @@ class World:
         self._drone_ids = tuple(drone_ids)
         self._bodies = bodies
         self._collector = ContactCollector(bodies)
+        if self.tick_plugin and not self.gui:
+            loops = self._loops
+            self._tick = TickPlugin.load(
+                self._cid, team_loop_function(self.params, self._dt, len(drone_ids))
+            )
+            if self._tick is not None:
+                self._tick.bind(
+                    self._drone_ids, self._actor_ids, loops.measurements, loops.commands,
+                    loops.state_buffers, loops.wrenches,
+                )
 
     def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
         """Pose the drones (M,10 model-layout states, at rest vertically and in rotation) and
@@ -225,6 +252,8 @@ class World:
         for uid, p in zip(self._actor_ids, actors.tolist(), strict=True):
             pb.resetBasePositionAndOrientation(uid, p, _IDENTITY_QUATERNION, physicsClientId=cid)
             pb.resetBaseVelocity(uid, _ZERO3, _ZERO3, physicsClientId=cid)
+        if self._tick is not None:
+            self._tick.positions[:] = self._positions
         self._physics_steps = 0
         assert self._collector is not None
         self._collector.pop()
@@ -264,9 +293,12 @@ class World:
         reset_velocity = pb.resetBaseVelocity
         for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
             reset_velocity(uid, v, _ZERO3, cid)
-        # Actor positions at the end of every physics step, (substeps, K, 3) as lists.
-        actor_path = (start + self._path_fractions * (end - start)).tolist()
+        # Actor positions at the end of every physics step, (substeps, K, 3).
+        path = start + self._path_fractions * (end - start)
         self._actor_positions = end
+        if self._tick is not None:
+            return self._step_in_plugin(self._tick, path)
+        actor_path = path.tolist()
 
         # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
         # 0.4 microseconds per call); the last argument is always the physicsClientId. The
@@ -311,6 +343,29 @@ class World:
             if contacts:
                 collector.add(contacts, steps * dt)
         self._physics_steps = steps
+        return collector.pop()
+
+    def _step_in_plugin(self, tick: TickPlugin, actor_path: np.ndarray) -> StepContacts:
+        """The physics steps of `step` run by the tick plugin: the same calls, in the same
+        order, with the same numbers, made from PyBullet's tick instead of from Python."""
+        loops = self._loops
+        first = self._physics_steps
+        current, contacts = tick.step(self._cid, actor_path, self._substeps, loops.current_state)
+        loops.current_state = current
+        self._positions = [tuple(p) for p in tick.positions.tolist()]
+        collector = self._collector
+        assert collector is not None
+        dt = self._dt
+        index = 0
+        while index < len(contacts):
+            substep = contacts[index][0]
+            points = []
+            while index < len(contacts) and contacts[index][0] == substep:
+                _, body_a, body_b, on_a, on_b = contacts[index]
+                points.append((0, body_a, body_b, -1, -1, on_a, on_b))
+                index += 1
+            collector.add(tuple(points), (first + substep + 1) * dt)
+        self._physics_steps = first + self._substeps
         return collector.pop()
 
     # -- read-out ----------------------------------------------------------------------------

@@ -1,0 +1,268 @@
+// The World's physics-step loop inside PyBullet's tick (see cinema_env/sim/tick_plugin.py).
+//
+// PyBullet calls preTickPluginCallback / postTickPluginCallback around every physics step of
+// the client that loaded the plugin. Per physics step, exactly as World.step does in Python:
+// pre-tick: each actor's kinematic pose, the inner loops (the CasADi-generated function
+// INNER_LOOP, compiled into this library), each drone's force and torque at its centre of mass
+// (world frame); post-tick: each drone's pose and velocity into the inner loops' measurement
+// buffer, and every contact point. Python calls only stepSimulation and owns every buffer.
+//
+// One library serves every client of the process while PyBullet ticks it per client, so the
+// state lives in slots: Python picks a free slot (cinema_tick_claim), names it for the next
+// load (cinema_tick_bind_next_load), then loads the plugin, whose initPlugin stores the slot in
+// context->m_userPointer. Libraries built for other team sizes are loaded into the same
+// process: everything but the exported API is hidden and the library binds its own symbols
+// (-fvisibility=hidden, -Bsymbolic), or one library's code would use another's globals.
+//
+// The declarations below restate the few parts of PyBullet's C API (examples/SharedMemory/
+// PhysicsClientC_API.h and SharedMemoryPublic.h of pybullet 3.2.7) that are used; pybullet's
+// extension module exports these functions and the library links against it.
+
+#include <cstring>
+
+extern "C" {
+#include INNER_LOOP_SOURCE
+}
+
+extern "C" {
+typedef struct b3PhysicsClientHandle__* b3PhysicsClientHandle;
+typedef struct b3SharedMemoryCommandHandle__* b3SharedMemoryCommandHandle;
+typedef struct b3SharedMemoryStatusHandle__* b3SharedMemoryStatusHandle;
+
+struct b3ContactPointData {
+    int m_contactFlags;
+    int m_bodyUniqueIdA;
+    int m_bodyUniqueIdB;
+    int m_linkIndexA;
+    int m_linkIndexB;
+    double m_positionOnAInWS[3];
+    double m_positionOnBInWS[3];
+    double m_contactNormalOnBInWS[3];
+    double m_contactDistance;
+    double m_normalForce;
+    double m_linearFrictionForce1;
+    double m_linearFrictionForce2;
+    double m_linearFrictionDirection1[3];
+    double m_linearFrictionDirection2[3];
+};
+
+struct b3ContactInformation {
+    int m_numContactPoints;
+    struct b3ContactPointData* m_contactPointData;
+};
+
+struct b3PluginContext {  // leading members only: PyBullet allocates it
+    b3PhysicsClientHandle m_physClient;
+    void* m_userPointer;
+};
+
+b3SharedMemoryStatusHandle b3SubmitClientCommandAndWaitStatus(b3PhysicsClientHandle,
+                                                              b3SharedMemoryCommandHandle);
+int b3GetStatusActualState(b3SharedMemoryStatusHandle, int*, int*, int*, const double**,
+                           const double**, const double**, const double**);
+b3SharedMemoryCommandHandle b3RequestActualStateCommandInit(b3PhysicsClientHandle, int);
+b3SharedMemoryCommandHandle b3ApplyExternalForceCommandInit(b3PhysicsClientHandle);
+void b3ApplyExternalForce(b3SharedMemoryCommandHandle, int, int, const double*, const double*,
+                          int);
+void b3ApplyExternalTorque(b3SharedMemoryCommandHandle, int, int, const double*, int);
+b3SharedMemoryCommandHandle b3CreatePoseCommandInit(b3PhysicsClientHandle, int);
+int b3CreatePoseCommandSetBasePosition(b3SharedMemoryCommandHandle, double, double, double);
+int b3CreatePoseCommandSetBaseOrientation(b3SharedMemoryCommandHandle, double, double, double,
+                                          double);
+b3SharedMemoryCommandHandle b3InitRequestContactPointInformation(b3PhysicsClientHandle);
+void b3GetContactPointInformation(b3PhysicsClientHandle, struct b3ContactInformation*);
+}
+
+namespace {
+
+const int kMagicNumber = 202010061;  // SHARED_MEMORY_MAGIC_NUMBER of pybullet 3.2.7
+const int kWorldFrame = 2;           // EF_WORLD_FRAME
+const int kMaxSlots = 64;
+const int kMaxBodies = 64;
+const int kMaxContacts = 4096;
+const int kMeasurement = 10;  // quaternion xyzw, linear velocity, angular velocity
+const int kWrench = 6;
+
+struct Slot {
+    int in_use;
+    int n_drones, n_actors;
+    int drone_ids[kMaxBodies];
+    int actor_ids[kMaxBodies];
+    double* measurements;  // M x 10, the inner loops' input
+    double* commands;      // M x 4
+    double* states[2];     // M x 6 each: loop state read from [current], written to the other
+    int current;
+    double* wrenches;   // M x 6
+    double* positions;  // M x 3, each drone's base position: where its force is applied
+    const double* actor_path;  // substeps x K x 3, actor positions at the end of each step
+    int substep;
+    int n_contacts;
+    int contact_substep[kMaxContacts];
+    int contact_bodies[2 * kMaxContacts];
+    double contact_positions[6 * kMaxContacts];
+};
+
+Slot g_slots[kMaxSlots];
+casadi_int g_iw[1024];
+double g_w[65536];
+
+Slot* slot_of(struct b3PluginContext* context) {
+    long index = reinterpret_cast<long>(context->m_userPointer) - 1;
+    if (index < 0 || index >= kMaxSlots || !g_slots[index].in_use) return nullptr;
+    return &g_slots[index];
+}
+
+}  // namespace
+
+#define EXPORT __attribute__((visibility("default")))
+
+namespace {
+int g_slot_to_bind = -1;
+}
+
+extern "C" {
+
+EXPORT void cinema_tick_bind_next_load(int slot) { g_slot_to_bind = slot; }
+
+EXPORT int cinema_tick_claim() {
+    for (int i = 0; i < kMaxSlots; ++i) {
+        if (!g_slots[i].in_use) {
+            std::memset(&g_slots[i], 0, sizeof(Slot));
+            g_slots[i].in_use = 1;
+            return i;
+        }
+    }
+    return -1;
+}
+
+EXPORT void cinema_tick_release(int slot) {
+    if (slot >= 0 && slot < kMaxSlots) g_slots[slot].in_use = 0;
+}
+
+EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_actors,
+                     const int* actor_ids, double* measurements, double* commands,
+                     double* state0, double* state1, double* wrenches, double* positions) {
+    if (slot < 0 || slot >= kMaxSlots || n_drones > kMaxBodies || n_actors > kMaxBodies) return 0;
+    Slot& s = g_slots[slot];
+    s.n_drones = n_drones;
+    s.n_actors = n_actors;
+    std::memcpy(s.drone_ids, drone_ids, n_drones * sizeof(int));
+    std::memcpy(s.actor_ids, actor_ids, n_actors * sizeof(int));
+    s.measurements = measurements;
+    s.commands = commands;
+    s.states[0] = state0;
+    s.states[1] = state1;
+    s.wrenches = wrenches;
+    s.positions = positions;
+    s.actor_path = nullptr;
+    return 1;
+}
+
+// Start a control step: actor path, the index of the state array holding the loop state.
+EXPORT void cinema_tick_begin(int slot, const double* actor_path, int current) {
+    Slot& s = g_slots[slot];
+    s.actor_path = actor_path;
+    s.substep = 0;
+    s.current = current;
+    s.n_contacts = 0;
+}
+
+// End a control step: the state array now holding the loop state; the contacts recorded.
+EXPORT int cinema_tick_end(int slot, int* current) {
+    Slot& s = g_slots[slot];
+    s.actor_path = nullptr;
+    *current = s.current;
+    return s.n_contacts;
+}
+
+// Contact i of the last control step: physics step index, bodies A and B, positions on each.
+EXPORT void cinema_tick_contact(int slot, int i, int* substep, int* bodies, double* positions) {
+    Slot& s = g_slots[slot];
+    *substep = s.contact_substep[i];
+    bodies[0] = s.contact_bodies[2 * i];
+    bodies[1] = s.contact_bodies[2 * i + 1];
+    std::memcpy(positions, &s.contact_positions[6 * i], 6 * sizeof(double));
+}
+
+EXPORT int initPlugin_cinema_tick(
+        struct b3PluginContext* context) {
+    context->m_userPointer = reinterpret_cast<void*>(static_cast<long>(g_slot_to_bind + 1));
+    g_slot_to_bind = -1;
+    return kMagicNumber;
+}
+
+EXPORT void exitPlugin_cinema_tick(
+        struct b3PluginContext* context) {
+    context->m_userPointer = nullptr;
+}
+
+EXPORT int executePluginCommand_cinema_tick(
+        struct b3PluginContext*, const void*) {
+    return 0;
+}
+
+EXPORT int preTickPluginCallback_cinema_tick(
+        struct b3PluginContext* context) {
+    Slot* s = slot_of(context);
+    if (s == nullptr || s->actor_path == nullptr) return 0;
+    b3PhysicsClientHandle client = context->m_physClient;
+    const double* path = s->actor_path + 3 * s->n_actors * s->substep;
+    for (int k = 0; k < s->n_actors; ++k) {
+        b3SharedMemoryCommandHandle pose = b3CreatePoseCommandInit(client, s->actor_ids[k]);
+        b3CreatePoseCommandSetBasePosition(pose, path[3 * k], path[3 * k + 1], path[3 * k + 2]);
+        b3CreatePoseCommandSetBaseOrientation(pose, 0.0, 0.0, 0.0, 1.0);
+        b3SubmitClientCommandAndWaitStatus(client, pose);
+    }
+    const double* arg[3] = {s->measurements, s->commands, s->states[s->current]};
+    double* res[2] = {s->wrenches, s->states[1 - s->current]};
+    INNER_LOOP(arg, res, g_iw, g_w, 0);
+    s->current = 1 - s->current;
+    for (int j = 0; j < s->n_drones; ++j) {
+        // One command per force and per torque: b3ApplyExternalForce/Torque index their
+        // vectors with index + i, not 3 index + i, so a second entry would overwrite the first.
+        const double* wrench = s->wrenches + kWrench * j;
+        b3SharedMemoryCommandHandle force = b3ApplyExternalForceCommandInit(client);
+        b3ApplyExternalForce(force, s->drone_ids[j], -1, wrench, s->positions + 3 * j,
+                             kWorldFrame);
+        b3SubmitClientCommandAndWaitStatus(client, force);
+        b3SharedMemoryCommandHandle torque = b3ApplyExternalForceCommandInit(client);
+        b3ApplyExternalTorque(torque, s->drone_ids[j], -1, wrench + 3, kWorldFrame);
+        b3SubmitClientCommandAndWaitStatus(client, torque);
+    }
+    return 0;
+}
+
+EXPORT int postTickPluginCallback_cinema_tick(
+        struct b3PluginContext* context) {
+    Slot* s = slot_of(context);
+    if (s == nullptr || s->actor_path == nullptr) return 0;
+    b3PhysicsClientHandle client = context->m_physClient;
+    for (int j = 0; j < s->n_drones; ++j) {
+        b3SharedMemoryStatusHandle status = b3SubmitClientCommandAndWaitStatus(
+            client, b3RequestActualStateCommandInit(client, s->drone_ids[j]));
+        int body, nq, nu;
+        const double *frame, *q, *qdot, *forces;
+        b3GetStatusActualState(status, &body, &nq, &nu, &frame, &q, &qdot, &forces);
+        std::memcpy(s->positions + 3 * j, q, 3 * sizeof(double));
+        double* row = s->measurements + kMeasurement * j;
+        std::memcpy(row, q + 3, 4 * sizeof(double));
+        std::memcpy(row + 4, qdot, 6 * sizeof(double));
+    }
+    b3SubmitClientCommandAndWaitStatus(client, b3InitRequestContactPointInformation(client));
+    struct b3ContactInformation info;
+    b3GetContactPointInformation(client, &info);
+    for (int i = 0; i < info.m_numContactPoints && s->n_contacts < kMaxContacts; ++i) {
+        const struct b3ContactPointData& point = info.m_contactPointData[i];
+        int n = s->n_contacts++;
+        s->contact_substep[n] = s->substep;
+        s->contact_bodies[2 * n] = point.m_bodyUniqueIdA;
+        s->contact_bodies[2 * n + 1] = point.m_bodyUniqueIdB;
+        std::memcpy(&s->contact_positions[6 * n], point.m_positionOnAInWS, 3 * sizeof(double));
+        std::memcpy(&s->contact_positions[6 * n + 3], point.m_positionOnBInWS,
+                    3 * sizeof(double));
+    }
+    s->substep += 1;
+    return 0;
+}
+
+}  // extern "C"

@@ -1,0 +1,183 @@
+"""The World's physics-step loop run inside PyBullet's tick by a small C++ plugin.
+
+Per physics step the World must pose the kinematic actors, run the drones' inner loops, apply
+their wrenches, step, read every drone's pose and velocity and collect the contacts. Made
+from Python, those PyBullet calls alone cap the env at about 37 % of a bare PyBullet loop
+(`cinema bench-env`'s floor loop). `tick_plugin.cpp` makes the same calls through PyBullet's
+C API from its pre- and post-tick callbacks, with the inner loops' CasADi-generated C code
+compiled in; Python then calls only ``stepSimulation`` per physics step, and the numbers are
+bit-identical (same doubles read, same compiled arithmetic with ``-ffp-contract=off``, same
+commands in the same order).
+
+`TickPlugin.load` builds the library once per inner-loop configuration into the folder of
+`cinema_env.symbolic.native`'s cache and loads it into a client; it returns None (and the
+World keeps its Python loop) where there is no C++ compiler, the pybullet version is not the
+one whose C API the plugin restates, `TICK_PLUGIN_ENV` is "off", or building or loading
+fails.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.metadata
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pybullet as pb
+
+from cinema_env.symbolic import NATIVE_CACHE_ENV
+
+_LOG = logging.getLogger(__name__)
+
+TICK_PLUGIN_ENV = "CINEMA_ENV_TICK_PLUGIN"
+"""Environment variable: "off" keeps the World's physics loop in Python."""
+SUPPORTED_PYBULLET = "3.2.7"
+"""The pybullet release whose C API and plugin ABI `tick_plugin.cpp` restates."""
+_SOURCE = Path(__file__).with_name("tick_plugin.cpp")
+_MAX_IW, _MAX_W = 1024, 65536
+"""Work vector sizes compiled into the plugin (CasADi integers and doubles)."""
+
+
+def _pybullet_library() -> Path:
+    return Path(pb.__file__)
+
+
+def _build(inner_loop: ca.Function) -> Path | None:
+    """The plugin library for `inner_loop` (an SX Function), built if not cached yet."""
+    compiler = shutil.which(os.environ.get("CXX", "c++"))
+    setting = os.environ.get(NATIVE_CACHE_ENV, "")
+    if compiler is None or setting == "off":
+        return None
+    folder = Path(setting) if setting else Path(tempfile.gettempdir()) / f"cinema_env-{os.getuid()}"
+    generator = ca.CodeGenerator(f"{inner_loop.name()}.c")
+    generator.add(inner_loop)
+    generated = generator.dump()
+    pybullet_library = _pybullet_library()
+    flags = ["-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden",
+             "-Wl,-Bsymbolic", f"-DINNER_LOOP={inner_loop.name()}",
+             '-DINNER_LOOP_SOURCE="inner_loop.c"']
+    key = "\n".join([generated, _SOURCE.read_text(), " ".join(flags), str(pybullet_library)])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:24]
+    library = folder / f"cinema_tick_{inner_loop.name()}_{digest}.so"
+    if library.exists():
+        return library
+    _LOG.info("compiling the physics tick plugin for %s once (cached in %s)",
+              inner_loop.name(), folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as work:
+            (Path(work) / "inner_loop.c").write_text(generated)
+            built = Path(work) / "tick.so"
+            subprocess.run(
+                [compiler, *flags, f"-I{work}", "-o", str(built), str(_SOURCE),
+                 str(pybullet_library), f"-Wl,-rpath,{pybullet_library.parent}"],
+                check=True, capture_output=True,
+            )
+            os.replace(built, library)
+        return library
+    except (OSError, subprocess.CalledProcessError) as error:
+        _LOG.debug("keeping the Python physics loop: %s", error)
+        return None
+
+
+class TickPlugin:
+    """The plugin loaded into one client, bound to one World's buffers.
+
+    measurements (M*10), commands (M*4), the two loop-state arrays (M*6) and wrenches (M*6)
+    are `InnerLoops`' arrays; `positions` (M,3) mirrors the drones' base positions (m, world),
+    where their forces are applied. All must stay alive and in place while bound.
+    """
+
+    def __init__(self, library: ctypes.CDLL, path: Path, slot: int, plugin_id: int) -> None:
+        self._library = library
+        self.path = path
+        self.slot = slot
+        self.plugin_id = plugin_id
+        self._current = ctypes.c_int(0)
+        self._substep = ctypes.c_int(0)
+        self._bodies = (ctypes.c_int * 2)()
+        self._points = (ctypes.c_double * 6)()
+        self.positions = np.zeros((0, 3))
+
+    @classmethod
+    def load(cls, client_id: int, inner_loop: ca.Function) -> TickPlugin | None:
+        """Build (once) and load the plugin into PyBullet client `client_id`, or None."""
+        if os.environ.get(TICK_PLUGIN_ENV, "") == "off":
+            return None
+        try:
+            if importlib.metadata.version("pybullet") != SUPPORTED_PYBULLET:
+                return None
+        except importlib.metadata.PackageNotFoundError:
+            return None
+        if inner_loop.sz_iw() > _MAX_IW or inner_loop.sz_w() > _MAX_W:
+            return None
+        path = _build(inner_loop)
+        if path is None:
+            return None
+        library = ctypes.CDLL(str(path))
+        for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_end"):
+            getattr(library, name).restype = ctypes.c_int
+        slot = library.cinema_tick_claim()
+        if slot < 0:
+            return None
+        library.cinema_tick_bind_next_load(slot)
+        plugin_id = pb.loadPlugin(str(path), "_cinema_tick", physicsClientId=client_id)
+        if plugin_id < 0:
+            library.cinema_tick_release(slot)
+            return None
+        return cls(library, path, slot, plugin_id)
+
+    def bind(self, drone_ids: tuple[int, ...], actor_ids: tuple[int, ...],
+             measurements: np.ndarray, commands: np.ndarray,
+             states: tuple[np.ndarray, np.ndarray], wrenches: np.ndarray) -> None:
+        """Point the plugin at a World's bodies and InnerLoops arrays."""
+        self.positions = np.zeros((len(drone_ids), 3))
+        self._keep = (measurements, commands, states, wrenches)
+        drones = (ctypes.c_int * max(1, len(drone_ids)))(*drone_ids)
+        actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
+        arrays = [measurements, commands, states[0], states[1], wrenches, self.positions]
+        for array in arrays:
+            if array.dtype != np.float64 or not array.flags.c_contiguous:
+                raise ValueError("tick plugin buffers must be contiguous float64 arrays")
+        ok = self._library.cinema_tick_bind(
+            self.slot, len(drone_ids), drones, len(actor_ids), actors,
+            *[a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in arrays],
+        )
+        if not ok:
+            raise ValueError("too many bodies for the tick plugin")
+
+    def step(self, client_id: int, actor_path: np.ndarray, substeps: int, current: int
+             ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:
+        """Run `substeps` physics steps with the actors at `actor_path` (substeps, K, 3) at
+        their ends and the loop state in array `current`; returns the array now holding it
+        and the contacts as (physics step index, body A, body B, point on A, point on B)."""
+        path = np.ascontiguousarray(actor_path, dtype=np.float64)
+        library = self._library
+        library.cinema_tick_begin(
+            self.slot, path.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), current
+        )
+        step_simulation = pb.stepSimulation
+        for _ in range(substeps):
+            step_simulation(client_id)
+        n_contacts = library.cinema_tick_end(self.slot, ctypes.byref(self._current))
+        contacts = []
+        for i in range(n_contacts):
+            library.cinema_tick_contact(
+                self.slot, i, ctypes.byref(self._substep), self._bodies, self._points
+            )
+            points = tuple(self._points)
+            contacts.append(
+                (self._substep.value, self._bodies[0], self._bodies[1], points[:3], points[3:])
+            )
+        return self._current.value, contacts
+
+    def release(self) -> None:
+        """Free the slot (the client's disconnect unloads the plugin)."""
+        self._library.cinema_tick_release(self.slot)
