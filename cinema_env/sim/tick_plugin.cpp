@@ -97,6 +97,7 @@ struct Slot {
     const double* actor_path;  // substeps x K x 3, actor positions at the end of each step
     int substep;
     int n_contacts;
+    int n_dropped;  // contact points beyond kMaxContacts in this control step
     int contact_substep[kMaxContacts];
     int contact_bodies[2 * kMaxContacts];
     double contact_positions[6 * kMaxContacts];
@@ -165,13 +166,16 @@ EXPORT void cinema_tick_begin(int slot, const double* actor_path, int current) {
     s.substep = 0;
     s.current = current;
     s.n_contacts = 0;
+    s.n_dropped = 0;
 }
 
-// End a control step: the state array now holding the loop state; the contacts recorded.
-EXPORT int cinema_tick_end(int slot, int* current) {
+// End a control step: the state array now holding the loop state, the contact points that
+// did not fit; returns the contact points recorded.
+EXPORT int cinema_tick_end(int slot, int* current, int* dropped) {
     Slot& s = g_slots[slot];
     s.actor_path = nullptr;
     *current = s.current;
+    *dropped = s.n_dropped;
     return s.n_contacts;
 }
 
@@ -251,7 +255,11 @@ EXPORT int postTickPluginCallback_cinema_tick(
     b3SubmitClientCommandAndWaitStatus(client, b3InitRequestContactPointInformation(client));
     struct b3ContactInformation info;
     b3GetContactPointInformation(client, &info);
-    for (int i = 0; i < info.m_numContactPoints && s->n_contacts < kMaxContacts; ++i) {
+    for (int i = 0; i < info.m_numContactPoints; ++i) {
+        if (s->n_contacts == kMaxContacts) {
+            s->n_dropped += info.m_numContactPoints - i;
+            break;
+        }
         const struct b3ContactPointData& point = info.m_contactPointData[i];
         int n = s->n_contacts++;
         s->contact_substep[n] = s->substep;

@@ -101,6 +101,7 @@ class TickPlugin:
         self.slot = slot
         self.plugin_id = plugin_id
         self._current = ctypes.c_int(0)
+        self._dropped = ctypes.c_int(0)
         self._substep = ctypes.c_int(0)
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
@@ -166,7 +167,12 @@ class TickPlugin:
         step_simulation = pb.stepSimulation
         for _ in range(substeps):
             step_simulation(client_id)
-        n_contacts = library.cinema_tick_end(self.slot, ctypes.byref(self._current))
+        n_contacts = library.cinema_tick_end(
+            self.slot, ctypes.byref(self._current), ctypes.byref(self._dropped)
+        )
+        if self._dropped.value:
+            _LOG.warning("tick plugin: %d contact points of this control step did not fit its "
+                         "buffer and were not examined", self._dropped.value)
         contacts = []
         for i in range(n_contacts):
             library.cinema_tick_contact(
