@@ -25,17 +25,27 @@ from cinema_env.scene import Scenario
 from cinema_env.sim.world import World
 
 
+def _hovering_world(scenario: Scenario, params: QuadrotorParams, actors: np.ndarray) -> World:
+    """A World with the Python physics loop, reset with every drone hovering at its start
+    and the actors at `actors` (K,3)."""
+    world = World(scenario, params, tick_plugin=False)
+    drones = np.array(
+        [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]
+    )
+    try:
+        world.reset(drones, actors)
+    except BaseException:
+        world.close()
+        raise
+    return world
+
+
 def bare_loop_steps_per_s(
     scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> float:
     """Control steps per second (wall clock) of the bare loop, timed over `n_steps` steps."""
-    world = World(scenario, params, tick_plugin=False)
+    world = _hovering_world(scenario, params, np.zeros((len(scenario.actors), 3)))
     try:
-        drones = np.array(
-            [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]
-        )
-        actors = np.zeros((len(scenario.actors), 3))
-        world.reset(drones, actors)
         cid = world.client._client
         ids = world.drone_body_ids
         hover = (0.0, 0.0, params.mass_kg * GRAVITY_M_S2)
@@ -62,13 +72,11 @@ def floor_loop_steps_per_s(
     scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> float:
     """Control steps per second (wall clock) of the floor loop, timed over `n_steps` steps."""
-    world = World(scenario, params, tick_plugin=False)
+    lanes_y = [2.0 * k for k in range(len(scenario.actors))]
+    world = _hovering_world(
+        scenario, params, np.array([[0.0, y, 0.9] for y in lanes_y]).reshape(-1, 3)
+    )
     try:
-        drones = np.array(
-            [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]
-        )
-        actors = np.array([[0.0, 2.0 * k, 0.9] for k in range(len(scenario.actors))]).reshape(-1, 3)
-        world.reset(drones, actors)
         cid = world.client._client
         ids = world.drone_body_ids
         actor_ids = world.actor_body_ids
@@ -83,7 +91,7 @@ def floor_loop_steps_per_s(
         step_simulation = pb.stepSimulation
         substeps = scenario.substeps
         step_m = 1.0 / scenario.physics_hz  # actors walk side by side at 1 m/s along +x
-        lanes = [(uid, 2.0 * lane) for lane, uid in enumerate(actor_ids)]
+        lanes = list(zip(actor_ids, lanes_y, strict=True))
         start = time.perf_counter()
         for k in range(n_steps):
             for s in range(substeps):
