@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from cinema_env.rails_native import native_closest_theta
 from cinema_env.symbolic import dual
 
 RAIL_POLY_DEGREE = 7
@@ -77,6 +78,18 @@ class VirtualRail:
         """Per piece: for x, y, z in turn c3, c2, c1, c0 and the derivatives' 3 c3, 2 c2, 6 c3
         (the same products `_newton` would form)."""
         self._last_frame: tuple[float, tuple[float, ...], list[float]] | None = None
+        self._native_tables = (
+            np.ascontiguousarray(self._samples, dtype=float),
+            np.ascontiguousarray(self._theta_samples, dtype=float),
+            np.ascontiguousarray(self._newton_coefficients, dtype=float),
+        )
+        """Samples (n, 3), knots (n,) and Newton coefficients (n - 1, 21) for the C theta*."""
+        self._native_addresses: tuple[int, int, int] | None = None
+        """Their memory addresses in this process (never pickled)."""
+
+    def __getstate__(self) -> dict[str, object]:
+        """Everything but the array addresses, which are only valid in this process."""
+        return {**self.__dict__, "_native_addresses": None}
 
     def point(self, theta: float | np.ndarray) -> np.ndarray:
         """s(theta): world point(s) (3,) or (n, 3); theta is clamped to [0, L]."""
@@ -169,6 +182,16 @@ class VirtualRail:
             hi_index = min(hi_index, int((near + window_m) / self._knot_spacing) + 2)
             if lo_index >= hi_index:
                 lo_index, hi_index = 0, self._n_samples
+        native = native_closest_theta()
+        if native is not None:
+            if self._native_addresses is None:
+                self._native_addresses = tuple(a.ctypes.data for a in self._native_tables)
+            samples, knots, coefficients = self._native_addresses
+            px, py, pz = p.tolist()
+            return native(
+                samples, lo_index, hi_index, knots, coefficients, self._n_pieces,
+                self._knot_spacing, self.length, _SAMPLE_SPACING_M, px, py, pz,
+            )
         offsets = self._samples[lo_index:hi_index] - p
         nearest = lo_index + int(np.einsum("ij,ij->i", offsets, offsets).argmin())
         best = self._knots[nearest]

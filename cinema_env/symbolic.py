@@ -21,7 +21,7 @@ import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -112,38 +112,62 @@ def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
     itself when no C compiler is found, the cache folder is not writable or compilation fails.
 
     `optimization` is gcc's level: "-O1" builds large generated functions (the MPCC's
-    preparation: 1.6 MB of C) in two thirds of -O2's time and runs them as fast. The generated
-    C source and the flags are hashed; its shared library is built once (by any process) into
-    the cache folder, under a temporary name renamed into place, and loaded from there.
+    preparation: 1.6 MB of C) in two thirds of -O2's time and runs them as fast. The library
+    is built once (by any process) by `compiled_library` and loaded from its cache.
     """
-    setting = os.environ.get(NATIVE_CACHE_ENV, "")
-    compiler = shutil.which(os.environ.get("CC", "cc"))
-    if setting == "off" or compiler is None:
-        return function
-    folder = Path(setting) if setting else Path(tempfile.gettempdir()) / f"cinema_env-{os.getuid()}"
     generator = ca.CodeGenerator(f"{function.name()}.c")
     generator.add(function)
-    source = generator.dump()
-    flags = (optimization, *_COMPILE_FLAGS)
-    digest = hashlib.sha256((source + " ".join(flags)).encode()).hexdigest()[:24]
-    library = folder / f"{function.name()}_{digest}.so"
+    library = compiled_library(
+        function.name(), {"f.c": generator.dump()}, "f.c", (optimization, *_COMPILE_FLAGS)
+    )
+    if library is None:
+        return function
     try:
-        if not library.exists():
-            _LOG.info("compiling %s to C once (cached in %s)", function.name(), folder)
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=folder) as work:
-                c_file = Path(work) / "f.c"
-                c_file.write_text(source)
-                built = Path(work) / "f.so"
-                subprocess.run(
-                    [compiler, *flags, "-o", str(built), str(c_file)],
-                    check=True, capture_output=True,
-                )
-                os.replace(built, library)
         return ca.external(function.name(), str(library))
-    except (OSError, subprocess.CalledProcessError, RuntimeError) as error:
+    except RuntimeError as error:
         _LOG.debug("keeping CasADi's virtual machine for %s: %s", function.name(), error)
         return function
+
+
+def compiled_library(
+    name: str, files: dict[str, str], main: str, arguments: Sequence[str],
+    libraries: Sequence[str] = (), compiler_variable: str = "CC", default_compiler: str = "cc",
+) -> Path | None:
+    """A shared library built from source texts `files` (name -> text), compiling `main`
+    with `arguments` and linking `libraries` (after it), by the compiler `$compiler_variable`
+    (default `default_compiler`); None when `NATIVE_CACHE_ENV` is "off", there is no compiler
+    or the build fails.
+
+    The sources, arguments and compiler are hashed; the library is built once (by any process)
+    into the cache folder, under a temporary name renamed into place, and reused from there.
+    """
+    setting = os.environ.get(NATIVE_CACHE_ENV, "")
+    compiler = shutil.which(os.environ.get(compiler_variable, default_compiler))
+    if setting == "off" or compiler is None:
+        return None
+    folder = Path(setting) if setting else Path(tempfile.gettempdir()) / f"cinema_env-{os.getuid()}"
+    key = "\n".join(
+        [compiler, *arguments, *libraries, *(f"{k}\n{v}" for k, v in sorted(files.items()))]
+    )
+    library = folder / f"{name}_{hashlib.sha256(key.encode()).hexdigest()[:24]}.so"
+    if library.exists():
+        return library
+    _LOG.info("compiling %s to C once (cached in %s)", name, folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as work:
+            for file_name, text in files.items():
+                (Path(work) / file_name).write_text(text)
+            built = Path(work) / "built.so"
+            subprocess.run(
+                [compiler, *arguments, "-o", str(built), str(Path(work) / main), *libraries],
+                check=True, capture_output=True,
+            )
+            os.replace(built, library)
+    except (OSError, subprocess.CalledProcessError) as error:
+        _LOG.debug("could not build %s: %s", name, error)
+        return None
+    return library
 
 
 class _NumericEvaluator:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import pickle
+
 import casadi as ca
 import numpy as np
 import pytest
 
+from cinema_env import rails
 from cinema_env.rails import (
     RAIL_PARAM_SIZE,
     RailError,
@@ -133,3 +136,23 @@ def test_translated_rail_is_moved() -> None:
     rail = VirtualRail(np.array([[0.0, 0, 1], [2.0, 0, 1], [4.0, 1, 1]]))
     moved = rail.translated(np.array([1.0, 2.0, 0.5]))
     np.testing.assert_allclose(moved.point(1.3), rail.point(1.3) + [1, 2, 0.5], atol=1e-9)
+
+
+def test_compiled_theta_star_returns_the_python_search_s_double(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`rails_native.c` against the Python search, global and windowed, on a curvy rail."""
+    if rails.native_closest_theta() is None:
+        pytest.skip("no C compiler here: closest_theta runs in Python only")
+    rail = VirtualRail(np.array([[0, 0, 2], [4, 1, 2.5], [6, 5, 3], [2, 8, 2], [-3, 6, 1.5]]))
+    points = rng.uniform([-5, -3, 0], [9, 11, 5], (3000, 3))
+    nears = rng.uniform(0.0, rail.length, 3000)
+    compiled = [(rail.closest_theta(p), rail.closest_theta(p, n, 2.0))
+                for p, n in zip(points, nears, strict=True)]
+    monkeypatch.setattr(rails, "native_closest_theta", lambda: None)
+    python = [(rail.closest_theta(p), rail.closest_theta(p, n, 2.0))
+              for p, n in zip(points, nears, strict=True)]
+    assert compiled == python
+    copy = pickle.loads(pickle.dumps(rail))  # addresses are not pickled
+    monkeypatch.undo()
+    assert copy.closest_theta(points[0]) == python[0][0]

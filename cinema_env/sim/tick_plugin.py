@@ -9,30 +9,26 @@ compiled in; Python then calls only ``stepSimulation`` per physics step, and the
 bit-identical (same doubles read, same compiled arithmetic with ``-ffp-contract=off``, same
 commands in the same order).
 
-`TickPlugin.load` builds the library once per inner-loop configuration into the folder of
-`cinema_env.symbolic.native`'s cache and loads it into a client; it returns None (and the
-World keeps its Python loop) where there is no C++ compiler, the pybullet version is not the
-one whose C API the plugin restates, `TICK_PLUGIN_ENV` is "off", or building or loading
-fails.
+`TickPlugin.load` builds the library once per inner-loop configuration
+(`cinema_env.symbolic.compiled_library`, in the native-code cache) and loads it into a client;
+it returns None (and the World keeps its Python loop) where there is no C++ compiler, the
+pybullet version is not the one whose C API the plugin restates, `TICK_PLUGIN_ENV` is "off",
+or building or loading fails.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import importlib.metadata
 import logging
 import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pybullet as pb
 
-from cinema_env.symbolic import NATIVE_CACHE_ENV
+from cinema_env.symbolic import compiled_library
 
 _LOG = logging.getLogger(__name__)
 
@@ -45,46 +41,21 @@ _MAX_IW, _MAX_W = 1024, 65536
 """Work vector sizes compiled into the plugin (CasADi integers and doubles)."""
 
 
-def _pybullet_library() -> Path:
-    return Path(pb.__file__)
-
-
 def _build(inner_loop: ca.Function) -> Path | None:
     """The plugin library for `inner_loop` (an SX Function), built if not cached yet."""
-    compiler = shutil.which(os.environ.get("CXX", "c++"))
-    setting = os.environ.get(NATIVE_CACHE_ENV, "")
-    if compiler is None or setting == "off":
-        return None
-    folder = Path(setting) if setting else Path(tempfile.gettempdir()) / f"cinema_env-{os.getuid()}"
     generator = ca.CodeGenerator(f"{inner_loop.name()}.c")
     generator.add(inner_loop)
-    generated = generator.dump()
-    pybullet_library = _pybullet_library()
-    flags = ["-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden",
+    pybullet_library = Path(pb.__file__)
+    flags = ("-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden",
              "-Wl,-Bsymbolic", f"-DINNER_LOOP={inner_loop.name()}",
-             '-DINNER_LOOP_SOURCE="inner_loop.c"']
-    key = "\n".join([generated, _SOURCE.read_text(), " ".join(flags), str(pybullet_library)])
-    digest = hashlib.sha256(key.encode()).hexdigest()[:24]
-    library = folder / f"cinema_tick_{inner_loop.name()}_{digest}.so"
-    if library.exists():
-        return library
-    _LOG.info("compiling the physics tick plugin for %s once (cached in %s)",
-              inner_loop.name(), folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as work:
-            (Path(work) / "inner_loop.c").write_text(generated)
-            built = Path(work) / "tick.so"
-            subprocess.run(
-                [compiler, *flags, f"-I{work}", "-o", str(built), str(_SOURCE),
-                 str(pybullet_library), f"-Wl,-rpath,{pybullet_library.parent}"],
-                check=True, capture_output=True,
-            )
-            os.replace(built, library)
-        return library
-    except (OSError, subprocess.CalledProcessError) as error:
-        _LOG.debug("keeping the Python physics loop: %s", error)
-        return None
+             '-DINNER_LOOP_SOURCE="inner_loop.c"')
+    return compiled_library(
+        f"cinema_tick_{inner_loop.name()}",
+        {"tick_plugin.cpp": _SOURCE.read_text(), "inner_loop.c": generator.dump()},
+        "tick_plugin.cpp", flags,
+        libraries=(str(pybullet_library), f"-Wl,-rpath,{pybullet_library.parent}"),
+        compiler_variable="CXX", default_compiler="c++",
+    )
 
 
 class TickPlugin:
