@@ -19,6 +19,7 @@ or building or loading fails.
 from __future__ import annotations
 
 import ctypes
+import functools
 import importlib.metadata
 import logging
 import os
@@ -28,6 +29,8 @@ import casadi as ca
 import numpy as np
 import pybullet as pb
 
+from cinema_env.model import QuadrotorParams
+from cinema_env.sim.inner_loop import team_loop_function
 from cinema_env.symbolic import compiled_library
 
 _LOG = logging.getLogger(__name__)
@@ -41,21 +44,42 @@ _MAX_IW, _MAX_W = 1024, 65536
 """Work vector sizes compiled into the plugin (CasADi integers and doubles)."""
 
 
-def _build(inner_loop: ca.Function) -> Path | None:
-    """The plugin library for `inner_loop` (an SX Function), built if not cached yet."""
+@functools.lru_cache(maxsize=32)
+def _plugin_library(
+    params: QuadrotorParams, dt_s: float, n_drones: int
+) -> tuple[Path, ctypes.CDLL] | None:
+    """The plugin built (once per process and configuration; on disk, once per machine) for
+    `team_loop_function(params, dt_s, n_drones)`, and its library opened for ctypes."""
+    try:
+        if importlib.metadata.version("pybullet") != SUPPORTED_PYBULLET:
+            return None
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    inner_loop = team_loop_function(params, dt_s, n_drones)
+    if inner_loop.sz_iw() > _MAX_IW or inner_loop.sz_w() > _MAX_W:
+        return None
     generator = ca.CodeGenerator(f"{inner_loop.name()}.c")
     generator.add(inner_loop)
     pybullet_library = Path(pb.__file__)
     flags = ("-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden",
              "-Wl,-Bsymbolic", f"-DINNER_LOOP={inner_loop.name()}",
              '-DINNER_LOOP_SOURCE="inner_loop.c"')
-    return compiled_library(
+    path = compiled_library(
         f"cinema_tick_{inner_loop.name()}",
         {"tick_plugin.cpp": _SOURCE.read_text(), "inner_loop.c": generator.dump()},
         "tick_plugin.cpp", flags,
         libraries=(str(pybullet_library), f"-Wl,-rpath,{pybullet_library.parent}"),
         compiler_variable="CXX", default_compiler="c++",
     )
+    if path is None:
+        return None
+    try:
+        library = ctypes.CDLL(str(path))
+    except OSError:
+        return None
+    for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_end"):
+        getattr(library, name).restype = ctypes.c_int
+    return path, library
 
 
 class TickPlugin:
@@ -77,25 +101,20 @@ class TickPlugin:
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
         self.positions = np.zeros((0, 3))
+        self._bound: tuple[np.ndarray, ...] = ()
+        """The World's arrays the plugin writes into, kept alive with it."""
 
     @classmethod
-    def load(cls, client_id: int, inner_loop: ca.Function) -> TickPlugin | None:
-        """Build (once) and load the plugin into PyBullet client `client_id`, or None."""
+    def load(cls, client_id: int, params: QuadrotorParams, dt_s: float, n_drones: int
+             ) -> TickPlugin | None:
+        """Load the plugin for `n_drones` drones' inner loops (`params`, physics step `dt_s`)
+        into PyBullet client `client_id`, or None."""
         if os.environ.get(TICK_PLUGIN_ENV, "") == "off":
             return None
-        try:
-            if importlib.metadata.version("pybullet") != SUPPORTED_PYBULLET:
-                return None
-        except importlib.metadata.PackageNotFoundError:
+        built = _plugin_library(params, dt_s, n_drones)
+        if built is None:
             return None
-        if inner_loop.sz_iw() > _MAX_IW or inner_loop.sz_w() > _MAX_W:
-            return None
-        path = _build(inner_loop)
-        if path is None:
-            return None
-        library = ctypes.CDLL(str(path))
-        for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_end"):
-            getattr(library, name).restype = ctypes.c_int
+        path, library = built
         slot = library.cinema_tick_claim()
         if slot < 0:
             return None
@@ -111,7 +130,7 @@ class TickPlugin:
              states: tuple[np.ndarray, np.ndarray], wrenches: np.ndarray) -> None:
         """Point the plugin at a World's bodies and InnerLoops arrays."""
         self.positions = np.zeros((len(drone_ids), 3))
-        self._keep = (measurements, commands, states, wrenches)
+        self._bound = (measurements, commands, *states, wrenches)
         drones = (ctypes.c_int * max(1, len(drone_ids)))(*drone_ids)
         actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
         arrays = [measurements, commands, states[0], states[1], wrenches, self.positions]

@@ -20,6 +20,8 @@ from __future__ import annotations
 import os
 import struct
 from dataclasses import dataclass
+from itertools import groupby
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
@@ -60,7 +62,6 @@ from cinema_env.sim.inner_loop import (
     MEASUREMENT_SIZE,
     WRENCH_SIZE,
     InnerLoops,
-    team_loop_function,
 )
 from cinema_env.sim.tick_plugin import TickPlugin
 
@@ -207,9 +208,7 @@ class World:
         self._collector = ContactCollector(bodies)
         if self.tick_plugin and not self.gui:
             loops = self._loops
-            self._tick = TickPlugin.load(
-                self._cid, team_loop_function(self.params, self._dt, len(drone_ids))
-            )
+            self._tick = TickPlugin.load(self._cid, self.params, self._dt, len(drone_ids))
             if self._tick is not None:
                 self._tick.bind(
                     self._drone_ids, self._actor_ids, loops.measurements, loops.commands,
@@ -355,16 +354,11 @@ class World:
         self._positions = [tuple(p) for p in tick.positions.tolist()]
         collector = self._collector
         assert collector is not None
-        dt = self._dt
-        index = 0
-        while index < len(contacts):
-            substep = contacts[index][0]
-            points = []
-            while index < len(contacts) and contacts[index][0] == substep:
-                _, body_a, body_b, on_a, on_b = contacts[index]
-                points.append((0, body_a, body_b, -1, -1, on_a, on_b))
-                index += 1
-            collector.add(tuple(points), (first + substep + 1) * dt)
+        for substep, points in groupby(contacts, key=itemgetter(0)):
+            collector.add(
+                tuple((0, a, b, -1, -1, on_a, on_b) for _, a, b, on_a, on_b in points),
+                (first + substep + 1) * self._dt,
+            )
         self._physics_steps = first + self._substeps
         return collector.pop()
 
