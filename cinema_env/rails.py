@@ -78,18 +78,14 @@ class VirtualRail:
         """Per piece: for x, y, z in turn c3, c2, c1, c0 and the derivatives' 3 c3, 2 c2, 6 c3
         (the same products `_newton` would form)."""
         self._last_frame: tuple[float, tuple[float, ...], list[float]] | None = None
-        self._native_tables = (
-            np.ascontiguousarray(self._samples, dtype=float),
-            np.ascontiguousarray(self._theta_samples, dtype=float),
-            np.ascontiguousarray(self._newton_coefficients, dtype=float),
-        )
-        """Samples (n, 3), knots (n,) and Newton coefficients (n - 1, 21) for the C theta*."""
-        self._native_addresses: tuple[int, int, int] | None = None
-        """Their memory addresses in this process (never pickled)."""
+        self._native: tuple[tuple[np.ndarray, ...], tuple[int, ...]] | None = None
+        """For the C theta*, made on its first call: samples (n, 3), knots (n,) and Newton
+        coefficients (n - 1, 21) as contiguous arrays, and their addresses in this process
+        (so never pickled)."""
 
     def __getstate__(self) -> dict[str, object]:
-        """Everything but the array addresses, which are only valid in this process."""
-        return {**self.__dict__, "_native_addresses": None}
+        """Everything but the C theta*'s arrays and addresses (rebuilt on demand)."""
+        return {**self.__dict__, "_native": None}
 
     def point(self, theta: float | np.ndarray) -> np.ndarray:
         """s(theta): world point(s) (3,) or (n, 3); theta is clamped to [0, L]."""
@@ -184,9 +180,13 @@ class VirtualRail:
                 lo_index, hi_index = 0, self._n_samples
         native = native_closest_theta()
         if native is not None:
-            if self._native_addresses is None:
-                self._native_addresses = tuple(a.ctypes.data for a in self._native_tables)
-            samples, knots, coefficients = self._native_addresses
+            if self._native is None:
+                tables = tuple(
+                    np.ascontiguousarray(a, dtype=float)
+                    for a in (self._samples, self._theta_samples, self._newton_coefficients)
+                )
+                self._native = tables, tuple(a.ctypes.data for a in tables)
+            samples, knots, coefficients = self._native[1]
             px, py, pz = p.tolist()
             return native(
                 samples, lo_index, hi_index, knots, coefficients, self._n_pieces,
