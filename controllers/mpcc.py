@@ -41,11 +41,8 @@ from cinema_env.model import (
     INPUT_DIM,
     PX,
     PZ,
-    STATE_DIM,
     YAW,
     QuadrotorParams,
-    action_to_input,
-    discrete_step,
 )
 from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
 from cinema_env.rails import local_rail
@@ -54,9 +51,9 @@ from controllers.base import Fallback, PolicyStats, brake_action
 from controllers.mpcc_problem import (
     N_CONTROLS,
     THETA,
-    THETA_DOT,
     MPCCProblem,
     ProblemConfig,
+    augmented_step,
 )
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
 
@@ -211,12 +208,7 @@ class MPCCPolicy:
         the stage after the last one simulated with the last input held."""
         problem = self._solvers[drone].problem
         z, v = w[problem.state_index], w[problem.input_index]
-        x_after = discrete_step(
-            z[-1, :STATE_DIM], action_to_input(v[-1, :INPUT_DIM], self.params), self.dt_s,
-            self.params,
-        )
-        theta_after = z[-1, THETA] + self.dt_s * v[-1, THETA_DOT]
-        z_ext = np.vstack([z, np.append(x_after, theta_after)])
+        z_ext = np.vstack([z, augmented_step(z[-1], v[-1], self.dt_s, self.params)])
         v_ext = np.vstack([v, v[-1]])
         s = self.shift_fraction
         shifted = np.empty_like(w)

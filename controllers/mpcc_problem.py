@@ -64,6 +64,7 @@ from cinema_env.model import (
     discrete_step,
 )
 from cinema_env.rails import RAIL_PARAM_SIZE, local_rail
+from cinema_env.symbolic import dual
 
 THETA = STATE_DIM
 """Index of theta (m along the rail) in the augmented state."""
@@ -176,8 +177,10 @@ class ParameterLayout:
         }
 
 
+@dual
 def augmented_step(z: ca.SX, v: ca.SX, dt_s: float, params: QuadrotorParams) -> ca.SX:
-    """F(z, v): the model's RK4 step with the action mapped to physical units, and theta."""
+    """F(z, v): the model's RK4 step with the action mapped to physical units, and theta
+    (numpy arrays in, a numpy array out, as well as CasADi symbols)."""
     x_next = discrete_step(z[:STATE_DIM], action_to_input(v[:INPUT_DIM], params), dt_s, params)
     return ca.vertcat(x_next, z[THETA] + dt_s * v[THETA_DOT])
 
@@ -243,9 +246,9 @@ class MPCCProblem:
                 z_first = augmented_step(z[0], v[0], first_fraction * config.dt_s, config.params)
                 protected.insert(0, (z_first, first_fraction))
             for z_protected, stage in protected:
-                constraints.append(
-                    self._ellipsoids(z_protected, stage, position, velocity, par["others"], slacks)
-                )
+                constraints.append(self._ellipsoids(
+                    z_protected, stage, position, velocity, par["others"], ca.sum1(slacks)
+                ))
                 equality += [False] * config.n_ellipsoids
         a_terminal = _weight(weights, "terminal")
         zero_action = ca.SX.zeros(INPUT_DIM)
@@ -269,16 +272,16 @@ class MPCCProblem:
 
     def _ellipsoids(
         self, z: ca.SX, stage: float, subjects: ca.SX, velocities: ca.SX, others: ca.SX,
-        slacks: ca.SX,
+        slack: ca.SX,
     ) -> ca.SX:
         """value - 1 + zeta >= 0 rows for every subject and other drone at a (fractional)
-        stage, all with the stage's one slack: subjects predicted at stage dt, other drones'
-        plans interpolated linearly."""
+        stage, all with the stage's one slack zeta: subjects predicted at stage dt, other
+        drones' plans interpolated linearly."""
         config = self.config
         j_other, p = config.n_others, z[PX : PZ + 1]
         rows = [
             ellipsoid_value(p, subjects[:, s] + stage * config.dt_s * velocities[:, s],
-                            SUBJECT_ELLIPSOID) - 1 + ca.sum1(slacks)
+                            SUBJECT_ELLIPSOID) - 1 + slack
             for s in range(config.n_subjects)
         ]
         lower = int(np.floor(stage))
@@ -288,7 +291,7 @@ class MPCCProblem:
             if frac > 0:
                 center = (1 - frac) * center + frac * others[:, (lower + 1) * j_other + j]
             rows.append(
-                ellipsoid_value(p, center, DRONE_ELLIPSOID) - 1 + ca.sum1(slacks)
+                ellipsoid_value(p, center, DRONE_ELLIPSOID) - 1 + slack
             )
         return ca.vertcat(*rows)
 

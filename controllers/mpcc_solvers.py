@@ -141,11 +141,10 @@ class RTISolver:
         w_out, lam_x_out, lam_a_out = self._outputs
         w_in[:], p_in[:], lbw_in[:], ubw_in[:] = guess, p, lbw, ubw
         lam_x_in[:], lam_a_in[:] = lam_w, lam_g
+        if not (np.all(np.isfinite(w_in)) and np.all(np.isfinite(p_in))):
+            return SolveResult(guess.copy(), lam_w, lam_g, False, "non-finite QP data", 0)
         success, status, done = True, "ok", 0
-        for _ in range(sqp_steps):
-            if not (np.all(np.isfinite(w_in)) and np.all(np.isfinite(p_in))):
-                success, status = False, "non-finite QP data"
-                break
+        for _ in range(sqp_steps):  # each accepted iterate is checked finite below
             self._run()
             done += 1
             stats = self._buffer.stats()
