@@ -54,6 +54,7 @@ from cinema_env.observation import (
     THETA_SEARCH_WINDOW_M,
     ObservationLayout,
     agent_names,
+    framing_row,
     observation_rows,
 )
 from cinema_env.rails import VirtualRail
@@ -136,7 +137,7 @@ class ShotState:
 
     def __post_init__(self) -> None:
         self.weights_vector = self.weights.vector()
-        self.framing_row = self.targets.T.ravel().tolist()
+        self.framing_row = framing_row(self.targets)
 
 
 class CinemaParallelEnv(ParallelEnv):
@@ -380,7 +381,7 @@ class CinemaParallelEnv(ParallelEnv):
         shot = self._shots[i]
         shot.framing = tuple(framing)
         shot.targets = targets_array(shot.framing, len(self.scenario.actors))
-        shot.framing_row = shot.targets.T.ravel().tolist()
+        shot.framing_row = framing_row(shot.targets)
         self._team_constants = None
 
     def set_beta(self, agent: str, beta: float) -> None:

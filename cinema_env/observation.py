@@ -135,6 +135,12 @@ class ObservationLayout:
         return {name: obs[slices[name]].reshape(shape) for name, shape in self.fields}
 
 
+def framing_row(targets: np.ndarray) -> list[float]:
+    """A drone's framing targets (TARGET_SIZE, K) as the observation's framing field holds
+    them: subject by subject."""
+    return targets.T.ravel().tolist()
+
+
 def model_state(fields: dict[str, np.ndarray]) -> np.ndarray:
     """The model's state x (10,) from split observation fields (vz is not part of it)."""
     x = np.empty(STATE_DIM)
@@ -199,7 +205,7 @@ def build_observations(
     ).reshape(len(drones), -1)
     return observation_rows(
         layout, own, [d.rail for d in drones], [d.rail_progress for d in drones],
-        [d.beta for d in drones], [d.targets.T.ravel().tolist() for d in drones],
+        [d.beta for d in drones], [framing_row(d.targets) for d in drones],
         subject_estimates,
         other_positions, time_remaining_s,
     )
