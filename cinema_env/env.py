@@ -51,12 +51,15 @@ from cinema_env.costs import (
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
 from cinema_env.observation import (
     LOOKAHEAD_M,
+    RAIL_WINDOW_AHEAD_M,
+    RAIL_WINDOW_BEHIND_M,
     THETA_SEARCH_WINDOW_M,
     ObservationLayout,
     agent_names,
     framing_row,
     observation_rows,
 )
+from cinema_env.observation_native import NativeObservations
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
@@ -196,6 +199,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = np.zeros((n_drones, 3))
         self._renderer: Any = None
         self._team_evaluator: Any = None
+        self._native: NativeObservations | None = None
+        """theta* and observations in C (made on reset; None without a C compiler)."""
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: tuple[np.ndarray, ...] | None = None
@@ -256,6 +261,9 @@ class CinemaParallelEnv(ParallelEnv):
             for d, rail in zip(scenario.drones, self._scenario_rails, strict=True)
         ]
         self._team_constants = None
+        if self._native is None:
+            self._native = NativeObservations.create(self.layout)
+        self._bind_native_shots()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         starts = np.array(
             [
@@ -309,12 +317,19 @@ class CinemaParallelEnv(ParallelEnv):
         self._read_drones()
         positions = self._states[:, :3]
         previous_array = self._progress
-        previous = previous_array.tolist()
-        progress = [
-            shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
-            for shot, p, prev in zip(self._shots, positions, previous, strict=True)
-        ]
-        self._progress = np.array(progress)
+        native = self._native
+        if native is not None:
+            self._progress = native.closest_thetas(
+                positions, previous_array, THETA_SEARCH_WINDOW_M
+            )
+            progress = self._progress.tolist()
+        else:
+            progress = [
+                shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
+                for shot, p, prev in zip(self._shots, positions, previous_array.tolist(),
+                                         strict=True)
+            ]
+            self._progress = np.array(progress)
         theta_dot = (self._progress - previous_array) / dt
         low, high = self._volume_corners
         left_volume = [
@@ -365,6 +380,7 @@ class CinemaParallelEnv(ParallelEnv):
         state = self.__dict__.copy()
         state["_renderer"] = None
         state["_team_evaluator"] = None
+        state["_native"] = None
         return state
 
     # -- live edits (the director's handles) ---------------------------------------------------
@@ -374,6 +390,7 @@ class CinemaParallelEnv(ParallelEnv):
         i = self._index(agent)
         self._shots[i].rail = VirtualRail(np.asarray(points, dtype=float))
         self._progress[i] = self._shots[i].rail.closest_theta(self._states[i, :3])
+        self._bind_native_shots()
 
     def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
         """Replace a drone's framing targets (pixel, distance, subjects, weights)."""
@@ -383,6 +400,7 @@ class CinemaParallelEnv(ParallelEnv):
         shot.targets = targets_array(shot.framing, len(self.scenario.actors))
         shot.framing_row = framing_row(shot.targets)
         self._team_constants = None
+        self._bind_native_shots()
 
     def set_beta(self, agent: str, beta: float) -> None:
         """Switch a drone's rail progress weight beta (0: subject-driven, > 0: advance)."""
@@ -390,6 +408,7 @@ class CinemaParallelEnv(ParallelEnv):
             raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
         self._shots[self._index(agent)].beta = float(beta)
         self._team_constants = None
+        self._bind_native_shots()
 
     def set_weights(self, agent: str, weights: CostWeights) -> None:
         """Replace a drone's cost weights (reward and, through the policy, the planner)."""
@@ -462,6 +481,14 @@ class CinemaParallelEnv(ParallelEnv):
             raise ValueError(f"actions for unknown agents {sorted(unknown)}")
         return array
 
+    def _bind_native_shots(self) -> None:
+        """Give the C observation code every shot's rail, beta and framing (after an edit)."""
+        native = self._native
+        if native is not None:
+            native.set_rails([shot.rail for shot in self._shots])
+            native.betas[:] = [shot.beta for shot in self._shots]
+            native.framing[:] = [shot.framing_row for shot in self._shots]
+
     def _read_actors(self) -> None:
         for k, motion in enumerate(self._motions):
             self._subjects_true[k] = motion.position
@@ -519,15 +546,22 @@ class CinemaParallelEnv(ParallelEnv):
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]
         framed, distance_targets = self._team_constants
-        frames = [
-            shot.rail.frame(theta, LOOKAHEAD_M) for shot, theta in zip(shots, progress, strict=True)
-        ]
         inputs[0][:] = self._states.ravel()
         inputs[1][:] = actions.ravel()
         inputs[2][:] = theta_dots
         inputs[3][:] = self._subjects_true.ravel()
-        inputs[5][:] = [v for frame in frames for v in frame[0:3]]
-        inputs[6][:] = [v for frame in frames for v in frame[3:6]]
+        native = self._native
+        if native is not None:
+            # The rail frames the C observation code made at the same progress.
+            inputs[5][:] = native.frames[:, 0:3].ravel()
+            inputs[6][:] = native.frames[:, 3:6].ravel()
+        else:
+            frames = [
+                shot.rail.frame(theta, LOOKAHEAD_M)
+                for shot, theta in zip(shots, progress, strict=True)
+            ]
+            inputs[5][:] = [v for frame in frames for v in frame[0:3]]
+            inputs[6][:] = [v for frame in frames for v in frame[3:6]]
         evaluator.evaluate()
         # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows).
         terms, errors, in_frame, distances, in_view, rail_errors, _ = (
@@ -567,7 +601,14 @@ class CinemaParallelEnv(ParallelEnv):
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
         states = self._states
         m = len(self.possible_agents)
-        own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:10]], axis=1)
+        native = self._native
+        if native is not None:
+            own = native.own
+            own[:, 0:3] = states[:, 0:3]
+            own[:, 3:6] = self._velocities
+            own[:, 6:11] = states[:, 5:10]
+        else:
+            own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:10]], axis=1)
         # One draw per noisy field and drone, in the order drone 0 position, velocity,
         # attitude, drone 1 position, ... (the fields without noise draw nothing).
         stds = [
@@ -579,6 +620,16 @@ class CinemaParallelEnv(ParallelEnv):
             for column, f in enumerate(noisy):
                 own[:, 3 * f : 3 * f + 3] += stds[f] * draws[:, column]
         shots = self._shots
+        if native is not None:
+            native.estimates[:] = estimates.ravel()
+            native.others[:] = states[self._others_index, 0:3].reshape(m, -1)
+            native.thetas[:] = progress
+            for j, (shot, theta) in enumerate(zip(shots, progress, strict=True)):
+                native.params[j] = shot.rail.solver_parameters(
+                    theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
+                )
+            rows = native.rows(remaining)
+            return dict(zip(self.possible_agents, rows, strict=True))
         rows = observation_rows(
             self.layout, own, [shot.rail for shot in shots], progress,
             [shot.beta for shot in shots], [shot.framing_row for shot in shots], estimates,

@@ -107,20 +107,26 @@ class ObservationLayout:
         return sum(int(np.prod(shape)) for _, shape in self.fields)
 
     @functools.cached_property
-    def relative_axes(self) -> np.ndarray:
-        """(3, size) 0/1 matrix: row a marks the entries that hold a world position's axis a
-        made relative to the drone ("rel" fields: subjects' positions, rail_closest,
-        rail_lookahead, others), so that ``absolute - position @ relative_axes`` is relative."""
-        mask = np.zeros((3, self.size))
+    def relative_axis(self) -> np.ndarray:
+        """(size,) ints: for each entry that holds a world position's axis made relative to
+        the drone ("rel" fields: subjects' positions, rail_closest, rail_lookahead, others),
+        that axis (0, 1, 2); -1 for every other entry."""
+        axis = np.full(self.size, -1)
         s = self.slices
         relative = {
             "subjects": 6, "rail_closest": 3, "rail_lookahead": 3, "others": 3,
         }
         for name, stride in relative.items():
             start, stop = s[name].start, s[name].stop
-            for axis in range(3):
-                mask[axis, start + axis : stop : stride] = 1.0
-        return mask
+            for a in range(3):
+                axis[start + a : stop : stride] = a
+        return axis
+
+    @functools.cached_property
+    def relative_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The entries of `relative_axis` 0, 1 and 2, as three index arrays."""
+        axis = self.relative_axis
+        return tuple(np.flatnonzero(axis == a) for a in range(3))  # type: ignore[return-value]
 
     def space(self) -> gymnasium.spaces.Box:
         """The float32 observation space, bounded by +-OBSERVATION_BOUND in every entry."""
@@ -249,9 +255,14 @@ def observation_rows(
         )
     ]
     obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
-    obs -= obs[:, slices["position"]] @ layout.relative_axes
+    # Element-wise, in a fixed order (no BLAS or einsum sums whose order depends on the
+    # machine), as observation_native.c does it; a zero position is subtracted as +0.
+    positions = obs[:, slices["position"]] + 0.0
+    for axis, columns in enumerate(layout.relative_columns):
+        obs[:, columns] -= positions[:, axis : axis + 1]
     closest = obs[:, slices["rail_closest"]]
-    np.sqrt(
-        np.einsum("ij,ij->i", closest, closest), out=obs[:, slices["rail_contour_error"].start]
+    obs[:, slices["rail_contour_error"].start] = np.sqrt(
+        (closest[:, 0] * closest[:, 0] + closest[:, 2] * closest[:, 2])
+        + closest[:, 1] * closest[:, 1]
     )
     return obs.astype(np.float32)

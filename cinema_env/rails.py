@@ -30,7 +30,8 @@ _FIT_MATRIX = np.linalg.pinv(np.vander(_FIT_NODES, RAIL_POLY_DEGREE + 1, increas
 """Least-squares fit at Chebyshev nodes of [-1, 1], precomputed once."""
 _WINDOW_QUANTUM_M = 0.25
 """`solver_parameters` re-fits only when theta crosses a multiple of this (m)."""
-_SAMPLE_SPACING_M = 0.05
+SAMPLE_SPACING_M = 0.05
+"""Spacing (m) of the samples that seed the theta* search (and bracket its Newton steps)."""
 _QUADRATURE_PER_SEGMENT = 64
 _MIN_POINT_SEPARATION_M = 1e-6
 
@@ -57,7 +58,7 @@ class VirtualRail:
         self.points = distinct
         chord = _chord_spline(distinct)
         self.length, theta_grid, chord_params = _arc_length_table(chord)
-        n_samples = max(64, int(np.ceil(self.length / _SAMPLE_SPACING_M)) + 1)
+        n_samples = max(64, int(np.ceil(self.length / SAMPLE_SPACING_M)) + 1)
         self._theta_samples = np.linspace(0.0, self.length, n_samples)
         u_of_theta = np.interp(self._theta_samples, theta_grid, chord_params)
         self._samples = chord(u_of_theta)
@@ -160,6 +161,29 @@ class VirtualRail:
             return [(3.0 * c3 * d + 2.0 * c2) * d + c1 for c3, c2, c1, _ in coefficients]
         return [6.0 * c3 * d + 2.0 * c2 for c3, c2, _, _ in coefficients]
 
+    def native_tables(self) -> tuple[int, int, int]:
+        """Addresses, in this process, of the tables the C code reads (made on the first call
+        and kept with the rail): samples (n, 3), knots (n,) and Newton coefficients
+        (n - 1, 21), contiguous float64; n is `sample_count`."""
+        if self._native is None:
+            tables = tuple(
+                np.ascontiguousarray(a, dtype=float)
+                for a in (self._samples, self._theta_samples, self._newton_coefficients)
+            )
+            self._native = tables, tuple(a.ctypes.data for a in tables)
+        samples, knots, coefficients = self._native[1]
+        return samples, knots, coefficients
+
+    @property
+    def sample_count(self) -> int:
+        """Number of samples (and knots) of the spline in theta."""
+        return self._n_samples
+
+    @property
+    def knot_spacing(self) -> float:
+        """Spacing (m) of the spline's knots in theta."""
+        return self._knot_spacing
+
     def errors(self, position: np.ndarray, theta: float) -> tuple[float, float]:
         """Lag and contour error (m) of a world position (3,) against s(theta) (eq. 5)."""
         return lag_contour_errors(self.point(theta), self.tangent(theta), position)
@@ -180,23 +204,17 @@ class VirtualRail:
                 lo_index, hi_index = 0, self._n_samples
         native = native_closest_theta()
         if native is not None:
-            if self._native is None:
-                tables = tuple(
-                    np.ascontiguousarray(a, dtype=float)
-                    for a in (self._samples, self._theta_samples, self._newton_coefficients)
-                )
-                self._native = tables, tuple(a.ctypes.data for a in tables)
-            samples, knots, coefficients = self._native[1]
+            samples, knots, coefficients = self.native_tables()
             px, py, pz = p.tolist()
             return native(
                 samples, lo_index, hi_index, knots, coefficients, self._n_pieces,
-                self._knot_spacing, self.length, _SAMPLE_SPACING_M, px, py, pz,
+                self._knot_spacing, self.length, SAMPLE_SPACING_M, px, py, pz,
             )
         offsets = self._samples[lo_index:hi_index] - p
         nearest = lo_index + int(np.einsum("ij,ij->i", offsets, offsets).argmin())
         best = self._knots[nearest]
-        return self._newton(p.tolist(), best, best - 2 * _SAMPLE_SPACING_M,
-                            best + 2 * _SAMPLE_SPACING_M)
+        return self._newton(p.tolist(), best, best - 2 * SAMPLE_SPACING_M,
+                            best + 2 * SAMPLE_SPACING_M)
 
     def _newton(self, p: list[float], theta: float, lo: float, hi: float) -> float:
         """Newton steps on g(theta) = (s - p) . s' within [lo, hi] ∩ [0, L], in plain floats."""

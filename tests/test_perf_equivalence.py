@@ -1,8 +1,9 @@
 """The optimised paths agree with straightforward references.
 
 The compiled inner loop of all drones (`cinema_env.sim.inner_loop.InnerLoops`) against the
-plain-Python loop it replaced, and the batched observation builder against the field-by-field
-single-drone one; both references are kept here only.
+plain-Python loop it replaced, the batched observation builder against the field-by-field
+single-drone one (both references are kept here only), and the C observation code against the
+batched builder.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import math
 
 import numpy as np
 import pybullet as pb
+import pytest
 
 from cinema_env.costs import targets_array
 from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams
@@ -18,10 +20,14 @@ from cinema_env.observation import (
     LOOKAHEAD_M,
     RAIL_WINDOW_AHEAD_M,
     RAIL_WINDOW_BEHIND_M,
+    THETA_SEARCH_WINDOW_M,
     DroneView,
     ObservationLayout,
     build_observations,
+    framing_row,
+    observation_rows,
 )
+from cinema_env.observation_native import NativeObservations
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingTarget
 from cinema_env.sim.inner_loop import (
@@ -299,3 +305,57 @@ def test_batched_observations_match_the_field_by_field_reference() -> None:
     for view, row, other in zip(views, batch, others, strict=True):
         expected = reference_observation(layout, view, estimates, other, 12.5)
         np.testing.assert_allclose(row, expected, rtol=1e-6, atol=1e-6)
+
+
+def test_native_observations_equal_the_python_rows_bit_for_bit() -> None:
+    """theta* and rows from observation_native.c against VirtualRail.closest_theta and
+    observation_rows: random poses near and off three rails (theta* before and past the
+    ends), zero and negative-zero positions, 200 draws, every byte equal."""
+    layout = ObservationLayout(n_subjects=2, n_drones=3)
+    native = NativeObservations.create(layout)
+    if native is None:
+        pytest.skip("no C compiler: the env uses the Python rows")
+    rng = np.random.default_rng(11)
+    rails = [
+        VirtualRail(np.array([[0.0, 0.0, 2.0], [5.0, 1.0, 2.5], [9.0, -2.0, 3.0]])),
+        VirtualRail(np.array([[0.0, -3.0, 2.0], [12.0, -3.0, 2.0]])),
+        VirtualRail(np.array([[1.0, 1.0, 1.0], [2.0, 3.0, 1.5], [0.0, 5.0, 2.0]])),
+    ]
+    framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
+    framing_rows = [framing_row(targets_array(framing, 2))] * 3
+    betas = [0.0, 1.0, 2.0]
+    native.set_rails(rails)
+    native.betas[:] = betas
+    native.framing[:] = framing_rows
+    for draw in range(200):
+        near = np.array([rng.uniform(-1.0, rail.length + 1.0) for rail in rails])
+        positions = np.array([rail.point(t) for rail, t in zip(rails, near, strict=True)])
+        positions += rng.normal(0.0, 0.5 if draw % 2 else 3.0, positions.shape)
+        if draw % 10 == 0:
+            positions[0] = (0.0, -0.0, 2.0)
+        own = np.concatenate([positions, rng.normal(0.0, 1.0, (3, 8))], axis=1)
+        estimates = rng.normal(0.0, 2.0, (2, 6))
+        others = np.array([np.delete(positions, i, axis=0) for i in range(3)])
+        thetas = native.closest_thetas(positions, near, THETA_SEARCH_WINDOW_M)
+        expected_thetas = [
+            rail.closest_theta(p, near=n, window_m=THETA_SEARCH_WINDOW_M)
+            for rail, p, n in zip(rails, positions, near.tolist(), strict=True)
+        ]
+        assert thetas.tobytes() == np.array(expected_thetas).tobytes()
+        native.own[:] = own
+        native.estimates[:] = estimates.ravel()
+        native.others[:] = others.reshape(3, -1)
+        for j, (rail, theta) in enumerate(zip(rails, thetas.tolist(), strict=True)):
+            native.params[j] = rail.solver_parameters(
+                theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
+            )
+        rows = native.rows(4.5)
+        expected = observation_rows(
+            layout, own, rails, thetas.tolist(), betas, framing_rows, estimates, others, 4.5
+        )
+        assert rows.dtype == np.float32
+        assert rows.tobytes() == expected.tobytes()
+        frames = [
+            rail.frame(t, LOOKAHEAD_M) for rail, t in zip(rails, thetas.tolist(), strict=True)
+        ]
+        assert native.frames.tobytes() == np.array(frames).tobytes()
