@@ -5,7 +5,10 @@
 // pre-tick: each actor's kinematic pose, the inner loops (the CasADi-generated function
 // INNER_LOOP, compiled into this library), each drone's force and torque at its centre of mass
 // (world frame); post-tick: each drone's pose and velocity into the inner loops' measurement
-// buffer, and every contact point. Python calls only stepSimulation and owns every buffer.
+// buffer, and every contact point. Python owns every buffer and makes one call per control
+// step, cinema_tick_run, which sets the actors' base velocities and submits the physics steps
+// through the plugin's own client handle (the same commands pybullet's resetBaseVelocity and
+// stepSimulation submit).
 //
 // One library serves every client of the process while PyBullet ticks it per client, so the
 // state lives in slots: Python picks a free slot (cinema_tick_claim), names it for the next
@@ -69,6 +72,9 @@ b3SharedMemoryCommandHandle b3CreatePoseCommandInit(b3PhysicsClientHandle, int);
 int b3CreatePoseCommandSetBasePosition(b3SharedMemoryCommandHandle, double, double, double);
 int b3CreatePoseCommandSetBaseOrientation(b3SharedMemoryCommandHandle, double, double, double,
                                           double);
+int b3CreatePoseCommandSetBaseLinearVelocity(b3SharedMemoryCommandHandle, const double*);
+int b3CreatePoseCommandSetBaseAngularVelocity(b3SharedMemoryCommandHandle, const double*);
+b3SharedMemoryCommandHandle b3InitStepSimulationCommand(b3PhysicsClientHandle);
 b3SharedMemoryCommandHandle b3InitRequestContactPointInformation(b3PhysicsClientHandle);
 void b3GetContactPointInformation(b3PhysicsClientHandle, struct b3ContactInformation*);
 }
@@ -85,6 +91,7 @@ const int kWrench = 6;
 
 struct Slot {
     int in_use;
+    b3PhysicsClientHandle client;  // the plugin's handle on the client that loaded it
     int n_drones, n_actors;
     int drone_ids[kMaxBodies];
     int actor_ids[kMaxBodies];
@@ -159,22 +166,31 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     return 1;
 }
 
-// Start a control step: actor path, the index of the state array holding the loop state.
-EXPORT void cinema_tick_begin(int slot, const double* actor_path, int current) {
+// One control step: each actor's base velocity (K x 3, m/s, world; zero angular velocity),
+// then `substeps` physics steps with the actor path (substeps x K x 3) and the loop state in
+// state array `current`. Writes the state array now holding the loop state and the number of
+// contact points that did not fit; returns the contact points recorded.
+EXPORT int cinema_tick_run(int slot, const double* actor_path, const double* actor_velocities,
+                           int substeps, int current, int* now_current, int* dropped) {
     Slot& s = g_slots[slot];
+    b3PhysicsClientHandle client = s.client;
+    const double zero[3] = {0.0, 0.0, 0.0};
+    for (int k = 0; k < s.n_actors; ++k) {
+        b3SharedMemoryCommandHandle velocity = b3CreatePoseCommandInit(client, s.actor_ids[k]);
+        b3CreatePoseCommandSetBaseLinearVelocity(velocity, actor_velocities + 3 * k);
+        b3CreatePoseCommandSetBaseAngularVelocity(velocity, zero);
+        b3SubmitClientCommandAndWaitStatus(client, velocity);
+    }
     s.actor_path = actor_path;
     s.substep = 0;
     s.current = current;
     s.n_contacts = 0;
     s.n_dropped = 0;
-}
-
-// End a control step: the state array now holding the loop state, the contact points that
-// did not fit; returns the contact points recorded.
-EXPORT int cinema_tick_end(int slot, int* current, int* dropped) {
-    Slot& s = g_slots[slot];
+    for (int i = 0; i < substeps; ++i) {
+        b3SubmitClientCommandAndWaitStatus(client, b3InitStepSimulationCommand(client));
+    }
     s.actor_path = nullptr;
-    *current = s.current;
+    *now_current = s.current;
     *dropped = s.n_dropped;
     return s.n_contacts;
 }
@@ -191,6 +207,9 @@ EXPORT void cinema_tick_contact(int slot, int i, int* substep, int* bodies, doub
 EXPORT int initPlugin_cinema_tick(
         struct b3PluginContext* context) {
     context->m_userPointer = reinterpret_cast<void*>(static_cast<long>(g_slot_to_bind + 1));
+    if (g_slot_to_bind >= 0 && g_slot_to_bind < kMaxSlots) {
+        g_slots[g_slot_to_bind].client = context->m_physClient;
+    }
     g_slot_to_bind = -1;
     return kMagicNumber;
 }

@@ -5,9 +5,10 @@ their wrenches, step, read every drone's pose and velocity and collect the conta
 from Python, those PyBullet calls alone cap the env at about 37 % of a bare PyBullet loop
 (`cinema bench-env`'s floor loop). `tick_plugin.cpp` makes the same calls through PyBullet's
 C API from its pre- and post-tick callbacks, with the inner loops' CasADi-generated C code
-compiled in; Python then calls only ``stepSimulation`` per physics step, and the numbers are
-bit-identical (same doubles read, same compiled arithmetic with ``-ffp-contract=off``, same
-commands in the same order).
+compiled in; Python then makes one call per control step, which sets the actors' base
+velocities and submits the physics steps from C, and the numbers are bit-identical (same
+doubles read, same compiled arithmetic with ``-ffp-contract=off``, same commands in the same
+order).
 
 `TickPlugin.load` builds the library once per inner-loop configuration
 (`cinema_env.symbolic.compiled_library`, in the native-code cache) and loads it into a client;
@@ -77,8 +78,12 @@ def _plugin_library(
         library = ctypes.CDLL(str(path))
     except OSError:
         return None
-    for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_end"):
+    for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_run"):
         getattr(library, name).restype = ctypes.c_int
+    library.cinema_tick_run.argtypes = [
+        ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
+        ctypes.c_void_p, ctypes.c_void_p,
+    ]
     return path, library
 
 
@@ -97,6 +102,7 @@ class TickPlugin:
         self.plugin_id = plugin_id
         self._current = ctypes.c_int(0)
         self._dropped = ctypes.c_int(0)
+        self._outputs = (ctypes.addressof(self._current), ctypes.addressof(self._dropped))
         self._substep = ctypes.c_int(0)
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
@@ -144,21 +150,17 @@ class TickPlugin:
         if not ok:
             raise ValueError("too many bodies for the tick plugin")
 
-    def step(self, client_id: int, actor_path: np.ndarray, substeps: int, current: int
+    def step(self, actor_path: np.ndarray, actor_velocities: np.ndarray, substeps: int,
+             current: int
              ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:
-        """Run `substeps` physics steps with the actors at `actor_path` (substeps, K, 3) at
-        their ends and the loop state in array `current`; returns the array now holding it
-        and the contacts as (physics step index, body A, body B, point on A, point on B)."""
-        path = np.ascontiguousarray(actor_path, dtype=np.float64)
+        """Set the actors' base velocities (K, 3) (m/s, world), then run `substeps` physics
+        steps with the actors at `actor_path` (substeps, K, 3) at their ends and the loop state
+        in array `current`; returns the array now holding it and the contacts as (physics step
+        index, body A, body B, point on A, point on B). Both arrays must be contiguous float64."""
         library = self._library
-        library.cinema_tick_begin(
-            self.slot, path.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), current
-        )
-        step_simulation = pb.stepSimulation
-        for _ in range(substeps):
-            step_simulation(client_id)
-        n_contacts = library.cinema_tick_end(
-            self.slot, ctypes.byref(self._current), ctypes.byref(self._dropped)
+        n_contacts = library.cinema_tick_run(
+            self.slot, actor_path.ctypes.data, actor_velocities.ctypes.data, substeps, current,
+            *self._outputs,
         )
         if self._dropped.value:
             _LOG.warning("tick plugin: %d contact points of this control step did not fit its "

@@ -288,15 +288,17 @@ class World:
         actor_ids = self._actor_ids
         start = self._actor_positions
         end = np.array(actor_positions, dtype=float).reshape(len(actor_ids), 3)
-        velocities = np.asarray(actor_velocities, dtype=float).reshape(len(actor_ids), 3)
-        reset_velocity = pb.resetBaseVelocity
-        for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
-            reset_velocity(uid, v, _ZERO3, cid)
+        velocities = np.ascontiguousarray(actor_velocities, dtype=float).reshape(
+            len(actor_ids), 3
+        )
         # Actor positions at the end of every physics step, (substeps, K, 3).
         path = start + self._path_fractions * (end - start)
         self._actor_positions = end
         if self._tick is not None:
-            return self._step_in_plugin(self._tick, path)
+            return self._step_in_plugin(self._tick, path, velocities)
+        reset_velocity = pb.resetBaseVelocity
+        for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
+            reset_velocity(uid, v, _ZERO3, cid)
         actor_path = path.tolist()
 
         # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
@@ -344,12 +346,16 @@ class World:
         self._physics_steps = steps
         return collector.pop()
 
-    def _step_in_plugin(self, tick: TickPlugin, actor_path: np.ndarray) -> StepContacts:
+    def _step_in_plugin(
+        self, tick: TickPlugin, actor_path: np.ndarray, actor_velocities: np.ndarray
+    ) -> StepContacts:
         """The physics steps of `step` run by the tick plugin: the same calls, in the same
-        order, with the same numbers, made from PyBullet's tick instead of from Python."""
+        order, with the same numbers, made from C instead of from Python."""
         loops = self._loops
         first = self._physics_steps
-        current, contacts = tick.step(self._cid, actor_path, self._substeps, loops.current_state)
+        current, contacts = tick.step(
+            actor_path, actor_velocities, self._substeps, loops.current_state
+        )
         loops.current_state = current
         self._positions = [tuple(p) for p in tick.positions.tolist()]
         collector = self._collector
