@@ -199,6 +199,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = np.zeros((n_drones, 3))
         self._renderer: Any = None
         self._team_evaluator: Any = None
+        self._team_outputs: tuple[np.ndarray, ...] = ()
+        """The evaluator's outputs as (M, rows) views."""
         self._native: NativeObservations | None = None
         """theta* and observations in C (made on reset; None without a C compiler)."""
         self._scenario_rails: list[VirtualRail] = []
@@ -522,9 +524,10 @@ class CinemaParallelEnv(ParallelEnv):
     ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
         """Every drone's cost terms and ground-truth metrics, in one compiled evaluation.
 
-        `progress` is every drone's theta* (m), at which the rails are evaluated. The
-        evaluator's inputs are flat column-major arrays (`team_step_terms`' shapes), filled in
-        place; the shots' constants are written only after an edit.
+        `progress` is every drone's theta* (m), at which the rails are evaluated (with the C
+        observation code, the frames `_observations` made there). The evaluator's inputs are
+        flat column-major arrays (`team_step_terms`' shapes), filled in place; the shots'
+        constants are written only after an edit.
         """
         m, k = len(self.possible_agents), len(self.scenario.actors)
         shots = self._shots
@@ -534,46 +537,49 @@ class CinemaParallelEnv(ParallelEnv):
                 np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
                 np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
             )
+            # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows).
+            self._team_outputs = tuple(
+                value.reshape(m, -1) if value.size else value.reshape(m, 0)
+                for value in self._team_evaluator.outputs
+            )
             self._team_constants = None
         evaluator = self._team_evaluator
         inputs = evaluator.inputs
         if self._team_constants is None:
+            framed = np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, k)
             self._team_constants = (
-                np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, k),
+                np.where(framed, 0.0, np.nan),
                 np.array([shot.targets[2] for shot in shots]).reshape(m, k),
             )
             inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]
-        framed, distance_targets = self._team_constants
+        # NaN where a subject is not framed, 0 elsewhere: added to errors that are never -0.
+        unframed, distance_targets = self._team_constants
         inputs[0][:] = self._states.ravel()
         inputs[1][:] = actions.ravel()
         inputs[2][:] = theta_dots
         inputs[3][:] = self._subjects_true.ravel()
         native = self._native
         if native is not None:
-            # The rail frames the C observation code made at the same progress.
-            inputs[5][:] = native.frames[:, 0:3].ravel()
-            inputs[6][:] = native.frames[:, 3:6].ravel()
+            frames = native.frames
+            inputs[5][:] = frames[:, 0:3].ravel()
+            inputs[6][:] = frames[:, 3:6].ravel()
         else:
-            frames = [
+            rail_frames = [
                 shot.rail.frame(theta, LOOKAHEAD_M)
                 for shot, theta in zip(shots, progress, strict=True)
             ]
-            inputs[5][:] = [v for frame in frames for v in frame[0:3]]
-            inputs[6][:] = [v for frame in frames for v in frame[3:6]]
+            inputs[5][:] = [v for frame in rail_frames for v in frame[0:3]]
+            inputs[6][:] = [v for frame in rail_frames for v in frame[3:6]]
         evaluator.evaluate()
-        # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows).
-        terms, errors, in_frame, distances, in_view, rail_errors, _ = (
-            value.reshape(m, -1) if value.size else value.reshape(m, 0)
-            for value in evaluator.outputs
-        )
-        framing_errors = np.where(framed, errors, np.nan)
-        distance_errors = np.where(framed, distances - distance_targets, np.nan)
+        terms, errors, in_frame, distances, in_view, rail_errors, _ = self._team_outputs
+        framing_errors = errors + unframed
         subject_distances = distances.copy()
+        distance_errors = (subject_distances - distance_targets) + unframed
         frame_mask = in_frame != 0
         view_mask = (in_view != 0).tolist()
-        lag_contour = rail_errors.tolist()
+        agents, others = self.possible_agents, self._others
         all_terms = [dict(zip(COST_TERM_NAMES, row, strict=True)) for row in terms.tolist()]
         all_metrics = [
             {
@@ -581,16 +587,17 @@ class CinemaParallelEnv(ParallelEnv):
                 "in_frame": frame_mask[i],
                 "distance_error_m": distance_errors[i],
                 "subject_distances_m": subject_distances[i],
-                "contour_error_m": lag_contour[i][1],
-                "lag_error_m": lag_contour[i][0],
+                "contour_error_m": contour,
+                "lag_error_m": lag,
                 "progress_m": progress[i],
                 "rail_length_m": shot.rail.length,
                 "drones_in_view": [
-                    self.possible_agents[j]
-                    for j, seen in zip(self._others[i], view_mask[i], strict=True) if seen
+                    agents[j] for j, seen in zip(others[i], view_mask[i], strict=True) if seen
                 ],
             }
-            for i, shot in enumerate(shots)
+            for i, (shot, (lag, contour)) in enumerate(
+                zip(shots, rail_errors.tolist(), strict=True)
+            )
         ]
         return all_terms, all_metrics
 

@@ -21,6 +21,7 @@
 // PhysicsClientC_API.h and SharedMemoryPublic.h of pybullet 3.2.7) that are used; pybullet's
 // extension module exports these functions and the library links against it.
 
+#include <cmath>
 #include <cstring>
 
 extern "C" {
@@ -101,6 +102,7 @@ struct Slot {
     int current;
     double* wrenches;   // M x 6
     double* positions;  // M x 3, each drone's base position: where its force is applied
+    double* euler;      // M x 3, each drone's roll, pitch, yaw after a control step
     const double* actor_path;  // substeps x K x 3, actor positions at the end of each step
     int substep;
     int n_contacts;
@@ -113,6 +115,30 @@ struct Slot {
 Slot g_slots[kMaxSlots];
 casadi_int g_iw[1024];
 double g_w[65536];
+
+// pybullet's getEulerFromQuaternion (examples/pybullet/pybullet.c of 3.2.7): the same
+// operations, so that the same doubles come out. quat is x, y, z, w; rpy roll, pitch, yaw.
+void euler_from_quaternion(const double* quat, double* rpy) {
+    const double pi = 3.1415926535897932384626433832795029;
+    double sqx = quat[0] * quat[0];
+    double sqy = quat[1] * quat[1];
+    double sqz = quat[2] * quat[2];
+    double squ = quat[3] * quat[3];
+    double sarg = -2 * (quat[0] * quat[2] - quat[3] * quat[1]);
+    if (sarg <= -0.99999) {
+        rpy[0] = 0;
+        rpy[1] = -0.5 * pi;
+        rpy[2] = 2 * std::atan2(quat[0], -quat[1]);
+    } else if (sarg >= 0.99999) {
+        rpy[0] = 0;
+        rpy[1] = 0.5 * pi;
+        rpy[2] = 2 * std::atan2(-quat[0], quat[1]);
+    } else {
+        rpy[0] = std::atan2(2 * (quat[1] * quat[2] + quat[3] * quat[0]), squ - sqx - sqy + sqz);
+        rpy[1] = std::asin(sarg);
+        rpy[2] = std::atan2(2 * (quat[0] * quat[1] + quat[3] * quat[2]), squ + sqx - sqy - sqz);
+    }
+}
 
 Slot* slot_of(struct b3PluginContext* context) {
     long index = reinterpret_cast<long>(context->m_userPointer) - 1;
@@ -149,7 +175,8 @@ EXPORT void cinema_tick_release(int slot) {
 
 EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_actors,
                      const int* actor_ids, double* measurements, double* commands,
-                     double* state0, double* state1, double* wrenches, double* positions) {
+                     double* state0, double* state1, double* wrenches, double* positions,
+                     double* euler) {
     if (slot < 0 || slot >= kMaxSlots || n_drones > kMaxBodies || n_actors > kMaxBodies) return 0;
     Slot& s = g_slots[slot];
     s.n_drones = n_drones;
@@ -162,6 +189,7 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     s.states[1] = state1;
     s.wrenches = wrenches;
     s.positions = positions;
+    s.euler = euler;
     s.actor_path = nullptr;
     return 1;
 }
@@ -169,7 +197,8 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
 // One control step: each actor's base velocity (K x 3, m/s, world; zero angular velocity),
 // then `substeps` physics steps with the actor path (substeps x K x 3) and the loop state in
 // state array `current`. Writes the state array now holding the loop state and the number of
-// contact points that did not fit; returns the contact points recorded.
+// contact points that did not fit, and every drone's Euler angles; returns the contact points
+// recorded.
 EXPORT int cinema_tick_run(int slot, const double* actor_path, const double* actor_velocities,
                            int substeps, int current, int* now_current, int* dropped) {
     Slot& s = g_slots[slot];
@@ -190,6 +219,9 @@ EXPORT int cinema_tick_run(int slot, const double* actor_path, const double* act
         b3SubmitClientCommandAndWaitStatus(client, b3InitStepSimulationCommand(client));
     }
     s.actor_path = nullptr;
+    for (int j = 0; j < s.n_drones; ++j) {
+        euler_from_quaternion(s.measurements + kMeasurement * j, s.euler + 3 * j);
+    }
     *now_current = s.current;
     *dropped = s.n_dropped;
     return s.n_contacts;

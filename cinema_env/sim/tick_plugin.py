@@ -92,7 +92,9 @@ class TickPlugin:
 
     measurements (M*10), commands (M*4), the two loop-state arrays (M*6) and wrenches (M*6)
     are `InnerLoops`' arrays; `positions` (M,3) mirrors the drones' base positions (m, world),
-    where their forces are applied. All must stay alive and in place while bound.
+    where their forces are applied, and `euler` (M,3) holds their roll, pitch and yaw (rad)
+    after each `step`, as pybullet's getEulerFromQuaternion gives them. All must stay alive
+    and in place while bound.
     """
 
     def __init__(self, library: ctypes.CDLL, path: Path, slot: int, plugin_id: int) -> None:
@@ -107,6 +109,7 @@ class TickPlugin:
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
         self.positions = np.zeros((0, 3))
+        self.euler = np.zeros((0, 3))
         self._bound: tuple[np.ndarray, ...] = ()
         """The World's arrays the plugin writes into, kept alive with it."""
 
@@ -136,10 +139,13 @@ class TickPlugin:
              states: tuple[np.ndarray, np.ndarray], wrenches: np.ndarray) -> None:
         """Point the plugin at a World's bodies and InnerLoops arrays."""
         self.positions = np.zeros((len(drone_ids), 3))
+        self.euler = np.zeros((len(drone_ids), 3))
         self._bound = (measurements, commands, *states, wrenches)
         drones = (ctypes.c_int * max(1, len(drone_ids)))(*drone_ids)
         actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
-        arrays = [measurements, commands, states[0], states[1], wrenches, self.positions]
+        arrays = [
+            measurements, commands, states[0], states[1], wrenches, self.positions, self.euler
+        ]
         for array in arrays:
             if array.dtype != np.float64 or not array.flags.c_contiguous:
                 raise ValueError("tick plugin buffers must be contiguous float64 arrays")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import groupby
 from operator import itemgetter
@@ -139,7 +140,10 @@ class World:
         ).pack_into
         """Packs every drone's read-out (`InnerLoops.measurements`) at once."""
         self._gimbals = [Gimbal(params) for _ in scenario.drones]
-        self._positions: list[tuple[float, ...]] = []
+        self._positions: list[Sequence[float]] = []
+        self._euler: np.ndarray | None = None
+        """Every drone's roll, pitch, yaw (rad) as the tick plugin left them after a step;
+        None after a reset or with the Python loop (drone_states converts then)."""
         """Drone centres of mass (m, world) at the last read-out; their orientations and
         velocities are the rows of `self._loops.measurements`."""
         self._actor_positions = np.zeros((len(scenario.actors), 3))
@@ -232,6 +236,7 @@ class World:
             self._build()
         cid = self._cid
         self._positions = []
+        self._euler = None
         loops = self._loops
         for j, (uid, x, gimbal) in enumerate(
             zip(self._drone_ids, states.tolist(), self._gimbals, strict=True)
@@ -357,7 +362,8 @@ class World:
             actor_path, actor_velocities, self._substeps, loops.current_state
         )
         loops.current_state = current
-        self._positions = [tuple(p) for p in tick.positions.tolist()]
+        self._positions = tick.positions.tolist()
+        self._euler = tick.euler
         collector = self._collector
         assert collector is not None
         for substep, points in groupby(contacts, key=itemgetter(0)):
@@ -378,15 +384,17 @@ class World:
     def drone_states(self) -> np.ndarray:
         """(M,10) model-layout states: position, horizontal velocity (world), roll, pitch, yaw,
         gimbal pitch and yaw (relative to the body yaw)."""
-        euler = pb.getEulerFromQuaternion
-        return np.array(
-            [
-                (*p, r[4], r[5], *euler(r[0:4]), g.pitch, g.yaw)
-                for p, r, g in zip(self._positions, self._measurement_rows(), self._gimbals,
-                                   strict=True)
-            ],
-            dtype=float,
-        ).reshape(-1, STATE_DIM)
+        rows = self._loops.measurements.reshape(-1, MEASUREMENT_SIZE)
+        states = np.empty((len(self._drone_ids), STATE_DIM))
+        states[:, PX : PZ + 1] = self._positions
+        states[:, VX : VY + 1] = rows[:, 4:6]
+        if self._euler is not None:
+            states[:, ROLL : YAW + 1] = self._euler
+        else:
+            euler = pb.getEulerFromQuaternion
+            states[:, ROLL : YAW + 1] = [euler(q) for q in rows[:, 0:4].tolist()]
+        states[:, GIMBAL_PITCH : GIMBAL_YAW + 1] = [(g.pitch, g.yaw) for g in self._gimbals]
+        return states
 
     def drone_velocities(self) -> np.ndarray:
         """(M,3) linear velocities of the drones (m/s, world)."""
