@@ -51,8 +51,6 @@ from cinema_env.costs import (
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
 from cinema_env.observation import (
     LOOKAHEAD_M,
-    RAIL_WINDOW_AHEAD_M,
-    RAIL_WINDOW_BEHIND_M,
     THETA_SEARCH_WINDOW_M,
     ObservationLayout,
     agent_names,
@@ -211,6 +209,10 @@ class CinemaParallelEnv(ParallelEnv):
         self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
         self._others_index = np.array(self._others, dtype=np.intp).reshape(n_drones, -1)
         """(M, M-1): row i indexes the drones other than i, in order."""
+        noise = self.scenario.sensor_noise
+        stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
+        self._noisy_own_fields = [(f, std) for f, std in enumerate(stds) if std > 0]
+        """(field, std) of the noisy own-state fields: position, velocity, attitude (0, 1, 2)."""
         volume = self.scenario.flight_volume
         self._volume_corners = (
             tuple(float(v) for v in volume.min_corner), tuple(float(v) for v in volume.max_corner)
@@ -562,9 +564,8 @@ class CinemaParallelEnv(ParallelEnv):
         inputs[3][:] = self._subjects_true.ravel()
         native = self._native
         if native is not None:
-            frames = native.frames
-            inputs[5][:] = frames[:, 0:3].ravel()
-            inputs[6][:] = frames[:, 3:6].ravel()
+            inputs[5][:] = native.points.ravel()
+            inputs[6][:] = native.tangents.ravel()
         else:
             rail_frames = [
                 shot.rail.frame(theta, LOOKAHEAD_M)
@@ -603,8 +604,7 @@ class CinemaParallelEnv(ParallelEnv):
 
     def _observations(self, progress: list[float]) -> dict[str, np.ndarray]:
         """Every drone's observation at theta* = `progress` (m), with the sensor noise."""
-        noise = self.scenario.sensor_noise
-        estimates = np.array([kf.state for kf in self._filters]).reshape(-1, 6)
+        estimates = [v for kf in self._filters for v in kf.state_values]
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
         states = self._states
         m = len(self.possible_agents)
@@ -618,28 +618,21 @@ class CinemaParallelEnv(ParallelEnv):
             own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:10]], axis=1)
         # One draw per noisy field and drone, in the order drone 0 position, velocity,
         # attitude, drone 1 position, ... (the fields without noise draw nothing).
-        stds = [
-            noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad
-        ]
-        noisy = [f for f, std in enumerate(stds) if std > 0]
+        noisy = self._noisy_own_fields
         if noisy:
             draws = self._rng.standard_normal((m, len(noisy), 3))
-            for column, f in enumerate(noisy):
-                own[:, 3 * f : 3 * f + 3] += stds[f] * draws[:, column]
+            for column, (f, std) in enumerate(noisy):
+                own[:, 3 * f : 3 * f + 3] += std * draws[:, column]
         shots = self._shots
         if native is not None:
-            native.estimates[:] = estimates.ravel()
-            native.others[:] = states[self._others_index, 0:3].reshape(m, -1)
+            native.estimates[:] = estimates
+            native.positions[:] = states[:, 0:3]
             native.thetas[:] = progress
-            for j, (shot, theta) in enumerate(zip(shots, progress, strict=True)):
-                native.params[j] = shot.rail.solver_parameters(
-                    theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
-                )
-            rows = native.rows(remaining)
-            return dict(zip(self.possible_agents, rows, strict=True))
+            return dict(zip(self.possible_agents, native.rows(remaining), strict=True))
         rows = observation_rows(
             self.layout, own, [shot.rail for shot in shots], progress,
-            [shot.beta for shot in shots], [shot.framing_row for shot in shots], estimates,
+            [shot.beta for shot in shots], [shot.framing_row for shot in shots],
+            np.array(estimates).reshape(-1, 6),
             states[self._others_index, 0:3], remaining,
         )
         return dict(zip(self.possible_agents, rows, strict=True))

@@ -17,6 +17,7 @@ numpy arrays or CasADi symbols alike.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -87,10 +88,10 @@ class QuadrotorParams:
     yaw_torque_per_thrust_m: float = 0.016
     """Reaction torque per newton of rotor thrust (drag-to-thrust ratio of the propellers)."""
 
-    @property
+    @functools.cached_property
     def input_scale(self) -> np.ndarray:
-        """Physical input per unit of normalised action, shape (6,)."""
-        return np.array(
+        """Physical input per unit of normalised action, shape (6,) (read-only, made once)."""
+        scale = np.array(
             [
                 self.max_vertical_speed_m_s,
                 self.max_tilt_rad,
@@ -100,6 +101,8 @@ class QuadrotorParams:
                 self.max_gimbal_rate_rad_s,
             ]
         )
+        scale.setflags(write=False)
+        return scale
 
     @property
     def state_lower(self) -> np.ndarray:

@@ -15,11 +15,12 @@
 
 enum {
     C_DRONES, C_SIZE, C_OWN, C_SUBJECTS_START, C_SUBJECTS_SIZE, C_RAIL_START, C_CLOSEST,
-    C_CONTOUR, C_PARAMS, C_FRAMING, C_OTHERS_START, C_OTHERS_SIZE, C_AHEAD, C_CONFIG_SIZE
+    C_CONTOUR, C_PARAMS, C_FRAMING, C_OTHERS_START, C_AHEAD, C_CONFIG_SIZE
 };
 enum {
-    B_OWN, B_ESTIMATES, B_THETAS, B_BETAS, B_PARAMS, B_FRAMING, B_OTHERS, B_AHEAD,
-    B_RELATIVE, B_FRAMES, B_ROWS, B_POSITIONS, B_NEAR, B_BUFFERS_SIZE
+    B_OWN, B_ESTIMATES, B_THETAS, B_BETAS, B_PARAMS, B_FRAMING, B_AHEAD, B_RELATIVE,
+    B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS, B_POSITIONS, B_NEAR, B_WINDOWS, B_STALE,
+    B_BUFFERS_SIZE
 };
 /* Per drone its rail: the addresses of the tables VirtualRail keeps for the C theta*
    (samples (n, 3), knots (n,), Newton coefficients (n - 1, 21)) and the sample count n, in
@@ -80,41 +81,66 @@ void cinema_team_closest_theta(const int64_t* config, double* const* buffers, co
 }
 
 /* Every drone's observation row at its theta* (observation_rows), as float32 into rows
-   (n, size), and its rail frame (VirtualRail.frame with the look-aheads) into frames
-   (n, 6 + 3 ahead). relative (size,) holds for each entry the axis of the drone's position
-   subtracted from it, or -1. */
-void cinema_observation_rows(const int64_t* config, double* const* buffers, const int64_t* tables,
-                             const double* scalars, double time_remaining_s)
+   (n, size), and its rail frame (VirtualRail.frame with the look-aheads) into points (n, 3),
+   tangents (n, 3) and lookahead (n, 3 ahead). relative (size,) holds for each entry the axis
+   of the drone's position subtracted from it, or -1; the other drones' positions come from
+   positions (n, 3), in drone order skipping the drone itself.
+   windows (n,) holds the quantised theta (VirtualRail.solver_parameters' window key) at which
+   each drone's params row was made: if a drone's key changed, the new key is written, the
+   drone is flagged in stale (n,), and the function returns the number of stale drones without
+   writing any row, for the caller to refresh their params and call again. */
+int cinema_observation_rows(const int64_t* config, double* const* buffers, const int64_t* tables,
+                            const double* scalars, double time_remaining_s,
+                            double window_quantum_m)
 {
     int n = (int)config[C_DRONES], size = (int)config[C_SIZE], own_size = (int)config[C_OWN];
-    int n_ahead = (int)config[C_AHEAD], frame_size = 6 + 3 * n_ahead;
+    int n_ahead = (int)config[C_AHEAD];
     int params = (int)config[C_PARAMS], framing = (int)config[C_FRAMING];
-    int subjects = (int)config[C_SUBJECTS_SIZE], others = (int)config[C_OTHERS_SIZE];
+    int subjects = (int)config[C_SUBJECTS_SIZE];
     const double* ahead = buffers[B_AHEAD];
     const double* relative = buffers[B_RELATIVE];
+    const double* positions = buffers[B_POSITIONS];
     float* rows = (float*)buffers[B_ROWS];
+    int stale = 0;
+    for (int j = 0; j < n; ++j) {
+        /* Python's round(x) rounds half to even, as rint does in the default rounding mode. */
+        double key = rint(buffers[B_THETAS][j] / window_quantum_m) * window_quantum_m;
+        if (!(key == buffers[B_WINDOWS][j])) {
+            buffers[B_WINDOWS][j] = key;
+            buffers[B_STALE][j] = 1.0;
+            ++stale;
+        }
+    }
+    if (stale) return stale;
     double row[size > 0 ? size : 1];
     for (int j = 0; j < n; ++j) {
         const int64_t* table = tables + T_SIZE * j;
         const double* scalar = scalars + S_SIZE * j;
         double theta = buffers[B_THETAS][j];
-        double* frame = buffers[B_FRAMES] + frame_size * j;
-        rail_point(table, scalar, theta, frame, frame + 3);
+        double* point = buffers[B_POINTS] + 3 * j;
+        double* tangent = buffers[B_TANGENTS] + 3 * j;
+        double* lookahead = buffers[B_LOOKAHEAD] + 3 * n_ahead * j;
+        rail_point(table, scalar, theta, point, tangent);
         for (int a = 0; a < n_ahead; ++a)
-            rail_point(table, scalar, theta + ahead[a], frame + 6 + 3 * a, 0);
+            rail_point(table, scalar, theta + ahead[a], lookahead + 3 * a, 0);
         for (int k = 0; k < own_size; ++k) row[k] = buffers[B_OWN][own_size * j + k];
         for (int k = 0; k < subjects; ++k) row[config[C_SUBJECTS_START] + k] = buffers[B_ESTIMATES][k];
         double* block = row + config[C_RAIL_START];
         *block++ = theta;
         *block++ = scalar[S_LENGTH];
-        for (int k = 0; k < frame_size; ++k) *block++ = frame[k];
+        for (int k = 0; k < 3; ++k) *block++ = point[k];
+        for (int k = 0; k < 3; ++k) *block++ = tangent[k];
+        for (int k = 0; k < 3 * n_ahead; ++k) *block++ = lookahead[k];
         *block++ = buffers[B_BETAS][j];
         *block++ = time_remaining_s;
         *block++ = 0.0;
         for (int k = 0; k < params; ++k) *block++ = buffers[B_PARAMS][params * j + k];
         for (int k = 0; k < framing; ++k) *block++ = buffers[B_FRAMING][framing * j + k];
-        for (int k = 0; k < others; ++k)
-            row[config[C_OTHERS_START] + k] = buffers[B_OTHERS][others * j + k];
+        double* other = row + config[C_OTHERS_START];
+        for (int i = 0; i < n; ++i) {
+            if (i == j) continue;
+            for (int k = 0; k < 3; ++k) *other++ = positions[3 * i + k];
+        }
         /* A zero position is subtracted as +0 (observation_rows adds 0.0 first). */
         double shift[3];
         for (int axis = 0; axis < 3; ++axis) shift[axis] = 0.0 + row[axis];
@@ -127,4 +153,5 @@ void cinema_observation_rows(const int64_t* config, double* const* buffers, cons
             (closest[0] * closest[0] + closest[2] * closest[2]) + closest[1] * closest[1]);
         for (int k = 0; k < size; ++k) rows[size * j + k] = (float)row[k];
     }
+    return 0;
 }

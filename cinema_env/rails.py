@@ -28,7 +28,7 @@ polynomial coefficients in tau = (theta - centre) / half-width, lowest order fir
 _FIT_NODES = np.cos(np.pi * (np.arange(4 * RAIL_POLY_DEGREE) + 0.5) / (4 * RAIL_POLY_DEGREE))
 _FIT_MATRIX = np.linalg.pinv(np.vander(_FIT_NODES, RAIL_POLY_DEGREE + 1, increasing=True))
 """Least-squares fit at Chebyshev nodes of [-1, 1], precomputed once."""
-_WINDOW_QUANTUM_M = 0.25
+WINDOW_QUANTUM_M = 0.25
 """`solver_parameters` re-fits only when theta crosses a multiple of this (m)."""
 SAMPLE_SPACING_M = 0.05
 """Spacing (m) of the samples that seed the theta* search (and bracket its Newton steps)."""
@@ -277,11 +277,11 @@ class VirtualRail:
         The window is [q - behind_m, q + ahead_m] with q the quantised theta, so theta is
         always inside it; results are cached, which keeps per-step observations cheap.
         """
-        q = round(float(theta) / _WINDOW_QUANTUM_M) * _WINDOW_QUANTUM_M
+        q = round(float(theta) / WINDOW_QUANTUM_M) * WINDOW_QUANTUM_M
         key = (q, behind_m, ahead_m)
         cached = self._window_cache.get(key)
         if cached is None:
-            cached = self.local_parameters(q, behind_m + _WINDOW_QUANTUM_M, ahead_m)
+            cached = self.local_parameters(q, behind_m + WINDOW_QUANTUM_M, ahead_m)
             self._window_cache[key] = cached
         return cached
 

@@ -310,7 +310,8 @@ def test_batched_observations_match_the_field_by_field_reference() -> None:
 def test_native_observations_equal_the_python_rows_bit_for_bit() -> None:
     """theta* and rows from observation_native.c against VirtualRail.closest_theta and
     observation_rows: random poses near and off three rails (theta* before and past the
-    ends), zero and negative-zero positions, 200 draws, every byte equal."""
+    ends, solver windows refitted as theta* moves), zero and negative-zero positions, 200
+    draws, every byte equal."""
     layout = ObservationLayout(n_subjects=2, n_drones=3)
     native = NativeObservations.create(layout)
     if native is None:
@@ -344,11 +345,6 @@ def test_native_observations_equal_the_python_rows_bit_for_bit() -> None:
         assert thetas.tobytes() == np.array(expected_thetas).tobytes()
         native.own[:] = own
         native.estimates[:] = estimates.ravel()
-        native.others[:] = others.reshape(3, -1)
-        for j, (rail, theta) in enumerate(zip(rails, thetas.tolist(), strict=True)):
-            native.params[j] = rail.solver_parameters(
-                theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
-            )
         rows = native.rows(4.5)
         expected = observation_rows(
             layout, own, rails, thetas.tolist(), betas, framing_rows, estimates, others, 4.5
@@ -358,4 +354,6 @@ def test_native_observations_equal_the_python_rows_bit_for_bit() -> None:
         frames = [
             rail.frame(t, LOOKAHEAD_M) for rail, t in zip(rails, thetas.tolist(), strict=True)
         ]
-        assert native.frames.tobytes() == np.array(frames).tobytes()
+        assert np.concatenate(
+            [native.points, native.tangents, native.lookahead], axis=1
+        ).tobytes() == np.array(frames).tobytes()
