@@ -1,4 +1,4 @@
-"""Kinematic stabilised gimbal: rate- and range-limited integration of the gimbal angles.
+"""Kinematic stabilised gimbals: rate- and range-limited integration of the gimbal angles.
 
 The camera's orientation is yaw (body yaw + gimbal yaw) about world z, then gimbal pitch about
 the camera's right axis (positive = looking down); body roll and pitch do not move the image,
@@ -7,33 +7,37 @@ as with the Bebop 2's software-stabilised crop. The angles are relative to the b
 
 from __future__ import annotations
 
+import numpy as np
+
 from cinema_env.model import QuadrotorParams
 
 
-class Gimbal:
-    """Gimbal pitch and yaw (rad) of one drone, integrated from commanded rates (rad/s)."""
+class Gimbals:
+    """Gimbal pitch and yaw (rad) of every drone of a team, integrated from commanded rates.
 
-    __slots__ = ("pitch", "yaw", "_max_rate", "_pitch_range", "_yaw_range")
+    `angles` (M, 2) holds [pitch, yaw] per drone; both axes share the rate limit
+    `params.max_gimbal_rate_rad_s` and each has its range.
+    """
 
-    def __init__(self, params: QuadrotorParams) -> None:
+    __slots__ = ("angles", "_max_rate", "_low", "_high")
+
+    def __init__(self, params: QuadrotorParams, n_drones: int) -> None:
         self._max_rate = params.max_gimbal_rate_rad_s
-        self._pitch_range = params.gimbal_pitch_range_rad
-        self._yaw_range = params.gimbal_yaw_range_rad
-        self.pitch = 0.0
-        self.yaw = 0.0
+        self._low = np.array([params.gimbal_pitch_range_rad[0], params.gimbal_yaw_range_rad[0]])
+        self._high = np.array([params.gimbal_pitch_range_rad[1], params.gimbal_yaw_range_rad[1]])
+        self.angles = np.zeros((n_drones, 2))
 
-    def reset(self, pitch: float, yaw: float) -> None:
-        """Set the angles (rad), clipped to the gimbal's range."""
-        self.pitch = min(max(pitch, self._pitch_range[0]), self._pitch_range[1])
-        self.yaw = min(max(yaw, self._yaw_range[0]), self._yaw_range[1])
+    def reset(self, drone: int, pitch: float, yaw: float) -> None:
+        """Set one drone's angles (rad), clipped to the gimbal's range."""
+        self.angles[drone] = np.minimum(np.maximum([pitch, yaw], self._low), self._high)
 
-    def advance(self, pitch_rate: float, yaw_rate: float, duration_s: float) -> None:
-        """Hold the rates (rad/s, clipped to the rate limit) for `duration_s` seconds.
+    def advance(self, rates: np.ndarray, duration_s: float) -> None:
+        """Hold every drone's rates (M, 2) [pitch, yaw] (rad/s, clipped to the rate limit) for
+        `duration_s` seconds.
 
         With rates held constant this equals integrating every physics step and clipping to
         the range after each, because clipping a monotone ramp commutes with the ramp.
         """
         limit = self._max_rate
-        pitch_rate = min(max(pitch_rate, -limit), limit)
-        yaw_rate = min(max(yaw_rate, -limit), limit)
-        self.reset(self.pitch + pitch_rate * duration_s, self.yaw + yaw_rate * duration_s)
+        held = np.minimum(np.maximum(rates, -limit), limit)
+        self.angles = np.minimum(np.maximum(self.angles + held * duration_s, self._low), self._high)

@@ -57,7 +57,7 @@ from cinema_env.sim.bodies import (
 )
 from cinema_env.sim.cameras import lens_offset_m
 from cinema_env.sim.contacts import BodyInfo, ContactCollector, StepContacts
-from cinema_env.sim.gimbal import Gimbal
+from cinema_env.sim.gimbal import Gimbals
 from cinema_env.sim.inner_loop import (
     COMMAND_SIZE,
     MEASUREMENT_SIZE,
@@ -139,7 +139,7 @@ class World:
             f"{MEASUREMENT_SIZE * len(scenario.drones)}d"
         ).pack_into
         """Packs every drone's read-out (`InnerLoops.measurements`) at once."""
-        self._gimbals = [Gimbal(params) for _ in scenario.drones]
+        self._gimbals = Gimbals(params, len(scenario.drones))
         self._positions: list[Sequence[float]] = []
         self._euler: np.ndarray | None = None
         """Every drone's roll, pitch, yaw (rad) as the tick plugin left them after a step;
@@ -238,9 +238,7 @@ class World:
         self._positions = []
         self._euler = None
         loops = self._loops
-        for j, (uid, x, gimbal) in enumerate(
-            zip(self._drone_ids, states.tolist(), self._gimbals, strict=True)
-        ):
+        for j, (uid, x) in enumerate(zip(self._drone_ids, states.tolist(), strict=True)):
             orientation = pb.getQuaternionFromEuler(x[ROLL:YAW + 1])
             position = tuple(x[PX:PZ + 1])
             velocity = (x[VX], x[VY], 0.0)
@@ -251,7 +249,7 @@ class World:
                 loops.measurements, 8 * MEASUREMENT_SIZE * j, *orientation, *velocity, *_ZERO3
             )
             loops.reset(j, x[ROLL], x[PITCH])
-            gimbal.reset(x[GIMBAL_PITCH], x[GIMBAL_YAW])
+            self._gimbals.reset(j, x[GIMBAL_PITCH], x[GIMBAL_YAW])
         self._actor_positions = actors.copy()
         for uid, p in zip(self._actor_ids, actors.tolist(), strict=True):
             pb.resetBasePositionAndOrientation(uid, p, _IDENTITY_QUATERNION, physicsClientId=cid)
@@ -286,9 +284,9 @@ class World:
         dt = self._dt
         loops = self._loops
         loops.commands[:] = u[:, :COMMAND_SIZE].ravel()
-        duration = self._substeps * dt
-        for gimbal, row in zip(self._gimbals, u.tolist(), strict=True):
-            gimbal.advance(row[U_GIMBAL_PITCH_RATE], row[U_GIMBAL_YAW_RATE], duration)
+        self._gimbals.advance(
+            u[:, U_GIMBAL_PITCH_RATE : U_GIMBAL_YAW_RATE + 1], self._substeps * dt
+        )
 
         actor_ids = self._actor_ids
         start = self._actor_positions
@@ -393,7 +391,7 @@ class World:
         else:
             euler = pb.getEulerFromQuaternion
             states[:, ROLL : YAW + 1] = [euler(q) for q in rows[:, 0:4].tolist()]
-        states[:, GIMBAL_PITCH : GIMBAL_YAW + 1] = [(g.pitch, g.yaw) for g in self._gimbals]
+        states[:, GIMBAL_PITCH : GIMBAL_YAW + 1] = self._gimbals.angles
         return states
 
     def drone_velocities(self) -> np.ndarray:
@@ -418,7 +416,7 @@ class World:
             euler=np.array([pb.getEulerFromQuaternion(q) for q in quaternion.tolist()]),
             quaternion=quaternion,
             body_rates=body_rates,
-            gimbal=np.array([(g.pitch, g.yaw) for g in self._gimbals]),
+            gimbal=self._gimbals.angles.copy(),
             rotor_thrusts=self._loops.rotor_thrusts_n,
             model_state=self.drone_states(),
         )
