@@ -209,6 +209,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
         self._others_index = np.array(self._others, dtype=np.intp).reshape(n_drones, -1)
         """(M, M-1): row i indexes the drones other than i, in order."""
+        self._other_names = [[self.possible_agents[j] for j in row] for row in self._others]
+        """Row i: the agent names of the drones other than i, in order."""
         noise = self.scenario.sensor_noise
         stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
         self._noisy_own_fields = [(f, std) for f, std in enumerate(stds) if std > 0]
@@ -578,26 +580,27 @@ class CinemaParallelEnv(ParallelEnv):
         framing_errors = errors + unframed
         subject_distances = distances.copy()
         distance_errors = (subject_distances - distance_targets) + unframed
-        frame_mask = in_frame != 0
-        view_mask = (in_view != 0).tolist()
-        agents, others = self.possible_agents, self._others
-        all_terms = [dict(zip(COST_TERM_NAMES, row, strict=True)) for row in terms.tolist()]
+        # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zips).
+        all_terms = [dict(zip(COST_TERM_NAMES, row, strict=False)) for row in terms.tolist()]
         all_metrics = [
             {
-                "framing_error_px": framing_errors[i],
-                "in_frame": frame_mask[i],
-                "distance_error_m": distance_errors[i],
-                "subject_distances_m": subject_distances[i],
+                "framing_error_px": framing_error,
+                "in_frame": framed,
+                "distance_error_m": distance_error,
+                "subject_distances_m": distance,
                 "contour_error_m": contour,
                 "lag_error_m": lag,
-                "progress_m": progress[i],
+                "progress_m": theta,
                 "rail_length_m": shot.rail.length,
                 "drones_in_view": [
-                    agents[j] for j, seen in zip(others[i], view_mask[i], strict=True) if seen
+                    name for name, seen in zip(names, view, strict=False) if seen
                 ],
             }
-            for i, (shot, (lag, contour)) in enumerate(
-                zip(shots, rail_errors.tolist(), strict=True)
+            for framing_error, framed, distance_error, distance, (lag, contour), theta, shot,
+            names, view in zip(
+                framing_errors, in_frame != 0, distance_errors, subject_distances,
+                rail_errors.tolist(), progress, shots, self._other_names,
+                (in_view != 0).tolist(), strict=False,
             )
         ]
         return all_terms, all_metrics

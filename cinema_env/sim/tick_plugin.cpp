@@ -6,9 +6,11 @@
 // INNER_LOOP, compiled into this library), each drone's force and torque at its centre of mass
 // (world frame); post-tick: each drone's pose and velocity into the inner loops' measurement
 // buffer, and every contact point. Python owns every buffer and makes one call per control
-// step, cinema_tick_run, which sets the actors' base velocities and submits the physics steps
-// through the plugin's own client handle (the same commands pybullet's resetBaseVelocity and
-// stepSimulation submit).
+// step, cinema_tick_run, which does what World.step does around the physics steps (clip the
+// inputs, latch the commands, advance the gimbals, set the actors' base velocities, move them
+// along a line) and submits the physics steps through the plugin's own client handle (the
+// same commands pybullet's resetBaseVelocity and stepSimulation submit), then fills the
+// drones' model-layout states.
 //
 // One library serves every client of the process while PyBullet ticks it per client, so the
 // state lives in slots: Python picks a free slot (cinema_tick_claim), names it for the next
@@ -89,6 +91,9 @@ const int kMaxBodies = 64;
 const int kMaxContacts = 4096;
 const int kMeasurement = 10;  // quaternion xyzw, linear velocity, angular velocity
 const int kWrench = 6;
+const int kInput = 6;      // vz, roll, pitch, yaw rate, gimbal pitch rate, gimbal yaw rate
+const int kCommand = 4;    // the inner loop's part of the input
+const int kState = 10;     // the model's state: position, vx, vy, roll, pitch, yaw, gimbal
 
 struct Slot {
     int in_use;
@@ -103,7 +108,15 @@ struct Slot {
     double* wrenches;   // M x 6
     double* positions;  // M x 3, each drone's base position: where its force is applied
     double* euler;      // M x 3, each drone's roll, pitch, yaw after a control step
-    const double* actor_path;  // substeps x K x 3, actor positions at the end of each step
+    double* gimbals;    // M x 2, gimbal pitch and yaw (rad)
+    double* model_states;  // M x 10, written after a control step
+    double* velocities;    // M x 3, world linear velocities after a control step
+    double* actor_start;   // K x 3, actor centres at the start of the control step
+    const double* actor_end;  // K x 3, at its end
+    double u_max[kInput];
+    double gimbal_low[2], gimbal_high[2], gimbal_rate, dt;
+    int running;   // inside cinema_tick_run: the callbacks act
+    int substeps;  // physics steps of the current control step
     int substep;
     int n_contacts;
     int n_dropped;  // contact points beyond kMaxContacts in this control step
@@ -118,6 +131,10 @@ double g_w[65536];
 
 // pybullet's getEulerFromQuaternion (examples/pybullet/pybullet.c of 3.2.7): the same
 // operations, so that the same doubles come out. quat is x, y, z, w; rpy roll, pitch, yaw.
+// numpy's maximum and minimum (NaN propagates).
+double np_max(double x, double bound) { return x != x || x >= bound ? x : bound; }
+double np_min(double x, double bound) { return x != x || x <= bound ? x : bound; }
+
 void euler_from_quaternion(const double* quat, double* rpy) {
     const double pi = 3.1415926535897932384626433832795029;
     double sqx = quat[0] * quat[0];
@@ -176,7 +193,8 @@ EXPORT void cinema_tick_release(int slot) {
 EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_actors,
                      const int* actor_ids, double* measurements, double* commands,
                      double* state0, double* state1, double* wrenches, double* positions,
-                     double* euler) {
+                     double* euler, double* gimbals, double* model_states, double* velocities,
+                     double* actor_start, const double* limits) {
     if (slot < 0 || slot >= kMaxSlots || n_drones > kMaxBodies || n_actors > kMaxBodies) return 0;
     Slot& s = g_slots[slot];
     s.n_drones = n_drones;
@@ -190,19 +208,46 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     s.wrenches = wrenches;
     s.positions = positions;
     s.euler = euler;
-    s.actor_path = nullptr;
+    s.gimbals = gimbals;
+    s.model_states = model_states;
+    s.velocities = velocities;
+    s.actor_start = actor_start;
+    // limits: u_max (6), gimbal low (2), high (2), gimbal rate limit, physics step (s)
+    std::memcpy(s.u_max, limits, kInput * sizeof(double));
+    std::memcpy(s.gimbal_low, limits + kInput, 2 * sizeof(double));
+    std::memcpy(s.gimbal_high, limits + kInput + 2, 2 * sizeof(double));
+    s.gimbal_rate = limits[kInput + 4];
+    s.dt = limits[kInput + 5];
+    s.running = 0;
     return 1;
 }
 
-// One control step: each actor's base velocity (K x 3, m/s, world; zero angular velocity),
-// then `substeps` physics steps with the actor path (substeps x K x 3) and the loop state in
-// state array `current`. Writes the state array now holding the loop state and the number of
-// contact points that did not fit, and every drone's Euler angles; returns the contact points
-// recorded.
-EXPORT int cinema_tick_run(int slot, const double* actor_path, const double* actor_velocities,
-                           int substeps, int current, int* now_current, int* dropped) {
+// One control step, as World.step: inputs (M x 6, physical units) clipped to +-u_max, the
+// inner loops' commands latched, the gimbals advanced at their clipped rates for the control
+// step and clipped to their range, each actor's base velocity (K x 3, m/s, world; zero angular
+// velocity) set, then `substeps` physics steps with the actors moved linearly from
+// actor_start to actor_end (K x 3, m, world; actor_start becomes actor_end) and the loop state
+// in state array `current`. Writes the state array now holding the loop state and the number
+// of contact points that did not fit; fills every drone's Euler angles, model-layout state and
+// velocity; returns the contact points recorded.
+EXPORT int cinema_tick_run(int slot, const double* inputs, const double* actor_end,
+                           const double* actor_velocities, int substeps, int current,
+                           int* now_current, int* dropped) {
     Slot& s = g_slots[slot];
     b3PhysicsClientHandle client = s.client;
+    double duration = substeps * s.dt;
+    for (int j = 0; j < s.n_drones; ++j) {
+        double u[kInput];
+        for (int c = 0; c < kInput; ++c) {
+            u[c] = np_min(np_max(inputs[kInput * j + c], -s.u_max[c]), s.u_max[c]);
+        }
+        std::memcpy(s.commands + kCommand * j, u, kCommand * sizeof(double));
+        for (int a = 0; a < 2; ++a) {
+            double rate = np_min(np_max(u[kCommand + a], -s.gimbal_rate), s.gimbal_rate);
+            double* angle = s.gimbals + 2 * j + a;
+            *angle = np_min(np_max(*angle + rate * duration, s.gimbal_low[a]), s.gimbal_high[a]);
+        }
+    }
     const double zero[3] = {0.0, 0.0, 0.0};
     for (int k = 0; k < s.n_actors; ++k) {
         b3SharedMemoryCommandHandle velocity = b3CreatePoseCommandInit(client, s.actor_ids[k]);
@@ -210,7 +255,9 @@ EXPORT int cinema_tick_run(int slot, const double* actor_path, const double* act
         b3CreatePoseCommandSetBaseAngularVelocity(velocity, zero);
         b3SubmitClientCommandAndWaitStatus(client, velocity);
     }
-    s.actor_path = actor_path;
+    s.actor_end = actor_end;
+    s.running = 1;
+    s.substeps = substeps;
     s.substep = 0;
     s.current = current;
     s.n_contacts = 0;
@@ -218,9 +265,18 @@ EXPORT int cinema_tick_run(int slot, const double* actor_path, const double* act
     for (int i = 0; i < substeps; ++i) {
         b3SubmitClientCommandAndWaitStatus(client, b3InitStepSimulationCommand(client));
     }
-    s.actor_path = nullptr;
+    s.running = 0;
+    std::memcpy(s.actor_start, actor_end, 3 * s.n_actors * sizeof(double));
     for (int j = 0; j < s.n_drones; ++j) {
-        euler_from_quaternion(s.measurements + kMeasurement * j, s.euler + 3 * j);
+        const double* row = s.measurements + kMeasurement * j;
+        double* x = s.model_states + kState * j;
+        euler_from_quaternion(row, s.euler + 3 * j);
+        std::memcpy(x, s.positions + 3 * j, 3 * sizeof(double));
+        x[3] = row[4];
+        x[4] = row[5];
+        std::memcpy(x + 5, s.euler + 3 * j, 3 * sizeof(double));
+        std::memcpy(x + 8, s.gimbals + 2 * j, 2 * sizeof(double));
+        std::memcpy(s.velocities + 3 * j, row + 4, 3 * sizeof(double));
     }
     *now_current = s.current;
     *dropped = s.n_dropped;
@@ -259,12 +315,18 @@ EXPORT int executePluginCommand_cinema_tick(
 EXPORT int preTickPluginCallback_cinema_tick(
         struct b3PluginContext* context) {
     Slot* s = slot_of(context);
-    if (s == nullptr || s->actor_path == nullptr) return 0;
+    if (s == nullptr || !s->running) return 0;
     b3PhysicsClientHandle client = context->m_physClient;
-    const double* path = s->actor_path + 3 * s->n_actors * s->substep;
+    // The fraction of the control step done at the end of this physics step, as numpy's
+    // arange(1, substeps + 1) / substeps.
+    double fraction = static_cast<double>(s->substep + 1) / static_cast<double>(s->substeps);
     for (int k = 0; k < s->n_actors; ++k) {
+        const double* start = s->actor_start + 3 * k;
+        const double* end = s->actor_end + 3 * k;
+        double p[3];
+        for (int c = 0; c < 3; ++c) p[c] = start[c] + fraction * (end[c] - start[c]);
         b3SharedMemoryCommandHandle pose = b3CreatePoseCommandInit(client, s->actor_ids[k]);
-        b3CreatePoseCommandSetBasePosition(pose, path[3 * k], path[3 * k + 1], path[3 * k + 2]);
+        b3CreatePoseCommandSetBasePosition(pose, p[0], p[1], p[2]);
         b3CreatePoseCommandSetBaseOrientation(pose, 0.0, 0.0, 0.0, 1.0);
         b3SubmitClientCommandAndWaitStatus(client, pose);
     }
@@ -290,7 +352,7 @@ EXPORT int preTickPluginCallback_cinema_tick(
 EXPORT int postTickPluginCallback_cinema_tick(
         struct b3PluginContext* context) {
     Slot* s = slot_of(context);
-    if (s == nullptr || s->actor_path == nullptr) return 0;
+    if (s == nullptr || !s->running) return 0;
     b3PhysicsClientHandle client = context->m_physClient;
     for (int j = 0; j < s->n_drones; ++j) {
         b3SharedMemoryStatusHandle status = b3SubmitClientCommandAndWaitStatus(

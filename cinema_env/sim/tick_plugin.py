@@ -5,10 +5,11 @@ their wrenches, step, read every drone's pose and velocity and collect the conta
 from Python, those PyBullet calls alone cap the env at about 37 % of a bare PyBullet loop
 (`cinema bench-env`'s floor loop). `tick_plugin.cpp` makes the same calls through PyBullet's
 C API from its pre- and post-tick callbacks, with the inner loops' CasADi-generated C code
-compiled in; Python then makes one call per control step, which sets the actors' base
-velocities and submits the physics steps from C, and the numbers are bit-identical (same
-doubles read, same compiled arithmetic with ``-ffp-contract=off``, same commands in the same
-order).
+compiled in; Python then makes one call per control step, which also does World.step's work
+around the physics steps (input clipping, gimbals, the actors' velocities and linear path, the
+drones' model-layout states) and submits the physics steps from C, and the numbers are
+bit-identical (same doubles read, same compiled arithmetic with ``-ffp-contract=off``, same
+commands in the same order).
 
 `TickPlugin.load` builds the library once per inner-loop configuration
 (`cinema_env.symbolic.compiled_library`, in the native-code cache) and loads it into a client;
@@ -81,8 +82,8 @@ def _plugin_library(
     for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_run"):
         getattr(library, name).restype = ctypes.c_int
     library.cinema_tick_run.argtypes = [
-        ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
-        ctypes.c_void_p, ctypes.c_void_p,
+        ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+        ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
     ]
     return path, library
 
@@ -91,10 +92,13 @@ class TickPlugin:
     """The plugin loaded into one client, bound to one World's buffers.
 
     measurements (M*10), commands (M*4), the two loop-state arrays (M*6) and wrenches (M*6)
-    are `InnerLoops`' arrays; `positions` (M,3) mirrors the drones' base positions (m, world),
-    where their forces are applied, and `euler` (M,3) holds their roll, pitch and yaw (rad)
-    after each `step`, as pybullet's getEulerFromQuaternion gives them. All must stay alive
-    and in place while bound.
+    are `InnerLoops`' arrays, `gimbals` (M,2) the gimbal angles and `actor_start` (K,3) the
+    actors' centres at the start of a step (m, world), all the World's, advanced in place.
+    Owned here and written by every `step`: `positions` (M,3), the drones' base positions
+    (m, world), where their forces are applied; `euler` (M,3) their roll, pitch and yaw (rad),
+    as pybullet's getEulerFromQuaternion gives them; `states` (M,10) their model-layout states
+    and `velocities` (M,3) their linear velocities (m/s, world). All must stay alive and in
+    place while bound.
     """
 
     def __init__(self, library: ctypes.CDLL, path: Path, slot: int, plugin_id: int) -> None:
@@ -110,6 +114,8 @@ class TickPlugin:
         self._points = (ctypes.c_double * 6)()
         self.positions = np.zeros((0, 3))
         self.euler = np.zeros((0, 3))
+        self.states = np.zeros((0, 10))
+        self.velocities = np.zeros((0, 3))
         self._bound: tuple[np.ndarray, ...] = ()
         """The World's arrays the plugin writes into, kept alive with it."""
 
@@ -136,37 +142,46 @@ class TickPlugin:
 
     def bind(self, drone_ids: tuple[int, ...], actor_ids: tuple[int, ...],
              measurements: np.ndarray, commands: np.ndarray,
-             states: tuple[np.ndarray, np.ndarray], wrenches: np.ndarray) -> None:
-        """Point the plugin at a World's bodies and InnerLoops arrays."""
-        self.positions = np.zeros((len(drone_ids), 3))
-        self.euler = np.zeros((len(drone_ids), 3))
-        self._bound = (measurements, commands, *states, wrenches)
-        drones = (ctypes.c_int * max(1, len(drone_ids)))(*drone_ids)
+             states: tuple[np.ndarray, np.ndarray], wrenches: np.ndarray, gimbals: np.ndarray,
+             actor_start: np.ndarray, limits: np.ndarray) -> None:
+        """Point the plugin at a World's bodies, InnerLoops arrays, gimbal angles and actor
+        start positions; `limits` holds u_max (6), the gimbals' low and high bounds (2 each,
+        rad), their rate limit (rad/s) and the physics step (s)."""
+        m = len(drone_ids)
+        self.positions = np.zeros((m, 3))
+        self.euler = np.zeros((m, 3))
+        self.states = np.zeros((m, 10))
+        self.velocities = np.zeros((m, 3))
+        drones = (ctypes.c_int * max(1, m))(*drone_ids)
         actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
         arrays = [
-            measurements, commands, states[0], states[1], wrenches, self.positions, self.euler
+            measurements, commands, states[0], states[1], wrenches, self.positions, self.euler,
+            gimbals, self.states, self.velocities, actor_start, limits,
         ]
         for array in arrays:
             if array.dtype != np.float64 or not array.flags.c_contiguous:
                 raise ValueError("tick plugin buffers must be contiguous float64 arrays")
+        self._bound = tuple(arrays)
         ok = self._library.cinema_tick_bind(
-            self.slot, len(drone_ids), drones, len(actor_ids), actors,
+            self.slot, m, drones, len(actor_ids), actors,
             *[a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in arrays],
         )
         if not ok:
             raise ValueError("too many bodies for the tick plugin")
 
-    def step(self, actor_path: np.ndarray, actor_velocities: np.ndarray, substeps: int,
-             current: int
+    def step(self, inputs: np.ndarray, actor_end: np.ndarray, actor_velocities: np.ndarray,
+             substeps: int, current: int
              ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:
-        """Set the actors' base velocities (K, 3) (m/s, world), then run `substeps` physics
-        steps with the actors at `actor_path` (substeps, K, 3) at their ends and the loop state
-        in array `current`; returns the array now holding it and the contacts as (physics step
-        index, body A, body B, point on A, point on B). Both arrays must be contiguous float64."""
+        """One control step of `substeps` physics steps (`cinema_tick_run`): physical inputs
+        (M, 6), clipped here; the actors move linearly from the bound start to `actor_end`
+        (K, 3) (m, world) with base velocities `actor_velocities` (K, 3) (m/s, world); the loop
+        state is in array `current`. Returns the array now holding it and the contacts as
+        (physics step index, body A, body B, point on A, point on B). The three arrays must be
+        contiguous float64."""
         library = self._library
         n_contacts = library.cinema_tick_run(
-            self.slot, actor_path.ctypes.data, actor_velocities.ctypes.data, substeps, current,
-            *self._outputs,
+            self.slot, inputs.ctypes.data, actor_end.ctypes.data, actor_velocities.ctypes.data,
+            substeps, current, *self._outputs,
         )
         if self._dropped.value:
             _LOG.warning("tick plugin: %d contact points of this control step did not fit its "

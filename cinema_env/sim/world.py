@@ -141,13 +141,13 @@ class World:
         """Packs every drone's read-out (`InnerLoops.measurements`) at once."""
         self._gimbals = Gimbals(params, len(scenario.drones))
         self._positions: list[Sequence[float]] = []
-        self._euler: np.ndarray | None = None
-        """Every drone's roll, pitch, yaw (rad) as the tick plugin left them after a step;
-        None after a reset or with the Python loop (drone_states converts then)."""
         """Drone centres of mass (m, world) at the last read-out; their orientations and
         velocities are the rows of `self._loops.measurements`."""
+        self._plugin_stepped = False
+        """True when the tick plugin made the last step (its states are current); False after
+        a reset or with the Python loop (drone_states assembles them then)."""
         self._actor_positions = np.zeros((len(scenario.actors), 3))
-        """Actor body centres (m, world) at the end of the last step."""
+        """Actor body centres (m, world) at the end of the last step (updated in place)."""
         self._path_fractions = np.arange(1, self._substeps + 1)[:, None, None] / self._substeps
         """(substeps, 1, 1): the fraction of a control step done at the end of each physics
         step, at which the actors' linear motion is sampled."""
@@ -214,9 +214,14 @@ class World:
             loops = self._loops
             self._tick = TickPlugin.load(self._cid, self.params, self._dt, len(drone_ids))
             if self._tick is not None:
+                gimbals = self._gimbals
+                limits = np.concatenate([
+                    self._u_max, gimbals.low, gimbals.high, [gimbals.max_rate, self._dt]
+                ])
                 self._tick.bind(
                     self._drone_ids, self._actor_ids, loops.measurements, loops.commands,
-                    loops.state_buffers, loops.wrenches,
+                    loops.state_buffers, loops.wrenches, gimbals.angles, self._actor_positions,
+                    limits,
                 )
 
     def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
@@ -236,7 +241,7 @@ class World:
             self._build()
         cid = self._cid
         self._positions = []
-        self._euler = None
+        self._plugin_stepped = False
         loops = self._loops
         for j, (uid, x) in enumerate(zip(self._drone_ids, states.tolist(), strict=True)):
             orientation = pb.getQuaternionFromEuler(x[ROLL:YAW + 1])
@@ -250,7 +255,7 @@ class World:
             )
             loops.reset(j, x[ROLL], x[PITCH])
             self._gimbals.reset(j, x[GIMBAL_PITCH], x[GIMBAL_YAW])
-        self._actor_positions = actors.copy()
+        self._actor_positions[:] = actors
         for uid, p in zip(self._actor_ids, actors.tolist(), strict=True):
             pb.resetBasePositionAndOrientation(uid, p, _IDENTITY_QUATERNION, physicsClientId=cid)
             pb.resetBaseVelocity(uid, _ZERO3, _ZERO3, physicsClientId=cid)
@@ -274,12 +279,20 @@ class World:
         """
         if self._collector is None:
             raise RuntimeError("World.step() called before reset()")
-        u_max = self._u_max
-        u = np.minimum(np.maximum(np.asarray(commands, dtype=float), -u_max), u_max)
-        if u.shape != (len(self._drone_ids), INPUT_DIM):
+        raw = np.ascontiguousarray(commands, dtype=float)
+        if raw.shape != (len(self._drone_ids), INPUT_DIM):
             raise ValueError(
-                f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {u.shape}"
+                f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {raw.shape}"
             )
+        actor_ids = self._actor_ids
+        end = np.array(actor_positions, dtype=float).reshape(len(actor_ids), 3)
+        velocities = np.ascontiguousarray(actor_velocities, dtype=float).reshape(
+            len(actor_ids), 3
+        )
+        if self._tick is not None:
+            return self._step_in_plugin(self._tick, raw, end, velocities)
+        u_max = self._u_max
+        u = np.minimum(np.maximum(raw, -u_max), u_max)
         cid = self._cid
         dt = self._dt
         loops = self._loops
@@ -287,18 +300,10 @@ class World:
         self._gimbals.advance(
             u[:, U_GIMBAL_PITCH_RATE : U_GIMBAL_YAW_RATE + 1], self._substeps * dt
         )
-
-        actor_ids = self._actor_ids
         start = self._actor_positions
-        end = np.array(actor_positions, dtype=float).reshape(len(actor_ids), 3)
-        velocities = np.ascontiguousarray(actor_velocities, dtype=float).reshape(
-            len(actor_ids), 3
-        )
         # Actor positions at the end of every physics step, (substeps, K, 3).
         path = start + self._path_fractions * (end - start)
-        self._actor_positions = end
-        if self._tick is not None:
-            return self._step_in_plugin(self._tick, path, velocities)
+        self._actor_positions[:] = end
         reset_velocity = pb.resetBaseVelocity
         for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
             reset_velocity(uid, v, _ZERO3, cid)
@@ -350,18 +355,19 @@ class World:
         return collector.pop()
 
     def _step_in_plugin(
-        self, tick: TickPlugin, actor_path: np.ndarray, actor_velocities: np.ndarray
+        self, tick: TickPlugin, commands: np.ndarray, actor_end: np.ndarray,
+        actor_velocities: np.ndarray,
     ) -> StepContacts:
-        """The physics steps of `step` run by the tick plugin: the same calls, in the same
-        order, with the same numbers, made from C instead of from Python."""
+        """`step` run by the tick plugin: the same calls, in the same order, with the same
+        numbers, made from C instead of from Python."""
         loops = self._loops
         first = self._physics_steps
         current, contacts = tick.step(
-            actor_path, actor_velocities, self._substeps, loops.current_state
+            commands, actor_end, actor_velocities, self._substeps, loops.current_state
         )
         loops.current_state = current
         self._positions = tick.positions.tolist()
-        self._euler = tick.euler
+        self._plugin_stepped = True
         collector = self._collector
         assert collector is not None
         for substep, points in groupby(contacts, key=itemgetter(0)):
@@ -382,15 +388,15 @@ class World:
     def drone_states(self) -> np.ndarray:
         """(M,10) model-layout states: position, horizontal velocity (world), roll, pitch, yaw,
         gimbal pitch and yaw (relative to the body yaw)."""
+        if self._plugin_stepped:
+            assert self._tick is not None
+            return self._tick.states.copy()
         rows = self._loops.measurements.reshape(-1, MEASUREMENT_SIZE)
         states = np.empty((len(self._drone_ids), STATE_DIM))
         states[:, PX : PZ + 1] = self._positions
         states[:, VX : VY + 1] = rows[:, 4:6]
-        if self._euler is not None:
-            states[:, ROLL : YAW + 1] = self._euler
-        else:
-            euler = pb.getEulerFromQuaternion
-            states[:, ROLL : YAW + 1] = [euler(q) for q in rows[:, 0:4].tolist()]
+        euler = pb.getEulerFromQuaternion
+        states[:, ROLL : YAW + 1] = [euler(q) for q in rows[:, 0:4].tolist()]
         states[:, GIMBAL_PITCH : GIMBAL_YAW + 1] = self._gimbals.angles
         return states
 
