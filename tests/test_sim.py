@@ -434,8 +434,9 @@ def test_tick_plugin_steps_bit_identically_to_the_python_loop(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Two worlds alive at once, one stepping in the plugin and one in Python: the same drone
-    states, inner-loop buffers and collision events (a drone hitting another, the ground and
-    an actor walking into it) at every step."""
+    states (gimbals driven beyond their rate limit into their range limits, inputs beyond the
+    box clipped), velocities, inner-loop buffers and collision events (a drone hitting
+    another, the ground and an actor walking into it) at every step."""
     scenario = make_scenario(
         drone_positions=((0.0, 0.0, 2.0), (0.6, 0.0, 2.0), (3.0, 3.0, 1.0)), n_actors=2
     )
@@ -451,6 +452,7 @@ def test_tick_plugin_steps_bit_identically_to_the_python_loop(
     events = {mode: [] for mode in worlds}
     for k in range(90):
         u = rng.uniform(-0.3, 0.3, (3, 6)) * u_max
+        u[:, 4:6] = np.sign(np.sin(k / 15.0 + np.arange(3)))[:, None] * 1.5 * u_max[4:6]
         u[0, 2], u[1, 2] = 0.3 * u_max[2], -0.3 * u_max[2]  # drones 0 and 1 pitch apart, then
         if k > 20:  # everything sinks to the ground
             u[:, 0] = -u_max[0]
@@ -463,6 +465,7 @@ def test_tick_plugin_steps_bit_identically_to_the_python_loop(
             )
         plugin, python = worlds["plugin"], worlds["python"]
         np.testing.assert_array_equal(plugin.drone_states(), python.drone_states())
+        np.testing.assert_array_equal(plugin.drone_velocities(), python.drone_velocities())
         np.testing.assert_array_equal(plugin._loops.wrenches, python._loops.wrenches)
     assert events["plugin"] == events["python"]
     assert {kind for _, kind, *_ in events["python"]} == {"actor", "drone", "ground"}
