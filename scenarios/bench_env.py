@@ -10,9 +10,13 @@ state read-out, contacts or actor motion. The floor loop (`cinema_env.sim.
 floor_loop_steps_per_s`) adds only the PyBullet calls the World's physics loop cannot do
 without (actor poses, per-drone state reads, one contact query per physics step): no env can
 beat it while those calls go through Python, and ``floor_ratio`` (floor / bare) bounds
-``ratio``. Prints a table, or JSON with ``--json``: ``{"results": [{"drones": 4, "actors": 2,
-"env_steps_per_s": ..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ...,
-"floor_steps_per_s": ..., "floor_ratio": ...}, ...]}``.
+``ratio``. The world loop (`cinema_env.sim.world_loop_steps_per_s`) is `World.step` alone, as
+the env runs it (the tick plugin where it builds): the physics and per-control-step work that
+every env on this World pays; ``world_ratio`` (world / bare) bounds ``ratio``, and env / world
+is what the env's own work (observations, reward, Kalman filters, infos) costs. Prints a
+table, or JSON with ``--json``: ``{"results": [{"drones": 4, "actors": 2, "env_steps_per_s":
+..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ..., "floor_steps_per_s": ...,
+"floor_ratio": ..., "world_steps_per_s": ..., "world_ratio": ...}, ...]}``.
 """
 
 from __future__ import annotations
@@ -33,7 +37,11 @@ from cinema_env.scene import (
     Shot,
     WaypointMotion,
 )
-from cinema_env.sim import bare_loop_steps_per_s, floor_loop_steps_per_s
+from cinema_env.sim import (
+    bare_loop_steps_per_s,
+    floor_loop_steps_per_s,
+    world_loop_steps_per_s,
+)
 
 
 def benchmark_scenario(n_drones: int, n_actors: int = 2) -> Scenario:
@@ -83,6 +91,7 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
     env_rate = steps / elapsed
     bare_rate = bare_loop_steps_per_s(scenario, steps)
     floor_rate = floor_loop_steps_per_s(scenario, steps)
+    world_rate = world_loop_steps_per_s(scenario, steps)
     return {
         "drones": n_drones,
         "actors": len(scenario.actors),
@@ -92,6 +101,8 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
         "reset_ms": round(1e3 * float(np.median(resets)), 2),
         "floor_steps_per_s": round(floor_rate, 1),
         "floor_ratio": round(floor_rate / bare_rate, 3),
+        "world_steps_per_s": round(world_rate, 1),
+        "world_ratio": round(world_rate / bare_rate, 3),
     }
 
 
@@ -108,9 +119,11 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"results": results}, indent=2))
         return 0
     print(f"{'drones':>6} {'actors':>6} {'env steps/s':>12} {'bare steps/s':>13} "
-          f"{'ratio':>6} {'reset ms':>9} {'floor steps/s':>14} {'floor ratio':>12}")
+          f"{'ratio':>6} {'reset ms':>9} {'floor steps/s':>14} {'floor ratio':>12} "
+          f"{'world steps/s':>14} {'world ratio':>12}")
     for r in results:
         print(f"{r['drones']:>6} {r['actors']:>6} {r['env_steps_per_s']:>12.0f} "
               f"{r['bare_steps_per_s']:>13.0f} {r['ratio']:>6.2f} {r['reset_ms']:>9.2f} "
-              f"{r['floor_steps_per_s']:>14.0f} {r['floor_ratio']:>12.2f}")
+              f"{r['floor_steps_per_s']:>14.0f} {r['floor_ratio']:>12.2f} "
+              f"{r['world_steps_per_s']:>14.0f} {r['world_ratio']:>12.2f}")
     return 0

@@ -35,7 +35,13 @@ from cinema_env.model import (
     hover_state,
 )
 from cinema_env.scene import ActorSpec, Box, DroneSpec, Scenario, Shot, WaypointMotion
-from cinema_env.sim import World, bare_loop_steps_per_s, floor_loop_steps_per_s, render_view
+from cinema_env.sim import (
+    World,
+    bare_loop_steps_per_s,
+    floor_loop_steps_per_s,
+    render_view,
+    world_loop_steps_per_s,
+)
 from cinema_env.sim.tick_plugin import TICK_PLUGIN_ENV
 
 P = DEFAULT_PARAMS
@@ -364,6 +370,10 @@ def test_floor_loop_reports_a_positive_rate() -> None:
     assert floor_loop_steps_per_s(make_scenario(n_actors=2), 20) > 0.0
 
 
+def test_world_loop_reports_a_positive_rate() -> None:
+    assert world_loop_steps_per_s(make_scenario(n_actors=2), 20) > 0.0
+
+
 def test_bench_env_prints_its_json_rows(capfd: pytest.CaptureFixture[str]) -> None:
     from scenarios.cli import main
 
@@ -371,7 +381,8 @@ def test_bench_env_prints_its_json_rows(capfd: pytest.CaptureFixture[str]) -> No
     rows = json.loads(capfd.readouterr().out)["results"]
     assert [(r["drones"], r["actors"]) for r in rows] == [(1, 2), (2, 2)]
     for row in rows:
-        for key in ("env_steps_per_s", "bare_steps_per_s", "reset_ms", "floor_steps_per_s"):
+        for key in ("env_steps_per_s", "bare_steps_per_s", "reset_ms", "floor_steps_per_s",
+                    "world_steps_per_s"):
             assert row[key] > 0.0
         assert row["ratio"] == pytest.approx(row["env_steps_per_s"] / row["bare_steps_per_s"],
                                              abs=1e-3)

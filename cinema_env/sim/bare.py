@@ -11,6 +11,10 @@ nothing else: per physics step each actor's kinematic pose (moving along a line,
 env), the two wrench calls per drone, `stepSimulation()`, the two state reads per drone its
 inner loop needs (pose, velocity) and one contact query. No inner loop, observation, reward or
 bookkeeping: an upper bound on the env's speed for as long as those calls go through Python.
+
+`world_loop_steps_per_s`: `World.step` alone (its tick plugin where it builds), drones hovering
+on zero commands, actors walking: the physics and everything the World does per control step,
+no env logic; the ceiling of any env built on this World.
 """
 
 from __future__ import annotations
@@ -25,10 +29,12 @@ from cinema_env.scene import Scenario
 from cinema_env.sim.world import World
 
 
-def _hovering_world(scenario: Scenario, params: QuadrotorParams, actors: np.ndarray) -> World:
-    """A World with the Python physics loop, reset with every drone hovering at its start
-    and the actors at `actors` (K,3)."""
-    world = World(scenario, params, tick_plugin=False)
+def _hovering_world(
+    scenario: Scenario, params: QuadrotorParams, actors: np.ndarray, tick_plugin: bool = False
+) -> World:
+    """A World (with the Python physics loop unless `tick_plugin`), reset with every drone
+    hovering at its start and the actors at `actors` (K,3)."""
+    world = World(scenario, params, tick_plugin=tick_plugin)
     drones = np.array(
         [hover_state(np.array(d.start_position), d.start_yaw_rad) for d in scenario.drones]
     )
@@ -106,6 +112,33 @@ def floor_loop_steps_per_s(
                     get_pose(uid, cid)
                     get_velocity(uid, cid)
                 get_contacts(physicsClientId=cid)
+        return n_steps / (time.perf_counter() - start)
+    finally:
+        world.close()
+
+
+def world_loop_steps_per_s(
+    scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
+) -> float:
+    """Control steps per second (wall clock) of `World.step` alone, timed over `n_steps`."""
+    lanes_y = [2.0 * k for k in range(len(scenario.actors))]
+    world = _hovering_world(
+        scenario, params, np.array([[0.0, y, 0.9] for y in lanes_y]).reshape(-1, 3),
+        tick_plugin=True,
+    )
+    try:
+        commands = np.zeros((len(scenario.drones), 6))
+        speed_m_s = 1.0  # actors walk side by side along +x
+        dt = 1.0 / scenario.control_hz
+        paths = [
+            np.array([[k * dt * speed_m_s, y, 0.9] for y in lanes_y]).reshape(-1, 3)
+            for k in range(1, n_steps + 1)
+        ]
+        velocities = np.tile([speed_m_s, 0.0, 0.0], (len(lanes_y), 1))
+        step = world.step
+        start = time.perf_counter()
+        for actors in paths:
+            step(commands, actors, velocities)
         return n_steps / (time.perf_counter() - start)
     finally:
         world.close()

@@ -57,6 +57,10 @@ class StepContacts:
         return frozenset(e.drone for e in self.events)
 
 
+NO_CONTACTS = StepContacts(())
+"""The (immutable, shared) result of a control step without contacts."""
+
+
 class ContactCollector:
     """Accumulates contact points over the physics steps of one control step.
 
@@ -98,6 +102,8 @@ class ContactCollector:
 
     def pop(self) -> StepContacts:
         """The events since the last `pop`, and start a new control step."""
+        if not self._events:
+            return NO_CONTACTS
         result = StepContacts(tuple(self._events))
         self._seen.clear()
         self._events.clear()

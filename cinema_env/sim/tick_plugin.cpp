@@ -112,7 +112,9 @@ struct Slot {
     double* model_states;  // M x 10, written after a control step
     double* velocities;    // M x 3, world linear velocities after a control step
     double* actor_start;   // K x 3, actor centres at the start of the control step
-    const double* actor_end;  // K x 3, at its end
+    const double* inputs;  // M x 6, the control step's physical inputs (before clipping)
+    const double* actor_end;         // K x 3, actor centres at the end of the control step
+    const double* actor_velocities;  // K x 3, their base velocities during it
     double u_max[kInput];
     double gimbal_low[2], gimbal_high[2], gimbal_rate, dt;
     int running;   // inside cinema_tick_run: the callbacks act
@@ -194,7 +196,8 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
                      const int* actor_ids, double* measurements, double* commands,
                      double* state0, double* state1, double* wrenches, double* positions,
                      double* euler, double* gimbals, double* model_states, double* velocities,
-                     double* actor_start, const double* limits) {
+                     double* actor_start, const double* limits, const double* inputs,
+                     const double* actor_end, const double* actor_velocities) {
     if (slot < 0 || slot >= kMaxSlots || n_drones > kMaxBodies || n_actors > kMaxBodies) return 0;
     Slot& s = g_slots[slot];
     s.n_drones = n_drones;
@@ -212,6 +215,9 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     s.model_states = model_states;
     s.velocities = velocities;
     s.actor_start = actor_start;
+    s.inputs = inputs;
+    s.actor_end = actor_end;
+    s.actor_velocities = actor_velocities;
     // limits: u_max (6), gimbal low (2), high (2), gimbal rate limit, physics step (s)
     std::memcpy(s.u_max, limits, kInput * sizeof(double));
     std::memcpy(s.gimbal_low, limits + kInput, 2 * sizeof(double));
@@ -222,18 +228,19 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     return 1;
 }
 
-// One control step, as World.step: inputs (M x 6, physical units) clipped to +-u_max, the
-// inner loops' commands latched, the gimbals advanced at their clipped rates for the control
-// step and clipped to their range, each actor's base velocity (K x 3, m/s, world; zero angular
-// velocity) set, then `substeps` physics steps with the actors moved linearly from
-// actor_start to actor_end (K x 3, m, world; actor_start becomes actor_end) and the loop state
-// in state array `current`. Writes the state array now holding the loop state and the number
-// of contact points that did not fit; fills every drone's Euler angles, model-layout state and
-// velocity; returns the contact points recorded.
-EXPORT int cinema_tick_run(int slot, const double* inputs, const double* actor_end,
-                           const double* actor_velocities, int substeps, int current,
-                           int* now_current, int* dropped) {
+// One control step, as World.step, from the bound inputs: the physical inputs (M x 6) clipped
+// to +-u_max, the inner loops' commands latched, the gimbals advanced at their clipped rates
+// for the control step and clipped to their range, each actor's base velocity (K x 3, m/s,
+// world; zero angular velocity) set, then `substeps` physics steps with the actors moved
+// linearly from actor_start to actor_end (K x 3, m, world; actor_start becomes actor_end) and
+// the loop state in state array `current`. Writes the state array now holding the loop state
+// and the number of contact points that did not fit; fills every drone's Euler angles,
+// model-layout state and velocity; returns the contact points recorded.
+EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current, int* dropped) {
     Slot& s = g_slots[slot];
+    const double* inputs = s.inputs;
+    const double* actor_end = s.actor_end;
+    const double* actor_velocities = s.actor_velocities;
     b3PhysicsClientHandle client = s.client;
     double duration = substeps * s.dt;
     for (int j = 0; j < s.n_drones; ++j) {
@@ -255,7 +262,6 @@ EXPORT int cinema_tick_run(int slot, const double* inputs, const double* actor_e
         b3CreatePoseCommandSetBaseAngularVelocity(velocity, zero);
         b3SubmitClientCommandAndWaitStatus(client, velocity);
     }
-    s.actor_end = actor_end;
     s.running = 1;
     s.substeps = substeps;
     s.substep = 0;

@@ -82,8 +82,7 @@ def _plugin_library(
     for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_run"):
         getattr(library, name).restype = ctypes.c_int
     library.cinema_tick_run.argtypes = [
-        ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-        ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
     ]
     return path, library
 
@@ -97,8 +96,11 @@ class TickPlugin:
     Owned here and written by every `step`: `positions` (M,3), the drones' base positions
     (m, world), where their forces are applied; `euler` (M,3) their roll, pitch and yaw (rad),
     as pybullet's getEulerFromQuaternion gives them; `states` (M,10) their model-layout states
-    and `velocities` (M,3) their linear velocities (m/s, world). All must stay alive and in
-    place while bound.
+    and `velocities` (M,3) their linear velocities (m/s, world). Filled by the caller before
+    each `step`, also owned here: `inputs` (M,6) the physical inputs (clipped by the plugin),
+    `actor_end` (K,3) the actors' centres at the end of the step (m, world) and
+    `actor_velocities` (K,3) their velocities (m/s, world). All must stay alive and in place
+    while bound.
     """
 
     def __init__(self, library: ctypes.CDLL, path: Path, slot: int, plugin_id: int) -> None:
@@ -116,6 +118,9 @@ class TickPlugin:
         self.euler = np.zeros((0, 3))
         self.states = np.zeros((0, 10))
         self.velocities = np.zeros((0, 3))
+        self.inputs = np.zeros((0, 6))
+        self.actor_end = np.zeros((0, 3))
+        self.actor_velocities = np.zeros((0, 3))
         self._bound: tuple[np.ndarray, ...] = ()
         """The World's arrays the plugin writes into, kept alive with it."""
 
@@ -152,11 +157,15 @@ class TickPlugin:
         self.euler = np.zeros((m, 3))
         self.states = np.zeros((m, 10))
         self.velocities = np.zeros((m, 3))
+        self.inputs = np.zeros((m, 6))
+        self.actor_end = np.zeros((len(actor_ids), 3))
+        self.actor_velocities = np.zeros((len(actor_ids), 3))
         drones = (ctypes.c_int * max(1, m))(*drone_ids)
         actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
         arrays = [
             measurements, commands, states[0], states[1], wrenches, self.positions, self.euler,
-            gimbals, self.states, self.velocities, actor_start, limits,
+            gimbals, self.states, self.velocities, actor_start, limits, self.inputs,
+            self.actor_end, self.actor_velocities,
         ]
         for array in arrays:
             if array.dtype != np.float64 or not array.flags.c_contiguous:
@@ -169,20 +178,14 @@ class TickPlugin:
         if not ok:
             raise ValueError("too many bodies for the tick plugin")
 
-    def step(self, inputs: np.ndarray, actor_end: np.ndarray, actor_velocities: np.ndarray,
-             substeps: int, current: int
+    def step(self, substeps: int, current: int
              ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:
-        """One control step of `substeps` physics steps (`cinema_tick_run`): physical inputs
-        (M, 6), clipped here; the actors move linearly from the bound start to `actor_end`
-        (K, 3) (m, world) with base velocities `actor_velocities` (K, 3) (m/s, world); the loop
-        state is in array `current`. Returns the array now holding it and the contacts as
-        (physics step index, body A, body B, point on A, point on B). The three arrays must be
-        contiguous float64."""
+        """One control step of `substeps` physics steps (`cinema_tick_run`) from `inputs`,
+        `actor_end` and `actor_velocities`, the actors moving linearly from the bound start,
+        with the loop state in array `current`. Returns the array now holding it and the
+        contacts as (physics step index, body A, body B, point on A, point on B)."""
         library = self._library
-        n_contacts = library.cinema_tick_run(
-            self.slot, inputs.ctypes.data, actor_end.ctypes.data, actor_velocities.ctypes.data,
-            substeps, current, *self._outputs,
-        )
+        n_contacts = library.cinema_tick_run(self.slot, substeps, current, *self._outputs)
         if self._dropped.value:
             _LOG.warning("tick plugin: %d contact points of this control step did not fit its "
                          "buffer and were not examined", self._dropped.value)

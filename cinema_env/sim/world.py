@@ -279,18 +279,21 @@ class World:
         """
         if self._collector is None:
             raise RuntimeError("World.step() called before reset()")
-        raw = np.ascontiguousarray(commands, dtype=float)
+        raw = np.asarray(commands, dtype=float)
         if raw.shape != (len(self._drone_ids), INPUT_DIM):
             raise ValueError(
                 f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {raw.shape}"
             )
         actor_ids = self._actor_ids
-        end = np.array(actor_positions, dtype=float).reshape(len(actor_ids), 3)
-        velocities = np.ascontiguousarray(actor_velocities, dtype=float).reshape(
-            len(actor_ids), 3
-        )
-        if self._tick is not None:
-            return self._step_in_plugin(self._tick, raw, end, velocities)
+        shape = (len(actor_ids), 3)
+        tick = self._tick
+        if tick is not None:
+            tick.inputs[:] = raw
+            tick.actor_end[:] = np.reshape(actor_positions, shape)
+            tick.actor_velocities[:] = np.reshape(actor_velocities, shape)
+            return self._step_in_plugin(tick)
+        end = np.array(actor_positions, dtype=float).reshape(shape)
+        velocities = np.asarray(actor_velocities, dtype=float).reshape(shape)
         u_max = self._u_max
         u = np.minimum(np.maximum(raw, -u_max), u_max)
         cid = self._cid
@@ -354,17 +357,12 @@ class World:
         self._physics_steps = steps
         return collector.pop()
 
-    def _step_in_plugin(
-        self, tick: TickPlugin, commands: np.ndarray, actor_end: np.ndarray,
-        actor_velocities: np.ndarray,
-    ) -> StepContacts:
-        """`step` run by the tick plugin: the same calls, in the same order, with the same
-        numbers, made from C instead of from Python."""
+    def _step_in_plugin(self, tick: TickPlugin) -> StepContacts:
+        """`step` run by the tick plugin from its filled inputs: the same calls, in the same
+        order, with the same numbers, made from C instead of from Python."""
         loops = self._loops
         first = self._physics_steps
-        current, contacts = tick.step(
-            commands, actor_end, actor_velocities, self._substeps, loops.current_state
-        )
+        current, contacts = tick.step(self._substeps, loops.current_state)
         loops.current_state = current
         self._positions = tick.positions.tolist()
         self._plugin_stepped = True
