@@ -33,12 +33,7 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from cinema_env.actors import (
-    ActorMotion,
-    ConstantVelocityKalmanFilter,
-    RandomWalker,
-    WaypointWalker,
-)
+from cinema_env.actors import ActorMotion, RandomWalker, WaypointWalker
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import (
     COST_TERM_NAMES,
@@ -49,15 +44,7 @@ from cinema_env.costs import (
     targets_array,
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
-from cinema_env.observation import (
-    LOOKAHEAD_M,
-    THETA_SEARCH_WINDOW_M,
-    ObservationLayout,
-    agent_names,
-    framing_row,
-    observation_rows,
-)
-from cinema_env.observation_native import NativeObservations
+from cinema_env.observation import ObservationLayout, agent_names, framing_row
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
@@ -72,6 +59,7 @@ from cinema_env.scene import (
 )
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
+from cinema_env.step_kernel import KernelSetup, StepKernel, make_step_kernel
 
 _LOG = logging.getLogger(__name__)
 
@@ -186,9 +174,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
         self._rng = np.random.default_rng()
         self._motions: list[ActorMotion] = []
-        self._filters: list[ConstantVelocityKalmanFilter] = []
         self._shots: list[ShotState] = []
-        self._progress = np.zeros(n_drones)
         self._events: list[Any] = []
         self._step_count = 0
         self._subjects_true = np.zeros((n_subjects, 3))
@@ -199,25 +185,31 @@ class CinemaParallelEnv(ParallelEnv):
         self._team_evaluator: Any = None
         self._team_outputs: tuple[np.ndarray, ...] = ()
         """The evaluator's outputs as (M, rows) views."""
-        self._native: NativeObservations | None = None
-        """theta* and observations in C (made on reset; None without a C compiler)."""
+        self._kernel: StepKernel | None = None
+        """Filters, theta*, observations after the physics (made on reset, in C where it
+        builds: `cinema_env.step_kernel`)."""
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: tuple[np.ndarray, ...] | None = None
-        """Every shot's framed masks and distance targets (M, K), with the evaluator's inputs
-        of targets, weights and betas written; None after an edit."""
-        self._others = [[j for j in range(n_drones) if j != i] for i in range(n_drones)]
-        self._others_index = np.array(self._others, dtype=np.intp).reshape(n_drones, -1)
-        """(M, M-1): row i indexes the drones other than i, in order."""
-        self._other_names = [[self.possible_agents[j] for j in row] for row in self._others]
+        """Every shot's NaN-where-unframed mask and distance targets (M, K), with the
+        evaluator's inputs of targets, weights and betas written; None after an edit."""
+        self._other_names = [
+            [agent for j, agent in enumerate(self.possible_agents) if j != i]
+            for i in range(n_drones)
+        ]
         """Row i: the agent names of the drones other than i, in order."""
         noise = self.scenario.sensor_noise
         stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
-        self._noisy_own_fields = [(f, std) for f, std in enumerate(stds) if std > 0]
-        """(field, std) of the noisy own-state fields: position, velocity, attitude (0, 1, 2)."""
         volume = self.scenario.flight_volume
-        self._volume_corners = (
-            tuple(float(v) for v in volume.min_corner), tuple(float(v) for v in volume.max_corner)
+        self._kernel_setup = KernelSetup(
+            self.layout,
+            (float(volume.min_corner[0]), float(volume.min_corner[1]),
+             float(volume.min_corner[2])),
+            (float(volume.max_corner[0]), float(volume.max_corner[1]),
+             float(volume.max_corner[2])),
+            tuple((f, float(std)) for f, std in enumerate(stds) if std > 0),
+            max(noise.actor_position_std_m, 1e-3),
+            self.control_dt_s,
         )
 
     # -- spaces --------------------------------------------------------------------------------
@@ -249,11 +241,6 @@ class CinemaParallelEnv(ParallelEnv):
                 make_actor_motion(spec, scenario, s)
                 for spec, s in zip(scenario.actors, actor_seeds, strict=True)
             ]
-        noise = scenario.sensor_noise.actor_position_std_m
-        self._filters = [
-            ConstantVelocityKalmanFilter(measurement_std_m=max(noise, 1e-3))
-            for _ in scenario.actors
-        ]
         n_subjects = len(scenario.actors)
         if not self._scenario_rails:
             self._scenario_rails = [
@@ -267,9 +254,10 @@ class CinemaParallelEnv(ParallelEnv):
             for d, rail in zip(scenario.drones, self._scenario_rails, strict=True)
         ]
         self._team_constants = None
-        if self._native is None:
-            self._native = NativeObservations.create(self.layout)
-        self._bind_native_shots()
+        if self._kernel is None:
+            self._kernel = make_step_kernel(self._kernel_setup)
+        kernel = self._kernel
+        self._bind_shots()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         starts = np.array(
             [
@@ -281,20 +269,21 @@ class CinemaParallelEnv(ParallelEnv):
         self._world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
-        for kf, z in zip(self._filters, self._measurements(), strict=True):
-            kf.update(z)
+        kernel.measurements[:] = self._measurements()
+        kernel.reset_filters()
         self._read_drones()
-        self._progress = np.array(
-            [s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)]
-        )
-        observations = self._observations(self._progress.tolist())
+        kernel.thetas[:] = [
+            s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)
+        ]
+        progress = kernel.thetas.tolist()
+        observations = self._observations()
         if self._team_evaluator is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
             self._team_terms(
                 np.zeros((len(self.possible_agents), 6)), np.zeros(len(self.possible_agents)),
-                self._progress.tolist(),
+                progress,
             )
-        infos = {a: {"progress_m": float(self._progress[i])} for i, a in enumerate(self.agents)}
+        infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
         return observations, infos
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[
@@ -317,42 +306,25 @@ class CinemaParallelEnv(ParallelEnv):
         time_s = self._step_count * dt
         if self._events:
             self._apply_events(time_s)
-        for kf, z in zip(self._filters, self._measurements(), strict=True):
-            kf.predict(dt)
-            kf.update(z)
+        kernel = self._kernel
+        assert kernel is not None
+        kernel.measurements[:] = self._measurements()
         self._read_drones()
-        positions = self._states[:, :3]
-        previous_array = self._progress
-        native = self._native
-        if native is not None:
-            self._progress = native.closest_thetas(
-                positions, previous_array, THETA_SEARCH_WINDOW_M
-            )
-            progress = self._progress.tolist()
-        else:
-            progress = [
-                shot.rail.closest_theta(p, near=prev, window_m=THETA_SEARCH_WINDOW_M)
-                for shot, p, prev in zip(self._shots, positions, previous_array.tolist(),
-                                         strict=True)
-            ]
-            self._progress = np.array(progress)
-        theta_dot = (self._progress - previous_array) / dt
-        low, high = self._volume_corners
-        left_volume = [
-            not (low[0] <= x <= high[0] and low[1] <= y <= high[1] and low[2] <= z <= high[2])
-            for x, y, z in positions.tolist()
-        ]
+        kernel.advance()
+        progress = kernel.thetas.tolist()
+        left_volume = (kernel.left_volume != 0.0).tolist()
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
-        observations = self._observations(progress)
-        all_terms, all_metrics = self._team_terms(action_array, theta_dot, progress)
+        observations = self._observations()
+        all_terms, all_metrics = self._team_terms(action_array, kernel.theta_dots, progress)
         truncated = out_of_time and not crashed
         penalty = self.weights.collision_penalty
         events = (
             [contacts.for_drone(i) for i in range(len(self.possible_agents))]
             if contacts.events else [()] * len(self.possible_agents)
         )
-        states, velocities = self._states.copy(), self._velocities.copy()
+        # Fresh arrays every step (drone_states and drone_velocities copy), never written.
+        states, velocities = self._states, self._velocities
         rewards = {
             agent: -terms["total"] - (penalty if drone_events or left_volume[i] else 0.0)
             for i, (agent, terms, drone_events) in enumerate(
@@ -386,7 +358,8 @@ class CinemaParallelEnv(ParallelEnv):
         state = self.__dict__.copy()
         state["_renderer"] = None
         state["_team_evaluator"] = None
-        state["_native"] = None
+        state["_team_outputs"] = ()
+        state["_kernel"] = None
         return state
 
     # -- live edits (the director's handles) ---------------------------------------------------
@@ -395,8 +368,9 @@ class CinemaParallelEnv(ParallelEnv):
         """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail."""
         i = self._index(agent)
         self._shots[i].rail = VirtualRail(np.asarray(points, dtype=float))
-        self._progress[i] = self._shots[i].rail.closest_theta(self._states[i, :3])
-        self._bind_native_shots()
+        assert self._kernel is not None
+        self._kernel.thetas[i] = self._shots[i].rail.closest_theta(self._states[i, :3])
+        self._bind_shots()
 
     def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
         """Replace a drone's framing targets (pixel, distance, subjects, weights)."""
@@ -406,7 +380,7 @@ class CinemaParallelEnv(ParallelEnv):
         shot.targets = targets_array(shot.framing, len(self.scenario.actors))
         shot.framing_row = framing_row(shot.targets)
         self._team_constants = None
-        self._bind_native_shots()
+        self._bind_shots()
 
     def set_beta(self, agent: str, beta: float) -> None:
         """Switch a drone's rail progress weight beta (0: subject-driven, > 0: advance)."""
@@ -414,7 +388,7 @@ class CinemaParallelEnv(ParallelEnv):
             raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
         self._shots[self._index(agent)].beta = float(beta)
         self._team_constants = None
-        self._bind_native_shots()
+        self._bind_shots()
 
     def set_weights(self, agent: str, weights: CostWeights) -> None:
         """Replace a drone's cost weights (reward and, through the policy, the planner)."""
@@ -487,13 +461,14 @@ class CinemaParallelEnv(ParallelEnv):
             raise ValueError(f"actions for unknown agents {sorted(unknown)}")
         return array
 
-    def _bind_native_shots(self) -> None:
-        """Give the C observation code every shot's rail, beta and framing (after an edit)."""
-        native = self._native
-        if native is not None:
-            native.set_rails([shot.rail for shot in self._shots])
-            native.betas[:] = [shot.beta for shot in self._shots]
-            native.framing[:] = [shot.framing_row for shot in self._shots]
+    def _bind_shots(self) -> None:
+        """Give the step kernel every shot's rail, beta and framing (after an edit)."""
+        assert self._kernel is not None
+        shots = self._shots
+        self._kernel.set_shots(
+            [shot.rail for shot in shots], [shot.beta for shot in shots],
+            [shot.framing_row for shot in shots],
+        )
 
     def _read_actors(self) -> None:
         for k, motion in enumerate(self._motions):
@@ -509,8 +484,13 @@ class CinemaParallelEnv(ParallelEnv):
         return self._subjects_true.copy()
 
     def _read_drones(self) -> None:
+        """The drones' true states and velocities, for the env and its step kernel."""
         self._states = self._world.drone_states()
         self._velocities = self._world.drone_velocities()
+        kernel = self._kernel
+        assert kernel is not None
+        kernel.states[:] = self._states
+        kernel.velocities[:] = self._velocities
 
     def _apply_events(self, time_s: float) -> None:
         while self._events and self._events[0].time_s <= time_s + 1e-9:
@@ -564,17 +544,10 @@ class CinemaParallelEnv(ParallelEnv):
         inputs[1][:] = actions.ravel()
         inputs[2][:] = theta_dots
         inputs[3][:] = self._subjects_true.ravel()
-        native = self._native
-        if native is not None:
-            inputs[5][:] = native.points.ravel()
-            inputs[6][:] = native.tangents.ravel()
-        else:
-            rail_frames = [
-                shot.rail.frame(theta, LOOKAHEAD_M)
-                for shot, theta in zip(shots, progress, strict=True)
-            ]
-            inputs[5][:] = [v for frame in rail_frames for v in frame[0:3]]
-            inputs[6][:] = [v for frame in rail_frames for v in frame[3:6]]
+        kernel = self._kernel
+        assert kernel is not None
+        inputs[5][:] = kernel.points.ravel()
+        inputs[6][:] = kernel.tangents.ravel()
         evaluator.evaluate()
         terms, errors, in_frame, distances, in_view, rail_errors, _ = self._team_outputs
         framing_errors = errors + unframed
@@ -605,41 +578,17 @@ class CinemaParallelEnv(ParallelEnv):
         ]
         return all_terms, all_metrics
 
-    def _observations(self, progress: list[float]) -> dict[str, np.ndarray]:
-        """Every drone's observation at theta* = `progress` (m), with the sensor noise."""
-        estimates = [v for kf in self._filters for v in kf.state_values]
+    def _observations(self) -> dict[str, np.ndarray]:
+        """Every drone's observation at its theta*, with the sensor noise: one draw per noisy
+        own-state field and drone, in the order drone 0 position, velocity, attitude, drone 1
+        position, ... (the fields without noise draw nothing)."""
+        kernel = self._kernel
+        assert kernel is not None
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
-        states = self._states
-        m = len(self.possible_agents)
-        native = self._native
-        if native is not None:
-            own = native.own
-            own[:, 0:3] = states[:, 0:3]
-            own[:, 3:6] = self._velocities
-            own[:, 6:11] = states[:, 5:10]
-        else:
-            own = np.concatenate([states[:, 0:3], self._velocities, states[:, 5:10]], axis=1)
-        # One draw per noisy field and drone, in the order drone 0 position, velocity,
-        # attitude, drone 1 position, ... (the fields without noise draw nothing).
-        noisy = self._noisy_own_fields
-        if noisy:
-            draws = self._rng.standard_normal((m, len(noisy), 3))
-            for column, (f, std) in enumerate(noisy):
-                own[:, 3 * f : 3 * f + 3] += std * draws[:, column]
-        shots = self._shots
-        if native is not None:
-            native.estimates[:] = estimates
-            native.positions[:] = states[:, 0:3]
-            native.thetas[:] = progress
-            return dict(zip(self.possible_agents, native.rows(remaining), strict=True))
-        rows = observation_rows(
-            self.layout, own, [shot.rail for shot in shots], progress,
-            [shot.beta for shot in shots], [shot.framing_row for shot in shots],
-            np.array(estimates).reshape(-1, 6),
-            states[self._others_index, 0:3], remaining,
-        )
-        return dict(zip(self.possible_agents, rows, strict=True))
-
+        draws = kernel.own_draws
+        if draws.shape[1]:
+            draws[:] = self._rng.standard_normal(draws.shape)
+        return dict(zip(self.possible_agents, kernel.rows(remaining), strict=True))
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:
     """The PettingZoo parallel env (PettingZoo module convention)."""

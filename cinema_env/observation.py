@@ -256,7 +256,7 @@ def observation_rows(
     ]
     obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
     # Element-wise, in a fixed order (no BLAS or einsum sums whose order depends on the
-    # machine), as observation_native.c does it; a zero position is subtracted as +0.
+    # machine), as step_kernel.c does it; a zero position is subtracted as +0.
     positions = obs[:, slices["position"]] + 0.0
     for axis, columns in enumerate(layout.relative_columns):
         obs[:, columns] -= positions[:, axis : axis + 1]

@@ -20,14 +20,11 @@ from cinema_env.observation import (
     LOOKAHEAD_M,
     RAIL_WINDOW_AHEAD_M,
     RAIL_WINDOW_BEHIND_M,
-    THETA_SEARCH_WINDOW_M,
     DroneView,
     ObservationLayout,
     build_observations,
     framing_row,
-    observation_rows,
 )
-from cinema_env.observation_native import NativeObservations
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingTarget
 from cinema_env.sim.inner_loop import (
@@ -35,6 +32,12 @@ from cinema_env.sim.inner_loop import (
     MIN_TILT_COMPENSATION,
     WRENCH_SIZE,
     InnerLoops,
+)
+from cinema_env.step_kernel import (
+    KernelSetup,
+    NativeStepKernel,
+    PythonStepKernel,
+    make_step_kernel,
 )
 
 ATTITUDE_NATURAL_FREQUENCY_RAD_S = 25.0
@@ -307,15 +310,21 @@ def test_batched_observations_match_the_field_by_field_reference() -> None:
         np.testing.assert_allclose(row, expected, rtol=1e-6, atol=1e-6)
 
 
-def test_native_observations_equal_the_python_rows_bit_for_bit() -> None:
-    """theta* and rows from observation_native.c against VirtualRail.closest_theta and
-    observation_rows: random poses near and off three rails (theta* before and past the
-    ends, solver windows refitted as theta* moves), zero and negative-zero positions, 200
-    draws, every byte equal."""
+def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
+    """step_kernel.c against the Python kernel (Kalman filters, theta*, its rate, the volume
+    test, observation rows with own-state noise, rail frames): three drones on three rails
+    (theta* before and past the ends, solver windows refitted as theta* moves, a rail change),
+    two subjects, zero and negative-zero positions, drones outside the volume; 300 steps,
+    every byte equal."""
     layout = ObservationLayout(n_subjects=2, n_drones=3)
-    native = NativeObservations.create(layout)
-    if native is None:
-        pytest.skip("no C compiler: the env uses the Python rows")
+    setup = KernelSetup(
+        layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((0, 0.05), (2, 0.01)), 0.02, 1.0 / 30.0
+    )
+    native = make_step_kernel(setup)
+    if not isinstance(native, NativeStepKernel):
+        pytest.skip("no C compiler: the env uses the Python kernel")
+    python = make_step_kernel(setup, native=False)
+    assert isinstance(python, PythonStepKernel)
     rng = np.random.default_rng(11)
     rails = [
         VirtualRail(np.array([[0.0, 0.0, 2.0], [5.0, 1.0, 2.5], [9.0, -2.0, 3.0]])),
@@ -324,36 +333,41 @@ def test_native_observations_equal_the_python_rows_bit_for_bit() -> None:
     ]
     framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
     framing_rows = [framing_row(targets_array(framing, 2))] * 3
-    betas = [0.0, 1.0, 2.0]
-    native.set_rails(rails)
-    native.betas[:] = betas
-    native.framing[:] = framing_rows
-    for draw in range(200):
-        near = np.array([rng.uniform(-1.0, rail.length + 1.0) for rail in rails])
-        positions = np.array([rail.point(t) for rail, t in zip(rails, near, strict=True)])
-        positions += rng.normal(0.0, 0.5 if draw % 2 else 3.0, positions.shape)
-        if draw % 10 == 0:
+    subjects = rng.normal(0.0, 2.0, (2, 3))
+    for kernel in (native, python):
+        kernel.set_shots(rails, [0.0, 1.0, 2.0], framing_rows)
+        kernel.measurements[:] = subjects
+        kernel.reset_filters()
+        kernel.thetas[:] = [0.0, 3.0, rails[2].length]
+    theta = np.array([0.0, 3.0, rails[2].length])
+    outside = []
+    for step in range(300):
+        if step == 150:  # a live rail change: new tables, refitted windows
+            rails[1] = VirtualRail(np.array([[0.0, -4.0, 2.5], [6.0, -1.0, 2.0]]))
+            for kernel in (native, python):
+                kernel.set_shots(rails, [0.0, 1.0, 2.0], framing_rows)
+        theta = theta + rng.normal(0.1, 0.3, 3)
+        positions = np.array([rail.point(t) for rail, t in zip(rails, theta, strict=True)])
+        positions += rng.normal(0.0, 0.5 if step % 2 else 3.0, positions.shape)
+        if step % 10 == 0:
             positions[0] = (0.0, -0.0, 2.0)
-        own = np.concatenate([positions, rng.normal(0.0, 1.0, (3, 8))], axis=1)
-        estimates = rng.normal(0.0, 2.0, (2, 6))
-        others = np.array([np.delete(positions, i, axis=0) for i in range(3)])
-        thetas = native.closest_thetas(positions, near, THETA_SEARCH_WINDOW_M)
-        expected_thetas = [
-            rail.closest_theta(p, near=n, window_m=THETA_SEARCH_WINDOW_M)
-            for rail, p, n in zip(rails, positions, near.tolist(), strict=True)
-        ]
-        assert thetas.tobytes() == np.array(expected_thetas).tobytes()
-        native.own[:] = own
-        native.estimates[:] = estimates.ravel()
-        rows = native.rows(4.5)
-        expected = observation_rows(
-            layout, own, rails, thetas.tolist(), betas, framing_rows, estimates, others, 4.5
-        )
+        states = np.concatenate([positions, rng.normal(0.0, 1.0, (3, 7))], axis=1)
+        subjects += rng.normal(0.0, 0.05, subjects.shape)
+        velocities = rng.normal(0.0, 1.0, (3, 3))
+        draws = rng.standard_normal((3, 2, 3))
+        for kernel in (native, python):
+            kernel.states[:] = states
+            kernel.velocities[:] = velocities
+            kernel.measurements[:] = subjects
+            kernel.own_draws[:] = draws
+            kernel.advance()
+        for name in ("thetas", "theta_dots", "left_volume"):
+            assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name
+        outside += python.left_volume.tolist()
+        rows = native.rows(4.5 - step / 30.0)
+        expected = python.rows(4.5 - step / 30.0)
         assert rows.dtype == np.float32
         assert rows.tobytes() == expected.tobytes()
-        frames = [
-            rail.frame(t, LOOKAHEAD_M) for rail, t in zip(rails, thetas.tolist(), strict=True)
-        ]
-        assert np.concatenate(
-            [native.points, native.tangents, native.lookahead], axis=1
-        ).tobytes() == np.array(frames).tobytes()
+        for name in ("points", "tangents", "lookahead"):
+            assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name
+    assert 0.0 < np.mean(outside) < 1.0

@@ -1,0 +1,233 @@
+/* The env's per-step arithmetic after the physics, for cinema_env.step_kernel.NativeStepKernel:
+ * the subjects' Kalman filters, every drone's theta*, its rate and the flight-volume test, and
+ * every drone's observation row and rail frame.
+ *
+ * The same operations in the same order as the Python code they replace
+ * (ConstantVelocityKalmanFilter, VirtualRail.closest_theta's window and VirtualRail.frame,
+ * cinema_env.observation.observation_rows, PythonStepKernel), compiled without contraction
+ * into fused multiply-adds, so they give the same numbers.
+ *
+ * Arguments come as tables written once by the Python side: `config` (integers), `buffers`
+ * (addresses of contiguous float64 arrays it owns and fills in place) and the rails' `tables`
+ * and `scalars`, indexed by the enums below, which step_kernel.py mirrors. */
+
+#include <math.h>
+#include <stdint.h>
+
+#include "rails_native.c"
+
+enum {
+    C_DRONES, C_SUBJECTS, C_SIZE, C_SUBJECTS_START, C_RAIL_START, C_CLOSEST, C_CONTOUR,
+    C_PARAMS, C_FRAMING, C_OTHERS_START, C_AHEAD, C_NOISY, C_CONFIG_SIZE
+};
+enum {
+    B_STATES, B_VELOCITIES, B_MEASUREMENTS, B_FILTER_STATES, B_FILTER_COVARIANCES, B_DRAWS,
+    B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS, B_BETAS, B_PARAMS,
+    B_FRAMING, B_AHEAD, B_RELATIVE, B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS, B_WINDOWS,
+    B_STALE, B_BUFFERS_SIZE
+};
+/* B_CONSTANTS: the filters' q = sigma_a^2, r = sigma_m^2 and initial velocity variance; the
+   control step dt (s) and dt^2, dt^3, dt^4 as Python's ** gives them; the theta* search window
+   and sample spacing (m); the solver-window quantum (m). */
+enum {
+    K_Q, K_R, K_V0, K_DT, K_DT2, K_DT3, K_DT4, K_WINDOW, K_SPACING, K_QUANTUM, K_CONSTANTS_SIZE
+};
+/* Per drone its rail: the addresses of the tables VirtualRail keeps for the C theta*
+   (samples (n, 3), knots (n,), Newton coefficients (n - 1, 21)) and the sample count n, in
+   `tables`; the knot spacing and length (m) in `scalars`. */
+enum { T_SAMPLES, T_KNOTS, T_COEFFICIENTS, T_COUNT, T_SIZE };
+enum { S_SPACING, S_LENGTH, S_SIZE };
+enum { STATE = 10, OWN = 11 };
+
+/* Python's max(a, b) is b only if b > a, min(a, b) b only if b < a. */
+static double py_max(double a, double b) { return b > a ? b : a; }
+static double py_min(double a, double b) { return b < a ? b : a; }
+
+/* s(theta) (3) and, if tangent is not NULL, s'(theta) (3) of a rail, theta clamped to [0, L]. */
+static void rail_point(const int64_t* table, const double* scalars, double theta, double* point,
+                       double* tangent)
+{
+    const double* knots = (const double*)(intptr_t)table[T_KNOTS];
+    const double* coefficients = (const double*)(intptr_t)table[T_COEFFICIENTS];
+    int last_piece = (int)table[T_COUNT] - 2;
+    double t = py_min(py_max(theta, 0.0), scalars[S_LENGTH]);
+    int i = (int)(t / scalars[S_SPACING]);
+    i = last_piece < i ? last_piece : i;
+    double d = t - knots[i];
+    const double* c = coefficients + 21 * i;
+    for (int axis = 0; axis < 3; ++axis) {
+        const double* a = c + 7 * axis;
+        point[axis] = ((a[0] * d + a[1]) * d + a[2]) * d + a[3];
+        if (tangent) tangent[axis] = (a[4] * d + a[5]) * d + a[2];
+    }
+}
+
+/* The filters' first update: position = measurement, velocity 0, covariance diag(r, v0). */
+void cinema_reset_filters(const int64_t* config, double* const* buffers)
+{
+    const double* k = buffers[B_CONSTANTS];
+    for (int s = 0; s < config[C_SUBJECTS]; ++s) {
+        double* x = buffers[B_FILTER_STATES] + 6 * s;
+        double* p = buffers[B_FILTER_COVARIANCES] + 3 * s;
+        for (int c = 0; c < 3; ++c) {
+            x[c] = buffers[B_MEASUREMENTS][3 * s + c];
+            x[3 + c] = 0.0;
+        }
+        p[0] = k[K_R];
+        p[1] = 0.0;
+        p[2] = k[K_V0];
+    }
+}
+
+/* One control step after the physics: every filter's predict(dt) and update(measurement);
+   every drone's theta* near its previous one, its rate (m/s) and whether it left the flight
+   volume (1) or not (0). */
+void cinema_advance(const int64_t* config, double* const* buffers, const int64_t* tables,
+                    const double* scalars)
+{
+    const double* k = buffers[B_CONSTANTS];
+    double dt = k[K_DT], q = k[K_Q], r = k[K_R];
+    for (int s = 0; s < config[C_SUBJECTS]; ++s) {
+        double* x = buffers[B_FILTER_STATES] + 6 * s;
+        double* p = buffers[B_FILTER_COVARIANCES] + 3 * s;
+        const double* z = buffers[B_MEASUREMENTS] + 3 * s;
+        for (int c = 0; c < 3; ++c) x[c] = x[c] + dt * x[3 + c];
+        double pp = p[0], pv = p[1], vv = p[2];
+        pp = pp + 2 * dt * pv + dt * dt * vv + q * k[K_DT4] / 4;
+        pv = pv + dt * vv + q * k[K_DT3] / 2;
+        vv = vv + q * k[K_DT2];
+        double sum = pp + r;
+        double k_p = pp / sum, k_v = pv / sum;
+        for (int c = 0; c < 3; ++c) {
+            double innovation = z[c] - x[c];
+            x[c] = x[c] + k_p * innovation;
+            x[3 + c] = x[3 + c] + k_v * innovation;
+        }
+        double a = 1.0 - k_p;
+        p[0] = a * a * pp + k_p * k_p * r;
+        p[1] = a * (pv - k_v * pp) + k_p * k_v * r;
+        p[2] = vv - 2 * k_v * pv + k_v * k_v * pp + k_v * k_v * r;
+    }
+    const double* volume = buffers[B_VOLUME];
+    double window = k[K_WINDOW];
+    for (int j = 0; j < config[C_DRONES]; ++j) {
+        const int64_t* table = tables + T_SIZE * j;
+        const double* scalar = scalars + S_SIZE * j;
+        const double* position = buffers[B_STATES] + STATE * j;
+        double near = buffers[B_THETAS][j];
+        int count = (int)table[T_COUNT];
+        double spacing = scalar[S_SPACING];
+        int lo = (int)((near - window) / spacing);
+        int hi = (int)((near + window) / spacing) + 2;
+        lo = lo > 0 ? lo : 0;
+        hi = hi < count ? hi : count;
+        if (lo >= hi) {
+            lo = 0;
+            hi = count;
+        }
+        double theta = cinema_closest_theta(
+            (const double*)(intptr_t)table[T_SAMPLES], lo, hi,
+            (const double*)(intptr_t)table[T_KNOTS],
+            (const double*)(intptr_t)table[T_COEFFICIENTS], count - 1, spacing,
+            scalar[S_LENGTH], k[K_SPACING], position[0], position[1], position[2]);
+        buffers[B_THETAS][j] = theta;
+        buffers[B_THETA_DOTS][j] = (theta - near) / dt;
+        int inside = 1;
+        for (int c = 0; c < 3; ++c) {
+            inside = inside && volume[c] <= position[c] && position[c] <= volume[3 + c];
+        }
+        buffers[B_LEFT][j] = inside ? 0.0 : 1.0;
+    }
+}
+
+/* Every drone's observation row at its theta* (observation_rows) as float32 into rows
+   (n, size), its rail frame (VirtualRail.frame with the look-aheads) into points (n, 3),
+   tangents (n, 3) and lookahead (n, 3 ahead). The own fields are the states and velocities
+   plus, per noisy field (noise: field, std), std times the drone's draw (draws: n x noisy x 3).
+   relative (size,) holds for each entry the axis of the drone's position subtracted from it,
+   or -1; the other drones' positions are their true ones, in drone order skipping the drone.
+   windows (n,) holds the quantised theta* (VirtualRail.solver_parameters' window key) at which
+   each drone's params row was fitted: if a drone's key changed, the new key is written, the
+   drone is flagged in stale (n,), and the function returns the number of stale drones without
+   writing any row, for the caller to refit their params and call again. */
+int cinema_rows(const int64_t* config, double* const* buffers, const int64_t* tables,
+                const double* scalars, double time_remaining_s)
+{
+    int n = (int)config[C_DRONES], size = (int)config[C_SIZE];
+    int n_ahead = (int)config[C_AHEAD], noisy = (int)config[C_NOISY];
+    int params = (int)config[C_PARAMS], framing = (int)config[C_FRAMING];
+    int subjects = 6 * (int)config[C_SUBJECTS];
+    double quantum = buffers[B_CONSTANTS][K_QUANTUM];
+    const double* states = buffers[B_STATES];
+    const double* ahead = buffers[B_AHEAD];
+    const double* relative = buffers[B_RELATIVE];
+    float* rows = (float*)buffers[B_ROWS];
+    int stale = 0;
+    for (int j = 0; j < n; ++j) {
+        /* Python's round(x) rounds half to even, as rint does in the default rounding mode. */
+        double key = rint(buffers[B_THETAS][j] / quantum) * quantum;
+        if (!(key == buffers[B_WINDOWS][j])) {
+            buffers[B_WINDOWS][j] = key;
+            buffers[B_STALE][j] = 1.0;
+            ++stale;
+        }
+    }
+    if (stale) return stale;
+    double row[size > 0 ? size : 1];
+    for (int j = 0; j < n; ++j) {
+        const int64_t* table = tables + T_SIZE * j;
+        const double* scalar = scalars + S_SIZE * j;
+        const double* x = states + STATE * j;
+        double theta = buffers[B_THETAS][j];
+        double* point = buffers[B_POINTS] + 3 * j;
+        double* tangent = buffers[B_TANGENTS] + 3 * j;
+        double* lookahead = buffers[B_LOOKAHEAD] + 3 * n_ahead * j;
+        rail_point(table, scalar, theta, point, tangent);
+        for (int a = 0; a < n_ahead; ++a)
+            rail_point(table, scalar, theta + ahead[a], lookahead + 3 * a, 0);
+        /* position, velocity, attitude, gimbal */
+        for (int c = 0; c < 3; ++c) {
+            row[c] = x[c];
+            row[3 + c] = buffers[B_VELOCITIES][3 * j + c];
+            row[6 + c] = x[5 + c];
+        }
+        row[9] = x[8];
+        row[10] = x[9];
+        for (int f = 0; f < noisy; ++f) {
+            int field = (int)buffers[B_NOISE][2 * f];
+            double std = buffers[B_NOISE][2 * f + 1];
+            const double* draw = buffers[B_DRAWS] + 3 * (noisy * j + f);
+            for (int c = 0; c < 3; ++c) row[3 * field + c] = row[3 * field + c] + std * draw[c];
+        }
+        for (int k = 0; k < subjects; ++k)
+            row[config[C_SUBJECTS_START] + k] = buffers[B_FILTER_STATES][k];
+        double* block = row + config[C_RAIL_START];
+        *block++ = theta;
+        *block++ = scalar[S_LENGTH];
+        for (int k = 0; k < 3; ++k) *block++ = point[k];
+        for (int k = 0; k < 3; ++k) *block++ = tangent[k];
+        for (int k = 0; k < 3 * n_ahead; ++k) *block++ = lookahead[k];
+        *block++ = buffers[B_BETAS][j];
+        *block++ = time_remaining_s;
+        *block++ = 0.0;
+        for (int k = 0; k < params; ++k) *block++ = buffers[B_PARAMS][params * j + k];
+        for (int k = 0; k < framing; ++k) *block++ = buffers[B_FRAMING][framing * j + k];
+        double* other = row + config[C_OTHERS_START];
+        for (int i = 0; i < n; ++i) {
+            if (i == j) continue;
+            for (int k = 0; k < 3; ++k) *other++ = states[STATE * i + k];
+        }
+        /* A zero position is subtracted as +0 (observation_rows adds 0.0 first). */
+        double shift[3];
+        for (int axis = 0; axis < 3; ++axis) shift[axis] = 0.0 + row[axis];
+        for (int k = 0; k < size; ++k) {
+            int axis = (int)relative[k];
+            if (axis >= 0) row[k] -= shift[axis];
+        }
+        const double* closest = row + config[C_CLOSEST];
+        row[config[C_CONTOUR]] = sqrt(
+            (closest[0] * closest[0] + closest[2] * closest[2]) + closest[1] * closest[1]);
+        for (int k = 0; k < size; ++k) rows[size * j + k] = (float)row[k];
+    }
+    return 0;
+}

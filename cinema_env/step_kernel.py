@@ -1,0 +1,279 @@
+"""The env's per-step arithmetic after the physics, in C where it builds, else in Python.
+
+Per control step the env needs, after `World.step`: every subject's Kalman estimate from its
+noisy measurement; every drone's theta* (searched near the previous one), its rate and whether
+it left the flight volume; every drone's observation row (`cinema_env.observation`) and its
+rail's frame at theta* (which the reward reuses). A step kernel does exactly that on arrays it
+owns, which the env fills in place:
+
+- inputs: `states` (M, 10) and `velocities` (M, 3), the drones' true model-layout states and
+  linear velocities (world); `measurements` (K, 3), the subjects' measured positions (m,
+  world); `own_draws` (M, F, 3), standard normal draws for the F noisy own-state fields;
+  `thetas` (M,), every drone's theta* (m), written by the env at a reset or a rail change;
+- outputs: `thetas`, `theta_dots` (M,) (m/s) and `left_volume` (M,) (1.0 where the drone is
+  outside the flight volume) from `advance`; the rows returned by `rows` and `points`,
+  `tangents` (M, 3) and `lookahead` (M, 3 len(LOOKAHEAD_M)), VirtualRail.frame at theta*.
+
+`NativeStepKernel` runs `step_kernel.c` (three ctypes calls per step); `PythonStepKernel` runs
+the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
+`observation_rows`). Both give the same numbers (tests/test_perf_equivalence.py compares
+them); `make_step_kernel` picks the C one where its library builds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cinema_env.actors import ConstantVelocityKalmanFilter
+from cinema_env.costs import TARGET_SIZE
+from cinema_env.observation import (
+    LOOKAHEAD_M,
+    RAIL_WINDOW_AHEAD_M,
+    RAIL_WINDOW_BEHIND_M,
+    THETA_SEARCH_WINDOW_M,
+    ObservationLayout,
+    observation_rows,
+)
+from cinema_env.rails import RAIL_PARAM_SIZE, SAMPLE_SPACING_M, WINDOW_QUANTUM_M, VirtualRail
+from cinema_env.symbolic import compiled_library
+
+_FOLDER = Path(__file__).parent
+_SOURCES = ("step_kernel.c", "rails_native.c")
+_CONFIG = (
+    "drones", "subjects", "size", "subjects_start", "rail_start", "closest", "contour",
+    "params", "framing", "others_start", "ahead", "noisy",
+)
+"""The integer table's entries, in the order of the C code's C_* enum."""
+_BUFFERS = (
+    "states", "velocities", "measurements", "filter_states", "filter_covariances", "own_draws",
+    "noise", "thetas", "theta_dots", "left_volume", "volume", "constants", "betas", "params",
+    "framing", "ahead", "relative", "points", "tangents", "lookahead", "rows", "windows",
+    "stale",
+)
+"""The buffer table's arrays, in the order of the C code's B_* enum."""
+
+
+@dataclass(frozen=True)
+class KernelSetup:
+    """What a step kernel is built for.
+
+    layout: the observation layout (M drones, K subjects). volume_min, volume_max: the flight
+    volume's corners (m, world). noisy_fields: (field, std) per noisy own-state field (0
+    position m, 1 velocity m/s, 2 attitude rad), in draw order. measurement_std_m: the
+    subjects' measurement noise the filters assume. control_dt_s: the control step (s).
+    """
+
+    layout: ObservationLayout
+    volume_min: tuple[float, float, float]
+    volume_max: tuple[float, float, float]
+    noisy_fields: tuple[tuple[int, float], ...]
+    measurement_std_m: float
+    control_dt_s: float
+
+    def filter(self) -> ConstantVelocityKalmanFilter:
+        """A fresh filter of a subject (its other parameters are the filter's defaults)."""
+        return ConstantVelocityKalmanFilter(measurement_std_m=self.measurement_std_m)
+
+
+class _Buffers:
+    """The arrays both kernels read and write (see the module docstring)."""
+
+    def __init__(self, setup: KernelSetup) -> None:
+        m, k = setup.layout.n_drones, setup.layout.n_subjects
+        self.setup = setup
+        self.states = np.zeros((m, 10))
+        self.velocities = np.zeros((m, 3))
+        self.measurements = np.zeros((k, 3))
+        self.own_draws = np.zeros((m, len(setup.noisy_fields), 3))
+        self.thetas = np.zeros(m)
+        self.theta_dots = np.zeros(m)
+        self.left_volume = np.zeros(m)
+        self.points = np.zeros((m, 3))
+        self.tangents = np.zeros((m, 3))
+        self.lookahead = np.zeros((m, 3 * len(LOOKAHEAD_M)))
+        self.betas = np.zeros(m)
+        self.framing = np.zeros((m, TARGET_SIZE * k))
+        self.rails: tuple[VirtualRail, ...] = ()
+
+    def set_shots(self, rails: Sequence[VirtualRail], betas: Sequence[float],
+                  framing_rows: Sequence[Sequence[float]]) -> None:
+        """Every drone's rail, beta and framing field (after a reset or an edit)."""
+        self.rails = tuple(rails)
+        self.betas[:] = betas
+        self.framing[:] = framing_rows
+
+
+class PythonStepKernel(_Buffers):
+    """The reference: Kalman filter objects, VirtualRail's searches, `observation_rows`."""
+
+    def __init__(self, setup: KernelSetup) -> None:
+        super().__init__(setup)
+        self._filters: list[ConstantVelocityKalmanFilter] = []
+
+    def reset_filters(self) -> None:
+        """New filters, initialised on `measurements`."""
+        self._filters = [self.setup.filter() for _ in range(len(self.measurements))]
+        for kf, z in zip(self._filters, self.measurements, strict=True):
+            kf.update(z)
+
+    def advance(self) -> None:
+        """Filters predict and update on `measurements`; theta*, its rate, the volume test."""
+        dt = self.setup.control_dt_s
+        for kf, z in zip(self._filters, self.measurements, strict=True):
+            kf.predict(dt)
+            kf.update(z)
+        previous = self.thetas.copy()
+        positions = self.states[:, 0:3]
+        self.thetas[:] = [
+            rail.closest_theta(p, near=near, window_m=THETA_SEARCH_WINDOW_M)
+            for rail, p, near in zip(self.rails, positions, previous.tolist(), strict=True)
+        ]
+        self.theta_dots[:] = (self.thetas - previous) / dt
+        (x0, y0, z0), (x1, y1, z1) = self.setup.volume_min, self.setup.volume_max
+        self.left_volume[:] = [
+            not (x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1)
+            for x, y, z in positions.tolist()
+        ]
+
+    def rows(self, time_remaining_s: float) -> np.ndarray:
+        """Every drone's float32 observation (M, size) at `thetas`, a new array; fills the
+        rail frames."""
+        layout = self.setup.layout
+        states = self.states
+        own = np.concatenate([states[:, 0:3], self.velocities, states[:, 5:10]], axis=1)
+        for column, (f, std) in enumerate(self.setup.noisy_fields):
+            own[:, 3 * f : 3 * f + 3] += std * self.own_draws[:, column]
+        progress = self.thetas.tolist()
+        frames = np.array(
+            [rail.frame(t, LOOKAHEAD_M) for rail, t in zip(self.rails, progress, strict=True)]
+        ).reshape(len(progress), -1)
+        self.points[:] = frames[:, 0:3]
+        self.tangents[:] = frames[:, 3:6]
+        self.lookahead[:] = frames[:, 6:]
+        m = layout.n_drones
+        others = np.array([np.delete(states[:, 0:3], i, axis=0) for i in range(m)])
+        estimates = np.array([kf.state_values for kf in self._filters]).reshape(-1, 6)
+        return observation_rows(
+            layout, own, self.rails, progress, self.betas.tolist(), self.framing.tolist(),
+            estimates, others.reshape(m, m - 1, 3), time_remaining_s,
+        )
+
+
+@functools.cache
+def _library() -> ctypes.CDLL | None:
+    library = compiled_library(
+        "step_kernel", {name: (_FOLDER / name).read_text() for name in _SOURCES},
+        "step_kernel.c", ("-O2", "-shared", "-fPIC", "-ffp-contract=off"), libraries=("-lm",),
+    )
+    if library is None:
+        return None
+    try:
+        loaded = ctypes.CDLL(str(library))
+    except OSError:
+        return None
+    for name, result, arguments in (
+        ("cinema_reset_filters", None, 2),
+        ("cinema_advance", None, 4),
+        ("cinema_rows", ctypes.c_int, 4),
+    ):
+        function = getattr(loaded, name)
+        function.restype = result
+        function.argtypes = [ctypes.c_void_p] * arguments + (
+            [ctypes.c_double] if name == "cinema_rows" else []
+        )
+    return loaded
+
+
+class NativeStepKernel(_Buffers):
+    """`step_kernel.c` bound to the arrays of one env."""
+
+    def __init__(self, library: ctypes.CDLL, setup: KernelSetup) -> None:
+        super().__init__(setup)
+        layout = setup.layout
+        m, k = layout.n_drones, layout.n_subjects
+        s = layout.slices
+        self._library = library
+        template = setup.filter()
+        dt = setup.control_dt_s
+        self._params = np.zeros((m, RAIL_PARAM_SIZE))
+        self._rows = np.zeros((m, layout.size), dtype=np.float32)
+        self._windows = np.full(m, np.nan)
+        """Per drone the quantised theta* its `_params` row was fitted at (NaN: none yet)."""
+        self._stale = np.zeros(m)
+        arrays = {
+            "states": self.states, "velocities": self.velocities,
+            "measurements": self.measurements, "filter_states": np.zeros((k, 6)),
+            "filter_covariances": np.zeros((k, 3)), "own_draws": self.own_draws,
+            "noise": np.array(setup.noisy_fields, dtype=float).reshape(-1, 2),
+            "thetas": self.thetas, "theta_dots": self.theta_dots,
+            "left_volume": self.left_volume,
+            "volume": np.array([*setup.volume_min, *setup.volume_max], dtype=float),
+            "constants": np.array([
+                template.process_accel_std_m_s2**2, template.measurement_std_m**2,
+                template.initial_velocity_std_m_s**2, dt, dt**2, dt**3, dt**4,
+                THETA_SEARCH_WINDOW_M, SAMPLE_SPACING_M, WINDOW_QUANTUM_M,
+            ]),
+            "betas": self.betas, "params": self._params, "framing": self.framing,
+            "ahead": np.array(LOOKAHEAD_M, dtype=float),
+            "relative": layout.relative_axis.astype(float), "points": self.points,
+            "tangents": self.tangents, "lookahead": self.lookahead, "rows": self._rows,
+            "windows": self._windows, "stale": self._stale,
+        }
+        self._arrays = arrays
+        """Every array the C code is given, kept alive with its address."""
+        self._buffers = np.array([arrays[name].ctypes.data for name in _BUFFERS], dtype=np.uintp)
+        config = {
+            "drones": m, "subjects": k, "size": layout.size,
+            "subjects_start": s["subjects"].start, "rail_start": s["rail_progress"].start,
+            "closest": s["rail_closest"].start, "contour": s["rail_contour_error"].start,
+            "params": RAIL_PARAM_SIZE, "framing": TARGET_SIZE * k,
+            "others_start": s["others"].start, "ahead": len(LOOKAHEAD_M),
+            "noisy": len(setup.noisy_fields),
+        }
+        self._config = np.array([config[name] for name in _CONFIG], dtype=np.int64)
+        self._tables = np.zeros((m, 4), dtype=np.int64)
+        self._scalars = np.zeros((m, 2))
+        self._addresses = tuple(
+            a.ctypes.data for a in (self._config, self._buffers, self._tables, self._scalars)
+        )
+
+    def set_shots(self, rails: Sequence[VirtualRail], betas: Sequence[float],
+                  framing_rows: Sequence[Sequence[float]]) -> None:
+        super().set_shots(rails, betas, framing_rows)
+        self._windows[:] = np.nan
+        for j, rail in enumerate(self.rails):
+            self._tables[j] = (*rail.native_tables(), rail.sample_count)
+            self._scalars[j] = (rail.knot_spacing, rail.length)
+
+    def reset_filters(self) -> None:
+        self._library.cinema_reset_filters(*self._addresses[:2])
+
+    def advance(self) -> None:
+        self._library.cinema_advance(*self._addresses)
+
+    def rows(self, time_remaining_s: float) -> np.ndarray:
+        library = self._library
+        while library.cinema_rows(*self._addresses, time_remaining_s):
+            for j in np.flatnonzero(self._stale).tolist():
+                self._params[j] = self.rails[j].solver_parameters(
+                    float(self.thetas[j]), RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
+                )
+            self._stale[:] = 0.0
+        return self._rows.copy()
+
+
+StepKernel = PythonStepKernel | NativeStepKernel
+
+
+def make_step_kernel(setup: KernelSetup, native: bool = True) -> StepKernel:
+    """The C kernel for `setup` where its library builds (and `native`), else the Python one."""
+    library = _library() if native else None
+    if library is None:
+        return PythonStepKernel(setup)
+    return NativeStepKernel(library, setup)
