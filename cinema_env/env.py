@@ -256,6 +256,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._team_constants = None
         if self._kernel is None:
             self._kernel = make_step_kernel(self._kernel_setup)
+            self._team_evaluator = None  # it reads the kernel's arrays: bind it to the new one
         kernel = self._kernel
         self._bind_shots()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
@@ -279,10 +280,7 @@ class CinemaParallelEnv(ParallelEnv):
         observations = self._observations()
         if self._team_evaluator is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
-            self._team_terms(
-                np.zeros((len(self.possible_agents), 6)), np.zeros(len(self.possible_agents)),
-                progress,
-            )
+            self._team_terms(np.zeros((len(self.possible_agents), 6)), progress)
         infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -316,7 +314,7 @@ class CinemaParallelEnv(ParallelEnv):
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         observations = self._observations()
-        all_terms, all_metrics = self._team_terms(action_array, kernel.theta_dots, progress)
+        all_terms, all_metrics = self._team_terms(action_array, progress)
         truncated = out_of_time and not crashed
         penalty = self.weights.collision_penalty
         events = (
@@ -504,23 +502,31 @@ class CinemaParallelEnv(ParallelEnv):
                 self.set_beta(agent, event.beta)
 
     def _team_terms(
-        self, actions: np.ndarray, theta_dots: np.ndarray, progress: list[float]
+        self, actions: np.ndarray, progress: list[float]
     ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
         """Every drone's cost terms and ground-truth metrics, in one compiled evaluation.
 
-        `progress` is every drone's theta* (m), at which the rails are evaluated (with the C
-        observation code, the frames `_observations` made there). The evaluator's inputs are
-        flat column-major arrays (`team_step_terms`' shapes), filled in place; the shots'
-        constants are written only after an edit.
+        `actions` (M, 6) are the clipped normalised actions, `progress` every drone's theta*
+        (m), at which the step kernel made the rail frames. The evaluator's inputs are flat
+        column-major arrays (`team_step_terms`' shapes): the states, rates, subjects and rail
+        frames are read in place from the step kernel's and the env's arrays, the actions
+        copied, the shots' constants written only after an edit.
         """
         m, k = len(self.possible_agents), len(self.scenario.actors)
         shots = self._shots
+        kernel = self._kernel
+        assert kernel is not None
         if self._team_evaluator is None:
             self._team_evaluator = team_step_terms.evaluator(
-                self._states.T, actions.T, theta_dots, self._subjects_true.T,
+                self._states.T, actions.T, kernel.theta_dots, self._subjects_true.T,
                 np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
                 np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
             )
+            for index, array in (
+                (0, kernel.states), (2, kernel.theta_dots), (3, self._subjects_true),
+                (5, kernel.points), (6, kernel.tangents),
+            ):
+                self._team_evaluator.bind_input(index, array)
             # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows).
             self._team_outputs = tuple(
                 value.reshape(m, -1) if value.size else value.reshape(m, 0)
@@ -540,14 +546,7 @@ class CinemaParallelEnv(ParallelEnv):
             inputs[8][:] = [shot.beta for shot in shots]
         # NaN where a subject is not framed, 0 elsewhere: added to errors that are never -0.
         unframed, distance_targets = self._team_constants
-        inputs[0][:] = self._states.ravel()
         inputs[1][:] = actions.ravel()
-        inputs[2][:] = theta_dots
-        inputs[3][:] = self._subjects_true.ravel()
-        kernel = self._kernel
-        assert kernel is not None
-        inputs[5][:] = kernel.points.ravel()
-        inputs[6][:] = kernel.tangents.ravel()
         evaluator.evaluate()
         terms, errors, in_frame, distances, in_view, rail_errors, _ = self._team_outputs
         framing_errors = errors + unframed

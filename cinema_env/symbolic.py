@@ -206,6 +206,20 @@ class _NumericEvaluator:
         """Evaluate on the current `inputs` into `outputs`."""
         self._trigger()
 
+    def bind_input(self, index: int, array: np.ndarray) -> None:
+        """Read input `index` from the caller's `array` from now on (it becomes
+        `inputs[index]`): contiguous float64 holding the input's column-major numbers, kept
+        alive and in place by the caller."""
+        rows, cols = self._input_shapes[index]
+        if array.dtype != np.float64 or not array.flags.c_contiguous or array.size != rows * cols:
+            raise ValueError(
+                f"input {index} needs a contiguous float64 array of {rows * cols} numbers, got "
+                f"{array.dtype} of shape {array.shape}"
+            )
+        flat = array.reshape(-1)
+        self._buffer.set_arg(index, memoryview(flat))
+        self.inputs = (*self.inputs[:index], flat, *self.inputs[index + 1 :])
+
     def __call__(self, args: tuple[Any, ...]) -> Any:
         for k, i in enumerate(self._numeric):
             value = args[i]
