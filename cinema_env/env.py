@@ -270,7 +270,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
-        kernel.measurements[:] = self._measurements()
+        self._measure_subjects(kernel)
         kernel.reset_filters()
         self._read_drones()
         kernel.thetas[:] = [
@@ -306,7 +306,7 @@ class CinemaParallelEnv(ParallelEnv):
             self._apply_events(time_s)
         kernel = self._kernel
         assert kernel is not None
-        kernel.measurements[:] = self._measurements()
+        self._measure_subjects(kernel)
         self._read_drones()
         kernel.advance()
         progress = kernel.thetas.tolist()
@@ -473,13 +473,18 @@ class CinemaParallelEnv(ParallelEnv):
             self._subjects_true[k] = motion.position
             self._subject_velocities[k] = motion.velocity
 
-    def _measurements(self) -> np.ndarray:
-        """(K, 3) mocap-like measurements of the actors' true positions (m, world): one draw
-        of the noise for all (the same numbers as one draw of 3 per actor, in actor order)."""
+    def _measure_subjects(self, kernel: StepKernel) -> None:
+        """The step kernel's measurements (K, 3): mocap-like measurements of the actors' true
+        positions (m, world), one draw of the noise for all (the same numbers as one draw of
+        3 per actor, in actor order)."""
         std = self.scenario.sensor_noise.actor_position_std_m
         if std > 0:
-            return self._subjects_true + self._rng.normal(0.0, std, size=self._subjects_true.shape)
-        return self._subjects_true.copy()
+            np.add(
+                self._subjects_true, self._rng.normal(0.0, std, size=self._subjects_true.shape),
+                out=kernel.measurements,
+            )
+        else:
+            kernel.measurements[:] = self._subjects_true
 
     def _read_drones(self) -> None:
         """The drones' true states and velocities, for the env and its step kernel."""

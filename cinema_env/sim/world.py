@@ -289,8 +289,8 @@ class World:
         tick = self._tick
         if tick is not None:
             tick.inputs[:] = raw
-            tick.actor_end[:] = np.reshape(actor_positions, shape)
-            tick.actor_velocities[:] = np.reshape(actor_velocities, shape)
+            tick.actor_end[:] = actor_positions
+            tick.actor_velocities[:] = actor_velocities
             return self._step_in_plugin(tick)
         end = np.array(actor_positions, dtype=float).reshape(shape)
         velocities = np.asarray(actor_velocities, dtype=float).reshape(shape)
