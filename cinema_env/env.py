@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -440,8 +441,10 @@ class CinemaParallelEnv(ParallelEnv):
                 array = np.array([actions[a] for a in self.possible_agents], dtype=float)
             except (KeyError, ValueError):
                 array = None
-            if array is not None and array.shape == (len(self.possible_agents), 6) and bool(
-                np.isfinite(array).all()
+            # A finite sum means every entry is finite (a sum that overflows takes the
+            # per-agent checks below, which pass).
+            if array is not None and array.shape == (len(self.possible_agents), 6) and (
+                math.isfinite(array.sum())
             ):
                 return np.minimum(np.maximum(array, -1.0, out=array), 1.0, out=array)
         array = np.zeros((len(self.possible_agents), 6))
