@@ -21,17 +21,16 @@ enum {
     C_PARAMS, C_FRAMING, C_OTHERS_START, C_AHEAD, C_NOISY, C_CONFIG_SIZE
 };
 enum {
-    B_STATES, B_VELOCITIES, B_MEASUREMENTS, B_FILTER_STATES, B_FILTER_COVARIANCES, B_DRAWS,
-    B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS, B_BETAS, B_PARAMS,
-    B_FRAMING, B_AHEAD, B_RELATIVE, B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS, B_WINDOWS,
-    B_STALE, B_BUFFERS_SIZE
+    B_STATES, B_VELOCITIES, B_MEASUREMENTS, B_FRESH, B_FILTER_STATES, B_FILTER_COVARIANCES,
+    B_DRAWS, B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS, B_STEP, B_BETAS,
+    B_PARAMS, B_FRAMING, B_AHEAD, B_RELATIVE, B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS,
+    B_WINDOWS, B_STALE, B_BUFFERS_SIZE
 };
 /* B_CONSTANTS: the filters' q = sigma_a^2, r = sigma_m^2 and initial velocity variance; the
-   control step dt (s) and dt^2, dt^3, dt^4 as Python's ** gives them; the theta* search window
-   and sample spacing (m); the solver-window quantum (m). */
-enum {
-    K_Q, K_R, K_V0, K_DT, K_DT2, K_DT3, K_DT4, K_WINDOW, K_SPACING, K_QUANTUM, K_CONSTANTS_SIZE
-};
+   theta* search window and sample spacing (m); the solver-window quantum (m). B_STEP: the time
+   step dt (s) of the next advance and dt^2, dt^3, dt^4 as Python's ** gives them. */
+enum { K_Q, K_R, K_V0, K_WINDOW, K_SPACING, K_QUANTUM, K_CONSTANTS_SIZE };
+enum { D_DT, D_DT2, D_DT3, D_DT4, D_STEP_SIZE };
 /* Per drone its rail: the addresses of the tables VirtualRail keeps for the C theta*
    (samples (n, 3), knots (n,), Newton coefficients (n - 1, 21)) and the sample count n, in
    `tables`; the knot spacing and length (m) in `scalars`. */
@@ -79,23 +78,30 @@ void cinema_reset_filters(const int64_t* config, double* const* buffers)
     }
 }
 
-/* One control step after the physics: every filter's predict(dt) and update(measurement);
-   every drone's theta* near its previous one, its rate (m/s) and whether it left the flight
-   volume (1) or not (0). */
+/* One step of dt after the physics: every filter's predict(dt) and, where its measurement is
+   fresh (1), update(measurement); every drone's theta* near its previous one, its rate (m/s;
+   0 for dt = 0) and whether it left the flight volume (1) or not (0). */
 void cinema_advance(const int64_t* config, double* const* buffers, const int64_t* tables,
                     const double* scalars)
 {
     const double* k = buffers[B_CONSTANTS];
-    double dt = k[K_DT], q = k[K_Q], r = k[K_R];
+    const double* step = buffers[B_STEP];
+    double dt = step[D_DT], q = k[K_Q], r = k[K_R];
     for (int s = 0; s < config[C_SUBJECTS]; ++s) {
         double* x = buffers[B_FILTER_STATES] + 6 * s;
         double* p = buffers[B_FILTER_COVARIANCES] + 3 * s;
         const double* z = buffers[B_MEASUREMENTS] + 3 * s;
         for (int c = 0; c < 3; ++c) x[c] = x[c] + dt * x[3 + c];
         double pp = p[0], pv = p[1], vv = p[2];
-        pp = pp + 2 * dt * pv + dt * dt * vv + q * k[K_DT4] / 4;
-        pv = pv + dt * vv + q * k[K_DT3] / 2;
-        vv = vv + q * k[K_DT2];
+        pp = pp + 2 * dt * pv + dt * dt * vv + q * step[D_DT4] / 4;
+        pv = pv + dt * vv + q * step[D_DT3] / 2;
+        vv = vv + q * step[D_DT2];
+        if (buffers[B_FRESH][s] == 0.0) {
+            p[0] = pp;
+            p[1] = pv;
+            p[2] = vv;
+            continue;
+        }
         double sum = pp + r;
         double k_p = pp / sum, k_v = pv / sum;
         for (int c = 0; c < 3; ++c) {
@@ -131,7 +137,7 @@ void cinema_advance(const int64_t* config, double* const* buffers, const int64_t
             (const double*)(intptr_t)table[T_COEFFICIENTS], count - 1, spacing,
             scalar[S_LENGTH], k[K_SPACING], position[0], position[1], position[2]);
         buffers[B_THETAS][j] = theta;
-        buffers[B_THETA_DOTS][j] = (theta - near) / dt;
+        buffers[B_THETA_DOTS][j] = dt > 0 ? (theta - near) / dt : 0.0;
         int inside = 1;
         for (int c = 0; c < 3; ++c) {
             inside = inside && volume[c] <= position[c] && position[c] <= volume[3 + c];

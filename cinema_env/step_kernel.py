@@ -8,8 +8,10 @@ owns, which the env fills in place:
 
 - inputs: `states` (M, 10) and `velocities` (M, 3), the drones' true model-layout states and
   linear velocities (world); `measurements` (K, 3), the subjects' measured positions (m,
-  world); `own_draws` (M, F, 3), standard normal draws for the F noisy own-state fields;
-  `thetas` (M,), every drone's theta* (m), written by the env at a reset or a rail change;
+  world), and `fresh` (K,), 1.0 where a measurement is new since the last step (the env's
+  always are; a hardware link's may not be); `own_draws` (M, F, 3), standard normal draws for
+  the F noisy own-state fields; `thetas` (M,), every drone's theta* (m), written by the
+  caller at a reset or a rail change;
 - outputs: `thetas`, `theta_dots` (M,) (m/s) and `left_volume` (M,) (1.0 where the drone is
   outside the flight volume) from `advance`; the rows returned by `rows` and `points`,
   `tangents` (M, 3) and `lookahead` (M, 3 len(LOOKAHEAD_M)), VirtualRail.frame at theta*.
@@ -17,7 +19,9 @@ owns, which the env fills in place:
 `NativeStepKernel` runs `step_kernel.c` (three ctypes calls per step); `PythonStepKernel` runs
 the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
 `observation_rows`). Both give the same numbers (tests/test_perf_equivalence.py compares
-them); `make_step_kernel` picks the C one where its library builds.
+them); `make_step_kernel` picks the C one where its library builds. The env and the hardware
+observer (`cinema_env.hardware.observer`) both use a step kernel, so a policy gets the same
+numbers from a vehicle as from the simulator.
 """
 
 from __future__ import annotations
@@ -51,10 +55,10 @@ _CONFIG = (
 )
 """The integer table's entries, in the order of the C code's C_* enum."""
 _BUFFERS = (
-    "states", "velocities", "measurements", "filter_states", "filter_covariances", "own_draws",
-    "noise", "thetas", "theta_dots", "left_volume", "volume", "constants", "betas", "params",
-    "framing", "ahead", "relative", "points", "tangents", "lookahead", "rows", "windows",
-    "stale",
+    "states", "velocities", "measurements", "fresh", "filter_states", "filter_covariances",
+    "own_draws", "noise", "thetas", "theta_dots", "left_volume", "volume", "constants", "step",
+    "betas", "params", "framing", "ahead", "relative", "points", "tangents", "lookahead",
+    "rows", "windows", "stale",
 )
 """The buffer table's arrays, in the order of the C code's B_* enum."""
 
@@ -66,7 +70,8 @@ class KernelSetup:
     layout: the observation layout (M drones, K subjects). volume_min, volume_max: the flight
     volume's corners (m, world). noisy_fields: (field, std) per noisy own-state field (0
     position m, 1 velocity m/s, 2 attitude rad), in draw order. measurement_std_m: the
-    subjects' measurement noise the filters assume. control_dt_s: the control step (s).
+    subjects' measurement noise the filters assume. control_dt_s: the control step (s), the
+    default time step of `advance`.
     """
 
     layout: ObservationLayout
@@ -90,6 +95,7 @@ class _Buffers:
         self.states = np.zeros((m, 10))
         self.velocities = np.zeros((m, 3))
         self.measurements = np.zeros((k, 3))
+        self.fresh = np.ones(k)
         self.own_draws = np.zeros((m, len(setup.noisy_fields), 3))
         self.thetas = np.zeros(m)
         self.theta_dots = np.zeros(m)
@@ -122,19 +128,25 @@ class PythonStepKernel(_Buffers):
         for kf, z in zip(self._filters, self.measurements, strict=True):
             kf.update(z)
 
-    def advance(self) -> None:
-        """Filters predict and update on `measurements`; theta*, its rate, the volume test."""
-        dt = self.setup.control_dt_s
-        for kf, z in zip(self._filters, self.measurements, strict=True):
+    def advance(self, dt_s: float | None = None) -> None:
+        """A step of `dt_s` seconds (default: the setup's control step): filters predict and
+        update on the fresh `measurements`; theta*, its rate (0 for a zero step), the volume
+        test."""
+        dt = self.setup.control_dt_s if dt_s is None else dt_s
+        for kf, z, fresh in zip(self._filters, self.measurements, self.fresh, strict=True):
             kf.predict(dt)
-            kf.update(z)
+            if fresh:
+                kf.update(z)
         previous = self.thetas.copy()
         positions = self.states[:, 0:3]
         self.thetas[:] = [
             rail.closest_theta(p, near=near, window_m=THETA_SEARCH_WINDOW_M)
             for rail, p, near in zip(self.rails, positions, previous.tolist(), strict=True)
         ]
-        self.theta_dots[:] = (self.thetas - previous) / dt
+        if dt > 0:
+            self.theta_dots[:] = (self.thetas - previous) / dt
+        else:
+            self.theta_dots[:] = 0.0
         (x0, y0, z0), (x1, y1, z1) = self.setup.volume_min, self.setup.volume_max
         self.left_volume[:] = [
             not (x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1)
@@ -200,7 +212,9 @@ class NativeStepKernel(_Buffers):
         s = layout.slices
         self._library = library
         template = setup.filter()
-        dt = setup.control_dt_s
+        self._step = np.zeros(4)
+        self._step_dt: float | None = None
+        """The dt whose powers `_step` holds."""
         self._params = np.zeros((m, RAIL_PARAM_SIZE))
         self._rows = np.zeros((m, layout.size), dtype=np.float32)
         self._windows = np.full(m, np.nan)
@@ -208,7 +222,8 @@ class NativeStepKernel(_Buffers):
         self._stale = np.zeros(m)
         arrays = {
             "states": self.states, "velocities": self.velocities,
-            "measurements": self.measurements, "filter_states": np.zeros((k, 6)),
+            "measurements": self.measurements, "fresh": self.fresh,
+            "filter_states": np.zeros((k, 6)),
             "filter_covariances": np.zeros((k, 3)), "own_draws": self.own_draws,
             "noise": np.array(setup.noisy_fields, dtype=float).reshape(-1, 2),
             "thetas": self.thetas, "theta_dots": self.theta_dots,
@@ -216,9 +231,10 @@ class NativeStepKernel(_Buffers):
             "volume": np.array([*setup.volume_min, *setup.volume_max], dtype=float),
             "constants": np.array([
                 template.process_accel_std_m_s2**2, template.measurement_std_m**2,
-                template.initial_velocity_std_m_s**2, dt, dt**2, dt**3, dt**4,
-                THETA_SEARCH_WINDOW_M, SAMPLE_SPACING_M, WINDOW_QUANTUM_M,
+                template.initial_velocity_std_m_s**2, THETA_SEARCH_WINDOW_M, SAMPLE_SPACING_M,
+                WINDOW_QUANTUM_M,
             ]),
+            "step": self._step,
             "betas": self.betas, "params": self._params, "framing": self.framing,
             "ahead": np.array(LOOKAHEAD_M, dtype=float),
             "relative": layout.relative_axis.astype(float), "points": self.points,
@@ -254,7 +270,11 @@ class NativeStepKernel(_Buffers):
     def reset_filters(self) -> None:
         self._library.cinema_reset_filters(*self._addresses[:2])
 
-    def advance(self) -> None:
+    def advance(self, dt_s: float | None = None) -> None:
+        dt = self.setup.control_dt_s if dt_s is None else dt_s
+        if dt != self._step_dt:
+            self._step[:] = (dt, dt**2, dt**3, dt**4)
+            self._step_dt = dt
         self._library.cinema_advance(*self._addresses)
 
     def rows(self, time_remaining_s: float) -> np.ndarray:

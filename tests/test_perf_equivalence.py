@@ -314,8 +314,8 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
     """step_kernel.c against the Python kernel (Kalman filters, theta*, its rate, the volume
     test, observation rows with own-state noise, rail frames): three drones on three rails
     (theta* before and past the ends, solver windows refitted as theta* moves, a rail change),
-    two subjects, zero and negative-zero positions, drones outside the volume; 300 steps,
-    every byte equal."""
+    two subjects with missing measurements, steps of varying length (zero included), zero and
+    negative-zero positions, drones outside the volume; 300 steps, every byte equal."""
     layout = ObservationLayout(n_subjects=2, n_drones=3)
     setup = KernelSetup(
         layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((0, 0.05), (2, 0.01)), 0.02, 1.0 / 30.0
@@ -355,12 +355,15 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
         subjects += rng.normal(0.0, 0.05, subjects.shape)
         velocities = rng.normal(0.0, 1.0, (3, 3))
         draws = rng.standard_normal((3, 2, 3))
+        fresh = (rng.uniform(size=2) > 0.3).astype(float)
+        dt = (None, 0.05, 0.0, None)[step % 4]
         for kernel in (native, python):
             kernel.states[:] = states
             kernel.velocities[:] = velocities
             kernel.measurements[:] = subjects
+            kernel.fresh[:] = fresh
             kernel.own_draws[:] = draws
-            kernel.advance()
+            kernel.advance(dt)
         for name in ("thetas", "theta_dots", "left_volume"):
             assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name
         outside += python.left_volume.tolist()

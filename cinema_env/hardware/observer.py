@@ -1,9 +1,9 @@
 """The env's observation pipeline, fed by measured drone states instead of a simulator.
 
 `ShotObserver` owns what `cinema_env.env.CinemaParallelEnv` keeps beside its world: each drone's
-live shot (rail, beta, framing targets), the rail progress theta* searched near its previous
-value, one constant-velocity Kalman filter per subject and the scenario's timed events; it
-builds every drone's observation with `cinema_env.observation.build_observation`. The hardware
+live shot (rail, beta, framing targets) and the scenario's timed events, and the env's step
+kernel (`cinema_env.step_kernel`: one constant-velocity Kalman filter per subject, the rail
+progress theta* searched near its previous value, every drone's observation row). The hardware
 runner and the in-process reference of tests/test_hardware_closed_loop.py both use it, so a
 policy sees the same numbers from a vehicle as from the model.
 """
@@ -15,18 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cinema_env.actors import ConstantVelocityKalmanFilter
 from cinema_env.costs import targets_array
 from cinema_env.hardware.link import DroneState
-from cinema_env.observation import (
-    THETA_SEARCH_WINDOW_M,
-    DroneView,
-    ObservationLayout,
-    agent_names,
-    build_observation,
-)
+from cinema_env.observation import ObservationLayout, agent_names, framing_row
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import BetaChange, FramingChange, RailChange, Scenario
+from cinema_env.step_kernel import KernelSetup, make_step_kernel
 
 
 @dataclass
@@ -46,10 +40,23 @@ class ShotObserver:
         self.agents = agent_names(len(scenario.drones))
         self.layout = ObservationLayout(len(scenario.actors), len(scenario.drones))
         self.time_s = 0.0
-        self.progress = np.zeros(len(scenario.drones))
         self.shots: list[LiveShot] = []
-        self._filters: list[ConstantVelocityKalmanFilter] = []
+        volume = scenario.flight_volume
+        self._kernel = make_step_kernel(KernelSetup(
+            self.layout,
+            (float(volume.min_corner[0]), float(volume.min_corner[1]),
+             float(volume.min_corner[2])),
+            (float(volume.max_corner[0]), float(volume.max_corner[1]),
+             float(volume.max_corner[2])),
+            (), max(scenario.sensor_noise.actor_position_std_m, 1e-3),
+            1.0 / scenario.control_hz,
+        ))
         self._events: list[RailChange | FramingChange | BetaChange] = []
+
+    @property
+    def progress(self) -> np.ndarray:
+        """Every drone's theta* (M,) (m), a copy."""
+        return self._kernel.thetas.copy()
 
     def reset(
         self, states: Sequence[DroneState], measurements: Sequence[np.ndarray]
@@ -65,17 +72,15 @@ class ShotObserver:
             )
             for d in scenario.drones
         ]
-        std = max(scenario.sensor_noise.actor_position_std_m, 1e-3)
-        self._filters = [
-            ConstantVelocityKalmanFilter(measurement_std_m=std) for _ in range(n_subjects)
-        ]
-        for kf, z in zip(self._filters, measurements, strict=True):
-            kf.update(z)
+        self._bind_shots()
+        kernel = self._kernel
+        kernel.measurements[:] = np.asarray(measurements, dtype=float).reshape(n_subjects, 3)
+        kernel.reset_filters()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         self.time_s = 0.0
-        self.progress = np.array(
-            [s.rail.closest_theta(st.position) for s, st in zip(self.shots, states, strict=True)]
-        )
+        kernel.thetas[:] = [
+            s.rail.closest_theta(st.position) for s, st in zip(self.shots, states, strict=True)
+        ]
         return self._observations(states)
 
     def update(
@@ -88,16 +93,13 @@ class ShotObserver:
         self.time_s = time_s
         while self._events and self._events[0].time_s <= time_s + 1e-9:
             self._apply(self._events.pop(0), states)
-        for kf, z in zip(self._filters, measurements, strict=True):
-            kf.predict(dt)
+        kernel = self._kernel
+        for s, z in enumerate(measurements):
+            kernel.fresh[s] = z is not None
             if z is not None:
-                kf.update(z)
-        self.progress = np.array(
-            [
-                shot.rail.closest_theta(st.position, near=prev, window_m=THETA_SEARCH_WINDOW_M)
-                for shot, st, prev in zip(self.shots, states, self.progress, strict=True)
-            ]
-        )
+                kernel.measurements[s] = z
+        self._read(states)
+        kernel.advance(dt)
         return self._observations(states)
 
     def contour_errors(self, states: Sequence[DroneState]) -> np.ndarray:
@@ -109,6 +111,12 @@ class ShotObserver:
             ]
         )
 
+    def _bind_shots(self) -> None:
+        self._kernel.set_shots(
+            [shot.rail for shot in self.shots], [shot.beta for shot in self.shots],
+            [framing_row(shot.targets) for shot in self.shots],
+        )
+
     def _apply(
         self, event: RailChange | FramingChange | BetaChange, states: Sequence[DroneState]
     ) -> None:
@@ -116,24 +124,22 @@ class ShotObserver:
         if isinstance(event, RailChange):
             # As env.set_rail: theta* is re-projected onto the new rail (global search).
             shot.rail = VirtualRail(np.asarray(event.rail_points, dtype=float))
-            self.progress[event.drone] = shot.rail.closest_theta(states[event.drone].position)
+            self._kernel.thetas[event.drone] = shot.rail.closest_theta(
+                states[event.drone].position
+            )
         elif isinstance(event, FramingChange):
             shot.targets = targets_array(event.framing, len(self.scenario.actors))
         else:
             shot.beta = float(event.beta)
+        self._bind_shots()
+
+    def _read(self, states: Sequence[DroneState]) -> None:
+        """The drones' states into the kernel (model layout and linear velocities)."""
+        kernel = self._kernel
+        kernel.states[:] = [st.model_state() for st in states]
+        kernel.velocities[:] = [st.velocity for st in states]
 
     def _observations(self, states: Sequence[DroneState]) -> dict[str, np.ndarray]:
-        estimates = np.array([kf.state for kf in self._filters]).reshape(-1, 6)
-        remaining = self.scenario.duration_s - self.time_s
-        positions = np.array([st.position for st in states])
-        observations = {}
-        for i, agent in enumerate(self.agents):
-            st, shot = states[i], self.shots[i]
-            view = DroneView(
-                st.position, st.velocity, st.attitude, st.gimbal, shot.rail,
-                float(self.progress[i]), shot.beta, shot.targets,
-            )
-            observations[agent] = build_observation(
-                self.layout, view, estimates, np.delete(positions, i, axis=0), remaining
-            )
-        return observations
+        self._read(states)
+        rows = self._kernel.rows(self.scenario.duration_s - self.time_s)
+        return dict(zip(self.agents, rows, strict=True))
