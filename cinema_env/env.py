@@ -199,19 +199,7 @@ class CinemaParallelEnv(ParallelEnv):
             for i in range(n_drones)
         ]
         """Row i: the agent names of the drones other than i, in order."""
-        noise = self.scenario.sensor_noise
-        stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
-        volume = self.scenario.flight_volume
-        self._kernel_setup = KernelSetup(
-            self.layout,
-            (float(volume.min_corner[0]), float(volume.min_corner[1]),
-             float(volume.min_corner[2])),
-            (float(volume.max_corner[0]), float(volume.max_corner[1]),
-             float(volume.max_corner[2])),
-            tuple((f, float(std)) for f, std in enumerate(stds) if std > 0),
-            max(noise.actor_position_std_m, 1e-3),
-            self.control_dt_s,
-        )
+        self._kernel_setup = KernelSetup.for_scenario(self.scenario)
 
     # -- spaces --------------------------------------------------------------------------------
 

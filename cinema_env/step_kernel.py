@@ -45,6 +45,7 @@ from cinema_env.observation import (
     observation_rows,
 )
 from cinema_env.rails import RAIL_PARAM_SIZE, SAMPLE_SPACING_M, WINDOW_QUANTUM_M, VirtualRail
+from cinema_env.scene import Scenario
 from cinema_env.symbolic import compiled_library
 
 _FOLDER = Path(__file__).parent
@@ -80,6 +81,23 @@ class KernelSetup:
     noisy_fields: tuple[tuple[int, float], ...]
     measurement_std_m: float
     control_dt_s: float
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, own_state_noise: bool = True) -> KernelSetup:
+        """The setup of `scenario`'s drones and subjects: its flight volume, its own-state
+        noise (none with `own_state_noise` False, as for measured states), filters assuming its
+        subject measurement noise (at least 1 mm) and its control step."""
+        noise = scenario.sensor_noise
+        stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
+        volume = scenario.flight_volume
+        low, high = (tuple(float(v) for v in corner)
+                     for corner in (volume.min_corner, volume.max_corner))
+        return cls(
+            ObservationLayout(len(scenario.actors), len(scenario.drones)),
+            (low[0], low[1], low[2]), (high[0], high[1], high[2]),
+            tuple((f, float(std)) for f, std in enumerate(stds) if std > 0 and own_state_noise),
+            max(noise.actor_position_std_m, 1e-3), 1.0 / scenario.control_hz,
+        )
 
     def filter(self) -> ConstantVelocityKalmanFilter:
         """A fresh filter of a subject (its other parameters are the filter's defaults)."""

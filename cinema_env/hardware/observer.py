@@ -41,16 +41,7 @@ class ShotObserver:
         self.layout = ObservationLayout(len(scenario.actors), len(scenario.drones))
         self.time_s = 0.0
         self.shots: list[LiveShot] = []
-        volume = scenario.flight_volume
-        self._kernel = make_step_kernel(KernelSetup(
-            self.layout,
-            (float(volume.min_corner[0]), float(volume.min_corner[1]),
-             float(volume.min_corner[2])),
-            (float(volume.max_corner[0]), float(volume.max_corner[1]),
-             float(volume.max_corner[2])),
-            (), max(scenario.sensor_noise.actor_position_std_m, 1e-3),
-            1.0 / scenario.control_hz,
-        ))
+        self._kernel = make_step_kernel(KernelSetup.for_scenario(scenario, own_state_noise=False))
         self._events: list[RailChange | FramingChange | BetaChange] = []
 
     @property
