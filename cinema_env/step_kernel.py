@@ -36,6 +36,7 @@ import numpy as np
 
 from cinema_env.actors import ConstantVelocityKalmanFilter
 from cinema_env.costs import TARGET_SIZE
+from cinema_env.model import STATE_DIM
 from cinema_env.observation import (
     LOOKAHEAD_M,
     RAIL_WINDOW_AHEAD_M,
@@ -110,7 +111,7 @@ class _Buffers:
     def __init__(self, setup: KernelSetup) -> None:
         m, k = setup.layout.n_drones, setup.layout.n_subjects
         self.setup = setup
-        self.states = np.zeros((m, 10))
+        self.states = np.zeros((m, STATE_DIM))
         self.velocities = np.zeros((m, 3))
         self.measurements = np.zeros((k, 3))
         self.fresh = np.ones(k)
