@@ -388,6 +388,31 @@ def test_bench_env_prints_its_json_rows(capfd: pytest.CaptureFixture[str]) -> No
                                              abs=1e-3)
 
 
+def test_tick_plugin_worlds_in_one_process_do_not_share_state() -> None:
+    """Two plugin worlds of the same team size (one library, two slots and client handles)
+    stepped in turn give exactly what each gives alone."""
+    scenario = make_scenario(drone_positions=((0.0, 0.0, 2.0), (3.0, 0.0, 2.0)), n_actors=1)
+    u_max = np.asarray(P.input_scale)
+
+    def drive(world: World, seed: int, k: int) -> np.ndarray:
+        u = np.random.default_rng(seed * 1000 + k).uniform(-0.5, 0.5, (2, 6)) * u_max
+        world.step(u, np.array([[1.0, 0.03 * k, 0.9]]), np.array([[0.0, 0.9, 0.0]]))
+        return world.drone_states()
+
+    first, second = start(scenario), start(scenario)
+    if first._tick is None or second._tick is None:
+        pytest.skip("the tick plugin does not build here (no C++ compiler or another pybullet)")
+    assert first._tick.slot != second._tick.slot
+    together = [(drive(first, 1, k), drive(second, 2, k)) for k in range(60)]
+    first.close()
+    second.close()
+    for index, seed in enumerate((1, 2)):
+        alone = start(scenario)
+        for k in range(60):
+            np.testing.assert_array_equal(drive(alone, seed, k), together[k][index])
+        alone.close()
+
+
 # -- rendering ---------------------------------------------------------------------------------
 
 
