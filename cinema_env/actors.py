@@ -211,6 +211,20 @@ class WaypointWalker:
         phase = self._phases[index]
         return phase, t - phase.start_time_s
 
+    def phase_table(self) -> np.ndarray:
+        """The walk as one float64 array, for compiled evaluation (`cinema_env.step_kernel`):
+        [phase count P, loop (0/1), start time (s), period (s), first waypoint (3, m)], then
+        per phase [start time (s), start point (3, m), direction (3), start speed (m/s),
+        acceleration (m/s^2)]; `position_at` and `velocity_at` are the reference."""
+        head = [len(self._phases), float(self.loop), self.start_time_s, self.period_s,
+                *self.waypoints[0].tolist()]
+        rows = [
+            [p.start_time_s, *p.start_point.tolist(), *p.direction.tolist(), p.start_speed_m_s,
+             p.accel_m_s2]
+            for p in self._phases
+        ]
+        return np.array(head + [v for row in rows for v in row], dtype=float)
+
     def position_at(self, t_s: float) -> np.ndarray:
         """Body-centre position (3,) at time `t_s` (s), world ENU, m."""
         phase, tau = self._phase_at(t_s)

@@ -60,7 +60,7 @@ from cinema_env.scene import (
 )
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
-from cinema_env.step_kernel import KernelSetup, StepKernel, make_step_kernel
+from cinema_env.step_kernel import ActorReader, KernelSetup, StepKernel, make_step_kernel
 
 _LOG = logging.getLogger(__name__)
 
@@ -186,6 +186,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._team_evaluator: Any = None
         self._team_outputs: tuple[np.ndarray, ...] = ()
         """The evaluator's outputs as (M, rows) views."""
+        self._actor_reader: ActorReader | None = None
+        """Reads the actors' positions and velocities (made with the motions; not pickled)."""
         self._kernel: StepKernel | None = None
         """Filters, theta*, observations after the physics (made on reset, in C where it
         builds: `cinema_env.step_kernel`)."""
@@ -230,6 +232,7 @@ class CinemaParallelEnv(ParallelEnv):
                 make_actor_motion(spec, scenario, s)
                 for spec, s in zip(scenario.actors, actor_seeds, strict=True)
             ]
+            self._actor_reader = None
         n_subjects = len(scenario.actors)
         if not self._scenario_rails:
             self._scenario_rails = [
@@ -347,6 +350,7 @@ class CinemaParallelEnv(ParallelEnv):
         state["_team_evaluator"] = None
         state["_team_outputs"] = ()
         state["_kernel"] = None
+        state["_actor_reader"] = None
         return state
 
     # -- live edits (the director's handles) ---------------------------------------------------
@@ -460,9 +464,12 @@ class CinemaParallelEnv(ParallelEnv):
         )
 
     def _read_actors(self) -> None:
-        for k, motion in enumerate(self._motions):
-            self._subjects_true[k] = motion.position
-            self._subject_velocities[k] = motion.velocity
+        """The actors' true positions and velocities at their current time, in place."""
+        if self._actor_reader is None:
+            self._actor_reader = ActorReader(
+                self._motions, self._subjects_true, self._subject_velocities
+            )
+        self._actor_reader.read()
 
     def _measure_subjects(self, kernel: StepKernel) -> None:
         """The step kernel's measurements (K, 3): mocap-like measurements of the actors' true

@@ -237,3 +237,45 @@ int cinema_rows(const int64_t* config, double* const* buffers, const int64_t* ta
     }
     return 0;
 }
+
+/* Scripted walkers (WaypointWalker.position and velocity): walker i's phase table
+   (WaypointWalker.phase_table) at address tables[i], its time (s) times[i]; its position (m)
+   and velocity (m/s) are written to row rows[i] of positions and velocities (K x 3). */
+void cinema_walkers(int64_t n, const int64_t* tables, const double* times, const int64_t* rows,
+                    double* positions, double* velocities)
+{
+    for (int i = 0; i < n; ++i) {
+        const double* table = (const double*)(intptr_t)tables[i];
+        int count = (int)table[0];
+        double start = table[2], period = table[3];
+        const double* phases = table + 7;
+        double t = times[i];
+        if (table[1] != 0.0 && t >= start + period) t = start + fmod(t - start, period);
+        /* bisect_right over the phase start times, minus one */
+        int lo = 0, hi = count;
+        while (lo < hi) {
+            int mid = (lo + hi) / 2;
+            if (t < phases[9 * mid]) hi = mid; else lo = mid + 1;
+        }
+        int index = lo - 1;
+        double* p = positions + 3 * rows[i];
+        double* v = velocities + 3 * rows[i];
+        if (index < 0) {
+            /* before the first phase: at rest on the first waypoint */
+            for (int c = 0; c < 3; ++c) {
+                p[c] = table[4 + c] + 0.0 * 0.0;
+                v[c] = 0.0 * 0.0;
+            }
+            continue;
+        }
+        const double* phase = phases + 9 * index;
+        double tau = t - phase[0];
+        double v0 = phase[7], a = phase[8];
+        double distance = v0 * tau + 0.5 * a * tau * tau;
+        double speed = v0 + a * tau;
+        for (int c = 0; c < 3; ++c) {
+            p[c] = phase[1 + c] + distance * phase[4 + c];
+            v[c] = speed * phase[4 + c];
+        }
+    }
+}

@@ -16,6 +16,9 @@ owns, which the env fills in place:
   outside the flight volume) from `advance`; the rows returned by `rows` and `points`,
   `tangents` (M, 3) and `lookahead` (M, 3 len(LOOKAHEAD_M)), VirtualRail.frame at theta*.
 
+Before the physics, `ActorReader` reads every actor's position and velocity, the scripted
+walkers' (`WaypointWalker`) in one C call.
+
 `NativeStepKernel` runs `step_kernel.c` (three ctypes calls per step); `PythonStepKernel` runs
 the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
 `observation_rows`). Both give the same numbers (tests/test_perf_equivalence.py compares
@@ -34,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cinema_env.actors import ConstantVelocityKalmanFilter
+from cinema_env.actors import ActorMotion, ConstantVelocityKalmanFilter, WaypointWalker
 from cinema_env.costs import TARGET_SIZE
 from cinema_env.model import STATE_DIM
 from cinema_env.observation import (
@@ -218,6 +221,8 @@ def _library() -> ctypes.CDLL | None:
         function.argtypes = [ctypes.c_void_p] * arguments + (
             [ctypes.c_double] if name == "cinema_rows" else []
         )
+    loaded.cinema_walkers.restype = None
+    loaded.cinema_walkers.argtypes = [ctypes.c_int64] + [ctypes.c_void_p] * 5
     return loaded
 
 
@@ -316,3 +321,51 @@ def make_step_kernel(setup: KernelSetup, native: bool = True) -> StepKernel:
     if library is None:
         return PythonStepKernel(setup)
     return NativeStepKernel(library, setup)
+
+
+class ActorReader:
+    """Every actor's current position and velocity into the caller's arrays.
+
+    positions, velocities: (K, 3) float64 arrays (m and m/s, world), kept alive and in place by
+    the caller. Scripted walkers (`WaypointWalker`) are evaluated by `step_kernel.c` from their
+    phase tables in one call (the same operations as `position_at` / `velocity_at`), the other
+    motions through their `position` and `velocity`; everything through Python where the
+    library does not build or `native` is False.
+    """
+
+    def __init__(self, motions: Sequence[ActorMotion], positions: np.ndarray,
+                 velocities: np.ndarray, native: bool = True) -> None:
+        self._motions = list(motions)
+        self._positions = positions
+        self._velocities = velocities
+        library = _library() if native else None
+        self._library = library
+        walkers = [
+            k for k, m in enumerate(self._motions) if isinstance(m, WaypointWalker)
+        ] if library is not None else []
+        self._walkers = [self._motions[k] for k in walkers]
+        self._others = [
+            (k, m) for k, m in enumerate(self._motions) if k not in set(walkers)
+        ]
+        self._tables = [walker.phase_table() for walker in self._walkers]
+        """The walkers' phase tables, kept alive with their addresses."""
+        self._table_addresses = np.array([t.ctypes.data for t in self._tables], dtype=np.int64)
+        self._rows = np.array(walkers, dtype=np.int64)
+        self._times = np.zeros(len(walkers))
+        for array in (positions, velocities):
+            if array.dtype != np.float64 or not array.flags.c_contiguous:
+                raise ValueError("actor positions and velocities must be contiguous float64")
+        self._arguments = (
+            len(walkers), self._table_addresses.ctypes.data, self._times.ctypes.data,
+            self._rows.ctypes.data, positions.ctypes.data, velocities.ctypes.data,
+        )
+
+    def read(self) -> None:
+        """Write every actor's position and velocity at its current time."""
+        if self._walkers:
+            self._times[:] = [walker.time_s for walker in self._walkers]
+            assert self._library is not None
+            self._library.cinema_walkers(*self._arguments)
+        for k, motion in self._others:
+            self._positions[k] = motion.position
+            self._velocities[k] = motion.velocity

@@ -14,6 +14,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
+from cinema_env.actors import RandomWalker, WaypointWalker
 from cinema_env.costs import targets_array
 from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams
 from cinema_env.observation import (
@@ -34,6 +35,7 @@ from cinema_env.sim.inner_loop import (
     InnerLoops,
 )
 from cinema_env.step_kernel import (
+    ActorReader,
     KernelSetup,
     NativeStepKernel,
     PythonStepKernel,
@@ -374,3 +376,27 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
         for name in ("points", "tangents", "lookahead"):
             assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name
     assert 0.0 < np.mean(outside) < 1.0
+
+
+def test_native_actor_reader_equals_the_walkers_own_positions() -> None:
+    """Scripted walkers evaluated in C (a looping walk with pauses, a late start, a single
+    leg that ends) and a random walker in Python: every position and velocity equal to the
+    motions' own, byte for byte, over 40 s of 1/30 s steps (several laps)."""
+    motions = [
+        WaypointWalker([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]], [1.5, 1.0, 2.0], [0.5, 0.0, 1.0],
+                       loop=True),
+        WaypointWalker([[1.0, 1.0, 0.9], [6.0, 2.0, 0.9]], 1.2, start_time_s=2.5),
+        RandomWalker((-5.0, -5.0), (5.0, 5.0), 1.0, seed=3),
+        WaypointWalker([[0.0, 0.0], [2.0, 0.0]], 0.8, 0.0),
+    ]
+    positions, velocities = np.zeros((4, 3)), np.zeros((4, 3))
+    reader = ActorReader(motions, positions, velocities)
+    if reader._library is None:
+        pytest.skip("no C compiler: the env reads every actor in Python")
+    assert len(reader._walkers) == 3
+    for _ in range(1200):
+        for motion in motions:
+            motion.step(1.0 / 30.0)
+        reader.read()
+        assert positions.tobytes() == np.array([m.position for m in motions]).tobytes()
+        assert velocities.tobytes() == np.array([m.velocity for m in motions]).tobytes()
