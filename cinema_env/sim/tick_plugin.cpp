@@ -131,12 +131,12 @@ Slot g_slots[kMaxSlots];
 casadi_int g_iw[1024];
 double g_w[65536];
 
-// pybullet's getEulerFromQuaternion (examples/pybullet/pybullet.c of 3.2.7): the same
-// operations, so that the same doubles come out. quat is x, y, z, w; rpy roll, pitch, yaw.
 // numpy's maximum and minimum (NaN propagates).
 double np_max(double x, double bound) { return x != x || x >= bound ? x : bound; }
 double np_min(double x, double bound) { return x != x || x <= bound ? x : bound; }
 
+// pybullet's getEulerFromQuaternion (examples/pybullet/pybullet.c of 3.2.7): the same
+// operations, so that the same doubles come out. quat is x, y, z, w; rpy roll, pitch, yaw.
 void euler_from_quaternion(const double* quat, double* rpy) {
     const double pi = 3.1415926535897932384626433832795029;
     double sqx = quat[0] * quat[0];
