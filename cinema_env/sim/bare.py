@@ -28,6 +28,21 @@ from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams, hove
 from cinema_env.scene import Scenario
 from cinema_env.sim.world import World
 
+_LANE_SPACING_M = 2.0
+_WALK_SPEED_M_S = 1.0
+_ACTOR_CENTRE_Z_M = 0.9
+"""The floor and world loops' actors walk side by side along +x, in lanes 2 m apart."""
+
+
+def _lanes_y(scenario: Scenario) -> list[float]:
+    """The y (m) of each actor's lane."""
+    return [_LANE_SPACING_M * k for k in range(len(scenario.actors))]
+
+
+def _lane_positions(lanes_y: list[float], x: float) -> np.ndarray:
+    """(K, 3) actor centres at `x` (m) along their lanes."""
+    return np.array([[x, y, _ACTOR_CENTRE_Z_M] for y in lanes_y]).reshape(-1, 3)
+
 
 def _hovering_world(
     scenario: Scenario, params: QuadrotorParams, actors: np.ndarray, tick_plugin: bool = False
@@ -78,10 +93,8 @@ def floor_loop_steps_per_s(
     scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> float:
     """Control steps per second (wall clock) of the floor loop, timed over `n_steps` steps."""
-    lanes_y = [2.0 * k for k in range(len(scenario.actors))]
-    world = _hovering_world(
-        scenario, params, np.array([[0.0, y, 0.9] for y in lanes_y]).reshape(-1, 3)
-    )
+    lanes_y = _lanes_y(scenario)
+    world = _hovering_world(scenario, params, _lane_positions(lanes_y, 0.0))
     try:
         cid = world.client._client
         ids = world.drone_body_ids
@@ -96,14 +109,14 @@ def floor_loop_steps_per_s(
         reset_pose, get_contacts = pb.resetBasePositionAndOrientation, pb.getContactPoints
         step_simulation = pb.stepSimulation
         substeps = scenario.substeps
-        step_m = 1.0 / scenario.physics_hz  # actors walk side by side at 1 m/s along +x
+        step_m = _WALK_SPEED_M_S / scenario.physics_hz
         lanes = list(zip(actor_ids, lanes_y, strict=True))
         start = time.perf_counter()
         for k in range(n_steps):
             for s in range(substeps):
                 x = (k * substeps + s) * step_m
                 for uid, y in lanes:
-                    reset_pose(uid, (x, y, 0.9), identity, cid)
+                    reset_pose(uid, (x, y, _ACTOR_CENTRE_Z_M), identity, cid)
                 for uid, centre in zip(ids, centres, strict=True):
                     apply_force(uid, -1, hover, centre, world_frame, cid)
                     apply_torque(uid, -1, zero, world_frame, cid)
@@ -121,20 +134,15 @@ def world_loop_steps_per_s(
     scenario: Scenario, n_steps: int, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> float:
     """Control steps per second (wall clock) of `World.step` alone, timed over `n_steps`."""
-    lanes_y = [2.0 * k for k in range(len(scenario.actors))]
-    world = _hovering_world(
-        scenario, params, np.array([[0.0, y, 0.9] for y in lanes_y]).reshape(-1, 3),
-        tick_plugin=True,
-    )
+    lanes_y = _lanes_y(scenario)
+    world = _hovering_world(scenario, params, _lane_positions(lanes_y, 0.0), tick_plugin=True)
     try:
         commands = np.zeros((len(scenario.drones), 6))
-        speed_m_s = 1.0  # actors walk side by side along +x
         dt = 1.0 / scenario.control_hz
         paths = [
-            np.array([[k * dt * speed_m_s, y, 0.9] for y in lanes_y]).reshape(-1, 3)
-            for k in range(1, n_steps + 1)
+            _lane_positions(lanes_y, k * dt * _WALK_SPEED_M_S) for k in range(1, n_steps + 1)
         ]
-        velocities = np.tile([speed_m_s, 0.0, 0.0], (len(lanes_y), 1))
+        velocities = np.tile([_WALK_SPEED_M_S, 0.0, 0.0], (len(lanes_y), 1))
         step = world.step
         start = time.perf_counter()
         for actors in paths:
