@@ -335,18 +335,19 @@ class ActorReader:
 
     def __init__(self, motions: Sequence[ActorMotion], positions: np.ndarray,
                  velocities: np.ndarray, native: bool = True) -> None:
-        self._motions = list(motions)
         self._positions = positions
         self._velocities = velocities
         library = _library() if native else None
         self._library = library
-        walkers = [
-            k for k, m in enumerate(self._motions) if isinstance(m, WaypointWalker)
-        ] if library is not None else []
-        self._walkers = [self._motions[k] for k in walkers]
-        self._others = [
-            (k, m) for k, m in enumerate(self._motions) if k not in set(walkers)
-        ]
+        walkers: list[int] = []
+        self._walkers: list[WaypointWalker] = []
+        self._others: list[tuple[int, ActorMotion]] = []
+        for k, motion in enumerate(motions):
+            if library is not None and isinstance(motion, WaypointWalker):
+                walkers.append(k)
+                self._walkers.append(motion)
+            else:
+                self._others.append((k, motion))
         self._tables = [walker.phase_table() for walker in self._walkers]
         """The walkers' phase tables, kept alive with their addresses."""
         self._table_addresses = np.array([t.ctypes.data for t in self._tables], dtype=np.int64)
