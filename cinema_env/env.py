@@ -121,13 +121,9 @@ class ShotState:
     targets: np.ndarray
     weights: CostWeights
     weights_vector: np.ndarray = field(init=False)
-    framing_row: list[float] = field(init=False)
-    """`targets` subject by subject, as the observation's framing field holds it (kept in step
-    with `targets` by `CinemaParallelEnv.set_framing`, as `weights_vector` with `weights`)."""
 
     def __post_init__(self) -> None:
         self.weights_vector = self.weights.vector()
-        self.framing_row = framing_row(self.targets)
 
 
 class CinemaParallelEnv(ParallelEnv):
@@ -369,7 +365,6 @@ class CinemaParallelEnv(ParallelEnv):
         shot = self._shots[i]
         shot.framing = tuple(framing)
         shot.targets = targets_array(shot.framing, len(self.scenario.actors))
-        shot.framing_row = framing_row(shot.targets)
         self._team_constants = None
         self._bind_shots()
 
@@ -460,7 +455,7 @@ class CinemaParallelEnv(ParallelEnv):
         shots = self._shots
         self._kernel.set_shots(
             [shot.rail for shot in shots], [shot.beta for shot in shots],
-            [shot.framing_row for shot in shots],
+            [framing_row(shot.targets) for shot in shots],
         )
 
     def _read_actors(self) -> None:
