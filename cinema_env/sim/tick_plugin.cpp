@@ -107,7 +107,6 @@ struct Slot {
     int current;
     double* wrenches;   // M x 6
     double* positions;  // M x 3, each drone's base position: where its force is applied
-    double* euler;      // M x 3, each drone's roll, pitch, yaw after a control step
     double* gimbals;    // M x 2, gimbal pitch and yaw (rad)
     double* model_states;  // M x 10, written after a control step
     double* velocities;    // M x 3, world linear velocities after a control step
@@ -195,7 +194,7 @@ EXPORT void cinema_tick_release(int slot) {
 EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_actors,
                      const int* actor_ids, double* measurements, double* commands,
                      double* state0, double* state1, double* wrenches, double* positions,
-                     double* euler, double* gimbals, double* model_states, double* velocities,
+                     double* gimbals, double* model_states, double* velocities,
                      double* actor_start, const double* limits, const double* inputs,
                      const double* actor_end, const double* actor_velocities) {
     if (slot < 0 || slot >= kMaxSlots || n_drones > kMaxBodies || n_actors > kMaxBodies) return 0;
@@ -210,7 +209,6 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     s.states[1] = state1;
     s.wrenches = wrenches;
     s.positions = positions;
-    s.euler = euler;
     s.gimbals = gimbals;
     s.model_states = model_states;
     s.velocities = velocities;
@@ -234,8 +232,9 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
 // world; zero angular velocity) set, then `substeps` physics steps with the actors moved
 // linearly from actor_start to actor_end (K x 3, m, world; actor_start becomes actor_end) and
 // the loop state in state array `current`. Writes the state array now holding the loop state
-// and the number of contact points that did not fit; fills every drone's Euler angles,
-// model-layout state and velocity; returns the contact points recorded.
+// and the number of contact points that did not fit; fills every drone's model-layout state
+// (its Euler angles as pybullet's getEulerFromQuaternion gives them) and velocity; returns the
+// contact points recorded.
 EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current, int* dropped) {
     Slot& s = g_slots[slot];
     const double* inputs = s.inputs;
@@ -276,11 +275,10 @@ EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current
     for (int j = 0; j < s.n_drones; ++j) {
         const double* row = s.measurements + kMeasurement * j;
         double* x = s.model_states + kState * j;
-        euler_from_quaternion(row, s.euler + 3 * j);
         std::memcpy(x, s.positions + 3 * j, 3 * sizeof(double));
         x[3] = row[4];
         x[4] = row[5];
-        std::memcpy(x + 5, s.euler + 3 * j, 3 * sizeof(double));
+        euler_from_quaternion(row, x + 5);
         std::memcpy(x + 8, s.gimbals + 2 * j, 2 * sizeof(double));
         std::memcpy(s.velocities + 3 * j, row + 4, 3 * sizeof(double));
     }

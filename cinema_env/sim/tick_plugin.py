@@ -94,9 +94,9 @@ class TickPlugin:
     are `InnerLoops`' arrays, `gimbals` (M,2) the gimbal angles and `actor_start` (K,3) the
     actors' centres at the start of a step (m, world), all the World's, advanced in place.
     Owned here and written by every `step`: `positions` (M,3), the drones' base positions
-    (m, world), where their forces are applied; `euler` (M,3) their roll, pitch and yaw (rad),
-    as pybullet's getEulerFromQuaternion gives them; `states` (M,10) their model-layout states
-    and `velocities` (M,3) their linear velocities (m/s, world). Filled by the caller before
+    (m, world), where their forces are applied; `states` (M,10) their model-layout states (roll,
+    pitch and yaw as pybullet's getEulerFromQuaternion gives them) and `velocities` (M,3) their
+    linear velocities (m/s, world). Filled by the caller before
     each `step`, also owned here: `inputs` (M,6) the physical inputs (clipped by the plugin),
     `actor_end` (K,3) the actors' centres at the end of the step (m, world) and
     `actor_velocities` (K,3) their velocities (m/s, world). All must stay alive and in place
@@ -115,7 +115,6 @@ class TickPlugin:
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
         self.positions = np.zeros((0, 3))
-        self.euler = np.zeros((0, 3))
         self.states = np.zeros((0, 10))
         self.velocities = np.zeros((0, 3))
         self.inputs = np.zeros((0, 6))
@@ -154,7 +153,6 @@ class TickPlugin:
         rad), their rate limit (rad/s) and the physics step (s)."""
         m = len(drone_ids)
         self.positions = np.zeros((m, 3))
-        self.euler = np.zeros((m, 3))
         self.states = np.zeros((m, 10))
         self.velocities = np.zeros((m, 3))
         self.inputs = np.zeros((m, 6))
@@ -163,7 +161,7 @@ class TickPlugin:
         drones = (ctypes.c_int * max(1, m))(*drone_ids)
         actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
         arrays = [
-            measurements, commands, states[0], states[1], wrenches, self.positions, self.euler,
+            measurements, commands, states[0], states[1], wrenches, self.positions,
             gimbals, self.states, self.velocities, actor_start, limits, self.inputs,
             self.actor_end, self.actor_velocities,
         ]
