@@ -141,8 +141,9 @@ class World:
         """Packs every drone's read-out (`InnerLoops.measurements`) at once."""
         self._gimbals = Gimbals(params, len(scenario.drones))
         self._positions: list[Sequence[float]] = []
-        """Drone centres of mass (m, world) at the last read-out; their orientations and
-        velocities are the rows of `self._loops.measurements`."""
+        """Drone centres of mass (m, world) at the last reset or Python-loop read-out (the tick
+        plugin keeps its own, in `states`); their orientations and velocities are the rows of
+        `self._loops.measurements`."""
         self._plugin_stepped = False
         """True when the tick plugin made the last step (its states are current); False after
         a reset or with the Python loop (drone_states assembles them then)."""
@@ -364,7 +365,6 @@ class World:
         first = self._physics_steps
         current, contacts = tick.step(self._substeps, loops.current_state)
         loops.current_state = current
-        self._positions = tick.positions.tolist()
         self._plugin_stepped = True
         collector = self._collector
         assert collector is not None
@@ -414,15 +414,16 @@ class World:
             [pb.getMatrixFromQuaternion(q) for q in quaternion.tolist()]
         ).reshape(-1, 3, 3)
         body_rates = np.einsum("mji,mj->mi", rotations, angular)
+        model_state = self.drone_states()
         return DroneFullStates(
-            position=np.array(self._positions, dtype=float).reshape(-1, 3),
+            position=model_state[:, PX : PZ + 1].copy(),
             velocity=self.drone_velocities(),
             euler=np.array([pb.getEulerFromQuaternion(q) for q in quaternion.tolist()]),
             quaternion=quaternion,
             body_rates=body_rates,
             gimbal=self._gimbals.angles.copy(),
             rotor_thrusts=self._loops.rotor_thrusts_n,
-            model_state=self.drone_states(),
+            model_state=model_state,
         )
 
     def lens_position(self, drone: int) -> np.ndarray:
@@ -430,9 +431,9 @@ class World:
         body centre along body +x, clear of the drone's own body."""
         orientation = self._measurement_rows()[drone][0:4]
         r = pb.getMatrixFromQuaternion(orientation)
-        position = self._positions[drone]
+        position = self.drone_states()[drone, PX : PZ + 1]
         offset = lens_offset_m(self.params)
-        return np.array(position) + offset * np.array([r[0], r[3], r[6]])
+        return position + offset * np.array([r[0], r[3], r[6]])
 
     # -- bodies ------------------------------------------------------------------------------
 
