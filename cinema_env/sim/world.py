@@ -285,14 +285,14 @@ class World:
             raise ValueError(
                 f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {raw.shape}"
             )
-        actor_ids = self._actor_ids
-        shape = (len(actor_ids), 3)
         tick = self._tick
         if tick is not None:
             tick.inputs[:] = raw
             tick.actor_end[:] = actor_positions
             tick.actor_velocities[:] = actor_velocities
             return self._step_in_plugin(tick)
+        actor_ids = self._actor_ids
+        shape = (len(actor_ids), 3)
         end = np.array(actor_positions, dtype=float).reshape(shape)
         velocities = np.asarray(actor_velocities, dtype=float).reshape(shape)
         u_max = self._u_max
