@@ -68,6 +68,16 @@ from cinema_env.sim.tick_plugin import TickPlugin
 
 _IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 _ZERO3 = (0.0, 0.0, 0.0)
+
+
+def _actor_rows(values: Any, n_actors: int) -> np.ndarray:
+    """`values` as (K, 3) float rows: a float64 array already of that shape as it is, anything
+    else of 3 K numbers converted and reshaped (ValueError otherwise)."""
+    if isinstance(values, np.ndarray) and values.shape == (n_actors, 3) and (
+        values.dtype == np.float64
+    ):
+        return values
+    return np.asarray(values, dtype=float).reshape(n_actors, 3)
 _MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
 """One drone's `InnerLoops.measurements` row, packed straight from PyBullet's tuples."""
 
@@ -285,16 +295,15 @@ class World:
             raise ValueError(
                 f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {raw.shape}"
             )
+        actor_ids = self._actor_ids
+        end = _actor_rows(actor_positions, len(actor_ids))
+        velocities = _actor_rows(actor_velocities, len(actor_ids))
         tick = self._tick
         if tick is not None:
             tick.inputs[:] = raw
-            tick.actor_end[:] = actor_positions
-            tick.actor_velocities[:] = actor_velocities
+            tick.actor_end[:] = end
+            tick.actor_velocities[:] = velocities
             return self._step_in_plugin(tick)
-        actor_ids = self._actor_ids
-        shape = (len(actor_ids), 3)
-        end = np.array(actor_positions, dtype=float).reshape(shape)
-        velocities = np.asarray(actor_velocities, dtype=float).reshape(shape)
         u_max = self._u_max
         u = np.minimum(np.maximum(raw, -u_max), u_max)
         cid = self._cid
