@@ -211,18 +211,16 @@ def _library() -> ctypes.CDLL | None:
         loaded = ctypes.CDLL(str(library))
     except OSError:
         return None
+    address, real = ctypes.c_void_p, ctypes.c_double
     for name, result, arguments in (
-        ("cinema_reset_filters", None, 2),
-        ("cinema_advance", None, 4),
-        ("cinema_rows", ctypes.c_int, 4),
+        ("cinema_reset_filters", None, [address] * 2),
+        ("cinema_advance", None, [address] * 4),
+        ("cinema_rows", ctypes.c_int, [address] * 4 + [real]),
+        ("cinema_walkers", None, [ctypes.c_int64] + [address] * 5),
     ):
         function = getattr(loaded, name)
         function.restype = result
-        function.argtypes = [ctypes.c_void_p] * arguments + (
-            [ctypes.c_double] if name == "cinema_rows" else []
-        )
-    loaded.cinema_walkers.restype = None
-    loaded.cinema_walkers.argtypes = [ctypes.c_int64] + [ctypes.c_void_p] * 5
+        function.argtypes = arguments
     return loaded
 
 
