@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import logging
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -44,7 +43,7 @@ from cinema_env.costs import (
     CostWeights,
     targets_array,
 )
-from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input, hover_state
+from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
 from cinema_env.observation import ObservationLayout, agent_names, framing_row
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
@@ -60,7 +59,13 @@ from cinema_env.scene import (
 )
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
-from cinema_env.step_kernel import ActorReader, KernelSetup, StepKernel, make_step_kernel
+from cinema_env.step_kernel import (
+    ActionWriter,
+    ActorReader,
+    KernelSetup,
+    StepKernel,
+    make_step_kernel,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -174,10 +179,20 @@ class CinemaParallelEnv(ParallelEnv):
         self._shots: list[ShotState] = []
         self._events: list[Any] = []
         self._step_count = 0
-        self._subjects_true = np.zeros((n_subjects, 3))
-        self._subject_velocities = np.zeros((n_subjects, 3))
+        self._subjects_true = self._world.actor_targets
+        """(K,3) the actors' true positions (m, world): the World's actor targets, which the
+        actor reader fills before each step and which hold the actors' current positions
+        after it."""
+        self._subject_velocities = self._world.actor_target_velocities
+        """(K,3) the actors' true velocities (m/s, world), likewise the World's."""
         self._states = np.zeros((n_drones, 10))
         self._velocities = np.zeros((n_drones, 3))
+        self._raw_actions = np.zeros((n_drones, 6))
+        """The actions as given (M,6), stacked for the action writer."""
+        self._actions = np.zeros((n_drones, 6))
+        """The clipped normalised actions (M,6) of the last step (read by the reward)."""
+        self._action_writer: ActionWriter | None = None
+        """Clips `_raw_actions` into `_actions` and the World's inputs (made on reset)."""
         self._renderer: Any = None
         self._team_evaluator: Any = None
         self._team_outputs: tuple[np.ndarray, ...] = ()
@@ -242,9 +257,16 @@ class CinemaParallelEnv(ParallelEnv):
             for d, rail in zip(scenario.drones, self._scenario_rails, strict=True)
         ]
         self._team_constants = None
+        world = self._world
         if self._kernel is None:
-            self._kernel = make_step_kernel(self._kernel_setup)
+            self._kernel = make_step_kernel(
+                self._kernel_setup, drones=(world.live_states, world.live_velocities)
+            )
             self._team_evaluator = None  # it reads the kernel's arrays: bind it to the new one
+        if self._action_writer is None:
+            self._action_writer = ActionWriter(
+                self.params.input_scale, self._raw_actions, self._actions, world.inputs
+            )
         kernel = self._kernel
         self._bind_shots()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
@@ -255,7 +277,7 @@ class CinemaParallelEnv(ParallelEnv):
             ]
         )
         self._read_actors()
-        self._world.reset(starts, self._subjects_true)
+        world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
         self._measure_subjects(kernel)
@@ -268,7 +290,7 @@ class CinemaParallelEnv(ParallelEnv):
         observations = self._observations()
         if self._team_evaluator is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
-            self._team_terms(np.zeros((len(self.possible_agents), 6)), progress)
+            self._team_terms(progress)
         infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -279,15 +301,12 @@ class CinemaParallelEnv(ParallelEnv):
         """Advance one control step with every live agent's normalised action."""
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        action_array = self._validated_actions(actions)
+        self._write_actions(actions)
         dt = self.control_dt_s
         for motion in self._motions:
             motion.step(dt)
         self._read_actors()
-        contacts = self._world.step(
-            action_to_input(action_array, self.params), self._subjects_true,
-            self._subject_velocities,
-        )
+        contacts = self._world.advance()
         self._step_count += 1
         time_s = self._step_count * dt
         if self._events:
@@ -302,7 +321,7 @@ class CinemaParallelEnv(ParallelEnv):
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         observations = self._observations()
-        all_terms, all_metrics = self._team_terms(action_array, progress)
+        all_terms, all_metrics = self._team_terms(progress)
         truncated = out_of_time and not crashed
         penalty = self.weights.collision_penalty
         events = (
@@ -347,7 +366,14 @@ class CinemaParallelEnv(ParallelEnv):
         state["_team_outputs"] = ()
         state["_kernel"] = None
         state["_actor_reader"] = None
+        state["_action_writer"] = None
+        del state["_subjects_true"], state["_subject_velocities"]
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._subjects_true = self._world.actor_targets
+        self._subject_velocities = self._world.actor_target_velocities
 
     # -- live edits (the director's handles) ---------------------------------------------------
 
@@ -416,34 +442,44 @@ class CinemaParallelEnv(ParallelEnv):
             raise RuntimeError("live edits need a reset() first")
         return self.possible_agents.index(agent)
 
-    def _validated_actions(self, actions: dict[str, np.ndarray]) -> np.ndarray:
-        """(M, 6) clipped actions; every live agent's action must be there, (6,) and finite.
+    def _write_actions(self, actions: dict[str, np.ndarray]) -> None:
+        """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs;
+        each must be there, (6,) and finite (the others' are zero).
 
-        The common case (exactly the live agents, all of them) is checked on the stacked
-        array; anything else, or a failed check, goes through the per-agent checks that name
-        the offending agent.
+        The common case (exactly the live agents, all of them) is stacked and checked at once;
+        anything else, or a failed check, goes through the per-agent checks that name the
+        offending agent.
         """
+        writer = self._action_writer
+        assert writer is not None
         if len(actions) == len(self.possible_agents) and self.agents == self.possible_agents:
             try:
-                array = np.array([actions[a] for a in self.possible_agents], dtype=float)
-            except (KeyError, ValueError):
-                array = None
-            # A finite sum means every entry is finite (a sum that overflows takes the
-            # per-agent checks below, which pass).
-            if array is not None and array.shape == (len(self.possible_agents), 6) and (
-                math.isfinite(array.sum())
-            ):
-                return np.minimum(np.maximum(array, -1.0, out=array), 1.0, out=array)
+                stacked = np.array([actions[a] for a in self.possible_agents], dtype=float)
+            except (KeyError, ValueError, TypeError):
+                stacked = None
+            if stacked is not None and stacked.shape == self._raw_actions.shape:
+                self._raw_actions[:] = stacked
+                if writer.write():
+                    return
+        self._raw_actions[:] = self._checked_actions(actions)
+        writer.write()
+
+    def _checked_actions(self, actions: dict[str, np.ndarray]) -> np.ndarray:
+        """(M,6) the live agents' actions, zero for the others; ValueError naming the agent
+        whose action is missing, not (6,), not numbers or not finite, or an unknown agent."""
         array = np.zeros((len(self.possible_agents), 6))
         for agent in self.agents:
             if agent not in actions:
                 raise ValueError(f"missing action for agent {agent!r}")
-            a = np.asarray(actions[agent], dtype=float)
+            try:
+                a = np.asarray(actions[agent], dtype=float)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"action for {agent!r} is not numeric: {error}") from None
             if a.shape != (6,):
                 raise ValueError(f"action for {agent!r} must have shape (6,), got {a.shape}")
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"action for {agent!r} is not finite: {a.tolist()}")
-            array[self.possible_agents.index(agent)] = np.clip(a, -1.0, 1.0)
+            array[self.possible_agents.index(agent)] = a
         unknown = set(actions) - set(self.possible_agents)
         if unknown:
             raise ValueError(f"actions for unknown agents {sorted(unknown)}")
@@ -480,13 +516,10 @@ class CinemaParallelEnv(ParallelEnv):
             kernel.measurements[:] = self._subjects_true
 
     def _read_drones(self) -> None:
-        """The drones' true states and velocities, for the env and its step kernel."""
+        """Fresh copies of the drones' true states and velocities (the step kernel and the
+        reward read the World's live arrays in place)."""
         self._states = self._world.drone_states()
         self._velocities = self._world.drone_velocities()
-        kernel = self._kernel
-        assert kernel is not None
-        kernel.states[:] = self._states
-        kernel.velocities[:] = self._velocities
 
     def _apply_events(self, time_s: float) -> None:
         while self._events and self._events[0].time_s <= time_s + 1e-9:
@@ -500,15 +533,15 @@ class CinemaParallelEnv(ParallelEnv):
                 self.set_beta(agent, event.beta)
 
     def _team_terms(
-        self, actions: np.ndarray, progress: list[float]
+        self, progress: list[float]
     ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
         """Every drone's cost terms and ground-truth metrics, in one compiled evaluation.
 
-        `actions` (M, 6) are the clipped normalised actions, `progress` every drone's theta*
-        (m), at which the step kernel made the rail frames. The evaluator's inputs are flat
-        column-major arrays (`team_step_terms`' shapes): the states, rates, subjects and rail
-        frames are read in place from the step kernel's and the env's arrays, the actions
-        copied, the shots' constants written only after an edit.
+        `progress` is every drone's theta* (m), at which the step kernel made the rail frames.
+        The evaluator's inputs are flat column-major arrays (`team_step_terms`' shapes): the
+        states, clipped actions, rates, subjects and rail frames are read in place from the
+        World's, the env's and the step kernel's arrays, the shots' constants written only
+        after an edit.
         """
         m, k = len(self.possible_agents), len(self.scenario.actors)
         shots = self._shots
@@ -516,12 +549,13 @@ class CinemaParallelEnv(ParallelEnv):
         assert kernel is not None
         if self._team_evaluator is None:
             self._team_evaluator = team_step_terms.evaluator(
-                self._states.T, actions.T, kernel.theta_dots, self._subjects_true.T,
+                self._states.T, self._actions.T, kernel.theta_dots, self._subjects_true.T,
                 np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
                 np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
             )
             for index, array in (
-                (0, kernel.states), (2, kernel.theta_dots), (3, self._subjects_true),
+                (0, kernel.states), (1, self._actions), (2, kernel.theta_dots),
+                (3, self._subjects_true),
                 (5, kernel.points), (6, kernel.tangents),
             ):
                 self._team_evaluator.bind_input(index, array)
@@ -544,7 +578,6 @@ class CinemaParallelEnv(ParallelEnv):
             inputs[8][:] = [shot.beta for shot in shots]
         # NaN where a subject is not framed, 0 elsewhere: added to errors that are never -0.
         unframed, distance_targets = self._team_constants
-        inputs[1][:] = actions.ravel()
         evaluator.evaluate()
         terms, errors, in_frame, distances, in_view, rail_errors, _ = self._team_outputs
         framing_errors = errors + unframed

@@ -279,3 +279,23 @@ void cinema_walkers(int64_t n, const int64_t* tables, const double* times, const
         }
     }
 }
+
+/* The team's normalised actions (n x 6, raw) clipped to [-1, 1] into `clipped` and scaled by
+   `scale` (6, the model's input scale) into the physical inputs `inputs` (n x 6), as
+   np.minimum(np.maximum(raw, -1), 1) * scale; returns 0, writing nothing, where any raw
+   entry is not finite. */
+int cinema_actions(int64_t n, const double* raw, const double* scale, double* clipped,
+                   double* inputs)
+{
+    for (int64_t i = 0; i < 6 * n; ++i) {
+        if (!isfinite(raw[i])) return 0;
+    }
+    for (int64_t i = 0; i < 6 * n; ++i) {
+        double a = raw[i];
+        double c = a < -1.0 ? -1.0 : a;
+        c = c > 1.0 ? 1.0 : c;
+        clipped[i] = c;
+        inputs[i] = c * scale[i % 6];
+    }
+    return 1;
+}

@@ -7,7 +7,7 @@ rail's frame at theta* (which the reward reuses). A step kernel does exactly tha
 owns, which the env fills in place:
 
 - inputs: `states` (M, 10) and `velocities` (M, 3), the drones' true model-layout states and
-  linear velocities (world); `measurements` (K, 3), the subjects' measured positions (m,
+  linear velocities (world; the env's kernel reads the World's live arrays in place); `measurements` (K, 3), the subjects' measured positions (m,
   world), and `fresh` (K,), 1.0 where a measurement is new since the last step (the env's
   always are; a hardware link's may not be); `own_draws` (M, F, 3), standard normal draws for
   the F noisy own-state fields; `thetas` (M,), every drone's theta* (m), written by the
@@ -16,8 +16,9 @@ owns, which the env fills in place:
   outside the flight volume) from `advance`; the rows returned by `rows` and `points`,
   `tangents` (M, 3) and `lookahead` (M, 3 len(LOOKAHEAD_M)), VirtualRail.frame at theta*.
 
-Before the physics, `ActorReader` reads every actor's position and velocity, the scripted
-walkers' (`WaypointWalker`) in one C call.
+Before the physics, `ActionWriter` clips the team's actions and scales them into the World's
+inputs, and `ActorReader` reads every actor's position and velocity, the scripted walkers'
+(`WaypointWalker`) in one C call.
 
 `NativeStepKernel` runs `step_kernel.c` (three ctypes calls per step); `PythonStepKernel` runs
 the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,11 +113,17 @@ class KernelSetup:
 class _Buffers:
     """The arrays both kernels read and write (see the module docstring)."""
 
-    def __init__(self, setup: KernelSetup) -> None:
+    def __init__(self, setup: KernelSetup,
+                 drones: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         m, k = setup.layout.n_drones, setup.layout.n_subjects
         self.setup = setup
-        self.states = np.zeros((m, STATE_DIM))
-        self.velocities = np.zeros((m, 3))
+        if drones is None:
+            drones = (np.zeros((m, STATE_DIM)), np.zeros((m, 3)))
+        for array, shape in zip(drones, ((m, STATE_DIM), (m, 3)), strict=True):
+            if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != shape:
+                raise ValueError(f"drone states and velocities must be contiguous float64 "
+                                 f"arrays of shapes ({m}, {STATE_DIM}) and ({m}, 3)")
+        self.states, self.velocities = drones
         self.measurements = np.zeros((k, 3))
         self.fresh = np.ones(k)
         self.own_draws = np.zeros((m, len(setup.noisy_fields), 3))
@@ -140,8 +148,9 @@ class _Buffers:
 class PythonStepKernel(_Buffers):
     """The reference: Kalman filter objects, VirtualRail's searches, `observation_rows`."""
 
-    def __init__(self, setup: KernelSetup) -> None:
-        super().__init__(setup)
+    def __init__(self, setup: KernelSetup,
+                 drones: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        super().__init__(setup, drones)
         self._filters: list[ConstantVelocityKalmanFilter] = []
 
     def reset_filters(self) -> None:
@@ -217,6 +226,7 @@ def _library() -> ctypes.CDLL | None:
         ("cinema_advance", None, [address] * 4),
         ("cinema_rows", ctypes.c_int, [address] * 4 + [real]),
         ("cinema_walkers", None, [ctypes.c_int64] + [address] * 5),
+        ("cinema_actions", ctypes.c_int, [ctypes.c_int64] + [address] * 4),
     ):
         function = getattr(loaded, name)
         function.restype = result
@@ -227,8 +237,9 @@ def _library() -> ctypes.CDLL | None:
 class NativeStepKernel(_Buffers):
     """`step_kernel.c` bound to the arrays of one env."""
 
-    def __init__(self, library: ctypes.CDLL, setup: KernelSetup) -> None:
-        super().__init__(setup)
+    def __init__(self, library: ctypes.CDLL, setup: KernelSetup,
+                 drones: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        super().__init__(setup, drones)
         layout = setup.layout
         m, k = layout.n_drones, layout.n_subjects
         s = layout.slices
@@ -313,12 +324,17 @@ class NativeStepKernel(_Buffers):
 StepKernel = PythonStepKernel | NativeStepKernel
 
 
-def make_step_kernel(setup: KernelSetup, native: bool = True) -> StepKernel:
-    """The C kernel for `setup` where its library builds (and `native`), else the Python one."""
+def make_step_kernel(setup: KernelSetup, native: bool = True,
+                     drones: tuple[np.ndarray, np.ndarray] | None = None) -> StepKernel:
+    """The C kernel for `setup` where its library builds (and `native`), else the Python one.
+
+    drones: (M, 10) states and (M, 3) velocities the kernel reads in place as its `states` and
+    `velocities` (kept alive by the caller, such as a World's live arrays); default its own.
+    """
     library = _library() if native else None
     if library is None:
-        return PythonStepKernel(setup)
-    return NativeStepKernel(library, setup)
+        return PythonStepKernel(setup, drones)
+    return NativeStepKernel(library, setup, drones)
 
 
 class ActorReader:
@@ -368,3 +384,40 @@ class ActorReader:
         for k, motion in self._others:
             self._positions[k] = motion.position
             self._velocities[k] = motion.velocity
+
+
+class ActionWriter:
+    """The team's normalised actions, clipped to [-1, 1] and scaled to physical inputs.
+
+    raw, clipped, inputs: (M, 6) contiguous float64 arrays kept alive and in place by the
+    caller: `write` reads `raw` (the actions as given), writes `clipped` and `inputs` =
+    `clipped` * `scale` (the model's input scale, `QuadrotorParams.input_scale`), in one C call
+    where the library builds (and `native`), else with numpy (the same numbers).
+    """
+
+    def __init__(self, scale: np.ndarray, raw: np.ndarray, clipped: np.ndarray,
+                 inputs: np.ndarray, native: bool = True) -> None:
+        for array in (raw, clipped, inputs):
+            if array.dtype != np.float64 or not array.flags.c_contiguous or (
+                array.shape != raw.shape or raw.shape[-1:] != (6,)
+            ):
+                raise ValueError("actions and inputs must be contiguous float64 (M, 6) arrays")
+        self._scale = np.array(scale, dtype=float)
+        self._raw, self._clipped, self._inputs = raw, clipped, inputs
+        self._library = _library() if native else None
+        self._arguments = (
+            len(raw), raw.ctypes.data, self._scale.ctypes.data, clipped.ctypes.data,
+            inputs.ctypes.data,
+        )
+
+    def write(self) -> bool:
+        """Clip and scale `raw`; False, writing nothing, where any entry is not finite."""
+        if self._library is not None:
+            return bool(self._library.cinema_actions(*self._arguments))
+        raw = self._raw
+        # A finite sum means every entry is finite; one that overflows takes the exact test.
+        if not (math.isfinite(raw.sum()) or np.isfinite(raw).all()):
+            return False
+        np.minimum(np.maximum(raw, -1.0, out=self._clipped), 1.0, out=self._clipped)
+        np.multiply(self._clipped, self._scale, out=self._inputs)
+        return True

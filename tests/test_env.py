@@ -200,6 +200,10 @@ def test_bad_actions_are_named() -> None:
         env.step({"drone_0": np.zeros(4)})
     with pytest.raises(ValueError, match="missing action"):
         env.step({})
+    with pytest.raises(ValueError, match="drone_0.*not numeric"):
+        env.step({"drone_0": ["up", 0, 0, 0, 0, 0]})
+    with pytest.raises(ValueError, match="drone_0.*shape"):
+        env.step({"drone_0": None})
     with pytest.raises(ValueError, match="render_mode"):
         CinemaParallelEnv(straight_shot(), render_mode="video")
 

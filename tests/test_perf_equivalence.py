@@ -16,7 +16,7 @@ import pytest
 
 from cinema_env.actors import RandomWalker, WaypointWalker
 from cinema_env.costs import targets_array
-from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams
+from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams, action_to_input
 from cinema_env.observation import (
     LOOKAHEAD_M,
     RAIL_WINDOW_AHEAD_M,
@@ -35,6 +35,7 @@ from cinema_env.sim.inner_loop import (
     InnerLoops,
 )
 from cinema_env.step_kernel import (
+    ActionWriter,
     ActorReader,
     KernelSetup,
     NativeStepKernel,
@@ -400,3 +401,35 @@ def test_native_actor_reader_equals_the_walkers_own_positions() -> None:
         reader.read()
         assert positions.tobytes() == np.array([m.position for m in motions]).tobytes()
         assert velocities.tobytes() == np.array([m.velocity for m in motions]).tobytes()
+
+
+def test_native_action_writer_equals_numpy_clip_and_scale() -> None:
+    """Actions inside, on and beyond the box (signed zeros, +-1, huge values) give the clipped
+    actions and physical inputs of `np.clip` and `action_to_input`, byte for byte, in C and
+    in numpy; any non-finite entry writes nothing and reports it."""
+    rng = np.random.default_rng(5)
+    raw, clipped, inputs = np.zeros((4, 6)), np.zeros((4, 6)), np.zeros((4, 6))
+    writers = {
+        native: ActionWriter(DEFAULT_PARAMS.input_scale, raw, clipped, inputs, native=native)
+        for native in (True, False)
+    }
+    if writers[True]._library is None:
+        pytest.skip("no C compiler: the env clips actions with numpy")
+    specials = np.array([0.0, -0.0, 1.0, -1.0, 1.0 + 1e-16, -1e300, 1e300, 0.999999])
+    for trial in range(200):
+        values = rng.normal(0.0, 0.3 if trial % 2 else 3.0, (4, 6))
+        mask = rng.random((4, 6)) < 0.3
+        values[mask] = rng.choice(specials, mask.sum())
+        expected = np.clip(values, -1.0, 1.0)
+        for writer in writers.values():
+            raw[:] = values
+            assert writer.write()
+            assert clipped.tobytes() == expected.tobytes()
+            assert inputs.tobytes() == action_to_input(expected).tobytes()
+    for bad in (np.nan, np.inf, -np.inf):
+        for writer in writers.values():
+            raw[:] = 0.0
+            raw[2, 3] = bad
+            clipped[:] = inputs[:] = 7.0
+            assert not writer.write()
+            assert (clipped == 7.0).all() and (inputs == 7.0).all()

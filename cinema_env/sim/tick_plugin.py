@@ -93,14 +93,13 @@ class TickPlugin:
     measurements (M*10), commands (M*4), the two loop-state arrays (M*6) and wrenches (M*6)
     are `InnerLoops`' arrays, `gimbals` (M,2) the gimbal angles and `actor_start` (K,3) the
     actors' centres at the start of a step (m, world), all the World's, advanced in place.
-    Owned here and written by every `step`: `positions` (M,3), the drones' base positions
-    (m, world), where their forces are applied; `states` (M,10) their model-layout states (roll,
-    pitch and yaw as pybullet's getEulerFromQuaternion gives them) and `velocities` (M,3) their
-    linear velocities (m/s, world). Filled by the caller before
-    each `step`, also owned here: `inputs` (M,6) the physical inputs (clipped by the plugin),
-    `actor_end` (K,3) the actors' centres at the end of the step (m, world) and
-    `actor_velocities` (K,3) their velocities (m/s, world). All must stay alive and in place
-    while bound.
+    `inputs` (M,6) the physical inputs (clipped by the plugin), `actor_end` (K,3) the actors'
+    centres at the end of the step (m, world) and `actor_velocities` (K,3) their velocities
+    (m/s, world) are the World's too, filled by it before each `step`; `states` (M,10) the
+    drones' model-layout states (roll, pitch and yaw as pybullet's getEulerFromQuaternion gives
+    them) and `velocities` (M,3) their linear velocities (m/s, world), the World's, written by
+    every `step`. Owned here: `positions` (M,3), the drones' base positions (m, world), where
+    their forces are applied. All must stay alive and in place while bound.
     """
 
     def __init__(self, library: ctypes.CDLL, path: Path, slot: int, plugin_id: int) -> None:
@@ -115,11 +114,6 @@ class TickPlugin:
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
         self.positions = np.zeros((0, 3))
-        self.states = np.zeros((0, 10))
-        self.velocities = np.zeros((0, 3))
-        self.inputs = np.zeros((0, 6))
-        self.actor_end = np.zeros((0, 3))
-        self.actor_velocities = np.zeros((0, 3))
         self._bound: tuple[np.ndarray, ...] = ()
         """The World's arrays the plugin writes into, kept alive with it."""
 
@@ -147,23 +141,23 @@ class TickPlugin:
     def bind(self, drone_ids: tuple[int, ...], actor_ids: tuple[int, ...],
              measurements: np.ndarray, commands: np.ndarray,
              states: tuple[np.ndarray, np.ndarray], wrenches: np.ndarray, gimbals: np.ndarray,
-             actor_start: np.ndarray, limits: np.ndarray) -> None:
+             actor_start: np.ndarray, limits: np.ndarray,
+             step_inputs: tuple[np.ndarray, np.ndarray, np.ndarray],
+             outputs: tuple[np.ndarray, np.ndarray]) -> None:
         """Point the plugin at a World's bodies, InnerLoops arrays, gimbal angles and actor
         start positions; `limits` holds u_max (6), the gimbals' low and high bounds (2 each,
-        rad), their rate limit (rad/s) and the physics step (s)."""
+        rad), their rate limit (rad/s) and the physics step (s); `step_inputs` are `inputs`,
+        `actor_end` and `actor_velocities`, `outputs` `states` and `velocities`."""
         m = len(drone_ids)
         self.positions = np.zeros((m, 3))
-        self.states = np.zeros((m, 10))
-        self.velocities = np.zeros((m, 3))
-        self.inputs = np.zeros((m, 6))
-        self.actor_end = np.zeros((len(actor_ids), 3))
-        self.actor_velocities = np.zeros((len(actor_ids), 3))
+        inputs, actor_end, actor_velocities = step_inputs
+        model_states, velocities = outputs
         drones = (ctypes.c_int * max(1, m))(*drone_ids)
         actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
         arrays = [
             measurements, commands, states[0], states[1], wrenches, self.positions,
-            gimbals, self.states, self.velocities, actor_start, limits, self.inputs,
-            self.actor_end, self.actor_velocities,
+            gimbals, model_states, velocities, actor_start, limits, inputs, actor_end,
+            actor_velocities,
         ]
         for array in arrays:
             if array.dtype != np.float64 or not array.flags.c_contiguous:
@@ -178,8 +172,8 @@ class TickPlugin:
 
     def step(self, substeps: int, current: int
              ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:
-        """One control step of `substeps` physics steps (`cinema_tick_run`) from `inputs`,
-        `actor_end` and `actor_velocities`, the actors moving linearly from the bound start,
+        """One control step of `substeps` physics steps (`cinema_tick_run`) from the bound
+        inputs, actor ends and velocities, the actors moving linearly from the bound start,
         with the loop state in array `current`. Returns the array now holding it and the
         contacts as (physics step index, body A, body B, point on A, point on B)."""
         library = self._library

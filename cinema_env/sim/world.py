@@ -154,10 +154,21 @@ class World:
         """Drone centres of mass (m, world) at the last reset or Python-loop read-out (the tick
         plugin keeps its own, in `states`); their orientations and velocities are the rows of
         `self._loops.measurements`."""
-        self._plugin_stepped = False
-        """True when the tick plugin made the last step (its states are current); False after
-        a reset or with the Python loop (drone_states assembles them then)."""
-        self._actor_positions = np.zeros((len(scenario.actors), 3))
+        m, k = len(scenario.drones), len(scenario.actors)
+        self.inputs = np.zeros((m, INPUT_DIM))
+        """(M,6) the physical inputs u of the next `advance()` (clipped to the model's limits
+        there), written in place by the caller; `step` copies its commands here."""
+        self.actor_targets = np.zeros((k, 3))
+        """(K,3) the actor body centres at the end of the next `advance()` (m, world), written
+        in place by the caller; `step` copies its actor positions here."""
+        self.actor_target_velocities = np.zeros((k, 3))
+        """(K,3) the actors' base velocities during the next `advance()` (m/s, world)."""
+        self.live_states = np.zeros((m, STATE_DIM))
+        """(M,10) the drones' model-layout states after the last reset or step, overwritten in
+        place by the next (callers read it, never write it; `drone_states` copies it)."""
+        self.live_velocities = np.zeros((m, 3))
+        """(M,3) the drones' linear velocities (m/s, world), as `live_states`."""
+        self._actor_positions = np.zeros((k, 3))
         """Actor body centres (m, world) at the end of the last step (updated in place)."""
         self._path_fractions = np.arange(1, self._substeps + 1)[:, None, None] / self._substeps
         """(substeps, 1, 1): the fraction of a control step done at the end of each physics
@@ -232,7 +243,8 @@ class World:
                 self._tick.bind(
                     self._drone_ids, self._actor_ids, loops.measurements, loops.commands,
                     loops.state_buffers, loops.wrenches, gimbals.angles, self._actor_positions,
-                    limits,
+                    limits, (self.inputs, self.actor_targets, self.actor_target_velocities),
+                    (self.live_states, self.live_velocities),
                 )
 
     def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
@@ -252,7 +264,6 @@ class World:
             self._build()
         cid = self._cid
         self._positions = []
-        self._plugin_stepped = False
         loops = self._loops
         for j, (uid, x) in enumerate(zip(self._drone_ids, states.tolist(), strict=True)):
             orientation = pb.getQuaternionFromEuler(x[ROLL:YAW + 1])
@@ -273,6 +284,7 @@ class World:
         if self._tick is not None:
             self._tick.positions[:] = self._positions
         self._physics_steps = 0
+        self._write_live_states()
         assert self._collector is not None
         self._collector.pop()
 
@@ -288,22 +300,29 @@ class World:
         move linearly from their previous positions across the physics steps, with
         actor_velocities (K,3) (m/s, world) as their base velocity so contacts see the motion.
         """
+        raw = np.asarray(commands, dtype=float)
+        if raw.shape != self.inputs.shape:
+            raise ValueError(f"commands must have shape {self.inputs.shape}, got {raw.shape}")
+        n_actors = len(self.scenario.actors)
+        end = _actor_rows(actor_positions, n_actors)
+        velocities = _actor_rows(actor_velocities, n_actors)
+        self.inputs[:] = raw
+        self.actor_targets[:] = end
+        self.actor_target_velocities[:] = velocities
+        return self.advance()
+
+    def advance(self) -> StepContacts:
+        """`step` from the inputs already written into `inputs`, `actor_targets` and
+        `actor_target_velocities` (no checks, no copies)."""
         if self._collector is None:
             raise RuntimeError("World.step() called before reset()")
-        raw = np.asarray(commands, dtype=float)
-        if raw.shape != (len(self._drone_ids), INPUT_DIM):
-            raise ValueError(
-                f"commands must have shape ({len(self._drone_ids)}, {INPUT_DIM}), got {raw.shape}"
-            )
-        actor_ids = self._actor_ids
-        end = _actor_rows(actor_positions, len(actor_ids))
-        velocities = _actor_rows(actor_velocities, len(actor_ids))
         tick = self._tick
         if tick is not None:
-            tick.inputs[:] = raw
-            tick.actor_end[:] = end
-            tick.actor_velocities[:] = velocities
             return self._step_in_plugin(tick)
+        actor_ids = self._actor_ids
+        end = self.actor_targets
+        velocities = self.actor_target_velocities
+        raw = self.inputs
         u_max = self._u_max
         u = np.minimum(np.maximum(raw, -u_max), u_max)
         cid = self._cid
@@ -365,6 +384,7 @@ class World:
             if contacts:
                 collector.add(contacts, steps * dt)
         self._physics_steps = steps
+        self._write_live_states()
         return collector.pop()
 
     def _step_in_plugin(self, tick: TickPlugin) -> StepContacts:
@@ -374,7 +394,6 @@ class World:
         first = self._physics_steps
         current, contacts = tick.step(self._substeps, loops.current_state)
         loops.current_state = current
-        self._plugin_stepped = True
         collector = self._collector
         assert collector is not None
         for substep, points in groupby(contacts, key=itemgetter(0)):
@@ -394,22 +413,24 @@ class World:
 
     def drone_states(self) -> np.ndarray:
         """(M,10) model-layout states: position, horizontal velocity (world), roll, pitch, yaw,
-        gimbal pitch and yaw (relative to the body yaw)."""
-        if self._plugin_stepped:
-            assert self._tick is not None
-            return self._tick.states.copy()
+        gimbal pitch and yaw (relative to the body yaw); a copy of `live_states`."""
+        return self.live_states.copy()
+
+    def drone_velocities(self) -> np.ndarray:
+        """(M,3) linear velocities of the drones (m/s, world); a copy of `live_velocities`."""
+        return self.live_velocities.copy()
+
+    def _write_live_states(self) -> None:
+        """`live_states` and `live_velocities` from the Python loop's read-out (the tick
+        plugin writes them itself, with the same numbers)."""
         rows = self._loops.measurements.reshape(-1, MEASUREMENT_SIZE)
-        states = np.empty((len(self._drone_ids), STATE_DIM))
+        states = self.live_states
         states[:, PX : PZ + 1] = self._positions
         states[:, VX : VY + 1] = rows[:, 4:6]
         euler = pb.getEulerFromQuaternion
         states[:, ROLL : YAW + 1] = [euler(q) for q in rows[:, 0:4].tolist()]
         states[:, GIMBAL_PITCH : GIMBAL_YAW + 1] = self._gimbals.angles
-        return states
-
-    def drone_velocities(self) -> np.ndarray:
-        """(M,3) linear velocities of the drones (m/s, world)."""
-        return self._loops.measurements.reshape(-1, MEASUREMENT_SIZE)[:, 4:7].copy()
+        self.live_velocities[:] = rows[:, 4:7]
 
     def _measurement_rows(self) -> list[list[float]]:
         return self._loops.measurements.reshape(-1, MEASUREMENT_SIZE).tolist()
