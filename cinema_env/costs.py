@@ -252,7 +252,17 @@ def stage_cost_terms(
     return image, distance, rail, visibility, effort, total
 
 
-COST_TERM_NAMES = ("image", "distance", "rail", "visibility", "input", "total")
+def cost_terms_dict(
+    image: float, distance: float, rail: float, visibility: float, effort: float, total: float
+) -> dict[str, float]:
+    """The terms `stage_cost_terms` returns, keyed by name (a literal: about three times
+    faster than dict(zip(...)) per drone and step)."""
+    return {"image": image, "distance": distance, "rail": rail, "visibility": visibility,
+            "input": effort, "total": total}
+
+
+COST_TERM_NAMES = tuple(cost_terms_dict(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+"""The names of `stage_cost_terms`' terms, in its order."""
 
 
 def _input_weights(weights: ca.SX) -> ca.SX:

@@ -26,6 +26,7 @@ import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import compress, starmap
 from pathlib import Path
 from typing import Any
 
@@ -36,11 +37,11 @@ from pettingzoo import ParallelEnv
 from cinema_env.actors import ActorMotion, RandomWalker, WaypointWalker
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import (
-    COST_TERM_NAMES,
     DEFAULT_WEIGHTS,
     TARGET_SIZE,
     WEIGHT_SIZE,
     CostWeights,
+    cost_terms_dict,
     targets_array,
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
@@ -62,6 +63,7 @@ from cinema_env.sim.contacts import CollisionEvent
 from cinema_env.step_kernel import (
     ActionWriter,
     ActorReader,
+    KernelInputs,
     KernelSetup,
     StepKernel,
     make_step_kernel,
@@ -260,7 +262,8 @@ class CinemaParallelEnv(ParallelEnv):
         world = self._world
         if self._kernel is None:
             self._kernel = make_step_kernel(
-                self._kernel_setup, drones=(world.live_states, world.live_velocities)
+                self._kernel_setup,
+                inputs=KernelInputs(world.live_states, world.live_velocities, self._subjects_true),
             )
             self._team_evaluator = None  # it reads the kernel's arrays: bind it to the new one
         if self._action_writer is None:
@@ -280,7 +283,7 @@ class CinemaParallelEnv(ParallelEnv):
         world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
-        self._measure_subjects(kernel)
+        self._draw_noise(kernel)
         kernel.reset_filters()
         self._read_drones()
         kernel.thetas[:] = [
@@ -313,7 +316,7 @@ class CinemaParallelEnv(ParallelEnv):
             self._apply_events(time_s)
         kernel = self._kernel
         assert kernel is not None
-        self._measure_subjects(kernel)
+        self._draw_noise(kernel)
         self._read_drones()
         kernel.advance()
         progress = kernel.thetas.tolist()
@@ -323,33 +326,38 @@ class CinemaParallelEnv(ParallelEnv):
         observations = self._observations()
         all_terms, all_metrics = self._team_terms(progress)
         truncated = out_of_time and not crashed
+        agents = self.agents
+        if contacts.events:
+            events: list[tuple[CollisionEvent, ...]] = [
+                contacts.for_drone(i) for i in range(len(agents))
+            ]
+            penalised = [bool(hits) or left for hits, left in zip(events, left_volume, strict=True)]
+        else:
+            events = [()] * len(agents)
+            penalised = left_volume
         penalty = self.weights.collision_penalty
-        events = (
-            [contacts.for_drone(i) for i in range(len(self.possible_agents))]
-            if contacts.events else [()] * len(self.possible_agents)
-        )
-        # Fresh arrays every step (drone_states and drone_velocities copy), never written.
-        states, velocities = self._states, self._velocities
         rewards = {
-            agent: -terms["total"] - (penalty if drone_events or left_volume[i] else 0.0)
-            for i, (agent, terms, drone_events) in enumerate(
-                zip(self.agents, all_terms, events, strict=True)
-            )
+            agent: -terms["total"] - (penalty if hit else 0.0)
+            for agent, terms, hit in zip(agents, all_terms, penalised, strict=True)
         }
-        terminations = dict.fromkeys(self.agents, crashed)
-        truncations = dict.fromkeys(self.agents, truncated)
+        terminations = dict.fromkeys(agents, crashed)
+        truncations = dict.fromkeys(agents, truncated)
+        # Rows of fresh arrays every step (drone_states and drone_velocities copy), never written.
         infos = {
             agent: {
-                "costs": all_terms[i],
-                "metrics": all_metrics[i],
-                "collisions": events[i],
-                "left_volume": left_volume[i],
-                "true_state": states[i],
-                "true_velocity": velocities[i],
+                "costs": terms,
+                "metrics": metrics,
+                "collisions": hits,
+                "left_volume": left,
+                "true_state": state,
+                "true_velocity": velocity,
                 "time_s": time_s,
                 "TimeLimit.truncated": truncated,
             }
-            for i, agent in enumerate(self.agents)
+            for agent, terms, metrics, hits, left, state, velocity in zip(
+                agents, all_terms, all_metrics, events, left_volume, self._states,
+                self._velocities, strict=True,
+            )
         }
         if crashed or out_of_time:
             self.agents = []
@@ -502,18 +510,13 @@ class CinemaParallelEnv(ParallelEnv):
             )
         self._actor_reader.read()
 
-    def _measure_subjects(self, kernel: StepKernel) -> None:
-        """The step kernel's measurements (K, 3): mocap-like measurements of the actors' true
-        positions (m, world), one draw of the noise for all (the same numbers as one draw of
-        3 per actor, in actor order)."""
-        std = self.scenario.sensor_noise.actor_position_std_m
-        if std > 0:
-            np.add(
-                self._subjects_true, self._rng.normal(0.0, std, size=self._subjects_true.shape),
-                out=kernel.measurements,
-            )
-        else:
-            kernel.measurements[:] = self._subjects_true
+    def _draw_noise(self, kernel: StepKernel) -> None:
+        """The step's sensor noise draws, in one call: mocap-like noise on the actors' true
+        positions (the kernel's measurements), then the drones' own-state noise (one draw per
+        noisy field and drone, in the order drone 0 position, velocity, attitude, drone 1
+        position, ...; the fields without noise draw nothing)."""
+        if kernel.draws.size:
+            self._rng.standard_normal(out=kernel.draws)
 
     def _read_drones(self) -> None:
         """Fresh copies of the drones' true states and velocities (the step kernel and the
@@ -584,7 +587,7 @@ class CinemaParallelEnv(ParallelEnv):
         subject_distances = distances.copy()
         distance_errors = (subject_distances - distance_targets) + unframed
         # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zips).
-        all_terms = [dict(zip(COST_TERM_NAMES, row, strict=False)) for row in terms.tolist()]
+        all_terms = list(starmap(cost_terms_dict, terms.tolist()))
         all_metrics = [
             {
                 "framing_error_px": framing_error,
@@ -595,9 +598,7 @@ class CinemaParallelEnv(ParallelEnv):
                 "lag_error_m": lag,
                 "progress_m": theta,
                 "rail_length_m": shot.rail.length,
-                "drones_in_view": [
-                    name for name, seen in zip(names, view, strict=False) if seen
-                ],
+                "drones_in_view": list(compress(names, view)),
             }
             for framing_error, framed, distance_error, distance, (lag, contour), theta, shot,
             names, view in zip(
@@ -609,15 +610,10 @@ class CinemaParallelEnv(ParallelEnv):
         return all_terms, all_metrics
 
     def _observations(self) -> dict[str, np.ndarray]:
-        """Every drone's observation at its theta*, with the sensor noise: one draw per noisy
-        own-state field and drone, in the order drone 0 position, velocity, attitude, drone 1
-        position, ... (the fields without noise draw nothing)."""
+        """Every drone's observation at its theta*, with the sensor noise drawn before."""
         kernel = self._kernel
         assert kernel is not None
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
-        draws = kernel.own_draws
-        if draws.shape[1]:
-            draws[:] = self._rng.standard_normal(draws.shape)
         return dict(zip(self.possible_agents, kernel.rows(remaining), strict=True))
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:

@@ -22,14 +22,15 @@ enum {
 };
 enum {
     B_STATES, B_VELOCITIES, B_MEASUREMENTS, B_FRESH, B_FILTER_STATES, B_FILTER_COVARIANCES,
-    B_DRAWS, B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS, B_STEP, B_BETAS,
+    B_DRAWS, B_SUBJECT_DRAWS, B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS, B_STEP, B_BETAS,
     B_PARAMS, B_FRAMING, B_AHEAD, B_RELATIVE, B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS,
     B_WINDOWS, B_STALE, B_BUFFERS_SIZE
 };
 /* B_CONSTANTS: the filters' q = sigma_a^2, r = sigma_m^2 and initial velocity variance; the
-   theta* search window and sample spacing (m); the solver-window quantum (m). B_STEP: the time
-   step dt (s) of the next advance and dt^2, dt^3, dt^4 as Python's ** gives them. */
-enum { K_Q, K_R, K_V0, K_WINDOW, K_SPACING, K_QUANTUM, K_CONSTANTS_SIZE };
+   theta* search window and sample spacing (m); the solver-window quantum (m); the std (m) of
+   the simulated noise added to the measurements (0: none). B_STEP: the time step dt (s) of the
+   next advance and dt^2, dt^3, dt^4 as Python's ** gives them. */
+enum { K_Q, K_R, K_V0, K_WINDOW, K_SPACING, K_QUANTUM, K_SUBJECT_NOISE, K_CONSTANTS_SIZE };
 enum { D_DT, D_DT2, D_DT3, D_DT4, D_STEP_SIZE };
 /* Per drone its rail: the addresses of the tables VirtualRail keeps for the C theta*
    (samples (n, 3), knots (n,), Newton coefficients (n - 1, 21)) and the sample count n, in
@@ -61,6 +62,17 @@ static void rail_point(const int64_t* table, const double* scalars, double theta
     }
 }
 
+/* Subject s's measurement (3): its row of B_MEASUREMENTS plus the simulated noise, std times
+   its standard normal draws as numpy's Generator.normal(0, std) makes it (0 + std z). */
+static void measured(double* const* buffers, int s, double* z)
+{
+    const double* m = buffers[B_MEASUREMENTS] + 3 * s;
+    double std = buffers[B_CONSTANTS][K_SUBJECT_NOISE];
+    for (int c = 0; c < 3; ++c) {
+        z[c] = std > 0.0 ? m[c] + (0.0 + std * buffers[B_SUBJECT_DRAWS][3 * s + c]) : m[c];
+    }
+}
+
 /* The filters' first update: position = measurement, velocity 0, covariance diag(r, v0). */
 void cinema_reset_filters(const int64_t* config, double* const* buffers)
 {
@@ -68,8 +80,10 @@ void cinema_reset_filters(const int64_t* config, double* const* buffers)
     for (int s = 0; s < config[C_SUBJECTS]; ++s) {
         double* x = buffers[B_FILTER_STATES] + 6 * s;
         double* p = buffers[B_FILTER_COVARIANCES] + 3 * s;
+        double z[3];
+        measured(buffers, s, z);
         for (int c = 0; c < 3; ++c) {
-            x[c] = buffers[B_MEASUREMENTS][3 * s + c];
+            x[c] = z[c];
             x[3 + c] = 0.0;
         }
         p[0] = k[K_R];
@@ -90,7 +104,6 @@ void cinema_advance(const int64_t* config, double* const* buffers, const int64_t
     for (int s = 0; s < config[C_SUBJECTS]; ++s) {
         double* x = buffers[B_FILTER_STATES] + 6 * s;
         double* p = buffers[B_FILTER_COVARIANCES] + 3 * s;
-        const double* z = buffers[B_MEASUREMENTS] + 3 * s;
         for (int c = 0; c < 3; ++c) x[c] = x[c] + dt * x[3 + c];
         double pp = p[0], pv = p[1], vv = p[2];
         pp = pp + 2 * dt * pv + dt * dt * vv + q * step[D_DT4] / 4;
@@ -102,6 +115,8 @@ void cinema_advance(const int64_t* config, double* const* buffers, const int64_t
             p[2] = vv;
             continue;
         }
+        double z[3];
+        measured(buffers, s, z);
         double sum = pp + r;
         double k_p = pp / sum, k_v = pv / sum;
         for (int c = 0; c < 3; ++c) {

@@ -4,14 +4,18 @@ Per control step the env needs, after `World.step`: every subject's Kalman estim
 noisy measurement; every drone's theta* (searched near the previous one), its rate and whether
 it left the flight volume; every drone's observation row (`cinema_env.observation`) and its
 rail's frame at theta* (which the reward reuses). A step kernel does exactly that on arrays it
-owns, which the env fills in place:
+owns or reads in place:
 
 - inputs: `states` (M, 10) and `velocities` (M, 3), the drones' true model-layout states and
-  linear velocities (world; the env's kernel reads the World's live arrays in place); `measurements` (K, 3), the subjects' measured positions (m,
-  world), and `fresh` (K,), 1.0 where a measurement is new since the last step (the env's
-  always are; a hardware link's may not be); `own_draws` (M, F, 3), standard normal draws for
-  the F noisy own-state fields; `thetas` (M,), every drone's theta* (m), written by the
-  caller at a reset or a rail change;
+  linear velocities (world); `measurements` (K, 3), the subjects' measured positions (m,
+  world), or their true positions to which the kernel adds simulated noise
+  (`KernelSetup.subject_noise_std_m` times `subject_draws`); `fresh` (K,), 1.0 where a
+  measurement is new since the last step (the env's always are; a hardware link's may not
+  be); `draws`, every standard normal draw of a step: `subject_draws` (K, 3) where the
+  subjects' noise is simulated, then `own_draws` (M, F, 3) for the F noisy own-state fields;
+  `thetas` (M,), every drone's theta* (m), written by the caller at a reset or a rail change.
+  The kernel owns these arrays, or reads the caller's (`KernelInputs`: the env gives the
+  World's live drone states and actor positions) in place;
 - outputs: `thetas`, `theta_dots` (M,) (m/s) and `left_volume` (M,) (1.0 where the drone is
   outside the flight volume) from `advance`; the rows returned by `rows` and `points`,
   `tangents` (M, 3) and `lookahead` (M, 3 len(LOOKAHEAD_M)), VirtualRail.frame at theta*.
@@ -63,9 +67,9 @@ _CONFIG = (
 """The integer table's entries, in the order of the C code's C_* enum."""
 _BUFFERS = (
     "states", "velocities", "measurements", "fresh", "filter_states", "filter_covariances",
-    "own_draws", "noise", "thetas", "theta_dots", "left_volume", "volume", "constants", "step",
-    "betas", "params", "framing", "ahead", "relative", "points", "tangents", "lookahead",
-    "rows", "windows", "stale",
+    "own_draws", "subject_draws", "noise", "thetas", "theta_dots", "left_volume", "volume",
+    "constants", "step", "betas", "params", "framing", "ahead", "relative", "points",
+    "tangents", "lookahead", "rows", "windows", "stale",
 )
 """The buffer table's arrays, in the order of the C code's B_* enum."""
 
@@ -78,7 +82,8 @@ class KernelSetup:
     volume's corners (m, world). noisy_fields: (field, std) per noisy own-state field (0
     position m, 1 velocity m/s, 2 attitude rad), in draw order. measurement_std_m: the
     subjects' measurement noise the filters assume. control_dt_s: the control step (s), the
-    default time step of `advance`.
+    default time step of `advance`. subject_noise_std_m: the std (m) of the simulated
+    measurement noise the kernel adds to `measurements` (0: they are measured already).
     """
 
     layout: ObservationLayout
@@ -87,12 +92,14 @@ class KernelSetup:
     noisy_fields: tuple[tuple[int, float], ...]
     measurement_std_m: float
     control_dt_s: float
+    subject_noise_std_m: float = 0.0
 
     @classmethod
-    def for_scenario(cls, scenario: Scenario, own_state_noise: bool = True) -> KernelSetup:
-        """The setup of `scenario`'s drones and subjects: its flight volume, its own-state
-        noise (none with `own_state_noise` False, as for measured states), filters assuming its
-        subject measurement noise (at least 1 mm) and its control step."""
+    def for_scenario(cls, scenario: Scenario, simulated_noise: bool = True) -> KernelSetup:
+        """The setup of `scenario`'s drones and subjects: its flight volume, its own-state and
+        subject measurement noise (none with `simulated_noise` False, as for measured states
+        and positions), filters assuming its subject measurement noise (at least 1 mm) and its
+        control step."""
         noise = scenario.sensor_noise
         stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
         volume = scenario.flight_volume
@@ -101,8 +108,9 @@ class KernelSetup:
         return cls(
             ObservationLayout(len(scenario.actors), len(scenario.drones)),
             (low[0], low[1], low[2]), (high[0], high[1], high[2]),
-            tuple((f, float(std)) for f, std in enumerate(stds) if std > 0 and own_state_noise),
+            tuple((f, float(std)) for f, std in enumerate(stds) if std > 0 and simulated_noise),
             max(noise.actor_position_std_m, 1e-3), 1.0 / scenario.control_hz,
+            float(noise.actor_position_std_m) if simulated_noise else 0.0,
         )
 
     def filter(self) -> ConstantVelocityKalmanFilter:
@@ -110,23 +118,44 @@ class KernelSetup:
         return ConstantVelocityKalmanFilter(measurement_std_m=self.measurement_std_m)
 
 
+@dataclass(frozen=True)
+class KernelInputs:
+    """Arrays a step kernel reads in place instead of its own (each kept alive by the caller):
+    `states` (M, 10), `velocities` (M, 3) (such as a World's live arrays) and `measurements`
+    (K, 3) (such as the World's actor targets: the true positions, which the kernel's simulated
+    noise turns into measurements)."""
+
+    states: np.ndarray | None = None
+    velocities: np.ndarray | None = None
+    measurements: np.ndarray | None = None
+
+
+def _input_array(given: np.ndarray | None, shape: tuple[int, int], name: str) -> np.ndarray:
+    if given is None:
+        return np.zeros(shape)
+    if given.dtype != np.float64 or not given.flags.c_contiguous or given.shape != shape:
+        raise ValueError(f"{name} must be a contiguous float64 array of shape {shape}, got "
+                         f"{given.dtype} {given.shape}")
+    return given
+
+
 class _Buffers:
     """The arrays both kernels read and write (see the module docstring)."""
 
-    def __init__(self, setup: KernelSetup,
-                 drones: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    def __init__(self, setup: KernelSetup, inputs: KernelInputs | None = None) -> None:
         m, k = setup.layout.n_drones, setup.layout.n_subjects
         self.setup = setup
-        if drones is None:
-            drones = (np.zeros((m, STATE_DIM)), np.zeros((m, 3)))
-        for array, shape in zip(drones, ((m, STATE_DIM), (m, 3)), strict=True):
-            if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != shape:
-                raise ValueError(f"drone states and velocities must be contiguous float64 "
-                                 f"arrays of shapes ({m}, {STATE_DIM}) and ({m}, 3)")
-        self.states, self.velocities = drones
-        self.measurements = np.zeros((k, 3))
+        given = inputs or KernelInputs()
+        self.states = _input_array(given.states, (m, STATE_DIM), "states")
+        self.velocities = _input_array(given.velocities, (m, 3), "velocities")
+        self.measurements = _input_array(given.measurements, (k, 3), "measurements")
         self.fresh = np.ones(k)
-        self.own_draws = np.zeros((m, len(setup.noisy_fields), 3))
+        noisy_subjects = k if setup.subject_noise_std_m > 0 else 0
+        self.draws = np.zeros(3 * noisy_subjects + 3 * m * len(setup.noisy_fields))
+        """Every standard normal draw of a step, filled by the caller in one go: the subjects'
+        measurement noise (`subject_draws`), then the own-state noise (`own_draws`)."""
+        self.subject_draws = self.draws[: 3 * noisy_subjects].reshape(noisy_subjects, 3)
+        self.own_draws = self.draws[3 * noisy_subjects :].reshape(m, len(setup.noisy_fields), 3)
         self.thetas = np.zeros(m)
         self.theta_dots = np.zeros(m)
         self.left_volume = np.zeros(m)
@@ -148,23 +177,30 @@ class _Buffers:
 class PythonStepKernel(_Buffers):
     """The reference: Kalman filter objects, VirtualRail's searches, `observation_rows`."""
 
-    def __init__(self, setup: KernelSetup,
-                 drones: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        super().__init__(setup, drones)
+    def __init__(self, setup: KernelSetup, inputs: KernelInputs | None = None) -> None:
+        super().__init__(setup, inputs)
         self._filters: list[ConstantVelocityKalmanFilter] = []
 
     def reset_filters(self) -> None:
-        """New filters, initialised on `measurements`."""
+        """New filters, initialised on `measurements` (with the simulated noise)."""
         self._filters = [self.setup.filter() for _ in range(len(self.measurements))]
-        for kf, z in zip(self._filters, self.measurements, strict=True):
+        for kf, z in zip(self._filters, self._measured(), strict=True):
             kf.update(z)
+
+    def _measured(self) -> np.ndarray:
+        """`measurements` plus `subject_noise_std_m` times `subject_draws` (as numpy's
+        Generator.normal(0, std) draws its noise: 0 + std z)."""
+        std = self.setup.subject_noise_std_m
+        if std > 0:
+            return self.measurements + (0.0 + std * self.subject_draws)
+        return self.measurements
 
     def advance(self, dt_s: float | None = None) -> None:
         """A step of `dt_s` seconds (default: the setup's control step): filters predict and
         update on the fresh `measurements`; theta*, its rate (0 for a zero step), the volume
         test."""
         dt = self.setup.control_dt_s if dt_s is None else dt_s
-        for kf, z, fresh in zip(self._filters, self.measurements, self.fresh, strict=True):
+        for kf, z, fresh in zip(self._filters, self._measured(), self.fresh, strict=True):
             kf.predict(dt)
             if fresh:
                 kf.update(z)
@@ -238,8 +274,8 @@ class NativeStepKernel(_Buffers):
     """`step_kernel.c` bound to the arrays of one env."""
 
     def __init__(self, library: ctypes.CDLL, setup: KernelSetup,
-                 drones: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        super().__init__(setup, drones)
+                 inputs: KernelInputs | None = None) -> None:
+        super().__init__(setup, inputs)
         layout = setup.layout
         m, k = layout.n_drones, layout.n_subjects
         s = layout.slices
@@ -258,6 +294,7 @@ class NativeStepKernel(_Buffers):
             "measurements": self.measurements, "fresh": self.fresh,
             "filter_states": np.zeros((k, 6)),
             "filter_covariances": np.zeros((k, 3)), "own_draws": self.own_draws,
+            "subject_draws": self.subject_draws,
             "noise": np.array(setup.noisy_fields, dtype=float).reshape(-1, 2),
             "thetas": self.thetas, "theta_dots": self.theta_dots,
             "left_volume": self.left_volume,
@@ -265,7 +302,7 @@ class NativeStepKernel(_Buffers):
             "constants": np.array([
                 template.process_accel_std_m_s2**2, template.measurement_std_m**2,
                 template.initial_velocity_std_m_s**2, THETA_SEARCH_WINDOW_M, SAMPLE_SPACING_M,
-                WINDOW_QUANTUM_M,
+                WINDOW_QUANTUM_M, setup.subject_noise_std_m,
             ]),
             "step": self._step,
             "betas": self.betas, "params": self._params, "framing": self.framing,
@@ -325,16 +362,13 @@ StepKernel = PythonStepKernel | NativeStepKernel
 
 
 def make_step_kernel(setup: KernelSetup, native: bool = True,
-                     drones: tuple[np.ndarray, np.ndarray] | None = None) -> StepKernel:
-    """The C kernel for `setup` where its library builds (and `native`), else the Python one.
-
-    drones: (M, 10) states and (M, 3) velocities the kernel reads in place as its `states` and
-    `velocities` (kept alive by the caller, such as a World's live arrays); default its own.
-    """
+                     inputs: KernelInputs | None = None) -> StepKernel:
+    """The C kernel for `setup` where its library builds (and `native`), else the Python one;
+    reading `inputs`' arrays in place where given."""
     library = _library() if native else None
     if library is None:
-        return PythonStepKernel(setup, drones)
-    return NativeStepKernel(library, setup, drones)
+        return PythonStepKernel(setup, inputs)
+    return NativeStepKernel(library, setup, inputs)
 
 
 class ActorReader:

@@ -313,15 +313,18 @@ def test_batched_observations_match_the_field_by_field_reference() -> None:
         np.testing.assert_allclose(row, expected, rtol=1e-6, atol=1e-6)
 
 
-def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
-    """step_kernel.c against the Python kernel (Kalman filters, theta*, its rate, the volume
-    test, observation rows with own-state noise, rail frames): three drones on three rails
+@pytest.mark.parametrize("subject_noise_std_m", [0.0, 0.03])
+def test_native_step_kernel_equals_the_python_one_bit_for_bit(subject_noise_std_m: float) -> None:
+    """step_kernel.c against the Python kernel (Kalman filters, with and without simulated
+    measurement noise, theta*, its rate, the volume test, observation rows with own-state
+    noise, rail frames): three drones on three rails
     (theta* before and past the ends, solver windows refitted as theta* moves, a rail change),
     two subjects with missing measurements, steps of varying length (zero included), zero and
     negative-zero positions, drones outside the volume; 300 steps, every byte equal."""
     layout = ObservationLayout(n_subjects=2, n_drones=3)
     setup = KernelSetup(
-        layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((0, 0.05), (2, 0.01)), 0.02, 1.0 / 30.0
+        layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((0, 0.05), (2, 0.01)), 0.02, 1.0 / 30.0,
+        subject_noise_std_m,
     )
     native = make_step_kernel(setup)
     if not isinstance(native, NativeStepKernel):
@@ -337,9 +340,12 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
     framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
     framing_rows = [framing_row(targets_array(framing, 2))] * 3
     subjects = rng.normal(0.0, 2.0, (2, 3))
+    assert native.draws.size == (6 if subject_noise_std_m else 0) + 18
+    first_draws = rng.standard_normal(native.draws.size)
     for kernel in (native, python):
         kernel.set_shots(rails, [0.0, 1.0, 2.0], framing_rows)
         kernel.measurements[:] = subjects
+        kernel.draws[:] = first_draws
         kernel.reset_filters()
         kernel.thetas[:] = [0.0, 3.0, rails[2].length]
     theta = np.array([0.0, 3.0, rails[2].length])
@@ -357,7 +363,7 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
         states = np.concatenate([positions, rng.normal(0.0, 1.0, (3, 7))], axis=1)
         subjects += rng.normal(0.0, 0.05, subjects.shape)
         velocities = rng.normal(0.0, 1.0, (3, 3))
-        draws = rng.standard_normal((3, 2, 3))
+        draws = rng.standard_normal(native.draws.size)
         fresh = (rng.uniform(size=2) > 0.3).astype(float)
         dt = (None, 0.05, 0.0, None)[step % 4]
         for kernel in (native, python):
@@ -365,7 +371,7 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit() -> None:
             kernel.velocities[:] = velocities
             kernel.measurements[:] = subjects
             kernel.fresh[:] = fresh
-            kernel.own_draws[:] = draws
+            kernel.draws[:] = draws
             kernel.advance(dt)
         for name in ("thetas", "theta_dots", "left_volume"):
             assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name

@@ -41,7 +41,7 @@ class ShotObserver:
         self.layout = ObservationLayout(len(scenario.actors), len(scenario.drones))
         self.time_s = 0.0
         self.shots: list[LiveShot] = []
-        self._kernel = make_step_kernel(KernelSetup.for_scenario(scenario, own_state_noise=False))
+        self._kernel = make_step_kernel(KernelSetup.for_scenario(scenario, simulated_noise=False))
         self._events: list[RailChange | FramingChange | BetaChange] = []
 
     @property
