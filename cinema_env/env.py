@@ -191,6 +191,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = np.zeros((n_drones, 3))
         self._raw_actions = np.zeros((n_drones, 6))
         """The actions as given (M,6), stacked for the action writer."""
+        self._raw_rows = list(self._raw_actions)
+        """Its rows, as views made once."""
         self._actions = np.zeros((n_drones, 6))
         """The clipped normalised actions (M,6) of the last step (read by the reward)."""
         self._action_writer: ActionWriter | None = None
@@ -318,12 +320,11 @@ class CinemaParallelEnv(ParallelEnv):
         assert kernel is not None
         self._draw_noise(kernel)
         self._read_drones()
-        kernel.advance()
+        observations = self._observations(advance=True)
         progress = kernel.thetas.tolist()
-        left_volume = (kernel.left_volume != 0.0).tolist()
+        left_volume = [flag != 0.0 for flag in kernel.left_volume.tolist()]
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
-        observations = self._observations()
         all_terms, all_metrics = self._team_terms(progress)
         truncated = out_of_time and not crashed
         agents = self.agents
@@ -375,11 +376,12 @@ class CinemaParallelEnv(ParallelEnv):
         state["_kernel"] = None
         state["_actor_reader"] = None
         state["_action_writer"] = None
-        del state["_subjects_true"], state["_subject_velocities"]
+        del state["_subjects_true"], state["_subject_velocities"], state["_raw_rows"]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        self._raw_rows = list(self._raw_actions)
         self._subjects_true = self._world.actor_targets
         self._subject_velocities = self._world.actor_target_velocities
 
@@ -462,13 +464,16 @@ class CinemaParallelEnv(ParallelEnv):
         assert writer is not None
         if len(actions) == len(self.possible_agents) and self.agents == self.possible_agents:
             try:
-                stacked = np.array([actions[a] for a in self.possible_agents], dtype=float)
-            except (KeyError, ValueError, TypeError):
-                stacked = None
-            if stacked is not None and stacked.shape == self._raw_actions.shape:
-                self._raw_actions[:] = stacked
-                if writer.write():
-                    return
+                for row, agent in zip(self._raw_rows, self.possible_agents, strict=True):
+                    action = actions[agent]
+                    if action.shape != (6,):  # (no broadcasting of other shapes into the row)
+                        break
+                    row[:] = action
+                else:
+                    if writer.write():
+                        return
+            except (KeyError, AttributeError, ValueError, TypeError):
+                pass
         self._raw_actions[:] = self._checked_actions(actions)
         writer.write()
 
@@ -604,17 +609,19 @@ class CinemaParallelEnv(ParallelEnv):
             names, view in zip(
                 framing_errors, in_frame != 0, distance_errors, subject_distances,
                 rail_errors.tolist(), progress, shots, self._other_names,
-                (in_view != 0).tolist(), strict=False,
+                in_view.tolist(), strict=False,
             )
         ]
         return all_terms, all_metrics
 
-    def _observations(self) -> dict[str, np.ndarray]:
-        """Every drone's observation at its theta*, with the sensor noise drawn before."""
+    def _observations(self, advance: bool = False) -> dict[str, np.ndarray]:
+        """Every drone's observation at its theta*, with the sensor noise drawn before; with
+        `advance`, the step kernel's control step first (filters, theta*, volume test)."""
         kernel = self._kernel
         assert kernel is not None
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
-        return dict(zip(self.possible_agents, kernel.rows(remaining), strict=True))
+        rows = kernel.advance_and_rows(remaining) if advance else kernel.rows(remaining)
+        return dict(zip(self.possible_agents, rows, strict=True))
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:
     """The PettingZoo parallel env (PettingZoo module convention)."""

@@ -22,8 +22,8 @@ enum {
 };
 enum {
     B_STATES, B_VELOCITIES, B_MEASUREMENTS, B_FRESH, B_FILTER_STATES, B_FILTER_COVARIANCES,
-    B_DRAWS, B_SUBJECT_DRAWS, B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS, B_STEP, B_BETAS,
-    B_PARAMS, B_FRAMING, B_AHEAD, B_RELATIVE, B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS,
+    B_DRAWS, B_SUBJECT_DRAWS, B_NOISE, B_THETAS, B_THETA_DOTS, B_LEFT, B_VOLUME, B_CONSTANTS,
+    B_STEP, B_BETAS, B_PARAMS, B_FRAMING, B_AHEAD, B_RELATIVE, B_POINTS, B_TANGENTS, B_LOOKAHEAD, B_ROWS,
     B_WINDOWS, B_STALE, B_BUFFERS_SIZE
 };
 /* B_CONSTANTS: the filters' q = sigma_a^2, r = sigma_m^2 and initial velocity variance; the
@@ -251,6 +251,14 @@ int cinema_rows(const int64_t* config, double* const* buffers, const int64_t* ta
         for (int k = 0; k < size; ++k) rows[size * j + k] = (float)row[k];
     }
     return 0;
+}
+
+/* cinema_advance, then cinema_rows (returning what it returns): a control step in one call. */
+int cinema_step(const int64_t* config, double* const* buffers, const int64_t* tables,
+                const double* scalars, double time_remaining_s)
+{
+    cinema_advance(config, buffers, tables, scalars);
+    return cinema_rows(config, buffers, tables, scalars, time_remaining_s);
 }
 
 /* Scripted walkers (WaypointWalker.position and velocity): walker i's phase table

@@ -24,7 +24,7 @@ Before the physics, `ActionWriter` clips the team's actions and scales them into
 inputs, and `ActorReader` reads every actor's position and velocity, the scripted walkers'
 (`WaypointWalker`) in one C call.
 
-`NativeStepKernel` runs `step_kernel.c` (three ctypes calls per step); `PythonStepKernel` runs
+`NativeStepKernel` runs `step_kernel.c` (one ctypes call per step); `PythonStepKernel` runs
 the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
 `observation_rows`). Both give the same numbers (tests/test_perf_equivalence.py compares
 them); `make_step_kernel` picks the C one where its library builds. The env and the hardware
@@ -220,6 +220,11 @@ class PythonStepKernel(_Buffers):
             for x, y, z in positions.tolist()
         ]
 
+    def advance_and_rows(self, time_remaining_s: float) -> np.ndarray:
+        """`advance()` by the control step, then `rows(time_remaining_s)` (one C call)."""
+        self.advance()
+        return self.rows(time_remaining_s)
+
     def rows(self, time_remaining_s: float) -> np.ndarray:
         """Every drone's float32 observation (M, size) at `thetas`, a new array; fills the
         rail frames."""
@@ -261,6 +266,7 @@ def _library() -> ctypes.CDLL | None:
         ("cinema_reset_filters", None, [address] * 2),
         ("cinema_advance", None, [address] * 4),
         ("cinema_rows", ctypes.c_int, [address] * 4 + [real]),
+        ("cinema_step", ctypes.c_int, [address] * 4 + [real]),
         ("cinema_walkers", None, [ctypes.c_int64] + [address] * 5),
         ("cinema_actions", ctypes.c_int, [ctypes.c_int64] + [address] * 4),
     ):
@@ -341,20 +347,36 @@ class NativeStepKernel(_Buffers):
         self._library.cinema_reset_filters(*self._addresses[:2])
 
     def advance(self, dt_s: float | None = None) -> None:
+        self._set_step(dt_s)
+        self._library.cinema_advance(*self._addresses)
+
+    def rows(self, time_remaining_s: float) -> np.ndarray:
+        return self._rows_after(
+            self._library.cinema_rows(*self._addresses, time_remaining_s), time_remaining_s
+        )
+
+    def advance_and_rows(self, time_remaining_s: float) -> np.ndarray:
+        self._set_step(None)
+        return self._rows_after(
+            self._library.cinema_step(*self._addresses, time_remaining_s), time_remaining_s
+        )
+
+    def _set_step(self, dt_s: float | None) -> None:
         dt = self.setup.control_dt_s if dt_s is None else dt_s
         if dt != self._step_dt:
             self._step[:] = (dt, dt**2, dt**3, dt**4)
             self._step_dt = dt
-        self._library.cinema_advance(*self._addresses)
 
-    def rows(self, time_remaining_s: float) -> np.ndarray:
-        library = self._library
-        while library.cinema_rows(*self._addresses, time_remaining_s):
+    def _rows_after(self, stale: int, time_remaining_s: float) -> np.ndarray:
+        """The rows, once the drones `cinema_rows` found stale (`stale` of them) have their
+        solver windows refitted and the rows made."""
+        while stale:
             for j in np.flatnonzero(self._stale).tolist():
                 self._params[j] = self.rails[j].solver_parameters(
                     float(self.thetas[j]), RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M
                 )
             self._stale[:] = 0.0
+            stale = self._library.cinema_rows(*self._addresses, time_remaining_s)
         return self._rows.copy()
 
 
