@@ -208,8 +208,9 @@ class CinemaParallelEnv(ParallelEnv):
         builds: `cinema_env.step_kernel`)."""
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
-        self._team_constants: tuple[np.ndarray, ...] | None = None
-        """Every shot's NaN-where-unframed mask and distance targets (M, K), with the
+        self._team_constants: np.ndarray | None = None
+        """(M, 3, K): NaN where a shot does not frame a subject in its framing and distance
+        error rows, 0 elsewhere (added to the evaluator's subject metrics), with the
         evaluator's inputs of targets, weights and betas written; None after an edit."""
         self._other_names = [
             [agent for j, agent in enumerate(self.possible_agents) if j != i]
@@ -567,30 +568,29 @@ class CinemaParallelEnv(ParallelEnv):
                 (5, kernel.points), (6, kernel.tangents),
             ):
                 self._team_evaluator.bind_input(index, array)
-            # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows).
+            # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows);
+            # the subject metrics' column is three rows of K.
             self._team_outputs = tuple(
-                value.reshape(m, -1) if value.size else value.reshape(m, 0)
-                for value in self._team_evaluator.outputs
+                value.reshape(m, 3, k) if index == 1
+                else value.reshape(m, -1) if value.size else value.reshape(m, 0)
+                for index, value in enumerate(self._team_evaluator.outputs)
             )
             self._team_constants = None
         evaluator = self._team_evaluator
         inputs = evaluator.inputs
         if self._team_constants is None:
-            framed = np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, k)
-            self._team_constants = (
-                np.where(framed, 0.0, np.nan),
-                np.array([shot.targets[2] for shot in shots]).reshape(m, k),
-            )
+            framed = np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, 1, k)
+            distances_row = (np.arange(3) == 2)[:, None]
+            self._team_constants = np.where(framed | distances_row, 0.0, np.nan)
             inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]
-        # NaN where a subject is not framed, 0 elsewhere: added to errors that are never -0.
-        unframed, distance_targets = self._team_constants
         evaluator.evaluate()
-        terms, errors, in_frame, distances, in_view, rail_errors, _ = self._team_outputs
-        framing_errors = errors + unframed
-        subject_distances = distances.copy()
-        distance_errors = (subject_distances - distance_targets) + unframed
+        terms, subject_metrics, in_frame, in_view, rail_errors, _ = self._team_outputs
+        # A fresh array each step; NaN where not framed, the numbers (never -0) elsewhere.
+        framing_errors, distance_errors, subject_distances = (
+            subject_metrics + self._team_constants
+        ).transpose(1, 0, 2)
         # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zips).
         all_terms = list(starmap(cost_terms_dict, terms.tolist()))
         all_metrics = [
