@@ -296,7 +296,7 @@ class CinemaParallelEnv(ParallelEnv):
         observations = self._observations()
         if self._team_evaluator is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
-            self._team_terms(progress)
+            self._evaluate_team()
         infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -326,29 +326,46 @@ class CinemaParallelEnv(ParallelEnv):
         left_volume = [flag != 0.0 for flag in kernel.left_volume.tolist()]
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
-        all_terms, all_metrics = self._team_terms(progress)
         truncated = out_of_time and not crashed
         agents = self.agents
-        if contacts.events:
-            events: list[tuple[CollisionEvent, ...]] = [
-                contacts.for_drone(i) for i in range(len(agents))
-            ]
-            penalised = [bool(hits) or left for hits, left in zip(events, left_volume, strict=True)]
-        else:
-            events = [()] * len(agents)
-            penalised = left_volume
+        events = (
+            [contacts.for_drone(i) for i in range(len(agents))]
+            if contacts.events else [()] * len(agents)
+        )
+        terms, subject_metrics, in_frame, in_view, rail_errors = self._evaluate_team()
+        # Fresh arrays every step (NaN where a subject is not framed, the numbers elsewhere,
+        # never -0); their rows, and those of the states and velocities (fresh copies), are
+        # the infos' arrays.
+        framing_errors, distance_errors, subject_distances = (
+            subject_metrics + self._team_constants
+        ).transpose(1, 0, 2)
         penalty = self.weights.collision_penalty
-        rewards = {
-            agent: -terms["total"] - (penalty if hit else 0.0)
-            for agent, terms, hit in zip(agents, all_terms, penalised, strict=True)
-        }
-        terminations = dict.fromkeys(agents, crashed)
-        truncations = dict.fromkeys(agents, truncated)
-        # Rows of fresh arrays every step (drone_states and drone_velocities copy), never written.
-        infos = {
-            agent: {
-                "costs": terms,
-                "metrics": metrics,
+        rewards: dict[str, float] = {}
+        infos: dict[str, dict[str, Any]] = {}
+        # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
+        for (
+            agent, costs, hits, left, state, velocity, framing_error, framed, distance_error,
+            distance, (lag, contour), theta, shot, names, view,
+        ) in zip(
+            agents, starmap(cost_terms_dict, terms.tolist()), events, left_volume, self._states,
+            self._velocities, framing_errors, in_frame != 0, distance_errors, subject_distances,
+            rail_errors.tolist(), progress, self._shots, self._other_names, in_view.tolist(),
+            strict=False,
+        ):
+            rewards[agent] = -costs["total"] - (penalty if hits or left else 0.0)
+            infos[agent] = {
+                "costs": costs,
+                "metrics": {
+                    "framing_error_px": framing_error,
+                    "in_frame": framed,
+                    "distance_error_m": distance_error,
+                    "subject_distances_m": distance,
+                    "contour_error_m": contour,
+                    "lag_error_m": lag,
+                    "progress_m": theta,
+                    "rail_length_m": shot.rail.length,
+                    "drones_in_view": list(compress(names, view)),
+                },
                 "collisions": hits,
                 "left_volume": left,
                 "true_state": state,
@@ -356,11 +373,8 @@ class CinemaParallelEnv(ParallelEnv):
                 "time_s": time_s,
                 "TimeLimit.truncated": truncated,
             }
-            for agent, terms, metrics, hits, left, state, velocity in zip(
-                agents, all_terms, all_metrics, events, left_volume, self._states,
-                self._velocities, strict=True,
-            )
-        }
+        terminations = dict.fromkeys(agents, crashed)
+        truncations = dict.fromkeys(agents, truncated)
         if crashed or out_of_time:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
@@ -541,16 +555,15 @@ class CinemaParallelEnv(ParallelEnv):
             elif isinstance(event, BetaChange):
                 self.set_beta(agent, event.beta)
 
-    def _team_terms(
-        self, progress: list[float]
-    ) -> tuple[list[dict[str, float]], list[dict[str, Any]]]:
-        """Every drone's cost terms and ground-truth metrics, in one compiled evaluation.
+    def _evaluate_team(self) -> tuple[np.ndarray, ...]:
+        """Every drone's cost terms and ground-truth metrics, in one compiled evaluation:
+        `team_step_terms`' outputs but the pixels, as (M, ...) views overwritten by the next
+        evaluation (the subject metrics (M, 3, K)).
 
-        `progress` is every drone's theta* (m), at which the step kernel made the rail frames.
         The evaluator's inputs are flat column-major arrays (`team_step_terms`' shapes): the
-        states, clipped actions, rates, subjects and rail frames are read in place from the
-        World's, the env's and the step kernel's arrays, the shots' constants written only
-        after an edit.
+        states, clipped actions, rates, subjects and rail frames at theta* are read in place
+        from the World's, the env's and the step kernel's arrays, the shots' constants written
+        only after an edit.
         """
         m, k = len(self.possible_agents), len(self.scenario.actors)
         shots = self._shots
@@ -586,33 +599,7 @@ class CinemaParallelEnv(ParallelEnv):
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]
         evaluator.evaluate()
-        terms, subject_metrics, in_frame, in_view, rail_errors, _ = self._team_outputs
-        # A fresh array each step; NaN where not framed, the numbers (never -0) elsewhere.
-        framing_errors, distance_errors, subject_distances = (
-            subject_metrics + self._team_constants
-        ).transpose(1, 0, 2)
-        # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zips).
-        all_terms = list(starmap(cost_terms_dict, terms.tolist()))
-        all_metrics = [
-            {
-                "framing_error_px": framing_error,
-                "in_frame": framed,
-                "distance_error_m": distance_error,
-                "subject_distances_m": distance,
-                "contour_error_m": contour,
-                "lag_error_m": lag,
-                "progress_m": theta,
-                "rail_length_m": shot.rail.length,
-                "drones_in_view": list(compress(names, view)),
-            }
-            for framing_error, framed, distance_error, distance, (lag, contour), theta, shot,
-            names, view in zip(
-                framing_errors, in_frame != 0, distance_errors, subject_distances,
-                rail_errors.tolist(), progress, shots, self._other_names,
-                in_view.tolist(), strict=False,
-            )
-        ]
-        return all_terms, all_metrics
+        return self._team_outputs[:5]
 
     def _observations(self, advance: bool = False) -> dict[str, np.ndarray]:
         """Every drone's observation at its theta*, with the sensor noise drawn before; with
