@@ -121,6 +121,10 @@ class World:
     per-physics-step work (actor poses, inner loops, wrenches, read-out, contacts) runs in
     PyBullet's tick through `cinema_env.sim.tick_plugin` where it builds, else in Python; both
     give bit-identical results (tests/test_sim.py).
+
+    A hot loop can skip `step`'s checks and copies: write the inputs into `inputs`,
+    `actor_targets` and `actor_target_velocities` in place, call `advance()`, and read
+    `live_states` and `live_velocities` in place (the env and its step kernel do).
     """
 
     def __init__(
