@@ -471,9 +471,9 @@ class CinemaParallelEnv(ParallelEnv):
         """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs;
         each must be there, (6,) and finite (the others' are zero).
 
-        The common case (exactly the live agents, all of them) is stacked and checked at once;
-        anything else, or a failed check, goes through the per-agent checks that name the
-        offending agent.
+        The common case (exactly the live agents, all of them, each an array of shape (6,)) is
+        copied row by row and checked for finiteness at once; anything else, or a failed
+        check, goes through the per-agent checks that name the offending agent.
         """
         writer = self._action_writer
         assert writer is not None
