@@ -274,6 +274,7 @@ class CinemaParallelEnv(ParallelEnv):
                 self.params.input_scale, self._raw_actions, self._actions, world.inputs
             )
         kernel = self._kernel
+        kernel.set_noise_source(self._rng)
         self._bind_shots()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         starts = np.array(
@@ -286,7 +287,7 @@ class CinemaParallelEnv(ParallelEnv):
         world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
-        self._draw_noise(kernel)
+        kernel.draw_noise()
         kernel.reset_filters()
         self._read_drones()
         kernel.thetas[:] = [
@@ -319,9 +320,8 @@ class CinemaParallelEnv(ParallelEnv):
             self._apply_events(time_s)
         kernel = self._kernel
         assert kernel is not None
-        self._draw_noise(kernel)
         self._read_drones()
-        observations = self._observations(advance=True)
+        observations = self._observations(step=True)
         progress = kernel.thetas.tolist()
         left_volume = [flag != 0.0 for flag in kernel.left_volume.tolist()]
         crashed = bool(contacts.events) or any(left_volume)
@@ -530,14 +530,6 @@ class CinemaParallelEnv(ParallelEnv):
             )
         self._actor_reader.read()
 
-    def _draw_noise(self, kernel: StepKernel) -> None:
-        """The step's sensor noise draws, in one call: mocap-like noise on the actors' true
-        positions (the kernel's measurements), then the drones' own-state noise (one draw per
-        noisy field and drone, in the order drone 0 position, velocity, attitude, drone 1
-        position, ...; the fields without noise draw nothing)."""
-        if kernel.draws.size:
-            self._rng.standard_normal(out=kernel.draws)
-
     def _read_drones(self) -> None:
         """Fresh copies of the drones' true states and velocities (the step kernel and the
         reward read the World's live arrays in place)."""
@@ -601,13 +593,15 @@ class CinemaParallelEnv(ParallelEnv):
         evaluator.evaluate()
         return self._team_outputs[:5]
 
-    def _observations(self, advance: bool = False) -> dict[str, np.ndarray]:
-        """Every drone's observation at its theta*, with the sensor noise drawn before; with
-        `advance`, the step kernel's control step first (filters, theta*, volume test)."""
+    def _observations(self, step: bool = False) -> dict[str, np.ndarray]:
+        """Every drone's observation at its theta*, with the sensor noise; with `step`, the
+        step kernel's control step first (the step's sensor noise from the env's generator:
+        mocap-like noise on the actors' true positions, then the drones' own-state noise;
+        filters, theta*, volume test)."""
         kernel = self._kernel
         assert kernel is not None
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
-        rows = kernel.advance_and_rows(remaining) if advance else kernel.rows(remaining)
+        rows = kernel.step(remaining) if step else kernel.rows(remaining)
         return dict(zip(self.possible_agents, rows, strict=True))
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:

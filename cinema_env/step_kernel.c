@@ -16,9 +16,16 @@
 
 #include "rails_native.c"
 
+#ifdef CINEMA_NUMPY_RANDOM
+/* numpy's own standard normal sampler (numpy/random/distributions.h, linked from the
+   libnpyrandom.a numpy ships): the numbers Generator.standard_normal gives, drawn from the
+   Generator's bit generator (its bitgen_t). */
+void random_standard_normal_fill(void* bitgen_state, intptr_t count, double* out);
+#endif
+
 enum {
     C_DRONES, C_SUBJECTS, C_SIZE, C_SUBJECTS_START, C_RAIL_START, C_CLOSEST, C_CONTOUR,
-    C_PARAMS, C_FRAMING, C_OTHERS_START, C_AHEAD, C_NOISY, C_CONFIG_SIZE
+    C_PARAMS, C_FRAMING, C_OTHERS_START, C_AHEAD, C_NOISY, C_DRAWS, C_NOISE_SOURCE, C_CONFIG_SIZE
 };
 enum {
     B_STATES, B_VELOCITIES, B_MEASUREMENTS, B_FRESH, B_FILTER_STATES, B_FILTER_COVARIANCES,
@@ -253,10 +260,29 @@ int cinema_rows(const int64_t* config, double* const* buffers, const int64_t* ta
     return 0;
 }
 
-/* cinema_advance, then cinema_rows (returning what it returns): a control step in one call. */
+/* 1 where this build draws the step's noise itself (numpy's sampler linked in), else 0. */
+int cinema_draws_noise(void)
+{
+#ifdef CINEMA_NUMPY_RANDOM
+    return 1;
+#else
+    return 0;
+#endif
+}
+
+/* A control step in one call: where config[C_NOISE_SOURCE] holds the address of a numpy bit
+   generator (and this build draws noise), its C_DRAWS standard normal draws into the step's
+   draws (which B_SUBJECT_DRAWS starts: the subjects', then the own-state ones); then
+   cinema_advance, then cinema_rows (returning what it returns). */
 int cinema_step(const int64_t* config, double* const* buffers, const int64_t* tables,
                 const double* scalars, double time_remaining_s)
 {
+#ifdef CINEMA_NUMPY_RANDOM
+    if (config[C_NOISE_SOURCE] != 0 && config[C_DRAWS] > 0) {
+        random_standard_normal_fill((void*)(intptr_t)config[C_NOISE_SOURCE], config[C_DRAWS],
+                                    buffers[B_SUBJECT_DRAWS]);
+    }
+#endif
     cinema_advance(config, buffers, tables, scalars);
     return cinema_rows(config, buffers, tables, scalars, time_remaining_s);
 }

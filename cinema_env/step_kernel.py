@@ -12,7 +12,10 @@ owns or reads in place:
   (`KernelSetup.subject_noise_std_m` times `subject_draws`); `fresh` (K,), 1.0 where a
   measurement is new since the last step (the env's always are; a hardware link's may not
   be); `draws`, every standard normal draw of a step: `subject_draws` (K, 3) where the
-  subjects' noise is simulated, then `own_draws` (M, F, 3) for the F noisy own-state fields;
+  subjects' noise is simulated, then `own_draws` (M, F, 3) for the F noisy own-state fields,
+  filled by the caller or, given a noise source (a numpy Generator), by `step` and
+  `draw_noise` (in C with numpy's own sampler, libnpyrandom, where it links: the same numbers
+  as Generator.standard_normal);
   `thetas` (M,), every drone's theta* (m), written by the caller at a reset or a rail change.
   The kernel owns these arrays, or reads the caller's (`KernelInputs`: the env gives the
   World's live drone states and actor positions) in place;
@@ -24,7 +27,7 @@ Before the physics, `ActionWriter` clips the team's actions and scales them into
 inputs, and `ActorReader` reads every actor's position and velocity, the scripted walkers'
 (`WaypointWalker`) in one C call.
 
-`NativeStepKernel` runs `step_kernel.c` (one ctypes call per step); `PythonStepKernel` runs
+`NativeStepKernel` runs `step_kernel.c` (one ctypes call per step, `step`); `PythonStepKernel` runs
 the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
 `observation_rows`). Both give the same numbers (tests/test_perf_equivalence.py compares
 them); `make_step_kernel` picks the C one where its library builds. The env and the hardware
@@ -62,7 +65,7 @@ _FOLDER = Path(__file__).parent
 _SOURCES = ("step_kernel.c", "rails_native.c")
 _CONFIG = (
     "drones", "subjects", "size", "subjects_start", "rail_start", "closest", "contour",
-    "params", "framing", "others_start", "ahead", "noisy",
+    "params", "framing", "others_start", "ahead", "noisy", "draws", "noise_source",
 )
 """The integer table's entries, in the order of the C code's C_* enum."""
 _BUFFERS = (
@@ -156,6 +159,8 @@ class _Buffers:
         measurement noise (`subject_draws`), then the own-state noise (`own_draws`)."""
         self.subject_draws = self.draws[: 3 * noisy_subjects].reshape(noisy_subjects, 3)
         self.own_draws = self.draws[3 * noisy_subjects :].reshape(m, len(setup.noisy_fields), 3)
+        self.noise_source: np.random.Generator | None = None
+        """The generator `step` and `draw_noise` fill `draws` from (None: the caller does)."""
         self.thetas = np.zeros(m)
         self.theta_dots = np.zeros(m)
         self.left_volume = np.zeros(m)
@@ -165,6 +170,16 @@ class _Buffers:
         self.betas = np.zeros(m)
         self.framing = np.zeros((m, TARGET_SIZE * k))
         self.rails: tuple[VirtualRail, ...] = ()
+
+    def set_noise_source(self, generator: np.random.Generator | None) -> None:
+        """Draw every step's noise from `generator` (kept alive here) from now on."""
+        self.noise_source = generator
+
+    def draw_noise(self) -> None:
+        """One standard normal draw per entry of `draws`, from the noise source, in order (the
+        subjects' measurement noise, then drone 0's noisy own-state fields, drone 1's, ...)."""
+        if self.noise_source is not None and self.draws.size:
+            self.noise_source.standard_normal(out=self.draws)
 
     def set_shots(self, rails: Sequence[VirtualRail], betas: Sequence[float],
                   framing_rows: Sequence[Sequence[float]]) -> None:
@@ -220,8 +235,11 @@ class PythonStepKernel(_Buffers):
             for x, y, z in positions.tolist()
         ]
 
-    def advance_and_rows(self, time_remaining_s: float) -> np.ndarray:
-        """`advance()` by the control step, then `rows(time_remaining_s)` (one C call)."""
+    def step(self, time_remaining_s: float) -> np.ndarray:
+        """A control step: `draw_noise()`, `advance()` by the control step, then
+        `rows(time_remaining_s)` (one C call, the noise drawn in C too where numpy's sampler
+        links)."""
+        self.draw_noise()
         self.advance()
         return self.rows(time_remaining_s)
 
@@ -249,12 +267,25 @@ class PythonStepKernel(_Buffers):
         )
 
 
+_NUMPY_RANDOM = Path(np.__file__).parent / "random" / "lib" / "libnpyrandom.a"
+"""numpy's C distributions library, whose standard normal sampler the kernel links where
+numpy ships it (its wheels do)."""
+
+
 @functools.cache
 def _library() -> ctypes.CDLL | None:
-    library = compiled_library(
-        "step_kernel", {name: (_FOLDER / name).read_text() for name in _SOURCES},
-        "step_kernel.c", ("-O2", "-shared", "-fPIC", "-ffp-contract=off"), libraries=("-lm",),
-    )
+    sources = {name: (_FOLDER / name).read_text() for name in _SOURCES}
+    arguments = ("-O2", "-shared", "-fPIC", "-ffp-contract=off")
+    library = None
+    if _NUMPY_RANDOM.is_file():
+        library = compiled_library(
+            "step_kernel", sources, "step_kernel.c", (*arguments, "-DCINEMA_NUMPY_RANDOM"),
+            libraries=(str(_NUMPY_RANDOM), "-lm"),
+        )
+    if library is None:
+        library = compiled_library(
+            "step_kernel", sources, "step_kernel.c", arguments, libraries=("-lm",)
+        )
     if library is None:
         return None
     try:
@@ -267,6 +298,7 @@ def _library() -> ctypes.CDLL | None:
         ("cinema_advance", None, [address] * 4),
         ("cinema_rows", ctypes.c_int, [address] * 4 + [real]),
         ("cinema_step", ctypes.c_int, [address] * 4 + [real]),
+        ("cinema_draws_noise", ctypes.c_int, []),
         ("cinema_walkers", None, [ctypes.c_int64] + [address] * 5),
         ("cinema_actions", ctypes.c_int, [ctypes.c_int64] + [address] * 4),
     ):
@@ -286,6 +318,8 @@ class NativeStepKernel(_Buffers):
         m, k = layout.n_drones, layout.n_subjects
         s = layout.slices
         self._library = library
+        self._draws_in_c = bool(library.cinema_draws_noise())
+        """Whether `step` draws the noise in C (numpy's sampler linked in)."""
         template = setup.filter()
         self._step = np.zeros(4)
         self._step_dt: float | None = None
@@ -326,7 +360,7 @@ class NativeStepKernel(_Buffers):
             "closest": s["rail_closest"].start, "contour": s["rail_contour_error"].start,
             "params": RAIL_PARAM_SIZE, "framing": TARGET_SIZE * k,
             "others_start": s["others"].start, "ahead": len(LOOKAHEAD_M),
-            "noisy": len(setup.noisy_fields),
+            "noisy": len(setup.noisy_fields), "draws": self.draws.size, "noise_source": 0,
         }
         self._config = np.array([config[name] for name in _CONFIG], dtype=np.int64)
         self._tables = np.zeros((m, 4), dtype=np.int64)
@@ -355,7 +389,18 @@ class NativeStepKernel(_Buffers):
             self._library.cinema_rows(*self._addresses, time_remaining_s), time_remaining_s
         )
 
-    def advance_and_rows(self, time_remaining_s: float) -> np.ndarray:
+    def set_noise_source(self, generator: np.random.Generator | None) -> None:
+        if generator is self.noise_source:
+            return
+        super().set_noise_source(generator)
+        self._config[_CONFIG.index("noise_source")] = (
+            generator.bit_generator.ctypes.bit_generator.value
+            if generator is not None and self._draws_in_c else 0
+        )
+
+    def step(self, time_remaining_s: float) -> np.ndarray:
+        if not self._draws_in_c:
+            self.draw_noise()
         self._set_step(None)
         return self._rows_after(
             self._library.cinema_step(*self._addresses, time_remaining_s), time_remaining_s

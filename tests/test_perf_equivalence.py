@@ -439,3 +439,47 @@ def test_native_action_writer_equals_numpy_clip_and_scale() -> None:
             clipped[:] = inputs[:] = 7.0
             assert not writer.write()
             assert (clipped == 7.0).all() and (inputs == 7.0).all()
+
+
+def test_native_step_draws_the_noise_numpy_draws() -> None:
+    """`step` with a noise source (drawn in C from the generator's bit generator where numpy's
+    sampler links): the same draws, filters, rows and generator state as the Python kernel
+    drawing with Generator.standard_normal, over 120 steps and a change of generator."""
+    layout = ObservationLayout(n_subjects=2, n_drones=2)
+    setup = KernelSetup(
+        layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((1, 0.1),), 0.02, 1.0 / 30.0, 0.04
+    )
+    native = make_step_kernel(setup)
+    if not isinstance(native, NativeStepKernel):
+        pytest.skip("no C compiler: the env uses the Python kernel")
+    python = make_step_kernel(setup, native=False)
+    rails = [VirtualRail(np.array([[0.0, 0.0, 2.0], [9.0, 1.0, 2.0]]))] * 2
+    framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
+    rng = np.random.default_rng(2)
+    for kernel in (native, python):
+        kernel.set_shots(rails, [1.0, 1.0], [framing_row(targets_array(framing, 2))] * 2)
+        kernel.set_noise_source(np.random.default_rng(7))
+        kernel.measurements[:] = [[1.0, 2.0, 0.9], [3.0, -1.0, 0.9]]
+        kernel.draw_noise()
+        kernel.reset_filters()
+    for step in range(120):
+        if step == 60:
+            for kernel in (native, python):
+                kernel.set_noise_source(np.random.default_rng(8))
+        states = np.concatenate([rng.normal(0.0, 2.0, (2, 3)), rng.normal(0.0, 1.0, (2, 7))], 1)
+        subjects = rng.normal(0.0, 2.0, (2, 3))
+        velocities = rng.normal(0.0, 1.0, (2, 3))
+        rows = []
+        for kernel in (native, python):
+            kernel.states[:] = states
+            kernel.velocities[:] = velocities
+            kernel.measurements[:] = subjects
+            rows.append(kernel.step(4.0 - step / 30.0))
+        assert rows[0].tobytes() == rows[1].tobytes()
+        assert native.draws.tobytes() == python.draws.tobytes()
+    assert native.noise_source is not None and python.noise_source is not None
+    assert native.noise_source.bit_generator.state == python.noise_source.bit_generator.state
+    reference = np.random.default_rng(8)
+    for _ in range(60):
+        expected = reference.standard_normal(native.draws.size)
+    assert native.draws.tobytes() == expected.tobytes()
