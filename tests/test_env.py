@@ -225,13 +225,24 @@ def test_thousand_resets_leak_no_clients_or_memory() -> None:
 
 
 def test_pickling_round_trips_before_and_after_reset() -> None:
-    env = cinema_env.parallel_env("dolly")
+    """Unpickled before and after a reset (and mid-episode), an env runs the same episode as
+    the original: observations, rewards and the actors' true positions, step for step."""
+    env = cinema_env.parallel_env("house")
     fresh = pickle.loads(pickle.dumps(env))
     env.reset(seed=4)
+    env.step({a: np.full(6, 0.2, dtype=np.float32) for a in env.agents})
     copy = pickle.loads(pickle.dumps(env))
-    a, *_ = fresh.reset(seed=4)
-    b, *_ = copy.reset(seed=4)
-    np.testing.assert_array_equal(a["drone_0"], b["drone_0"])
+    runs = []
+    for e in (env, fresh, copy):
+        observations, _ = e.reset(seed=4)
+        trace = [observations]
+        for k in range(40):
+            step = e.step({a: np.full(6, 0.1 * np.sin(k), dtype=np.float32) for a in e.agents})
+            trace.append((step[0], step[1], step[4]["drone_0"]["metrics"]["framing_error_px"]))
+        trace.append(e.world.drone_states())
+        trace.append(e.world.actor_targets.copy())
+        runs.append(pickle.dumps(trace))
+    assert runs[0] == runs[1] == runs[2]
     for e in (env, fresh, copy):
         e.close()
 
