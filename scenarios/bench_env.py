@@ -13,10 +13,14 @@ beat it while those calls go through Python, and ``floor_ratio`` (floor / bare) 
 ``ratio``. The world loop (`cinema_env.sim.world_loop_steps_per_s`) is `World.step` alone, as
 the env runs it (the tick plugin where it builds): the physics and per-control-step work that
 every env on this World pays; ``world_ratio`` (world / bare) bounds ``ratio``, and env / world
-is what the env's own work (observations, reward, Kalman filters, infos) costs. Prints a
-table, or JSON with ``--json``: ``{"results": [{"drones": 4, "actors": 2, "env_steps_per_s":
-..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ..., "floor_steps_per_s": ...,
-"floor_ratio": ..., "world_steps_per_s": ..., "world_ratio": ...}, ...]}``.
+is what the env's own work (observations, reward, Kalman filters, infos) costs. With
+``--repeats N`` every row is measured N times (seeds 0 … N-1, each run timing the env and the
+three loops back to back) and each rate and the reset time is the median over the runs, the
+ratios those medians' ratios: on a noisy machine, a steadier figure than one run. A progress
+bar goes to stderr. Prints a table, or JSON with ``--json``: ``{"results": [{"drones": 4,
+"actors": 2, "env_steps_per_s": ..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ...,
+"floor_steps_per_s": ..., "floor_ratio": ..., "world_steps_per_s": ..., "world_ratio": ...},
+...]}``.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import json
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import (
@@ -106,15 +111,50 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
     }
 
 
+_RATES = ("env_steps_per_s", "bare_steps_per_s", "floor_steps_per_s", "world_steps_per_s")
+
+
+def median_row(runs: list[dict[str, float]]) -> dict[str, float]:
+    """One row from repeated `measure` runs of a drone count: the median of every rate and of
+    the reset time, the ratios of the median rates."""
+    row = dict(runs[0])
+    for key in (*_RATES, "reset_ms"):
+        row[key] = round(float(np.median([r[key] for r in runs])), 2 if key == "reset_ms" else 1)
+    bare = row["bare_steps_per_s"]
+    for ratio, rate in (("ratio", "env_steps_per_s"), ("floor_ratio", "floor_steps_per_s"),
+                        ("world_ratio", "world_steps_per_s")):
+        row[ratio] = round(row[rate] / bare, 3)
+    return row
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", default="1,2,4,8", help="comma-separated drone counts")
     parser.add_argument("--steps", type=int, default=3000, help="env steps per row")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="runs per row; rates and reset time are their medians")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def run(args: argparse.Namespace) -> int:
-    counts = [int(n) for n in args.drones.split(",")]
-    results = [measure(n, args.steps) for n in counts]
+    try:
+        counts = [int(n) for n in args.drones.split(",")]
+    except ValueError:
+        raise SystemExit(
+            f"--drones must be comma-separated integers, got {args.drones!r}"
+        ) from None
+    for name, value in (("--drones", min(counts)), ("--steps", args.steps),
+                        ("--repeats", args.repeats)):
+        if value < 1:
+            raise SystemExit(f"{name} must be at least 1, got {value}")
+    bar = tqdm(total=len(counts) * args.repeats, desc="bench-env", unit="run")
+    results = []
+    for n in counts:
+        runs = []
+        for seed in range(args.repeats):
+            runs.append(measure(n, args.steps, seed))
+            bar.update()
+        results.append(median_row(runs))
+    bar.close()
     if args.json:
         print(json.dumps({"results": results}, indent=2))
         return 0

@@ -388,6 +388,32 @@ def test_bench_env_prints_its_json_rows(capfd: pytest.CaptureFixture[str]) -> No
                                              abs=1e-3)
 
 
+def test_bench_env_repeats_report_medians_and_bad_arguments_are_named(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    from scenarios.bench_env import median_row
+    from scenarios.cli import main
+
+    runs = [
+        {"drones": 4, "actors": 2, "env_steps_per_s": e, "bare_steps_per_s": b,
+         "floor_steps_per_s": 3.0 * k, "world_steps_per_s": 5.0 * k, "reset_ms": r,
+         "ratio": 0.0, "floor_ratio": 0.0, "world_ratio": 0.0}
+        for k, (e, b, r) in enumerate([(400.0, 1000.0, 0.3), (100.0, 900.0, 0.9),
+                                        (300.0, 1100.0, 0.5)], start=1)
+    ]
+    row = median_row(runs)
+    assert (row["env_steps_per_s"], row["bare_steps_per_s"], row["reset_ms"]) == (
+        300.0, 1000.0, 0.5
+    )
+    assert (row["ratio"], row["floor_ratio"], row["world_ratio"]) == (0.3, 0.006, 0.01)
+    assert main(["bench-env", "--json", "--steps", "10", "--drones", "1", "--repeats", "2"]) == 0
+    assert len(json.loads(capfd.readouterr().out)["results"]) == 1
+    with pytest.raises(SystemExit, match="--repeats must be at least 1"):
+        main(["bench-env", "--repeats", "0"])
+    with pytest.raises(SystemExit, match="--drones must be comma-separated integers"):
+        main(["bench-env", "--drones", "four"])
+
+
 def test_tick_plugin_worlds_in_one_process_do_not_share_state() -> None:
     """Two plugin worlds of the same team size (one library, two slots and client handles)
     stepped in turn give exactly what each gives alone."""
