@@ -155,8 +155,9 @@ class _Buffers:
         self.fresh = np.ones(k)
         noisy_subjects = k if setup.subject_noise_std_m > 0 else 0
         self.draws = np.zeros(3 * noisy_subjects + 3 * m * len(setup.noisy_fields))
-        """Every standard normal draw of a step, filled by the caller in one go: the subjects'
-        measurement noise (`subject_draws`), then the own-state noise (`own_draws`)."""
+        """Every standard normal draw of a step, in one array (filled by the caller, or from
+        the noise source): the subjects' measurement noise (`subject_draws`), then the
+        own-state noise (`own_draws`)."""
         self.subject_draws = self.draws[: 3 * noisy_subjects].reshape(noisy_subjects, 3)
         self.own_draws = self.draws[3 * noisy_subjects :].reshape(m, len(setup.noisy_fields), 3)
         self.noise_source: np.random.Generator | None = None
