@@ -11,7 +11,7 @@ import ctypes
 import functools
 from pathlib import Path
 
-from cinema_env.symbolic import compiled_library
+from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
 
 _SOURCE = Path(__file__).with_name("rails_native.c")
 
@@ -20,19 +20,15 @@ _SOURCE = Path(__file__).with_name("rails_native.c")
 def native_closest_theta() -> ctypes._CFuncPtr | None:
     """The C function ``cinema_closest_theta`` (see `rails_native.c` for its arguments), or
     None where it does not build or load."""
-    library = compiled_library(
-        "rails_native", {"rails_native.c": _SOURCE.read_text()}, "rails_native.c",
-        ("-O2", "-shared", "-fPIC", "-ffp-contract=off"),
-    )
-    if library is None:
-        return None
-    try:
-        function = ctypes.CDLL(str(library)).cinema_closest_theta
-    except (OSError, AttributeError):
-        return None
-    function.restype = ctypes.c_double
-    function.argtypes = [
+    arguments = [
         ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
         ctypes.c_int, *([ctypes.c_double] * 6),
     ]
-    return function
+    library = open_library(
+        compiled_library(
+            "rails_native", {"rails_native.c": _SOURCE.read_text()}, "rails_native.c",
+            ("-O2", *SHARED_LIBRARY_FLAGS),
+        ),
+        {"cinema_closest_theta": (ctypes.c_double, arguments)},
+    )
+    return None if library is None else library.cinema_closest_theta

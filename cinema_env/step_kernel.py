@@ -59,7 +59,7 @@ from cinema_env.observation import (
 )
 from cinema_env.rails import RAIL_PARAM_SIZE, SAMPLE_SPACING_M, WINDOW_QUANTUM_M, VirtualRail
 from cinema_env.scene import Scenario
-from cinema_env.symbolic import compiled_library
+from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
 
 _FOLDER = Path(__file__).parent
 _SOURCES = ("step_kernel.c", "rails_native.c")
@@ -133,13 +133,17 @@ class KernelInputs:
     measurements: np.ndarray | None = None
 
 
-def _input_array(given: np.ndarray | None, shape: tuple[int, int], name: str) -> np.ndarray:
-    if given is None:
-        return np.zeros(shape)
-    if given.dtype != np.float64 or not given.flags.c_contiguous or given.shape != shape:
+def _bound_array(array: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """`array`, which C code will read or write in place: ValueError unless it is a contiguous
+    float64 array of `shape`."""
+    if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != shape:
         raise ValueError(f"{name} must be a contiguous float64 array of shape {shape}, got "
-                         f"{given.dtype} {given.shape}")
-    return given
+                         f"{array.dtype} {array.shape}")
+    return array
+
+
+def _input_array(given: np.ndarray | None, shape: tuple[int, int], name: str) -> np.ndarray:
+    return np.zeros(shape) if given is None else _bound_array(given, shape, name)
 
 
 class _Buffers:
@@ -238,8 +242,8 @@ class PythonStepKernel(_Buffers):
 
     def step(self, time_remaining_s: float) -> np.ndarray:
         """A control step: `draw_noise()`, `advance()` by the control step, then
-        `rows(time_remaining_s)` (one C call, the noise drawn in C too where numpy's sampler
-        links)."""
+        `rows(time_remaining_s)` (the C kernel makes one call, drawing the noise in it too
+        where numpy's sampler links)."""
         self.draw_noise()
         self.advance()
         return self.rows(time_remaining_s)
@@ -276,7 +280,7 @@ numpy ships it (its wheels do)."""
 @functools.cache
 def _library() -> ctypes.CDLL | None:
     sources = {name: (_FOLDER / name).read_text() for name in _SOURCES}
-    arguments = ("-O2", "-shared", "-fPIC", "-ffp-contract=off")
+    arguments = ("-O2", *SHARED_LIBRARY_FLAGS)
     library = None
     if _NUMPY_RANDOM.is_file():
         library = compiled_library(
@@ -287,26 +291,16 @@ def _library() -> ctypes.CDLL | None:
         library = compiled_library(
             "step_kernel", sources, "step_kernel.c", arguments, libraries=("-lm",)
         )
-    if library is None:
-        return None
-    try:
-        loaded = ctypes.CDLL(str(library))
-    except OSError:
-        return None
     address, real = ctypes.c_void_p, ctypes.c_double
-    for name, result, arguments in (
-        ("cinema_reset_filters", None, [address] * 2),
-        ("cinema_advance", None, [address] * 4),
-        ("cinema_rows", ctypes.c_int, [address] * 4 + [real]),
-        ("cinema_step", ctypes.c_int, [address] * 4 + [real]),
-        ("cinema_draws_noise", ctypes.c_int, []),
-        ("cinema_walkers", None, [ctypes.c_int64] + [address] * 5),
-        ("cinema_actions", ctypes.c_int, [ctypes.c_int64] + [address] * 4),
-    ):
-        function = getattr(loaded, name)
-        function.restype = result
-        function.argtypes = arguments
-    return loaded
+    return open_library(library, {
+        "cinema_reset_filters": (None, [address] * 2),
+        "cinema_advance": (None, [address] * 4),
+        "cinema_rows": (ctypes.c_int, [address] * 4 + [real]),
+        "cinema_step": (ctypes.c_int, [address] * 4 + [real]),
+        "cinema_draws_noise": (ctypes.c_int, []),
+        "cinema_walkers": (None, [ctypes.c_int64] + [address] * 5),
+        "cinema_actions": (ctypes.c_int, [ctypes.c_int64] + [address] * 4),
+    })
 
 
 class NativeStepKernel(_Buffers):
@@ -469,9 +463,8 @@ class ActorReader:
         self._table_addresses = np.array([t.ctypes.data for t in self._tables], dtype=np.int64)
         self._rows = np.array(walkers, dtype=np.int64)
         self._times = np.zeros(len(walkers))
-        for array in (positions, velocities):
-            if array.dtype != np.float64 or not array.flags.c_contiguous:
-                raise ValueError("actor positions and velocities must be contiguous float64")
+        _bound_array(positions, (len(motions), 3), "actor positions")
+        _bound_array(velocities, (len(motions), 3), "actor velocities")
         self._arguments = (
             len(walkers), self._table_addresses.ctypes.data, self._times.ctypes.data,
             self._rows.ctypes.data, positions.ctypes.data, velocities.ctypes.data,
@@ -499,11 +492,9 @@ class ActionWriter:
 
     def __init__(self, scale: np.ndarray, raw: np.ndarray, clipped: np.ndarray,
                  inputs: np.ndarray, native: bool = True) -> None:
-        for array in (raw, clipped, inputs):
-            if array.dtype != np.float64 or not array.flags.c_contiguous or (
-                array.shape != raw.shape or raw.shape[-1:] != (6,)
-            ):
-                raise ValueError("actions and inputs must be contiguous float64 (M, 6) arrays")
+        for array, name in ((raw, "raw actions"), (clipped, "clipped actions"),
+                            (inputs, "inputs")):
+            _bound_array(array, (len(raw), 6), name)
         self._scale = np.array(scale, dtype=float)
         self._raw, self._clipped, self._inputs = raw, clipped, inputs
         self._library = _library() if native else None

@@ -14,6 +14,7 @@ virtual machine.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import hashlib
 import logging
@@ -21,7 +22,7 @@ import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +34,9 @@ _LOG = logging.getLogger(__name__)
 NATIVE_CACHE_ENV = "CINEMA_ENV_NATIVE_CACHE"
 """Environment variable naming the folder of compiled Functions (default: a per-user folder
 under the system's temporary directory); set it to "off" to keep CasADi's virtual machine."""
-_COMPILE_FLAGS = ("-shared", "-fPIC", "-ffp-contract=off")
-"""No fused multiply-adds: the compiled code rounds like the virtual machine."""
+SHARED_LIBRARY_FLAGS = ("-shared", "-fPIC", "-ffp-contract=off")
+"""A position-independent shared library without fused multiply-adds: the compiled code rounds
+like CasADi's virtual machine and like the Python it restates (every native library here)."""
 
 Symbolic = ca.SX | ca.MX
 _SYMBOLIC_TYPES = (ca.SX, ca.MX)
@@ -118,7 +120,7 @@ def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
     generator = ca.CodeGenerator(f"{function.name()}.c")
     generator.add(function)
     library = compiled_library(
-        function.name(), {"f.c": generator.dump()}, "f.c", (optimization, *_COMPILE_FLAGS)
+        function.name(), {"f.c": generator.dump()}, "f.c", (optimization, *SHARED_LIBRARY_FLAGS)
     )
     if library is None:
         return function
@@ -127,6 +129,27 @@ def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
     except RuntimeError as error:
         _LOG.debug("keeping CasADi's virtual machine for %s: %s", function.name(), error)
         return function
+
+
+def open_library(
+    path: Path | None, signatures: Mapping[str, tuple[Any, Sequence[Any] | None]]
+) -> ctypes.CDLL | None:
+    """The library `compiled_library` built at `path`, opened for ctypes, with each named
+    function's (result type, argument types) set (None argument types: left unset); None where
+    `path` is None or the library does not load or lacks one of the functions."""
+    if path is None:
+        return None
+    try:
+        library = ctypes.CDLL(str(path))
+        for name, (result, arguments) in signatures.items():
+            function = getattr(library, name)
+            function.restype = result
+            if arguments is not None:
+                function.argtypes = list(arguments)
+    except (OSError, AttributeError) as error:
+        _LOG.debug("could not open %s: %s", path, error)
+        return None
+    return library
 
 
 def compiled_library(

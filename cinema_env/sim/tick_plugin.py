@@ -33,7 +33,7 @@ import pybullet as pb
 
 from cinema_env.model import QuadrotorParams
 from cinema_env.sim.inner_loop import team_loop_function
-from cinema_env.symbolic import compiled_library
+from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
 
 _LOG = logging.getLogger(__name__)
 
@@ -63,7 +63,7 @@ def _plugin_library(
     generator = ca.CodeGenerator(f"{inner_loop.name()}.c")
     generator.add(inner_loop)
     pybullet_library = Path(pb.__file__)
-    flags = ("-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden",
+    flags = ("-O2", *SHARED_LIBRARY_FLAGS, "-fvisibility=hidden",
              "-Wl,-Bsymbolic", f"-DINNER_LOOP={inner_loop.name()}",
              '-DINNER_LOOP_SOURCE="inner_loop.c"')
     path = compiled_library(
@@ -73,17 +73,15 @@ def _plugin_library(
         libraries=(str(pybullet_library), f"-Wl,-rpath,{pybullet_library.parent}"),
         compiler_variable="CXX", default_compiler="c++",
     )
-    if path is None:
+    library = open_library(path, {
+        "cinema_tick_claim": (ctypes.c_int, None),
+        "cinema_tick_bind": (ctypes.c_int, None),
+        "cinema_tick_run": (ctypes.c_int, [
+            ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+        ]),
+    })
+    if path is None or library is None:
         return None
-    try:
-        library = ctypes.CDLL(str(path))
-    except OSError:
-        return None
-    for name in ("cinema_tick_claim", "cinema_tick_bind", "cinema_tick_run"):
-        getattr(library, name).restype = ctypes.c_int
-    library.cinema_tick_run.argtypes = [
-        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
-    ]
     return path, library
 
 
