@@ -68,6 +68,8 @@ from cinema_env.sim.tick_plugin import TickPlugin
 
 _IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 _ZERO3 = (0.0, 0.0, 0.0)
+_MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
+"""One drone's `InnerLoops.measurements` row, packed straight from PyBullet's tuples."""
 
 
 def _actor_rows(values: Any, n_actors: int) -> np.ndarray:
@@ -78,8 +80,6 @@ def _actor_rows(values: Any, n_actors: int) -> np.ndarray:
     ):
         return values
     return np.asarray(values, dtype=float).reshape(n_actors, 3)
-_MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
-"""One drone's `InnerLoops.measurements` row, packed straight from PyBullet's tuples."""
 
 
 class _QuietClient(BulletClient):
@@ -452,7 +452,7 @@ class World:
         return DroneFullStates(
             position=model_state[:, PX : PZ + 1].copy(),
             velocity=self.drone_velocities(),
-            euler=np.array([pb.getEulerFromQuaternion(q) for q in quaternion.tolist()]),
+            euler=model_state[:, ROLL : YAW + 1].copy(),
             quaternion=quaternion,
             body_rates=body_rates,
             gimbal=self._gimbals.angles.copy(),
@@ -465,7 +465,7 @@ class World:
         body centre along body +x, clear of the drone's own body."""
         orientation = self._measurement_rows()[drone][0:4]
         r = pb.getMatrixFromQuaternion(orientation)
-        position = self.drone_states()[drone, PX : PZ + 1]
+        position = self.live_states[drone, PX : PZ + 1]
         offset = lens_offset_m(self.params)
         return position + offset * np.array([r[0], r[3], r[6]])
 
