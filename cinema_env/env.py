@@ -549,8 +549,8 @@ class CinemaParallelEnv(ParallelEnv):
 
     def _evaluate_team(self) -> tuple[np.ndarray, ...]:
         """Every drone's cost terms and ground-truth metrics, in one compiled evaluation:
-        `team_step_terms`' outputs but the pixels, as (M, ...) views overwritten by the next
-        evaluation (the subject metrics (M, 3, K)).
+        `team_step_terms`' outputs as (M, ...) views overwritten by the next evaluation (the
+        subject metrics (M, 3, K)).
 
         The evaluator's inputs are flat column-major arrays (`team_step_terms`' shapes): the
         states, clipped actions, rates, subjects and rail frames at theta* are read in place
@@ -591,7 +591,7 @@ class CinemaParallelEnv(ParallelEnv):
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]
         evaluator.evaluate()
-        return self._team_outputs[:5]
+        return self._team_outputs
 
     def _observations(self, step: bool = False) -> dict[str, np.ndarray]:
         """Every drone's observation at its theta*, with the sensor noise; with `step`, the

@@ -25,7 +25,7 @@ def team_step_terms(
     states: ca.SX, actions: ca.SX, theta_dots: ca.SX, subjects: ca.SX, targets: ca.SX,
     rail_points: ca.SX, rail_tangents: ca.SX, weights: ca.SX, betas: ca.SX,
     intrinsics: Intrinsics, params: QuadrotorParams = DEFAULT_PARAMS,
-) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """Per-drone cost terms and ground-truth framing geometry for M drones and K subjects.
 
     states (10, M); actions (6, M) normalised; theta_dots (M,) m/s; subjects (3, K) true
@@ -35,12 +35,11 @@ def team_step_terms(
     Returns terms (6, M) in COST_TERM_NAMES order; subject metrics (3K, M): the framing
     errors (K) in px (NaN behind the camera), the distance errors (K) (distance minus target,
     m) and the distances (K) in m; subjects in frame (K, M) as 0/1; other drones in view
-    (M-1, M) as 0/1; rail errors (2, M) as [lag, contour]; subject pixels (2K, M) as
-    [u0, v0, u1, …].
+    (M-1, M) as 0/1; rail errors (2, M) as [lag, contour].
     """
     n_drones = states.shape[1]
     n_subjects = subjects.shape[1]
-    columns: list[list[ca.SX]] = [[] for _ in range(6)]
+    columns: list[list[ca.SX]] = [[] for _ in range(5)]
     for i in range(n_drones):
         x = states[:, i]
         others = ca.horzcat(*[states[PX : PZ + 1, j] for j in range(n_drones) if j != i])
@@ -69,7 +68,6 @@ def team_step_terms(
         columns[2].append(ca.vertcat(*in_frame) if in_frame else ca.SX(0, 1))
         columns[3].append(ca.vertcat(*in_view) if in_view else ca.SX(0, 1))
         columns[4].append(ca.vertcat(lag, contour))
-        columns[5].append(ca.reshape(pixels, 2 * n_subjects, 1))
     return tuple(ca.horzcat(*column) for column in columns)
 
 
