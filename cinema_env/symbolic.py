@@ -193,6 +193,23 @@ def compiled_library(
     return library
 
 
+def array_buffer(
+    function: ca.Function,
+) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], Any, Callable[[], None]]:
+    """`function`'s buffer API bound to one zeroed flat float64 array per input and per output
+    (its nonzeros, column-major): (inputs, outputs, buffer, trigger). Calling `trigger`
+    evaluates the inputs' current numbers into the outputs without SWIG's per-call
+    conversions; `buffer.stats()` reports the evaluation."""
+    inputs = tuple(np.zeros(function.nnz_in(i)) for i in range(function.n_in()))
+    outputs = tuple(np.zeros(function.nnz_out(i)) for i in range(function.n_out()))
+    buffer, trigger = function.buffer()
+    for k, array in enumerate(inputs):
+        buffer.set_arg(k, memoryview(array))
+    for k, array in enumerate(outputs):
+        buffer.set_res(k, memoryview(array))
+    return inputs, outputs, buffer, trigger
+
+
 class _NumericEvaluator:
     """A compiled `casadi.Function` of one formula, evaluated through CasADi's buffer API.
 
@@ -214,16 +231,10 @@ class _NumericEvaluator:
         if compile_native:
             self.function = native(self.function)
         self._input_shapes = [_shape_of(args[i]) for i in self._numeric]
-        self.inputs = tuple(np.zeros(r * c) for r, c in self._input_shapes)
-        """One flat column-major array per numeric argument, in order."""
         self._output_shapes = [o.shape for o in outputs]
-        self.outputs = tuple(np.zeros(r * c) for r, c in self._output_shapes)
-        """One flat column-major array per output, overwritten by every evaluation."""
-        self._buffer, self._trigger = self.function.buffer()
-        for k, array in enumerate(self.inputs):
-            self._buffer.set_arg(k, memoryview(array))
-        for k, array in enumerate(self.outputs):
-            self._buffer.set_res(k, memoryview(array))
+        self.inputs, self.outputs, self._buffer, self._trigger = array_buffer(self.function)
+        """One flat column-major array per numeric argument, in order; one per output,
+        overwritten by every evaluation."""
 
     def evaluate(self) -> None:
         """Evaluate on the current `inputs` into `outputs`."""

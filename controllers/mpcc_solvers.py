@@ -23,7 +23,7 @@ from typing import Literal, Protocol
 import casadi as ca
 import numpy as np
 
-from cinema_env.symbolic import native
+from cinema_env.symbolic import array_buffer, native
 from controllers.mpcc_problem import MPCCProblem
 
 SolverName = Literal["rti", "fatrop", "ipopt"]
@@ -125,13 +125,7 @@ class RTISolver:
         self.step_function = ca.Function(
             "mpcc_rti_step", symbols, [symbols[0] + sol["x"], sol["lam_x"], sol["lam_a"]]
         )
-        self._inputs = [np.zeros(s.nnz()) for s in map(self.step_function.sparsity_in, range(6))]
-        self._outputs = [np.zeros(s.nnz()) for s in map(self.step_function.sparsity_out, range(3))]
-        self._buffer, self._run = self.step_function.buffer()
-        for i, array in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate(self._outputs):
-            self._buffer.set_res(i, memoryview(array))
+        self._inputs, self._outputs, self._buffer, self._run = array_buffer(self.step_function)
 
     def solve(
         self, guess: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray, p: np.ndarray,
