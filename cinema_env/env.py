@@ -45,7 +45,7 @@ from cinema_env.costs import (
     targets_array,
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
-from cinema_env.observation import ObservationLayout, agent_names, framing_row
+from cinema_env.observation import ObservationLayout, agent_names
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
@@ -516,11 +516,7 @@ class CinemaParallelEnv(ParallelEnv):
     def _bind_shots(self) -> None:
         """Give the step kernel every shot's rail, beta and framing (after an edit)."""
         assert self._kernel is not None
-        shots = self._shots
-        self._kernel.set_shots(
-            [shot.rail for shot in shots], [shot.beta for shot in shots],
-            [framing_row(shot.targets) for shot in shots],
-        )
+        self._kernel.set_live_shots(self._shots)
 
     def _read_actors(self) -> None:
         """The actors' true positions and velocities at their current time, in place."""

@@ -43,6 +43,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -55,6 +56,7 @@ from cinema_env.observation import (
     RAIL_WINDOW_BEHIND_M,
     THETA_SEARCH_WINDOW_M,
     ObservationLayout,
+    framing_row,
     observation_rows,
 )
 from cinema_env.rails import RAIL_PARAM_SIZE, SAMPLE_SPACING_M, WINDOW_QUANTUM_M, VirtualRail
@@ -121,6 +123,15 @@ class KernelSetup:
         return ConstantVelocityKalmanFilter(measurement_std_m=self.measurement_std_m)
 
 
+class ShotFields(Protocol):
+    """A drone's live shot as the env and the hardware observer keep it."""
+
+    rail: VirtualRail
+    beta: float
+    targets: np.ndarray
+    """(TARGET_SIZE, K) the framing targets (`cinema_env.costs.targets_array`)."""
+
+
 @dataclass(frozen=True)
 class KernelInputs:
     """Arrays a step kernel reads in place instead of its own (each kept alive by the caller):
@@ -185,6 +196,13 @@ class _Buffers:
         subjects' measurement noise, then drone 0's noisy own-state fields, drone 1's, ...)."""
         if self.noise_source is not None and self.draws.size:
             self.noise_source.standard_normal(out=self.draws)
+
+    def set_live_shots(self, shots: Sequence[ShotFields]) -> None:
+        """`set_shots` from every drone's live shot (after a reset or an edit)."""
+        self.set_shots(
+            [shot.rail for shot in shots], [shot.beta for shot in shots],
+            [framing_row(shot.targets) for shot in shots],
+        )
 
     def set_shots(self, rails: Sequence[VirtualRail], betas: Sequence[float],
                   framing_rows: Sequence[Sequence[float]]) -> None:

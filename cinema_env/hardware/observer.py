@@ -17,7 +17,7 @@ import numpy as np
 
 from cinema_env.costs import targets_array
 from cinema_env.hardware.link import DroneState
-from cinema_env.observation import ObservationLayout, agent_names, framing_row
+from cinema_env.observation import ObservationLayout, agent_names
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import BetaChange, FramingChange, RailChange, Scenario
 from cinema_env.step_kernel import KernelSetup, make_step_kernel
@@ -63,8 +63,8 @@ class ShotObserver:
             )
             for d in scenario.drones
         ]
-        self._bind_shots()
         kernel = self._kernel
+        kernel.set_live_shots(self.shots)
         kernel.measurements[:] = np.asarray(measurements, dtype=float).reshape(n_subjects, 3)
         kernel.reset_filters()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
@@ -72,7 +72,8 @@ class ShotObserver:
         kernel.thetas[:] = [
             s.rail.closest_theta(st.position) for s, st in zip(self.shots, states, strict=True)
         ]
-        return self._observations(states)
+        self._read(states)
+        return self._observations()
 
     def update(
         self, time_s: float, states: Sequence[DroneState],
@@ -91,7 +92,7 @@ class ShotObserver:
                 kernel.measurements[s] = z
         self._read(states)
         kernel.advance(dt)
-        return self._observations(states)
+        return self._observations()
 
     def contour_errors(self, states: Sequence[DroneState]) -> np.ndarray:
         """Each drone's distance (M,) from its rail point at theta* (m)."""
@@ -100,12 +101,6 @@ class ShotObserver:
                 float(np.linalg.norm(shot.rail.point(theta) - st.position))
                 for shot, theta, st in zip(self.shots, self.progress, states, strict=True)
             ]
-        )
-
-    def _bind_shots(self) -> None:
-        self._kernel.set_shots(
-            [shot.rail for shot in self.shots], [shot.beta for shot in self.shots],
-            [framing_row(shot.targets) for shot in self.shots],
         )
 
     def _apply(
@@ -122,7 +117,7 @@ class ShotObserver:
             shot.targets = targets_array(event.framing, len(self.scenario.actors))
         else:
             shot.beta = float(event.beta)
-        self._bind_shots()
+        self._kernel.set_live_shots(self.shots)
 
     def _read(self, states: Sequence[DroneState]) -> None:
         """The drones' states into the kernel (model layout and linear velocities)."""
@@ -130,7 +125,7 @@ class ShotObserver:
         kernel.states[:] = [st.model_state() for st in states]
         kernel.velocities[:] = [st.velocity for st in states]
 
-    def _observations(self, states: Sequence[DroneState]) -> dict[str, np.ndarray]:
-        self._read(states)
+    def _observations(self) -> dict[str, np.ndarray]:
+        """Every drone's observation from the states `_read` last gave the kernel."""
         rows = self._kernel.rows(self.scenario.duration_s - self.time_s)
         return dict(zip(self.agents, rows, strict=True))
