@@ -78,7 +78,6 @@ class VirtualRail:
         ]
         """Per piece: for x, y, z in turn c3, c2, c1, c0 and the derivatives' 3 c3, 2 c2, 6 c3
         (the same products `_newton` would form)."""
-        self._last_frame: tuple[float, tuple[float, ...], list[float]] | None = None
         self._native: tuple[tuple[np.ndarray, ...], tuple[int, ...]] | None = None
         """For the C theta*, made on its first call: samples (n, 3), knots (n,) and Newton
         coefficients (n - 1, 21) as contiguous arrays, and their addresses in this process
@@ -113,40 +112,10 @@ class VirtualRail:
 
     def frame(self, theta: float, ahead_m: tuple[float, ...] = ()) -> list[float]:
         """s(theta), s'(theta), then s(theta + a) for each a in `ahead_m` (m), as one flat list
-        of 6 + 3 len(ahead_m) plain floats (world, m; every theta clamped to [0, L]).
-
-        The last result is kept, so that the env's observation and reward share one
-        evaluation per step.
-        """
-        last = self._last_frame
-        if last is not None and last[0] == theta and last[1] == ahead_m:
-            return last[2]
-        # `_piece` inlined: one piece look-up serves s and s'.
-        length, spacing, last_piece = self.length, self._knot_spacing, self._n_pieces - 1
-        knots, coefficients = self._knots, self._coefficients
-        t = min(max(theta, 0.0), length)
-        i = min(int(t / spacing), last_piece)
-        d = t - knots[i]
-        (a3, a2, a1, a0), (b3, b2, b1, b0), (c3, c2, c1, c0) = coefficients[i]
-        values = [
-            ((a3 * d + a2) * d + a1) * d + a0,
-            ((b3 * d + b2) * d + b1) * d + b0,
-            ((c3 * d + c2) * d + c1) * d + c0,
-            (3.0 * a3 * d + 2.0 * a2) * d + a1,
-            (3.0 * b3 * d + 2.0 * b2) * d + b1,
-            (3.0 * c3 * d + 2.0 * c2) * d + c1,
-        ]
+        of 6 + 3 len(ahead_m) plain floats (world, m; every theta clamped to [0, L])."""
+        values = self._piece(theta, 0) + self._piece(theta, 1)
         for a in ahead_m:
-            t = min(max(theta + a, 0.0), length)
-            i = min(int(t / spacing), last_piece)
-            d = t - knots[i]
-            (a3, a2, a1, a0), (b3, b2, b1, b0), (c3, c2, c1, c0) = coefficients[i]
-            values += (
-                ((a3 * d + a2) * d + a1) * d + a0,
-                ((b3 * d + b2) * d + b1) * d + b0,
-                ((c3 * d + c2) * d + c1) * d + c0,
-            )
-        self._last_frame = (theta, ahead_m, values)
+            values += self._piece(theta + a, 0)
         return values
 
     def _piece(self, theta: float, derivative: int) -> list[float]:
