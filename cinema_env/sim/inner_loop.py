@@ -195,7 +195,7 @@ class InnerLoops:
     (omega x I omega, below 1e-4 N m at the model's rates) is left to the PD to reject.
     """
 
-    __slots__ = ("measurements", "commands", "wrenches", "_states", "_current", "_buffers",
+    __slots__ = ("measurements", "commands", "wrenches", "_states", "current_state", "_buffers",
                  "_triggers", "_hover_weight")
 
     def __init__(self, params: QuadrotorParams, dt_s: float, n_drones: int) -> None:
@@ -205,9 +205,10 @@ class InnerLoops:
         self.wrenches = np.zeros(WRENCH_SIZE * n_drones)
         self._hover_weight = params.mass_kg * GRAVITY_M_S2 / 4.0
         # Two loop-state arrays and two bound evaluations, one reading each and writing the
-        # other, so that no state is copied: `_current` names the array holding the state.
+        # other, so that no state is copied.
         self._states = (np.zeros(LOOP_STATE_SIZE * n_drones), np.zeros(LOOP_STATE_SIZE * n_drones))
-        self._current = 0
+        self.current_state = 0
+        """Which of `state_buffers` holds the loop state (the tick plugin's steps set it)."""
         function = _team_function(params, dt_s, n_drones)
         buffers, triggers = [], []
         for source, target in ((0, 1), (1, 0)):
@@ -229,9 +230,8 @@ class InnerLoops:
         tilt = max(math.cos(roll) * math.cos(pitch), MIN_TILT_COMPENSATION)
         hover = self._hover_weight / tilt
         self.commands[COMMAND_SIZE * drone : COMMAND_SIZE * (drone + 1)] = 0.0
-        self._states[self._current][LOOP_STATE_SIZE * drone : LOOP_STATE_SIZE * (drone + 1)] = (
-            roll, pitch, hover, hover, hover, hover,
-        )
+        rows = slice(LOOP_STATE_SIZE * drone, LOOP_STATE_SIZE * (drone + 1))
+        self._states[self.current_state][rows] = (roll, pitch, hover, hover, hover, hover)
 
     @property
     def state_buffers(self) -> tuple[np.ndarray, np.ndarray]:
@@ -239,21 +239,13 @@ class InnerLoops:
         `current_state` and writes the other (for `cinema_env.sim.tick_plugin`)."""
         return self._states
 
-    @property
-    def current_state(self) -> int:
-        return self._current
-
-    @current_state.setter
-    def current_state(self, index: int) -> None:
-        self._current = index
-
     def advance(self) -> None:
         """One physics step of every loop from the current `measurements` and `commands`."""
-        current = self._current
+        current = self.current_state
         self._triggers[current]()
-        self._current = 1 - current
+        self.current_state = 1 - current
 
     @property
     def rotor_thrusts_n(self) -> np.ndarray:
         """(M, 4) current (lagged) thrusts of rotors FL, FR, RR, RL (N)."""
-        return self._states[self._current].reshape(-1, LOOP_STATE_SIZE)[:, 2:].copy()
+        return self._states[self.current_state].reshape(-1, LOOP_STATE_SIZE)[:, 2:].copy()
