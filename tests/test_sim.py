@@ -533,3 +533,46 @@ def test_tick_plugin_steps_bit_identically_to_the_python_loop(
     assert {kind for _, kind, *_ in events["python"]} == {"actor", "drone", "ground"}
     for world in worlds.values():
         world.close()
+
+
+def test_tick_plugin_skips_the_contact_query_only_while_every_drone_is_clear(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The plugin queries no contacts in a physics step where every drone is clear of the
+    ground, the obstacles, the actors and each other, and the same collision events and states
+    as the Python loop (which queries every step) come out: one drone flies into a wall, the
+    other hovers beside an actor and then sinks to the ground."""
+    wall = Box(center=(2.0, 0.0, 2.0), half_extents=(0.2, 2.0, 2.0), name="wall")
+    scenario = make_scenario(
+        drone_positions=((-3.0, 0.0, 2.0), (-4.0, 5.0, 1.5)), n_actors=1, obstacles=(wall,)
+    )
+    actors, still = np.array([[-4.0, 6.5, 0.9]]), np.zeros((1, 3))
+    worlds = {}
+    for mode in ("plugin", "python"):
+        monkeypatch.setenv(TICK_PLUGIN_ENV, "" if mode == "plugin" else "off")
+        worlds[mode] = start(scenario, actors)
+    plugin = worlds["plugin"]._tick
+    if plugin is None:
+        pytest.skip("the tick plugin does not build here (no C++ compiler or another pybullet)")
+    u = np.zeros((2, 6))
+    u[0, U_PITCH] = P.max_tilt_rad
+    events = {mode: [] for mode in worlds}
+    queries = []
+    for k in range(120):
+        u[1, U_VZ] = -P.max_vertical_speed_m_s if k >= 40 else 0.0
+        for mode, world in worlds.items():
+            contacts = world.step(u, actors, still)
+            events[mode].extend(
+                (e.drone, e.other_kind, e.other_name, e.time_s, tuple(e.position))
+                for e in contacts.events
+            )
+        queries.append(plugin.contact_queries)
+        np.testing.assert_array_equal(
+            worlds["plugin"].drone_states(), worlds["python"].drone_states()
+        )
+    assert events["plugin"] == events["python"]
+    assert {kind for _, kind, *_ in events["python"]} == {"obstacle", "ground"}
+    assert queries[9] == 0, "both drones are far from everything for the first steps"
+    assert 0 < queries[-1] < 120 * scenario.substeps
+    for world in worlds.values():
+        world.close()

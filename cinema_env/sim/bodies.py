@@ -15,6 +15,8 @@ from pybullet_utils.bullet_client import BulletClient
 from cinema_env.model import QuadrotorParams
 from cinema_env.scene import ActorSpec, Box, Cylinder
 
+GROUND_HEIGHT_M = 0.0
+"""Height of the ground plane (m, world)."""
 GROUND_COLOR = (0.45, 0.55, 0.40, 1.0)
 DRONE_COLOR = (0.15, 0.15, 0.18, 1.0)
 ROTOR_DISC_SEGMENTS = 12
@@ -41,14 +43,15 @@ def _no_sleep_no_damping(client: BulletClient, body: int) -> None:
 
 
 def build_ground(client: BulletClient) -> int:
-    """The ground: an infinite static plane z = 0 with normal +z."""
+    """The ground: an infinite static plane z = `GROUND_HEIGHT_M` with normal +z."""
     collision = client.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1])
     visual = client.createVisualShape(
         pb.GEOM_BOX, halfExtents=[50.0, 50.0, 0.001], visualFramePosition=[0, 0, -0.001],
         rgbaColor=GROUND_COLOR,
     )
     body = client.createMultiBody(
-        baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual
+        baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+        basePosition=[0.0, 0.0, GROUND_HEIGHT_M],
     )
     return _filter(client, body, _STATIC_GROUP, _DRONE_GROUP)
 
@@ -121,6 +124,12 @@ def _drone_mesh(params: QuadrotorParams) -> tuple[list[list[float]], list[int]]:
             rim_b = centre + 1 + (k + 1) % ROTOR_DISC_SEGMENTS
             indices.extend((centre, rim_a, rim_b, centre, rim_b, rim_a))
     return vertices, indices
+
+
+def drone_bounding_radius_m(params: QuadrotorParams) -> float:
+    """Radius (m) of the sphere about a drone's centre that holds its collision box (the
+    shape `drone_shapes` makes) at any attitude."""
+    return math.hypot(*params.body_half_extents_m)
 
 
 def drone_shapes(client: BulletClient, params: QuadrotorParams) -> tuple[int, int]:

@@ -3,7 +3,8 @@
 One `getContactPoints()` call per physics step returns every contact of the world; only drones
 are dynamic, so every contact involves at least one drone. A `ContactCollector` names the other
 body, keeps the first event of each (drone, other body) pair within a control step and hands
-the step's events back as a `StepContacts`.
+the step's events back as a `StepContacts`. `ClearanceGeometry` is what the tick plugin tests
+the drones against to skip that call in a physics step where no drone is near anything.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import pybullet as pb
 
 BodyKind = Literal["ground", "obstacle", "actor", "drone"]
 
@@ -108,3 +110,45 @@ class ContactCollector:
         self._seen.clear()
         self._events.clear()
         return result
+
+
+CONTACT_CLEARANCE_M = 0.2
+"""Margin (m) kept between a drone's bounding sphere and every other body before a physics step
+counts as free of contacts: larger than Bullet's contact breaking threshold (0.02 m) and its
+shapes' collision margins (0.04 m), within which it keeps contact points."""
+
+
+@dataclass(frozen=True)
+class ClearanceGeometry:
+    """What the drones are tested against (world ENU, m).
+
+    obstacle_boxes (S,6): each obstacle's axis-aligned bounding box (min xyz, max xyz).
+    actor_boxes (K,6): each actor's bounding box about its centre (the actors keep an upright
+    pose, so it only moves with them). drone_radius_m: the sphere about a drone's centre that
+    holds its collision shape. ground_z_m: the ground plane's height. clearance_m: the margin.
+    """
+
+    obstacle_boxes: np.ndarray
+    actor_boxes: np.ndarray
+    drone_radius_m: float
+    ground_z_m: float
+    clearance_m: float = CONTACT_CLEARANCE_M
+
+
+def clearance_geometry(client_id: int, obstacle_ids: tuple[int, ...],
+                       actor_ids: tuple[int, ...], drone_radius_m: float,
+                       ground_z_m: float) -> ClearanceGeometry:
+    """The geometry of client `client_id`'s obstacles (static bodies) and actors (upright, read
+    at their current poses) from PyBullet's bounding boxes."""
+    def box(uid: int) -> np.ndarray:
+        low, high = pb.getAABB(uid, -1, physicsClientId=client_id)
+        return np.array([*low, *high], dtype=float)
+
+    actor_boxes = np.zeros((len(actor_ids), 6))
+    for k, uid in enumerate(actor_ids):
+        centre, _ = pb.getBasePositionAndOrientation(uid, physicsClientId=client_id)
+        actor_boxes[k] = box(uid) - np.tile(centre, 2)
+    return ClearanceGeometry(
+        np.array([box(uid) for uid in obstacle_ids], dtype=float).reshape(-1, 6),
+        actor_boxes, float(drone_radius_m), float(ground_z_m),
+    )

@@ -5,7 +5,8 @@
 // pre-tick: each actor's kinematic pose, the inner loops (the CasADi-generated function
 // INNER_LOOP, compiled into this library), each drone's force and torque at its centre of mass
 // (world frame); post-tick: each drone's pose and velocity into the inner loops' measurement
-// buffer, and every contact point. Python owns every buffer and makes one call per control
+// buffer, and every contact point. The contact query is skipped in a physics step where every
+// drone was clear of everything (see drones_clear), as no contact point can exist then. Python owns every buffer and makes one call per control
 // step, cinema_tick_run, which does what World.step does around the physics steps (clip the
 // inputs, latch the commands, advance the gimbals, set the actors' base velocities, move them
 // along a line) and submits the physics steps through the plugin's own client handle (the
@@ -62,8 +63,8 @@ struct b3PluginContext {  // leading members only: PyBullet allocates it
     void* m_userPointer;
 };
 
-b3SharedMemoryStatusHandle b3SubmitClientCommandAndWaitStatus(b3PhysicsClientHandle,
-                                                              b3SharedMemoryCommandHandle);
+int b3SubmitClientCommand(b3PhysicsClientHandle, b3SharedMemoryCommandHandle);
+b3SharedMemoryStatusHandle b3ProcessServerStatus(b3PhysicsClientHandle);
 int b3GetStatusActualState(b3SharedMemoryStatusHandle, int*, int*, int*, const double**,
                            const double**, const double**, const double**);
 b3SharedMemoryCommandHandle b3RequestActualStateCommandInit(b3PhysicsClientHandle, int);
@@ -111,11 +112,21 @@ struct Slot {
     double* model_states;  // M x 10, written after a control step
     double* velocities;    // M x 3, world linear velocities after a control step
     double* actor_start;   // K x 3, actor centres at the start of the control step
+    double actor_now[3 * kMaxBodies];  // K x 3, actor centres in the current physics step
     const double* inputs;  // M x 6, the control step's physical inputs (before clipping)
     const double* actor_end;         // K x 3, actor centres at the end of the control step
     const double* actor_velocities;  // K x 3, their base velocities during it
     double u_max[kInput];
     double gimbal_low[2], gimbal_high[2], gimbal_rate, dt;
+    // Clearance geometry (cinema_tick_bind_clearance; without it every step is queried).
+    int has_clearance;
+    int n_static;
+    const double* static_boxes;  // n_static x 6, world AABBs (min xyz, max xyz) of the obstacles
+    const double* actor_boxes;   // K x 6, each actor's AABB about its centre
+    double drone_radius;         // m, bounds each drone's collision shape about its centre
+    double floor_z;              // m, the ground plane's height
+    double clearance;            // m, the margin kept beyond Bullet's contact thresholds
+    long long contact_queries;   // physics steps whose contacts were queried, since the claim
     int running;   // inside cinema_tick_run: the callbacks act
     int substeps;  // physics steps of the current control step
     int substep;
@@ -156,6 +167,75 @@ void euler_from_quaternion(const double* quat, double* rpy) {
         rpy[1] = std::asin(sarg);
         rpy[2] = std::atan2(2 * (quat[0] * quat[1] + quat[3] * quat[2]), squ + sqx - sqy - sqz);
     }
+}
+
+// A command submitted and its status taken. The plugin's client is the PhysicsDirect PyBullet
+// makes for its plugins, which runs a command when it is submitted, so the status is there at
+// once: this is b3SubmitClientCommandAndWaitStatus without its wait loop, whose timeout clock
+// (a heap-allocated b3Clock and three gettimeofday calls) and profile zones cost more than a
+// force or a state read itself.
+b3SharedMemoryStatusHandle submit(b3PhysicsClientHandle client,
+                                  b3SharedMemoryCommandHandle command) {
+    b3SubmitClientCommand(client, command);
+    return b3ProcessServerStatus(client);
+}
+
+// Squared distance (m^2) from point p to the axis-aligned box (min xyz, max xyz) `box` moved
+// by `offset` (0 for none); 0 inside it.
+double box_distance_squared(const double* p, const double* box, const double* offset) {
+    double sum = 0.0;
+    for (int c = 0; c < 3; ++c) {
+        double shift = offset != nullptr ? offset[c] : 0.0;
+        double below = box[c] + shift - p[c];
+        double above = p[c] - box[3 + c] - shift;
+        double gap = below > above ? below : above;
+        if (gap > 0.0) sum += gap * gap;
+    }
+    return sum;
+}
+
+// Whether every drone, over the physics step that moved it from `before` to `after` (M x 3,
+// m, world), stayed farther than its reach from the ground, every obstacle, every actor (at
+// its pose in this step) and every other drone. A drone's reach is its bounding radius plus
+// the distance it moved plus the clearance margin, which is larger than Bullet's contact
+// breaking threshold and collision margins: Bullet keeps contact points only for shapes that
+// close, so without them the step has no contact point that involves a drone, and the
+// contact query can be skipped (contacts between other bodies are filtered out).
+bool drones_clear(const Slot& s, const double* before, const double* after) {
+    if (!s.has_clearance) return false;
+    double reach[kMaxBodies];
+    for (int j = 0; j < s.n_drones; ++j) {
+        double moved = 0.0;
+        for (int c = 0; c < 3; ++c) {
+            double d = after[3 * j + c] - before[3 * j + c];
+            moved += d * d;
+        }
+        // (NaN fails every comparison below, so it counts as not clear.)
+        reach[j] = s.drone_radius + std::sqrt(moved) + s.clearance;
+    }
+    for (int j = 0; j < s.n_drones; ++j) {
+        const double* p = after + 3 * j;
+        double r2 = reach[j] * reach[j];
+        if (!(p[2] - reach[j] > s.floor_z)) return false;
+        for (int b = 0; b < s.n_static; ++b) {
+            if (!(box_distance_squared(p, s.static_boxes + 6 * b, nullptr) > r2)) return false;
+        }
+        for (int k = 0; k < s.n_actors; ++k) {
+            if (!(box_distance_squared(p, s.actor_boxes + 6 * k, s.actor_now + 3 * k) > r2)) {
+                return false;
+            }
+        }
+        for (int i = j + 1; i < s.n_drones; ++i) {
+            double d2 = 0.0;
+            for (int c = 0; c < 3; ++c) {
+                double d = p[c] - after[3 * i + c];
+                d2 += d * d;
+            }
+            double both = reach[j] + reach[i];
+            if (!(d2 > both * both)) return false;
+        }
+    }
+    return true;
 }
 
 Slot* slot_of(struct b3PluginContext* context) {
@@ -226,6 +306,23 @@ EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_
     return 1;
 }
 
+// The geometry drones_clear tests against: `n_static` obstacle AABBs (n_static x 6, world),
+// the actors' AABBs about their centres (K x 6), the drones' bounding radius, the ground's
+// height and the clearance margin (m). The arrays must stay alive and in place while bound.
+EXPORT void cinema_tick_bind_clearance(int slot, int n_static, const double* static_boxes,
+                                       const double* actor_boxes, double drone_radius,
+                                       double floor_z, double clearance) {
+    if (slot < 0 || slot >= kMaxSlots) return;
+    Slot& s = g_slots[slot];
+    s.n_static = n_static;
+    s.static_boxes = static_boxes;
+    s.actor_boxes = actor_boxes;
+    s.drone_radius = drone_radius;
+    s.floor_z = floor_z;
+    s.clearance = clearance;
+    s.has_clearance = 1;
+}
+
 // One control step, as World.step, from the bound inputs: the physical inputs (M x 6) clipped
 // to +-u_max, the inner loops' commands latched, the gimbals advanced at their clipped rates
 // for the control step and clipped to their range, each actor's base velocity (K x 3, m/s,
@@ -259,7 +356,7 @@ EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current
         b3SharedMemoryCommandHandle velocity = b3CreatePoseCommandInit(client, s.actor_ids[k]);
         b3CreatePoseCommandSetBaseLinearVelocity(velocity, actor_velocities + 3 * k);
         b3CreatePoseCommandSetBaseAngularVelocity(velocity, zero);
-        b3SubmitClientCommandAndWaitStatus(client, velocity);
+        submit(client, velocity);
     }
     s.running = 1;
     s.substeps = substeps;
@@ -268,7 +365,7 @@ EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current
     s.n_contacts = 0;
     s.n_dropped = 0;
     for (int i = 0; i < substeps; ++i) {
-        b3SubmitClientCommandAndWaitStatus(client, b3InitStepSimulationCommand(client));
+        submit(client, b3InitStepSimulationCommand(client));
     }
     s.running = 0;
     std::memcpy(s.actor_start, actor_end, 3 * s.n_actors * sizeof(double));
@@ -286,6 +383,9 @@ EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current
     *dropped = s.n_dropped;
     return s.n_contacts;
 }
+
+// How many physics steps had their contacts queried since the slot was claimed.
+EXPORT long long cinema_tick_contact_queries(int slot) { return g_slots[slot].contact_queries; }
 
 // Contact i of the last control step: physics step index, bodies A and B, positions on each.
 EXPORT void cinema_tick_contact(int slot, int i, int* substep, int* bodies, double* positions) {
@@ -327,12 +427,12 @@ EXPORT int preTickPluginCallback_cinema_tick(
     for (int k = 0; k < s->n_actors; ++k) {
         const double* start = s->actor_start + 3 * k;
         const double* end = s->actor_end + 3 * k;
-        double p[3];
+        double* p = s->actor_now + 3 * k;
         for (int c = 0; c < 3; ++c) p[c] = start[c] + fraction * (end[c] - start[c]);
         b3SharedMemoryCommandHandle pose = b3CreatePoseCommandInit(client, s->actor_ids[k]);
         b3CreatePoseCommandSetBasePosition(pose, p[0], p[1], p[2]);
         b3CreatePoseCommandSetBaseOrientation(pose, 0.0, 0.0, 0.0, 1.0);
-        b3SubmitClientCommandAndWaitStatus(client, pose);
+        submit(client, pose);
     }
     const double* arg[3] = {s->measurements, s->commands, s->states[s->current]};
     double* res[2] = {s->wrenches, s->states[1 - s->current]};
@@ -345,10 +445,10 @@ EXPORT int preTickPluginCallback_cinema_tick(
         b3SharedMemoryCommandHandle force = b3ApplyExternalForceCommandInit(client);
         b3ApplyExternalForce(force, s->drone_ids[j], -1, wrench, s->positions + 3 * j,
                              kWorldFrame);
-        b3SubmitClientCommandAndWaitStatus(client, force);
+        submit(client, force);
         b3SharedMemoryCommandHandle torque = b3ApplyExternalForceCommandInit(client);
         b3ApplyExternalTorque(torque, s->drone_ids[j], -1, wrench + 3, kWorldFrame);
-        b3SubmitClientCommandAndWaitStatus(client, torque);
+        submit(client, torque);
     }
     return 0;
 }
@@ -358,8 +458,10 @@ EXPORT int postTickPluginCallback_cinema_tick(
     Slot* s = slot_of(context);
     if (s == nullptr || !s->running) return 0;
     b3PhysicsClientHandle client = context->m_physClient;
+    double before[3 * kMaxBodies];
+    std::memcpy(before, s->positions, 3 * s->n_drones * sizeof(double));
     for (int j = 0; j < s->n_drones; ++j) {
-        b3SharedMemoryStatusHandle status = b3SubmitClientCommandAndWaitStatus(
+        b3SharedMemoryStatusHandle status = submit(
             client, b3RequestActualStateCommandInit(client, s->drone_ids[j]));
         int body, nq, nu;
         const double *frame, *q, *qdot, *forces;
@@ -369,9 +471,13 @@ EXPORT int postTickPluginCallback_cinema_tick(
         std::memcpy(row, q + 3, 4 * sizeof(double));
         std::memcpy(row + 4, qdot, 6 * sizeof(double));
     }
-    b3SubmitClientCommandAndWaitStatus(client, b3InitRequestContactPointInformation(client));
     struct b3ContactInformation info;
-    b3GetContactPointInformation(client, &info);
+    info.m_numContactPoints = 0;
+    if (!drones_clear(*s, before, s->positions)) {
+        s->contact_queries += 1;
+        submit(client, b3InitRequestContactPointInformation(client));
+        b3GetContactPointInformation(client, &info);
+    }
     for (int i = 0; i < info.m_numContactPoints; ++i) {
         if (s->n_contacts == kMaxContacts) {
             s->n_dropped += info.m_numContactPoints - i;

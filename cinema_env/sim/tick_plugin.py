@@ -9,7 +9,11 @@ compiled in; Python then makes one call per control step, which also does World.
 around the physics steps (input clipping, gimbals, the actors' velocities and linear path, the
 drones' model-layout states) and submits the physics steps from C, and the numbers are
 bit-identical (same doubles read, same compiled arithmetic with ``-ffp-contract=off``, same
-commands in the same order).
+commands in the same order). Two things make it cheaper than the same calls from Python: it
+takes each command's status straight from PyBullet's in-process client instead of through
+``b3SubmitClientCommandAndWaitStatus``'s timeout clock, and it skips the contact query of a
+physics step in which every drone is clear of everything (`bind_clearance`), where the query
+could only return no drone contact.
 
 `TickPlugin.load` builds the library once per inner-loop configuration
 (`cinema_env.symbolic.compiled_library`, in the native-code cache) and loads it into a client;
@@ -32,6 +36,7 @@ import numpy as np
 import pybullet as pb
 
 from cinema_env.model import QuadrotorParams
+from cinema_env.sim.contacts import ClearanceGeometry
 from cinema_env.sim.inner_loop import team_loop_function
 from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
 
@@ -79,6 +84,11 @@ def _plugin_library(
         "cinema_tick_run": (ctypes.c_int, [
             ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
         ]),
+        "cinema_tick_contact_queries": (ctypes.c_longlong, [ctypes.c_int]),
+        "cinema_tick_bind_clearance": (None, [
+            ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+            ctypes.c_double, ctypes.c_double,
+        ]),
     })
     if path is None or library is None:
         return None
@@ -114,6 +124,9 @@ class TickPlugin:
         self.positions = np.zeros((0, 3))
         self._bound: tuple[np.ndarray, ...] = ()
         """The World's arrays the plugin writes into, kept alive with it."""
+        self._n_actors = 0
+        self._clearance: tuple[np.ndarray, ...] = ()
+        """The clearance boxes the plugin reads, kept alive with it."""
 
     @classmethod
     def load(cls, client_id: int, params: QuadrotorParams, dt_s: float, n_drones: int
@@ -147,6 +160,7 @@ class TickPlugin:
         rad), their rate limit (rad/s) and the physics step (s); `step_inputs` are `inputs`,
         `actor_end` and `actor_velocities`, `outputs` `states` and `velocities`."""
         m = len(drone_ids)
+        self._n_actors = len(actor_ids)
         self.positions = np.zeros((m, 3))
         inputs, actor_end, actor_velocities = step_inputs
         model_states, velocities = outputs
@@ -167,6 +181,28 @@ class TickPlugin:
         )
         if not ok:
             raise ValueError("too many bodies for the tick plugin")
+
+    def bind_clearance(self, geometry: ClearanceGeometry) -> None:
+        """Skip the contact query in physics steps where every drone is clear of `geometry`
+        (see `ClearanceGeometry`); without it every physics step is queried."""
+        obstacles = np.ascontiguousarray(geometry.obstacle_boxes, dtype=float)
+        actors = np.ascontiguousarray(geometry.actor_boxes, dtype=float)
+        if actors.shape != (self._n_actors, 6) or obstacles.ndim != 2 or obstacles.shape[1] != 6:
+            raise ValueError(
+                f"clearance boxes must be (S, 6) and ({self._n_actors}, 6), got "
+                f"{obstacles.shape} and {actors.shape}"
+            )
+        self._clearance = (obstacles, actors)
+        self._library.cinema_tick_bind_clearance(
+            self.slot, len(obstacles), obstacles.ctypes.data, actors.ctypes.data,
+            geometry.drone_radius_m, geometry.ground_z_m, geometry.clearance_m,
+        )
+
+    @property
+    def contact_queries(self) -> int:
+        """How many physics steps had their contacts queried (the others had every drone
+        clear of everything) since the plugin was loaded."""
+        return int(self._library.cinema_tick_contact_queries(self.slot))
 
     def step(self, substeps: int, current: int
              ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:

@@ -49,14 +49,21 @@ from cinema_env.model import (
 )
 from cinema_env.scene import Scenario, primitive_obstacles
 from cinema_env.sim.bodies import (
+    GROUND_HEIGHT_M,
     build_actor,
     build_drone,
     build_ground,
     build_obstacle,
+    drone_bounding_radius_m,
     drone_shapes,
 )
 from cinema_env.sim.cameras import lens_offset_m
-from cinema_env.sim.contacts import BodyInfo, ContactCollector, StepContacts
+from cinema_env.sim.contacts import (
+    BodyInfo,
+    ContactCollector,
+    StepContacts,
+    clearance_geometry,
+)
 from cinema_env.sim.gimbal import Gimbals
 from cinema_env.sim.inner_loop import (
     COMMAND_SIZE,
@@ -250,6 +257,11 @@ class World:
                     limits, (self.inputs, self.actor_targets, self.actor_target_velocities),
                     (self.live_states, self.live_velocities),
                 )
+                obstacle_ids = tuple(u for u, b in bodies.items() if b.kind == "obstacle")
+                self._tick.bind_clearance(clearance_geometry(
+                    self._cid, obstacle_ids, self._actor_ids,
+                    drone_bounding_radius_m(self.params), GROUND_HEIGHT_M,
+                ))
 
     def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
         """Pose the drones (M,10 model-layout states, at rest vertically and in rotation) and
