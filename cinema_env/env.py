@@ -191,8 +191,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = np.zeros((n_drones, 3))
         self._raw_actions = np.zeros((n_drones, 6))
         """The actions as given (M,6), stacked for the action writer."""
-        self._raw_rows = list(self._raw_actions)
-        """Its rows, as views made once."""
+        self._raw_flat = self._raw_actions.reshape(-1)
+        """The same numbers as one flat view, made once."""
         self._actions = np.zeros((n_drones, 6))
         """The clipped normalised actions (M,6) of the last step (read by the reward)."""
         self._action_writer: ActionWriter | None = None
@@ -336,9 +336,10 @@ class CinemaParallelEnv(ParallelEnv):
         # Fresh arrays every step (NaN where a subject is not framed, the numbers elsewhere,
         # never -0); their rows, and those of the states and velocities (fresh copies), are
         # the infos' arrays.
+        metrics = subject_metrics + self._team_constants
         framing_errors, distance_errors, subject_distances = (
-            subject_metrics + self._team_constants
-        ).transpose(1, 0, 2)
+            metrics[:, 0], metrics[:, 1], metrics[:, 2]
+        )
         penalty = self.weights.collision_penalty
         rewards: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
@@ -391,12 +392,12 @@ class CinemaParallelEnv(ParallelEnv):
         state["_kernel"] = None
         state["_actor_reader"] = None
         state["_action_writer"] = None
-        del state["_subjects_true"], state["_subject_velocities"], state["_raw_rows"]
+        del state["_subjects_true"], state["_subject_velocities"], state["_raw_flat"]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._raw_rows = list(self._raw_actions)
+        self._raw_flat = self._raw_actions.reshape(-1)
         self._subjects_true = self._world.actor_targets
         self._subject_velocities = self._world.actor_target_velocities
 
@@ -471,20 +472,21 @@ class CinemaParallelEnv(ParallelEnv):
         """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs;
         each must be there, (6,) and finite (the others' are zero).
 
-        The common case (exactly the live agents, all of them, each an array of shape (6,)) is
-        copied row by row and checked for finiteness at once; anything else, or a failed
-        check, goes through the per-agent checks that name the offending agent.
+        The common case (exactly the live agents, all of them, each an array of shape (6,) of
+        numbers) is copied in one concatenation and checked for finiteness at once; anything
+        else, or a failed check, goes through the per-agent checks that name the offending
+        agent.
         """
         writer = self._action_writer
         assert writer is not None
         if len(actions) == len(self.possible_agents) and self.agents == self.possible_agents:
             try:
-                for row, agent in zip(self._raw_rows, self.possible_agents, strict=True):
-                    action = actions[agent]
+                given = [actions[agent] for agent in self.possible_agents]
+                for action in given:
                     if action.shape != (6,):  # (no broadcasting of other shapes into the row)
                         break
-                    row[:] = action
                 else:
+                    np.concatenate(given, out=self._raw_flat, casting="same_kind")
                     if writer.write():
                         return
             except (KeyError, AttributeError, ValueError, TypeError):
@@ -598,7 +600,8 @@ class CinemaParallelEnv(ParallelEnv):
         assert kernel is not None
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
         rows = kernel.step(remaining) if step else kernel.rows(remaining)
-        return dict(zip(self.possible_agents, rows, strict=True))
+        # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
+        return dict(zip(self.possible_agents, rows, strict=False))
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:
     """The PettingZoo parallel env (PettingZoo module convention)."""

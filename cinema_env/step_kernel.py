@@ -61,7 +61,12 @@ from cinema_env.observation import (
 )
 from cinema_env.rails import RAIL_PARAM_SIZE, SAMPLE_SPACING_M, WINDOW_QUANTUM_M, VirtualRail
 from cinema_env.scene import Scenario
-from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
+from cinema_env.symbolic import (
+    SHARED_LIBRARY_FLAGS,
+    compiled_library,
+    open_library,
+    preconverted_call,
+)
 
 _FOLDER = Path(__file__).parent
 _SOURCES = ("step_kernel.c", "rails_native.c")
@@ -381,6 +386,9 @@ class NativeStepKernel(_Buffers):
         self._addresses = tuple(
             a.ctypes.data for a in (self._config, self._buffers, self._tables, self._scalars)
         )
+        self._step_call, self._step_arguments = preconverted_call(
+            library, "cinema_step", self._addresses
+        )
 
     def set_shots(self, rails: Sequence[VirtualRail], betas: Sequence[float],
                   framing_rows: Sequence[Sequence[float]]) -> None:
@@ -416,7 +424,8 @@ class NativeStepKernel(_Buffers):
             self.draw_noise()
         self._set_step(None)
         return self._rows_after(
-            self._library.cinema_step(*self._addresses, time_remaining_s), time_remaining_s
+            self._step_call(*self._step_arguments, ctypes.c_double(time_remaining_s)),
+            time_remaining_s,
         )
 
     def _set_step(self, dt_s: float | None) -> None:
@@ -483,17 +492,17 @@ class ActorReader:
         self._times = np.zeros(len(walkers))
         _bound_array(positions, (len(motions), 3), "actor positions")
         _bound_array(velocities, (len(motions), 3), "actor velocities")
-        self._arguments = (
-            len(walkers), self._table_addresses.ctypes.data, self._times.ctypes.data,
-            self._rows.ctypes.data, positions.ctypes.data, velocities.ctypes.data,
-        )
+        if library is not None:
+            self._walkers_call, self._arguments = preconverted_call(library, "cinema_walkers", (
+                len(walkers), self._table_addresses.ctypes.data, self._times.ctypes.data,
+                self._rows.ctypes.data, positions.ctypes.data, velocities.ctypes.data,
+            ))
 
     def read(self) -> None:
         """Write every actor's position and velocity at its current time."""
         if self._walkers:
             self._times[:] = [walker.time_s for walker in self._walkers]
-            assert self._library is not None
-            self._library.cinema_walkers(*self._arguments)
+            self._walkers_call(*self._arguments)
         for k, motion in self._others:
             self._positions[k] = motion.position
             self._velocities[k] = motion.velocity
@@ -516,15 +525,18 @@ class ActionWriter:
         self._scale = np.array(scale, dtype=float)
         self._raw, self._clipped, self._inputs = raw, clipped, inputs
         self._library = _library() if native else None
-        self._arguments = (
-            len(raw), raw.ctypes.data, self._scale.ctypes.data, clipped.ctypes.data,
-            inputs.ctypes.data,
-        )
+        if self._library is not None:
+            self._actions_call, self._arguments = preconverted_call(
+                self._library, "cinema_actions", (
+                    len(raw), raw.ctypes.data, self._scale.ctypes.data, clipped.ctypes.data,
+                    inputs.ctypes.data,
+                ),
+            )
 
     def write(self) -> bool:
         """Clip and scale `raw`; False, writing nothing, where any entry is not finite."""
         if self._library is not None:
-            return bool(self._library.cinema_actions(*self._arguments))
+            return bool(self._actions_call(*self._arguments))
         raw = self._raw
         # A finite sum means every entry is finite; one that overflows takes the exact test.
         if not (math.isfinite(raw.sum()) or np.isfinite(raw).all()):

@@ -152,6 +152,23 @@ def open_library(
     return library
 
 
+def preconverted_call(
+    library: ctypes.CDLL, name: str, arguments: Sequence[Any]
+) -> tuple[Callable[..., Any], tuple[Any, ...]]:
+    """Library function `name` (opened by `open_library`, with its argument types set) as a
+    function without argument types, and `arguments`, its leading arguments, converted to
+    those types once. Calling the function with the converted arguments (and any further ones
+    as ctypes objects) skips the conversion ctypes makes per argument and call (about 0.3
+    microseconds each), which counts on hot paths."""
+    typed = getattr(library, name)
+    converted = tuple(
+        kind(value) for kind, value in zip(typed.argtypes, arguments, strict=False)
+    )
+    bare = library._FuncPtr((name, library))
+    bare.restype = typed.restype
+    return bare, converted
+
+
 def compiled_library(
     name: str, files: dict[str, str], main: str, arguments: Sequence[str],
     libraries: Sequence[str] = (), compiler_variable: str = "CC", default_compiler: str = "cc",

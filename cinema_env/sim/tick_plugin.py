@@ -38,7 +38,12 @@ import pybullet as pb
 from cinema_env.model import QuadrotorParams
 from cinema_env.sim.contacts import ClearanceGeometry
 from cinema_env.sim.inner_loop import team_loop_function
-from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
+from cinema_env.symbolic import (
+    SHARED_LIBRARY_FLAGS,
+    compiled_library,
+    open_library,
+    preconverted_call,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -117,7 +122,11 @@ class TickPlugin:
         self.plugin_id = plugin_id
         self._current = ctypes.c_int(0)
         self._dropped = ctypes.c_int(0)
-        self._outputs = (ctypes.addressof(self._current), ctypes.addressof(self._dropped))
+        self._run, converted = preconverted_call(
+            library, "cinema_tick_run",
+            (slot, 0, 0, ctypes.addressof(self._current), ctypes.addressof(self._dropped)),
+        )
+        self._slot_argument, self._outputs = converted[0], converted[3:]
         self._substep = ctypes.c_int(0)
         self._bodies = (ctypes.c_int * 2)()
         self._points = (ctypes.c_double * 6)()
@@ -211,7 +220,9 @@ class TickPlugin:
         with the loop state in array `current`. Returns the array now holding it and the
         contacts as (physics step index, body A, body B, point on A, point on B)."""
         library = self._library
-        n_contacts = library.cinema_tick_run(self.slot, substeps, current, *self._outputs)
+        n_contacts = self._run(
+            self._slot_argument, ctypes.c_int(substeps), ctypes.c_int(current), *self._outputs
+        )
         if self._dropped.value:
             _LOG.warning("tick plugin: %d contact points of this control step did not fit its "
                          "buffer and were not examined", self._dropped.value)
