@@ -465,7 +465,10 @@ EXPORT int postTickPluginCallback_cinema_tick(
             client, b3RequestActualStateCommandInit(client, s->drone_ids[j]));
         int body, nq, nu;
         const double *frame, *q, *qdot, *forces;
-        b3GetStatusActualState(status, &body, &nq, &nu, &frame, &q, &qdot, &forces);
+        if (status == nullptr ||
+            !b3GetStatusActualState(status, &body, &nq, &nu, &frame, &q, &qdot, &forces)) {
+            continue;  // (no status: a disconnected client; the last reading stays)
+        }
         std::memcpy(s->positions + 3 * j, q, 3 * sizeof(double));
         double* row = s->measurements + kMeasurement * j;
         std::memcpy(row, q + 3, 4 * sizeof(double));
