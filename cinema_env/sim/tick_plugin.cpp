@@ -5,13 +5,13 @@
 // pre-tick: each actor's kinematic pose, the inner loops (the CasADi-generated function
 // INNER_LOOP, compiled into this library), each drone's force and torque at its centre of mass
 // (world frame); post-tick: each drone's pose and velocity into the inner loops' measurement
-// buffer, and every contact point. The contact query is skipped in a physics step where every
-// drone was clear of everything (see drones_clear), as no contact point can exist then. Python owns every buffer and makes one call per control
-// step, cinema_tick_run, which does what World.step does around the physics steps (clip the
-// inputs, latch the commands, advance the gimbals, set the actors' base velocities, move them
-// along a line) and submits the physics steps through the plugin's own client handle (the
-// same commands pybullet's resetBaseVelocity and stepSimulation submit), then fills the
-// drones' model-layout states.
+// buffer, and every contact point (the query is skipped in a physics step in which every
+// drone was clear of everything, see drones_clear: no contact point can exist then). Python
+// owns every buffer and makes one call per control step, cinema_tick_run, which does what
+// World.step does around the physics steps (clip the inputs, latch the commands, advance the
+// gimbals, set the actors' base velocities, move them along a line) and submits the physics
+// steps through the plugin's own client handle (the same commands pybullet's resetBaseVelocity
+// and stepSimulation submit), then fills the drones' model-layout states.
 //
 // One library serves every client of the process while PyBullet ticks it per client, so the
 // state lives in slots: Python picks a free slot (cinema_tick_claim), names it for the next
@@ -181,7 +181,7 @@ b3SharedMemoryStatusHandle submit(b3PhysicsClientHandle client,
 }
 
 // Squared distance (m^2) from point p to the axis-aligned box (min xyz, max xyz) `box` moved
-// by `offset` (0 for none); 0 inside it.
+// by `offset` (nullptr: not moved); 0 inside it.
 double box_distance_squared(const double* p, const double* box, const double* offset) {
     double sum = 0.0;
     for (int c = 0; c < 3; ++c) {
@@ -198,9 +198,9 @@ double box_distance_squared(const double* p, const double* box, const double* of
 // m, world), stayed farther than its reach from the ground, every obstacle, every actor (at
 // its pose in this step) and every other drone. A drone's reach is its bounding radius plus
 // the distance it moved plus the clearance margin, which is larger than Bullet's contact
-// breaking threshold and collision margins: Bullet keeps contact points only for shapes that
-// close, so without them the step has no contact point that involves a drone, and the
-// contact query can be skipped (contacts between other bodies are filtered out).
+// breaking threshold and collision margins: Bullet keeps contact points only for shapes
+// closer than those, so then the step has no contact point that involves a drone and the
+// contact query can be skipped (pairs without a drone are filtered out of the collisions).
 bool drones_clear(const Slot& s, const double* before, const double* after) {
     if (!s.has_clearance) return false;
     double reach[kMaxBodies];
