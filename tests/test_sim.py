@@ -34,7 +34,15 @@ from cinema_env.model import (
     YAW,
     hover_state,
 )
-from cinema_env.scene import ActorSpec, Box, DroneSpec, Scenario, Shot, WaypointMotion
+from cinema_env.scene import (
+    ActorSpec,
+    Box,
+    Cylinder,
+    DroneSpec,
+    Scenario,
+    Shot,
+    WaypointMotion,
+)
 from cinema_env.sim import (
     World,
     bare_loop_steps_per_s,
@@ -50,7 +58,7 @@ P = DEFAULT_PARAMS
 def make_scenario(
     drone_positions: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 2.0),),
     n_actors: int = 0,
-    obstacles: tuple[Box, ...] = (),
+    obstacles: tuple[Box | Cylinder, ...] = (),
     control_hz: float = 30.0,
 ) -> Scenario:
     """A scenario with drones d0, d1, ... at the given positions and actors a0, a1, ..."""
@@ -574,5 +582,65 @@ def test_tick_plugin_skips_the_contact_query_only_while_every_drone_is_clear(
     assert {kind for _, kind, *_ in events["python"]} == {"obstacle", "ground"}
     assert queries[9] == 0, "both drones are far from everything for the first steps"
     assert 0 < queries[-1] < 120 * scenario.substeps
+    for world in worlds.values():
+        world.close()
+
+
+def test_tick_plugin_finds_every_contact_of_random_near_misses(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Drones started at random around a box, a pillar, an actor, the ground and each other,
+    with random inputs: the plugin (which skips the contact query while every drone is clear)
+    reports exactly the Python loop's events and states, over runs that both hit and miss."""
+    obstacles = (
+        Box(center=(1.0, 0.0, 1.0), half_extents=(0.3, 0.3, 1.0), name="box"),
+        Cylinder(base_center=(-1.0, 0.0, 0.0), radius_m=0.3, height_m=2.0, name="pillar"),
+    )
+    scenario = make_scenario(
+        drone_positions=((0.0, 1.0, 1.0), (0.0, -1.0, 1.0)), n_actors=1, obstacles=obstacles
+    )
+    worlds = {}
+    for mode in ("plugin", "python"):
+        monkeypatch.setenv(TICK_PLUGIN_ENV, "" if mode == "plugin" else "off")
+        worlds[mode] = start(scenario, np.zeros((1, 3)))  # (the client is made on reset)
+    plugin = worlds["plugin"]._tick
+    if plugin is None:
+        pytest.skip("the tick plugin does not build here (no C++ compiler or another pybullet)")
+    rng = np.random.default_rng(7)
+    u_max = np.asarray(P.input_scale)
+    kinds = set()
+    low, high = (-3.0, -3.0, 0.05), (3.0, 3.0, 2.5)
+    for trial in range(40):
+        first = rng.uniform(low, high)
+        if trial % 4 == 0:  # low over the ground
+            first[2] = rng.uniform(0.05, 0.4)
+        second = (
+            first + rng.uniform((-0.7, -0.7, -0.3), (0.7, 0.7, 0.3)) if trial % 2
+            else rng.uniform(low, high)
+        )
+        second[2] = max(second[2], 0.05)
+        starts = np.array([hover_state(first), hover_state(second)])
+        actor = np.array([[rng.uniform(-0.5, 0.5), rng.uniform(-1.0, 1.0), 0.9]])
+        inputs = rng.uniform(-1.0, 1.0, (2, 6)) * u_max
+        if trial % 4 == 0:
+            inputs[0, U_VZ] = -u_max[U_VZ]
+        events = {}
+        for mode, world in worlds.items():
+            world.reset(starts, actor)
+            found = []
+            for _ in range(6):
+                contacts = world.step(inputs, actor, np.zeros((1, 3)))
+                found.extend(
+                    (e.drone, e.other_kind, e.other_name, e.time_s, tuple(e.position))
+                    for e in contacts.events
+                )
+            events[mode] = found
+        np.testing.assert_array_equal(
+            worlds["plugin"].drone_states(), worlds["python"].drone_states()
+        )
+        assert events["plugin"] == events["python"]
+        kinds.update(kind for _, kind, *_ in events["python"])
+    assert kinds >= {"obstacle", "actor", "ground", "drone"}
+    assert 0 < plugin.contact_queries < 40 * 6 * scenario.substeps
     for world in worlds.values():
         world.close()
