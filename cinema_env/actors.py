@@ -442,11 +442,6 @@ class ConstantVelocityKalmanFilter:
         return np.array(self._require())
 
     @property
-    def state_values(self) -> list[float]:
-        """Estimated (p, v) as 6 plain floats, world ENU, m and m/s (a copy)."""
-        return list(self._require())
-
-    @property
     def position(self) -> np.ndarray:
         """Estimated position (3,), world ENU, m."""
         return np.array(self._require()[:3])

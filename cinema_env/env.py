@@ -603,6 +603,7 @@ class CinemaParallelEnv(ParallelEnv):
         # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
         return dict(zip(self.possible_agents, rows, strict=False))
 
+
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:
     """The PettingZoo parallel env (PettingZoo module convention)."""
     return CinemaParallelEnv(scenario, **kwargs)

@@ -288,7 +288,7 @@ class PythonStepKernel(_Buffers):
         self.lookahead[:] = frames[:, 6:]
         m = layout.n_drones
         others = np.array([np.delete(states[:, 0:3], i, axis=0) for i in range(m)])
-        estimates = np.array([kf.state_values for kf in self._filters]).reshape(-1, 6)
+        estimates = np.array([kf.state for kf in self._filters]).reshape(-1, 6)
         return observation_rows(
             layout, own, self.rails, progress, self.betas.tolist(), self.framing.tolist(),
             estimates, others.reshape(m, m - 1, 3), time_remaining_s,

@@ -9,10 +9,11 @@ World's two wrench calls per drone (force and torque) and steps the physics: no 
 state read-out, contacts or actor motion. The floor loop (`cinema_env.sim.
 floor_loop_steps_per_s`) adds only the PyBullet calls the World's physics loop cannot do
 without (actor poses, per-drone state reads, one contact query per physics step): no env can
-beat it while those calls go through Python, and ``floor_ratio`` (floor / bare) bounds
-``ratio``. The world loop (`cinema_env.sim.world_loop_steps_per_s`) is `World.step` alone, as
-the env runs it (the tick plugin where it builds): the physics and per-control-step work that
-every env on this World pays; ``world_ratio`` (world / bare) bounds ``ratio``, and env / world
+beat it while those calls go through Python, so ``floor_ratio`` (floor / bare) bounds
+``ratio`` for the World's Python physics loop (its tick plugin makes them from C instead).
+The world loop (`cinema_env.sim.world_loop_steps_per_s`) is `World.step` alone, as the env
+runs it (the tick plugin where it builds): the physics and per-control-step work that every
+env on this World pays; ``world_ratio`` (world / bare) bounds ``ratio``, and env / world
 is what the env's own work (observations, reward, Kalman filters, infos) costs. With
 ``--repeats N`` every row is measured N times (seeds 0 … N-1, each run timing the env and the
 three loops back to back) and each rate and the reset time is the median over the runs, the

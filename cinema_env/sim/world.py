@@ -80,12 +80,7 @@ _MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
 
 
 def _actor_rows(values: Any, n_actors: int) -> np.ndarray:
-    """`values` as (K, 3) float rows: a float64 array already of that shape as it is, anything
-    else of 3 K numbers converted and reshaped (ValueError otherwise)."""
-    if isinstance(values, np.ndarray) and values.shape == (n_actors, 3) and (
-        values.dtype == np.float64
-    ):
-        return values
+    """`values` (3 K numbers) as (K, 3) float rows (ValueError otherwise)."""
     return np.asarray(values, dtype=float).reshape(n_actors, 3)
 
 
