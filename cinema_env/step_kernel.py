@@ -63,6 +63,7 @@ from cinema_env.rails import RAIL_PARAM_SIZE, SAMPLE_SPACING_M, WINDOW_QUANTUM_M
 from cinema_env.scene import Scenario
 from cinema_env.symbolic import (
     SHARED_LIBRARY_FLAGS,
+    bound_array,
     compiled_library,
     open_library,
     preconverted_call,
@@ -149,17 +150,8 @@ class KernelInputs:
     measurements: np.ndarray | None = None
 
 
-def _bound_array(array: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
-    """`array`, which C code will read or write in place: ValueError unless it is a contiguous
-    float64 array of `shape`."""
-    if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != shape:
-        raise ValueError(f"{name} must be a contiguous float64 array of shape {shape}, got "
-                         f"{array.dtype} {array.shape}")
-    return array
-
-
 def _input_array(given: np.ndarray | None, shape: tuple[int, int], name: str) -> np.ndarray:
-    return np.zeros(shape) if given is None else _bound_array(given, shape, name)
+    return np.zeros(shape) if given is None else bound_array(given, shape, name)
 
 
 class _Buffers:
@@ -490,8 +482,8 @@ class ActorReader:
         self._table_addresses = np.array([t.ctypes.data for t in self._tables], dtype=np.int64)
         self._rows = np.array(walkers, dtype=np.int64)
         self._times = np.zeros(len(walkers))
-        _bound_array(positions, (len(motions), 3), "actor positions")
-        _bound_array(velocities, (len(motions), 3), "actor velocities")
+        bound_array(positions, (len(motions), 3), "actor positions")
+        bound_array(velocities, (len(motions), 3), "actor velocities")
         if library is not None:
             self._walkers_call, self._arguments = preconverted_call(library, "cinema_walkers", (
                 len(walkers), self._table_addresses.ctypes.data, self._times.ctypes.data,
@@ -521,7 +513,7 @@ class ActionWriter:
                  inputs: np.ndarray, native: bool = True) -> None:
         for array, name in ((raw, "raw actions"), (clipped, "clipped actions"),
                             (inputs, "inputs")):
-            _bound_array(array, (len(raw), 6), name)
+            bound_array(array, (len(raw), 6), name)
         self._scale = np.array(scale, dtype=float)
         self._raw, self._clipped, self._inputs = raw, clipped, inputs
         self._library = _library() if native else None

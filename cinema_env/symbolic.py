@@ -131,6 +131,15 @@ def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
         return function
 
 
+def bound_array(array: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """`array`, which C code will read or write in place: ValueError unless it is a contiguous
+    float64 array of `shape`."""
+    if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != shape:
+        raise ValueError(f"{name} must be a contiguous float64 array of shape {shape}, got "
+                         f"{array.dtype} {array.shape}")
+    return array
+
+
 def open_library(
     path: Path | None, signatures: Mapping[str, tuple[Any, Sequence[Any] | None]]
 ) -> ctypes.CDLL | None:

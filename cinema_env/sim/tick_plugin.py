@@ -35,11 +35,18 @@ import casadi as ca
 import numpy as np
 import pybullet as pb
 
-from cinema_env.model import QuadrotorParams
+from cinema_env.model import INPUT_DIM, STATE_DIM, QuadrotorParams
 from cinema_env.sim.contacts import ClearanceGeometry
-from cinema_env.sim.inner_loop import team_loop_function
+from cinema_env.sim.inner_loop import (
+    COMMAND_SIZE,
+    LOOP_STATE_SIZE,
+    MEASUREMENT_SIZE,
+    WRENCH_SIZE,
+    team_loop_function,
+)
 from cinema_env.symbolic import (
     SHARED_LIBRARY_FLAGS,
+    bound_array,
     compiled_library,
     open_library,
     preconverted_call,
@@ -168,21 +175,31 @@ class TickPlugin:
         start positions; `limits` holds u_max (6), the gimbals' low and high bounds (2 each,
         rad), their rate limit (rad/s) and the physics step (s); `step_inputs` are `inputs`,
         `actor_end` and `actor_velocities`, `outputs` `states` and `velocities`."""
-        m = len(drone_ids)
-        self._n_actors = len(actor_ids)
+        m, k = len(drone_ids), len(actor_ids)
+        self._n_actors = k
         self.positions = np.zeros((m, 3))
         inputs, actor_end, actor_velocities = step_inputs
         model_states, velocities = outputs
         drones = (ctypes.c_int * max(1, m))(*drone_ids)
-        actors = (ctypes.c_int * max(1, len(actor_ids)))(*actor_ids)
+        actors = (ctypes.c_int * max(1, k))(*actor_ids)
         arrays = [
-            measurements, commands, states[0], states[1], wrenches, self.positions,
-            gimbals, model_states, velocities, actor_start, limits, inputs, actor_end,
-            actor_velocities,
+            bound_array(array, shape, name) for array, shape, name in (
+                (measurements, (MEASUREMENT_SIZE * m,), "measurements"),
+                (commands, (COMMAND_SIZE * m,), "commands"),
+                (states[0], (LOOP_STATE_SIZE * m,), "loop states"),
+                (states[1], (LOOP_STATE_SIZE * m,), "loop states"),
+                (wrenches, (WRENCH_SIZE * m,), "wrenches"),
+                (self.positions, (m, 3), "positions"),
+                (gimbals, (m, 2), "gimbal angles"),
+                (model_states, (m, STATE_DIM), "model states"),
+                (velocities, (m, 3), "velocities"),
+                (actor_start, (k, 3), "actor starts"),
+                (limits, (INPUT_DIM + 6,), "limits"),
+                (inputs, (m, INPUT_DIM), "inputs"),
+                (actor_end, (k, 3), "actor ends"),
+                (actor_velocities, (k, 3), "actor velocities"),
+            )
         ]
-        for array in arrays:
-            if array.dtype != np.float64 or not array.flags.c_contiguous:
-                raise ValueError("tick plugin buffers must be contiguous float64 arrays")
         self._bound = tuple(arrays)
         ok = self._library.cinema_tick_bind(
             self.slot, m, drones, len(actor_ids), actors,
@@ -196,11 +213,8 @@ class TickPlugin:
         (see `ClearanceGeometry`); without it every physics step is queried."""
         obstacles = np.ascontiguousarray(geometry.obstacle_boxes, dtype=float)
         actors = np.ascontiguousarray(geometry.actor_boxes, dtype=float)
-        if actors.shape != (self._n_actors, 6) or obstacles.ndim != 2 or obstacles.shape[1] != 6:
-            raise ValueError(
-                f"clearance boxes must be (S, 6) and ({self._n_actors}, 6), got "
-                f"{obstacles.shape} and {actors.shape}"
-            )
+        bound_array(obstacles, (obstacles.size // 6, 6), "obstacle boxes")
+        bound_array(actors, (self._n_actors, 6), "actor boxes")
         self._clearance = (obstacles, actors)
         self._library.cinema_tick_bind_clearance(
             self.slot, len(obstacles), obstacles.ctypes.data, actors.ctypes.data,
