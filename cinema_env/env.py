@@ -46,6 +46,8 @@ from cinema_env.costs import (
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
 from cinema_env.observation import ObservationLayout, agent_names
+from cinema_env.obstacles import obstacle_rows
+from cinema_env.occlusion import TeamOcclusion
 from cinema_env.rails import VirtualRail
 from cinema_env.reward import team_step_terms
 from cinema_env.scene import (
@@ -198,6 +200,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._action_writer: ActionWriter | None = None
         """Clips `_raw_actions` into `_actions` and the World's inputs (made on reset)."""
         self._renderer: Any = None
+        self._occlusion = TeamOcclusion(obstacle_rows(self.scenario.obstacles))
+        """The occlusion cost and test against every obstacle (`cinema_env.occlusion`)."""
         self._team_evaluator: Any = None
         self._team_outputs: tuple[np.ndarray, ...] = ()
         """The evaluator's outputs as (M, rows) views."""
@@ -374,11 +378,30 @@ class CinemaParallelEnv(ParallelEnv):
                 "time_s": time_s,
                 "TimeLimit.truncated": truncated,
             }
+        self._add_occlusion(rewards, infos)
         terminations = dict.fromkeys(agents, crashed)
         truncations = dict.fromkeys(agents, truncated)
         if crashed or out_of_time:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def _add_occlusion(self, rewards: dict[str, float], infos: dict[str, dict[str, Any]]
+                       ) -> None:
+        """Each drone's occlusion cost (`costs["occlusion"]`, in its total and its reward) and
+        per subject whether an obstacle cuts its sight line (`metrics["subject_occluded"]`)."""
+        shots = self._shots
+        costs, occluded = self._occlusion.evaluate(
+            self._states[:, :3], self._subjects_true,
+            np.array([shot.targets[3] for shot in shots]),
+            np.array([shot.weights.occlusion_per_m2 for shot in shots]),
+        )
+        for agent, cost, blocked in zip(self.possible_agents, costs.tolist(), occluded,
+                                        strict=True):
+            terms = infos[agent]["costs"]
+            terms["occlusion"] = cost
+            terms["total"] += cost
+            rewards[agent] -= cost
+            infos[agent]["metrics"]["subject_occluded"] = blocked
 
     def close(self) -> None:
         """Release the PyBullet client (a later reset creates a new one)."""

@@ -20,10 +20,15 @@ their latest plans (re-planned this step, else last step's plan shifted, else th
 position from the observation's ``others`` field). In ``"priority"`` mode drone i only knows
 drones of higher priority (lower index).
 
-Never dies in the loop: a failed solve or a slack above ``slack_tolerance`` falls back to the
-shifted previous plan, or, without one, to `brake_action`. `last_stats` reports each step;
-`fallback_counts` counts them; ``alarm`` rises after ``alarm_after`` fallbacks in a row or a
-slack above ``alarm_slack``.
+Static obstacles (`controllers.mpcc_obstacles`): every box, cylinder and house wall of the
+scenario is a keep-out row with the stages' slack, in a fixed number of slots per drone filled
+each step with the obstacles nearest to its plan, and the occlusion cost of
+`cinema_env.occlusion` sees the obstacles nearest to its sight lines.
+
+Never dies in the loop: a failed solve or a plan that `controllers.slack_recovery.SlackMonitor`
+rejects (its leading slacks too deep and not leading out) falls back to the shifted previous
+plan, or, without one, to `brake_action`. `last_stats` reports each step; `fallback_counts`
+counts them; ``alarm`` rises when the monitor finds the trouble persistent.
 """
 
 from __future__ import annotations
@@ -45,9 +50,15 @@ from cinema_env.model import (
     QuadrotorParams,
 )
 from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
+from cinema_env.obstacles import OBSTACLE_SIZE
 from cinema_env.rails import local_rail
 from cinema_env.scene import Scenario
 from controllers.base import Fallback, PolicyStats, brake_action
+from controllers.mpcc_obstacles import (
+    DEFAULT_OBSTACLE_SLOTS,
+    DEFAULT_OCCLUDER_SLOTS,
+    ObstacleSlots,
+)
 from controllers.mpcc_problem import (
     N_CONTROLS,
     THETA,
@@ -56,6 +67,7 @@ from controllers.mpcc_problem import (
     augmented_step,
 )
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
+from controllers.slack_recovery import SlackMonitor, SlackRules
 
 Cooperation = Literal["sequential", "priority"]
 _NLP_SLACK_FLOOR = 0.1
@@ -95,8 +107,6 @@ class _DroneMemory:
     plan_age: int = 0
     """Control steps since the plan was solved."""
     rail: np.ndarray | None = None
-    streak: int = 0
-    """Fallbacks in a row."""
     fail_next: int = 0
     """Injected failures still to come."""
     counts: dict[str, int] = field(
@@ -114,7 +124,11 @@ class MPCCPolicy:
     Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from). One
     step is the real-time iteration proper; in the four-drone benchmark it flies with no
     collision and a lower closed-loop cost than two (a crash seen with one step came from the
-    simulator's yaw mixing, since fixed).
+    simulator's yaw mixing, since fixed). `slack_tolerance`, `alarm_slack` and `alarm_after`
+    are the `SlackRules` fields of the same names (`slack_rules` gives all of them);
+    `obstacle_slots` and `occluder_slots` bound the static obstacles each drone's problem
+    carries (at most the scenario's primitive count). An obstacle the planner cannot model
+    raises `cinema_env.obstacles.UnmodelledObstacleError` here, naming it.
     """
 
     def __init__(
@@ -124,7 +138,9 @@ class MPCCPolicy:
         params: QuadrotorParams = DEFAULT_PARAMS, rail_speed_m_s: tuple[float, float] | None = None,
         slack_tolerance: float = 0.3, alarm_slack: float = 0.6, alarm_after: int = 5,
         resync_distance_m: float = 1.0, max_shifted_steps: int = 5, rti_steps: int = 1,
-        rti_cold_steps: int = 10,
+        rti_cold_steps: int = 10, slack_rules: SlackRules | None = None,
+        obstacle_slots: int = DEFAULT_OBSTACLE_SLOTS,
+        occluder_slots: int = DEFAULT_OCCLUDER_SLOTS,
         cache: SolverCache = SOLVER_CACHE,
     ) -> None:
         control_period = 1.0 / scenario.control_hz
@@ -140,8 +156,11 @@ class MPCCPolicy:
         self.intrinsics, self.params = intrinsics, params
         v = params.max_horizontal_speed_m_s
         self.rail_speed_m_s = (-v, v) if rail_speed_m_s is None else rail_speed_m_s
-        self.slack_tolerance, self.alarm_slack, self.alarm_after = (
-            slack_tolerance, alarm_slack, alarm_after,
+        self.slack_rules = slack_rules or SlackRules(
+            tolerance=slack_tolerance, alarm_slack=alarm_slack, alarm_after=alarm_after
+        )
+        self._slots = ObstacleSlots(
+            scenario.obstacles, params, horizon * dt_s, obstacle_slots, occluder_slots
         )
         self.resync_distance_m = resync_distance_m
         self.max_shifted_steps = max_shifted_steps
@@ -151,13 +170,16 @@ class MPCCPolicy:
         self._cache = cache
         self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
         self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        self._monitors = [
+            SlackMonitor(self.slack_rules, dt_s, control_period) for _ in range(self.n_drones)
+        ]
         self.last_stats: dict[str, PolicyStats] = {}
 
     def _config(self, drone: int) -> ProblemConfig:
         others = self.n_drones - 1 if self.cooperation == "sequential" else drone
         return ProblemConfig(
             self.n_subjects, others, self.horizon, self.dt_s, self.control_period_s,
-            self.intrinsics, self.params,
+            self.intrinsics, self.params, self._slots.n_obstacles, self._slots.n_occluders,
         )
 
     @property
@@ -187,6 +209,8 @@ class MPCCPolicy:
     def reset(self, seed: int | None = None) -> None:
         """Forget plans, theta and statistics (the built solvers stay)."""
         self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        for monitor in self._monitors:
+            monitor.reset()
         self.last_stats = {}
 
     def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -266,9 +290,11 @@ class MPCCPolicy:
         theta0 = self._theta0(memory, problem, rail, float(fields["rail_progress"][0]))
         subjects = fields["subjects"].copy()
         subjects[:, 0:3] += fields["position"]
+        obstacles, occluders = self._obstacle_rows(memory, problem, x0, subjects, fields)
         p = problem.layout.pack(
             x0, theta0, subjects, rail, fields["framing"], weights,
             float(fields["beta"][0]), self._others(drone, fields),
+            obstacles=obstacles, occluders=occluders,
         )
         if memory.fail_next > 0:
             memory.fail_next -= 1
@@ -284,17 +310,17 @@ class MPCCPolicy:
             guess, lam_w, lam_g, p, lbw, ubw, self.rti_cold_steps if cold else self.rti_steps
         )
         solve_time = time.perf_counter() - start
-        slacks = problem.slack_values(result.w)
+        slacks = problem.slack_values(result.w).ravel()
         max_slack = float(np.max(slacks, initial=0.0)) if result.success else float("nan")
-        accepted = result.success and max_slack <= self.slack_tolerance
+        monitor = self._monitors[drone]
+        accepted = result.success and monitor.judge(slacks)
         fallback: Fallback
         if accepted:
             memory.plan, memory.lam_w, memory.lam_g = result.w, result.lam_w, result.lam_g
-            memory.plan_age, memory.streak, memory.rail = 0, 0, rail
+            memory.plan_age, memory.rail = 0, rail
             action = result.w[problem.input_index[0, :INPUT_DIM]]
             fallback = "none"
         else:
-            memory.streak += 1
             if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
                 action = memory.plan[problem.input_index[0, :INPUT_DIM]]
                 fallback = "shifted"
@@ -303,13 +329,35 @@ class MPCCPolicy:
                 action = brake_action(x0[3:5], float(x0[YAW]), self.params)
                 fallback = "hover"
         memory.counts[fallback] += 1
-        alarm = memory.streak >= self.alarm_after or (
-            result.success and max_slack > self.alarm_slack
-        )
+        alarm = monitor.update(accepted, slacks)
         stats = PolicyStats(
             solve_time, result.status, max_slack, fallback, result.iterations, bool(alarm)
         )
         return np.clip(action, -1.0, 1.0), stats
+
+    def _obstacle_rows(
+        self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
+        subjects: np.ndarray, fields: dict[str, np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """This step's keep-out and occluder slot rows: the obstacles nearest to the latest
+        plan's positions (the measured position alone without a plan) and to the sight
+        segments from its first, middle and last stages to the predicted subjects."""
+        slots = self._slots
+        if slots.n_obstacles == 0 and slots.n_occluders == 0:
+            return np.zeros((0, OBSTACLE_SIZE)), np.zeros((0, OBSTACLE_SIZE))
+        if memory.plan is None:
+            positions = x0[None, PX : PZ + 1]
+        else:
+            positions = memory.plan[problem.state_index[:, PX : PZ + 1]]
+        stages = np.unique([0, self.horizon // 2, self.horizon])
+        stages = stages[stages < len(positions)] if len(positions) > 1 else np.array([0])
+        times = stages * self.dt_s
+        predicted = subjects[None, :, 0:3] + times[:, None, None] * subjects[None, :, 3:6]
+        image_weights = fields["framing"][:, 3]
+        return (
+            slots.keep_out(positions),
+            slots.occluders(positions[stages], predicted, image_weights),
+        )
 
     def _guess(self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
                theta0: float) -> np.ndarray:

@@ -63,8 +63,11 @@ from cinema_env.model import (
     action_to_input,
     discrete_step,
 )
+from cinema_env.obstacles import OBSTACLE_SIZE
+from cinema_env.occlusion import occlusion_residuals
 from cinema_env.rails import RAIL_PARAM_SIZE, local_rail
 from cinema_env.symbolic import dual
+from controllers.mpcc_obstacles import keep_out_rows
 
 THETA = STATE_DIM
 """Index of theta (m along the rail) in the augmented state."""
@@ -90,6 +93,10 @@ class ProblemConfig:
     executed path cut the ellipsoid between planning stages. None: equal to dt_s."""
     intrinsics: Intrinsics = BEBOP2_INTRINSICS
     params: QuadrotorParams = DEFAULT_PARAMS
+    n_obstacles: int = 0
+    """Static obstacle slots: keep-out rows per protected state (`controllers.mpcc_obstacles`)."""
+    n_occluders: int = 0
+    """Obstacle slots of the occlusion cost (`cinema_env.occlusion`)."""
 
     @property
     def n_ellipsoids(self) -> int:
@@ -97,9 +104,14 @@ class ProblemConfig:
         return self.n_subjects + self.n_others
 
     @property
+    def n_keep_out(self) -> int:
+        """Keep-out rows per protected state: the ellipsoids, then the obstacle slots."""
+        return self.n_ellipsoids + self.n_obstacles
+
+    @property
     def n_slacks(self) -> int:
-        """Slacks per stage: one shared by all ellipsoids of the stage (none without any)."""
-        return min(1, self.n_ellipsoids)
+        """Slacks per stage: one shared by all keep-out rows of the stage (none without any)."""
+        return min(1, self.n_keep_out)
 
     @property
     def nv(self) -> int:
@@ -114,12 +126,15 @@ class ParameterLayout:
     x0 (10,) drone state; theta0 (m); subjects (6, K) columns [position, velocity] (constant
     velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
     vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
-    drones' planned positions, column k J + j = drone j at stage k. Matrices are column-major.
+    drones' planned positions, column k J + j = drone j at stage k; obstacles and occluders
+    (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`). Matrices are column-major.
     """
 
     n_subjects: int
     n_others: int
     horizon: int
+    n_obstacles: int = 0
+    n_occluders: int = 0
 
     @property
     def fields(self) -> tuple[tuple[str, tuple[int, int]], ...]:
@@ -133,6 +148,8 @@ class ParameterLayout:
             ("weights", (WEIGHT_SIZE, 1)),
             ("beta", (1, 1)),
             ("others", (3, (n + 1) * j)),
+            ("obstacles", (OBSTACLE_SIZE, self.n_obstacles)),
+            ("occluders", (OBSTACLE_SIZE, self.n_occluders)),
         )
 
     @cached_property
@@ -150,12 +167,14 @@ class ParameterLayout:
     def pack(
         self, x0: np.ndarray, theta0: float, subjects: np.ndarray, rail: np.ndarray,
         targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
-        out: np.ndarray | None = None,
+        out: np.ndarray | None = None, obstacles: np.ndarray | None = None,
+        occluders: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector (size,).
 
         subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
-        observation's framing layout); others (N+1, J, 3) world positions per stage.
+        observation's framing layout); others (N+1, J, 3) world positions per stage;
+        obstacles and occluders (slots, OBSTACLE_SIZE) rows (required when there are slots).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
@@ -167,6 +186,11 @@ class ParameterLayout:
         p[s["weights"]] = weights
         p[s["beta"]] = beta
         p[s["others"]] = np.ravel(others)
+        for name, rows in (("obstacles", obstacles), ("occluders", occluders)):
+            if s[name].stop > s[name].start:
+                if rows is None:
+                    raise ValueError(f"the layout has {name} slots: pass their rows")
+                p[s[name]] = np.ravel(rows)
         return p
 
     def unpack_symbols(self, p: ca.SX) -> dict[str, ca.SX]:
@@ -200,7 +224,10 @@ class MPCCProblem:
     def __init__(self, config: ProblemConfig, gap_sign: float = 1.0) -> None:
         self.config = config
         self.gap_sign = gap_sign
-        self.layout = ParameterLayout(config.n_subjects, config.n_others, config.horizon)
+        self.layout = ParameterLayout(
+            config.n_subjects, config.n_others, config.horizon, config.n_obstacles,
+            config.n_occluders,
+        )
         n, nv, j_other = config.horizon, config.nv, config.n_others
         self.state_index = np.array([np.arange(NZ) + k * (NZ + nv) for k in range(n + 1)])
         """(N+1, NZ) positions of z_k in w."""
@@ -226,14 +253,21 @@ class MPCCProblem:
                 config.intrinsics, config.params,
             )
 
+        def occlusion(k: int, zk: ca.SX) -> ca.SX:
+            return occlusion_residuals(
+                zk[PX : PZ + 1], position + k * config.dt_s * velocity, targets[3, :].T,
+                par["occluders"], _weight(weights, "occlusion_per_m2"),
+            )
+
         cost, residuals, linear, constraints, equality = 0, [], 0, [], []
         for k in range(n):
             action, theta_dot, slacks = v[k][:INPUT_DIM], v[k][THETA_DOT], v[k][N_CONTROLS:]
             args = stage_args(k, z[k], action, theta_dot)
+            occluded = occlusion(k, z[k])
             cost += stage_cost_terms(*args)[-1] + slack_l1 * ca.sum1(slacks)
-            cost += slack_l2 * ca.sumsqr(slacks)
+            cost += slack_l2 * ca.sumsqr(slacks) + ca.sumsqr(occluded)
             r, lin = stage_residuals(*args)
-            residuals += [r, ca.sqrt(slack_l2) * slacks]
+            residuals += [r, ca.sqrt(slack_l2) * slacks, occluded]
             linear += lin + slack_l1 * ca.sum1(slacks)
             z_next = augmented_step(z[k], v[k], config.dt_s, config.params)
             constraints.append(gap_sign * (z[k + 1] - z_next))
@@ -249,12 +283,18 @@ class MPCCProblem:
                 constraints.append(self._ellipsoids(
                     z_protected, stage, position, velocity, par["others"], ca.sum1(slacks)
                 ))
-                equality += [False] * config.n_ellipsoids
+                constraints.append(keep_out_rows(
+                    z_protected[PX : PZ + 1], par["obstacles"], ca.sum1(slacks),
+                    config.params,
+                ))
+                equality += [False] * config.n_keep_out
         a_terminal = _weight(weights, "terminal")
         zero_action = ca.SX.zeros(INPUT_DIM)
         terminal_args = stage_args(n, z[n], zero_action, ca.SX(0))
-        cost += a_terminal * stage_cost_terms(*terminal_args)[-1]
+        occluded = occlusion(n, z[n])
+        cost += a_terminal * (stage_cost_terms(*terminal_args)[-1] + ca.sumsqr(occluded))
         residuals.append(ca.sqrt(a_terminal) * stage_residuals(*terminal_args)[0])
+        residuals.append(ca.sqrt(a_terminal) * occluded)
         self.f = cost
         self.g = ca.vertcat(*constraints)
         self.residuals = ca.vertcat(*residuals)
@@ -264,7 +304,7 @@ class MPCCProblem:
         self.ubg = np.where(self.equality, 0.0, np.inf)
         n_first = 2 if first_fraction < 1.0 else 1
         self.ng_per_stage = (
-            [NZ + n_first * config.n_ellipsoids] + [config.n_ellipsoids] * (n - 1) + [0]
+            [NZ + n_first * config.n_keep_out] + [config.n_keep_out] * (n - 1) + [0]
         )
         """Path constraints per stage 0..N (for the structured solvers)."""
         self.nu_per_stage = [nv] * n + [0]

@@ -9,6 +9,9 @@ the true camera pose, separations from true positions. Units: px, m, s, ms.
 Mutual visibility is "another drone is in view": from geometry (projection inside the image,
 in front of the camera) unless segmentation masks were recorded (`record_masks`), in which
 case a drone counts as seen when any pixel of its body shows in the onboard image.
+Occlusion likewise: a framed subject is unoccluded when the segment from the camera to its
+centre meets no obstacle (the env's `subject_occluded`), or, with masks, when any pixel of its
+body shows; `subject_unoccluded_fraction` is the fraction of steps, over framed subjects.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ class _DroneTrace:
     rail_length: float = 0.0
     subject_distances: list[list[float]] = field(default_factory=list)
     others_in_view: list[bool] = field(default_factory=list)
+    unoccluded: list[list[bool]] = field(default_factory=list)
     positions: list[np.ndarray] = field(default_factory=list)
     velocities: list[np.ndarray] = field(default_factory=list)
     actions: list[np.ndarray] = field(default_factory=list)
@@ -74,6 +78,7 @@ class EpisodeRecorder:
         step_wall_time_s: float,
         stats: dict[str, Any] | None = None,
         masks_in_view: dict[str, bool] | None = None,
+        masks_subjects_seen: dict[str, list[bool]] | None = None,
     ) -> None:
         """One control step: the actions taken and what the env reported for them."""
         self.steps += 1
@@ -95,6 +100,10 @@ class EpisodeRecorder:
                 else bool(metrics["drones_in_view"])
             )
             trace.others_in_view.append(seen)
+            trace.unoccluded.append(
+                masks_subjects_seen[agent] if masks_subjects_seen is not None
+                else [not b for b in np.asarray(metrics.get("subject_occluded", []), bool)]
+            )
             trace.positions.append(np.asarray(info["true_state"][:3], float))
             trace.velocities.append(np.asarray(info["true_velocity"], float))
             trace.actions.append(np.asarray(actions[agent], float))
@@ -126,6 +135,7 @@ class EpisodeRecorder:
         errors = np.array(trace.framing_errors, float)
         framed_columns = ~np.all(np.isnan(errors), axis=0) if errors.size else np.array([])
         in_frame = np.array(trace.in_frame, bool)
+        unoccluded = np.array(trace.unoccluded, bool)
         out: dict[str, float] = {}
         all_errors: list[float] = []
         for k in np.flatnonzero(framed_columns):
@@ -134,6 +144,8 @@ class EpisodeRecorder:
             out[f"framing_error_px_median_s{k}"] = _percentile(column, 50)
             out[f"framing_error_px_p95_s{k}"] = _percentile(column, 95)
             out[f"in_frame_fraction_s{k}"] = float(in_frame[:, k].mean())
+            if unoccluded.size:
+                out[f"subject_unoccluded_fraction_s{k}"] = float(unoccluded[:, k].mean())
         out["framing_error_px_median"] = _percentile(all_errors, 50)
         out["framing_error_px_p95"] = _percentile(all_errors, 95)
         out["in_frame_fraction"] = (
@@ -141,6 +153,10 @@ class EpisodeRecorder:
         )
         distance_errors = np.array(trace.distance_errors, float)
         finite = distance_errors[np.isfinite(distance_errors)]
+        out["subject_unoccluded_fraction"] = (
+            float(unoccluded[:, framed_columns].mean())
+            if unoccluded.size and np.any(framed_columns) else float("nan")
+        )
         out["distance_error_m_rms"] = _rms(finite.tolist())
         out["contour_error_m_rms"] = _rms(trace.contour)
         out["contour_error_m_max"] = float(np.max(trace.contour)) if trace.contour else np.nan

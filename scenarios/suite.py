@@ -40,16 +40,21 @@ class EpisodeSpec:
     trusted: bool = False
 
 
-def _masks_in_view(env: CinemaParallelEnv, renderer: Any) -> dict[str, bool]:
-    """Per agent: does any pixel of another drone's body show in its onboard image?"""
+def _masks_in_view(
+    env: CinemaParallelEnv, renderer: Any
+) -> tuple[dict[str, bool], dict[str, list[bool]]]:
+    """Per agent, from its onboard segmentation mask: does any pixel of another drone's body
+    show, and, per subject, does any pixel of that actor's body show?"""
     states = env.world.drone_states()
     drone_ids = env.world.drone_body_ids
-    seen = {}
+    actor_ids = env.world.actor_body_ids
+    seen, subjects = {}, {}
     for i, agent in enumerate(env.possible_agents):
         segmentation = renderer.onboard(states, i).segmentation
         others = [uid for j, uid in enumerate(drone_ids) if j != i]
         seen[agent] = bool(np.isin(segmentation, others).any())
-    return seen
+        subjects[agent] = [bool(np.any(segmentation == uid)) for uid in actor_ids]
+    return seen, subjects
 
 
 def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
@@ -73,9 +78,12 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
         t1 = time.perf_counter()
         observations, rewards, terminations, truncations, infos = env.step(actions)
         t2 = time.perf_counter()
-        masks = _masks_in_view(env, renderer) if renderer is not None else None
+        masks, subjects_seen = (
+            _masks_in_view(env, renderer) if renderer is not None else (None, None)
+        )
         recorder.record(
-            actions, rewards, infos, t1 - t0, t2 - t1, getattr(policy, "last_stats", None), masks
+            actions, rewards, infos, t1 - t0, t2 - t1, getattr(policy, "last_stats", None), masks,
+            subjects_seen,
         )
         terminated = any(terminations.values())
         truncated = any(truncations.values())

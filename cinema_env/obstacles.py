@@ -1,0 +1,131 @@
+"""Static obstacles as numbers for the planner and the reward: rows, signed distance, selection.
+
+The scene's obstacles (`cinema_env.scene`: boxes with yaw, vertical cylinders, houses expanded
+into wall boxes by `primitive_obstacles`, the same primitives the simulator builds) become rows
+of OBSTACLE_SIZE numbers ``[cx, cy, cz, hx, hy, hz, cos yaw, sin yaw, cylinder]``: the centre
+(world ENU, m), the half extents in the primitive's own frame (m; a cylinder has hx = hy = its
+radius and hz = half its height), the yaw about z and 1.0 for a cylinder (0.0 for a box).
+
+`signed_distance` (written once in CasADi, numeric through `dual`) is the exact Euclidean
+signed distance of a point to such a primitive (m; negative inside). Rows travel to the MPCC
+as parameters, so the obstacles near a drone can change every control step without a rebuild.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from cinema_env.scene import Box, Cylinder, Obstacle, primitive_obstacles
+from cinema_env.symbolic import dual
+
+OBSTACLE_SIZE = 9
+"""Numbers per obstacle row: centre (3), half extents (3), cos yaw, sin yaw, cylinder flag."""
+FAR_OBSTACLE = np.array([0.0, 0.0, -1.0e3, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
+"""The row of an unused slot: a 2 m cube 1 km under the ground, never near anything."""
+
+
+class UnmodelledObstacleError(ValueError):
+    """An obstacle the planner has no signed distance for (named in the message)."""
+
+
+def planner_primitives(obstacles: tuple[Obstacle, ...]) -> tuple[Box | Cylinder, ...]:
+    """The scene's obstacles as the boxes and cylinders the planner models (houses expanded);
+    raises UnmodelledObstacleError naming every obstacle of another kind."""
+    primitives = primitive_obstacles(obstacles)
+    unknown = [o for o in primitives if not isinstance(o, (Box, Cylinder))]
+    if unknown:
+        names = ", ".join(f"{getattr(o, 'name', '?')!r} ({type(o).__name__})" for o in unknown)
+        raise UnmodelledObstacleError(
+            f"the planner cannot model obstacle(s) {names}: only boxes, cylinders and houses"
+        )
+    return primitives
+
+
+def obstacle_row(obstacle: Box | Cylinder) -> np.ndarray:
+    """The OBSTACLE_SIZE numbers of one primitive (see the module docstring)."""
+    if isinstance(obstacle, Box):
+        c, s = math.cos(obstacle.yaw_rad), math.sin(obstacle.yaw_rad)
+        return np.array([*obstacle.center, *obstacle.half_extents, c, s, 0.0])
+    x, y, z = obstacle.base_center
+    r, half_height = obstacle.radius_m, obstacle.height_m / 2
+    return np.array([x, y, z + half_height, r, r, half_height, 1.0, 0.0, 1.0])
+
+
+def obstacle_rows(obstacles: tuple[Obstacle, ...]) -> np.ndarray:
+    """(P, OBSTACLE_SIZE) rows of every primitive of a scene, in `primitive_obstacles` order."""
+    rows = [obstacle_row(o) for o in planner_primitives(obstacles)]
+    return np.array(rows).reshape(len(rows), OBSTACLE_SIZE)
+
+
+def _local(point: ca.SX, row: ca.SX) -> ca.SX:
+    """A world point (3,) in the primitive's frame (centred, rotated by -yaw)."""
+    d = point - row[0:3]
+    c, s = row[6], row[7]
+    return ca.vertcat(c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2])
+
+
+@dual
+def signed_distance(point: ca.SX, row: ca.SX) -> ca.SX:
+    """Signed distance (m) of a world point (3,) to the primitive of `row` (OBSTACLE_SIZE,):
+    the Euclidean distance outside, minus the depth to the nearest face inside.
+
+    Box: q = |local| - h, d = ||max(q, 0)|| + min(max_i q_i, 0). Cylinder: the same over
+    q = (radial distance - r, |local z| - hz).
+    """
+    local = _local(point, row)
+    box_q = ca.fabs(local) - row[3:6]
+    radial = ca.sqrt(local[0] ** 2 + local[1] ** 2 + 1e-12)
+    cylinder_q = ca.vertcat(radial - row[3], ca.fabs(local[2]) - row[5])
+    box = _rounded_distance(box_q)
+    cylinder = _rounded_distance(cylinder_q)
+    return ca.if_else(row[8] > 0.5, cylinder, box)
+
+
+def _rounded_distance(q: ca.SX) -> ca.SX:
+    outside = ca.fmax(q, 0)
+    inside = q[0]
+    for i in range(1, q.shape[0]):
+        inside = ca.fmax(inside, q[i])
+    return ca.sqrt(ca.sumsqr(outside) + 1e-12) + ca.fmin(inside, 0)
+
+
+_DISTANCE_FUNCTION: ca.Function | None = None
+
+
+def _distance_function() -> ca.Function:
+    global _DISTANCE_FUNCTION
+    if _DISTANCE_FUNCTION is None:
+        point, row = ca.SX.sym("point", 3), ca.SX.sym("row", OBSTACLE_SIZE)
+        _DISTANCE_FUNCTION = ca.Function(
+            "obstacle_signed_distance", [point, row], [signed_distance(point, row)]
+        )
+    return _DISTANCE_FUNCTION
+
+
+def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(n, P) signed distances (m) of n world points (n, 3) to P rows (P, OBSTACLE_SIZE),
+    from `signed_distance` evaluated over every pair."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    rows = np.asarray(rows, dtype=float).reshape(-1, OBSTACLE_SIZE)
+    n, p = len(points), len(rows)
+    if n == 0 or p == 0:
+        return np.zeros((n, p))
+    pairs = _distance_function().map(n * p)
+    values = pairs(np.repeat(points, p, axis=0).T, np.tile(rows, (n, 1)).T)
+    return np.asarray(values).reshape(n, p)
+
+
+def nearest_slots(distances: np.ndarray, rows: np.ndarray, slots: int,
+                  reach_m: float) -> np.ndarray:
+    """(slots, OBSTACLE_SIZE): the rows whose smallest distance (over the n points of
+    `distances` (n, P)) is within `reach_m`, nearest first, padded with FAR_OBSTACLE."""
+    out = np.tile(FAR_OBSTACLE, (slots, 1))
+    if slots == 0 or rows.shape[0] == 0:
+        return out
+    closest = distances.min(axis=0)
+    order = [i for i in np.argsort(closest, kind="stable") if closest[i] <= reach_m][:slots]
+    out[: len(order)] = rows[order]
+    return out
