@@ -27,6 +27,10 @@ FAR_OBSTACLE = np.array([0.0, 0.0, -1.0e3, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
 """The row of an unused slot: a 2 m cube 1 km under the ground, never near anything."""
 
 
+_EPS2 = 1e-12
+"""Squared length (m^2) added under square roots so that their derivatives stay finite."""
+
+
 class UnmodelledObstacleError(ValueError):
     """An obstacle the planner has no signed distance for (named in the message)."""
 
@@ -77,7 +81,7 @@ def signed_distance(point: ca.SX, row: ca.SX) -> ca.SX:
     """
     local = _local(point, row)
     box_q = ca.fabs(local) - row[3:6]
-    radial = ca.sqrt(local[0] ** 2 + local[1] ** 2 + 1e-12)
+    radial = ca.sqrt(local[0] ** 2 + local[1] ** 2 + _EPS2)
     cylinder_q = ca.vertcat(radial - row[3], ca.fabs(local[2]) - row[5])
     box = _rounded_distance(box_q)
     cylinder = _rounded_distance(cylinder_q)
@@ -89,7 +93,8 @@ def _rounded_distance(q: ca.SX) -> ca.SX:
     inside = q[0]
     for i in range(1, q.shape[0]):
         inside = ca.fmax(inside, q[i])
-    return ca.sqrt(ca.sumsqr(outside) + 1e-12) + ca.fmin(inside, 0)
+    # the epsilon keeps the derivative finite at the surface; removed again at zero
+    return ca.sqrt(ca.sumsqr(outside) + _EPS2) - math.sqrt(_EPS2) + ca.fmin(inside, 0)
 
 
 _DISTANCE_FUNCTION: ca.Function | None = None
