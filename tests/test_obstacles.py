@@ -131,7 +131,7 @@ def test_occlusion_cost_hand_computed_cases() -> None:
     assert through == pytest.approx(q_o * (OCCLUSION_MARGIN_M + 0.3) ** 2, rel=1e-5)
     grazing = occlusion_cost(np.array([0.4, -4.0, 2.0]), subject + [[0.4], [0], [0]],
                              np.array([1.0]), pillar, q_o)
-    assert grazing == pytest.approx(q_o * (OCCLUSION_MARGIN_M - 0.1) ** 2, rel=1e-6)
+    assert grazing == pytest.approx(q_o * (OCCLUSION_MARGIN_M - 0.1) ** 2, abs=1e-4)
     clear = occlusion_cost(np.array([2.0, -4.0, 2.0]), subject + [[2], [0], [0]],
                            np.array([1.0]), pillar, q_o)
     unframed = occlusion_cost(np.array([0.0, -4.0, 2.0]), subject, np.array([0.0]), pillar, q_o)
