@@ -9,6 +9,10 @@ contact), min_separation_m between drone centres, framing_error_px_median over f
 subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of the env's cost
 total) and fallbacks (drone steps that did not apply a fresh plan).
 
+``--scenario NAME`` benchmarks another library shot (or YAML path) instead, for instance
+``house`` or ``clutter`` with their static obstacles and occlusion terms;
+solve_ms_median_per_drone gives each drone's median.
+
 ``--cooperation priority`` replaces Algorithm 2's sequential consensus by priority planning
 (drone i avoids and looks around only drones 0..i-1; paper Fig. 4), for comparison.
 ``cinema bench-mpcc --json`` prints ``{"results": [...]}``.
@@ -36,9 +40,9 @@ from scenarios.loader import load
 BENCHMARK_SCENARIO = "four_drones"
 
 
-def benchmark_scenario(n_drones: int) -> Scenario:
-    """The first `n_drones` drones of the benchmark shot (2 subjects)."""
-    scenario = load(BENCHMARK_SCENARIO)
+def benchmark_scenario(n_drones: int, name: str = BENCHMARK_SCENARIO) -> Scenario:
+    """The first `n_drones` drones of the benchmark shot (by default `four_drones`)."""
+    scenario = load(name)
     if not 1 <= n_drones <= len(scenario.drones):
         raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
     events = tuple(e for e in scenario.events if e.drone < n_drones)
@@ -47,10 +51,10 @@ def benchmark_scenario(n_drones: int) -> Scenario:
 
 def run_one(
     n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1,
-    cooperation: Cooperation = "sequential",
+    cooperation: Cooperation = "sequential", scenario_name: str = BENCHMARK_SCENARIO,
 ) -> dict[str, Any]:
     """One closed-loop run; the solver is built (or taken from the cache) before timing."""
-    scenario = benchmark_scenario(n_drones)
+    scenario = benchmark_scenario(n_drones, scenario_name)
     policy = MPCCPolicy(
         scenario, solver=solver, horizon=20, rti_steps=rti_steps, cooperation=cooperation
     )
@@ -58,14 +62,16 @@ def run_one(
     observations, _ = env.reset(seed=seed)
     policy.reset(seed)
     solve_ms, step_ms, framing, contour = [], [], [], []
+    per_drone: dict[str, list[float]] = {a: [] for a in env.possible_agents}
     collisions, fallbacks, cost = 0, 0, 0.0
     min_separation = np.inf
     for _ in range(steps):
         start = time.perf_counter()
         actions = policy.act(observations)
         step_ms.append(1e3 * (time.perf_counter() - start))
-        for stats in policy.last_stats.values():
+        for agent, stats in policy.last_stats.items():
             solve_ms.append(1e3 * stats.solve_time_s)
+            per_drone[agent].append(1e3 * stats.solve_time_s)
             fallbacks += stats.fallback != "none"
         observations, _, terminations, truncations, infos = env.step(actions)
         positions = np.array([info["true_state"][:3] for info in infos.values()])
@@ -82,6 +88,7 @@ def run_one(
             break
     env.close()
     return {
+        "scenario": scenario.name,
         "drones": n_drones,
         "solver": solver,
         "rti_steps": rti_steps if solver == "rti" else None,
@@ -90,6 +97,7 @@ def run_one(
         "solve_ms_median": float(np.median(solve_ms)),
         "solve_ms_p95": float(np.percentile(solve_ms, 95)),
         "solve_ms_max": float(np.max(solve_ms)),
+        "solve_ms_median_per_drone": {a: float(np.median(t)) for a, t in per_drone.items()},
         "step_ms_median": float(np.median(step_ms)),
         "collisions": int(collisions),
         "min_separation_m": float(min_separation) if n_drones > 1 else None,
@@ -103,14 +111,14 @@ def run_one(
 def run_benchmark(
     drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
     steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
-    progress: bool = False,
+    progress: bool = False, scenario_name: str = BENCHMARK_SCENARIO,
 ) -> dict[str, list[dict[str, Any]]]:
     """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s).
     `progress` draws a bar on stderr, one tick per run."""
     runs = [(d, s) for d in drones for s in solvers]
     results = []
     for d, s in tqdm(runs, desc="bench-mpcc", unit="run", disable=not progress):
-        results.append(run_one(d, s, steps, 0, rti_steps, cooperation))
+        results.append(run_one(d, s, steps, 0, rti_steps, cooperation, scenario_name))
     return {"results": results}
 
 
@@ -161,6 +169,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--cooperation", choices=("sequential", "priority"), default="sequential",
         help="Algorithm 2 (every drone avoids all others) or priority planning (paper Fig. 4)",
     )
+    parser.add_argument("--scenario", default=BENCHMARK_SCENARIO,
+                        help=f"library shot or YAML path (default {BENCHMARK_SCENARIO})")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--plot", type=Path, help="also write a timing plot (PNG) here")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -170,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; 0 on success."""
     report = run_benchmark(
         args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation,
-        progress=not args.no_progress,
+        progress=not args.no_progress, scenario_name=args.scenario,
     )
     if args.plot is not None:
         plot_timings(report["results"], args.plot)
