@@ -153,3 +153,22 @@ def test_bench_cli_names_a_bad_scenario_or_policy_before_running(tmp_path, capsy
     assert "nope" in capsys.readouterr().err
     assert main(["bench", "--scenarios", "dolly", "--policies", "mpc", "--out", str(tmp_path)]) == 2
     assert "unknown policy 'mpc'" in capsys.readouterr().err
+
+
+def test_unoccluded_fraction_counts_steps_with_a_clear_sight_line() -> None:
+    recorder = EpisodeRecorder(["drone_0"], 0.1)
+    for occluded in (False, True, False, False):
+        info = synthetic_info(5.0, 0.0, [0.0, 0.0, 1.0])
+        info["metrics"]["subject_occluded"] = np.array([occluded])
+        recorder.record({"drone_0": np.zeros(6)}, {"drone_0": 0.0}, {"drone_0": info}, 0.0, 0.0)
+    summary = recorder.summary()["drone_0"]
+    assert summary["subject_unoccluded_fraction"] == 0.75
+    assert summary["subject_unoccluded_fraction_s0"] == 0.75
+
+
+def test_unoccluded_fraction_from_masks_matches_geometry_in_plain_view() -> None:
+    geometric = run_episode(EpisodeSpec("pillar_gallery", "hover", 0, max_steps=3))
+    masked = run_episode(EpisodeSpec("pillar_gallery", "hover", 0, max_steps=3, masks=True))
+    for agent in ("drone_0", "drone_1"):
+        assert geometric["drones"][agent]["subject_unoccluded_fraction"] == 1.0
+        assert masked["drones"][agent]["subject_unoccluded_fraction"] == 1.0
