@@ -2,9 +2,11 @@
 
 The scene's obstacles (`cinema_env.scene`: boxes with yaw, vertical cylinders, houses expanded
 into wall boxes by `primitive_obstacles`, the same primitives the simulator builds) become rows
-of OBSTACLE_SIZE numbers ``[cx, cy, cz, hx, hy, hz, cos yaw, sin yaw, cylinder]``: the centre
+of OBSTACLE_SIZE numbers ``[cx, cy, cz, hx, hy, hz, cos yaw, sin yaw, rho]``: the centre
 (world ENU, m), the half extents in the primitive's own frame (m; a cylinder has hx = hy = its
-radius and hz = half its height), the yaw about z and 1.0 for a cylinder (0.0 for a box).
+radius and hz = half its height), the yaw about z and the rounding radius rho of the
+footprint's corners (m): 0 for a box, the radius for a cylinder (a square footprint rounded
+by its half width is a disc).
 
 `signed_distance` (written once in CasADi, numeric through `dual`) is the exact Euclidean
 signed distance of a point to such a primitive (m; negative inside). Rows travel to the MPCC
@@ -22,12 +24,12 @@ from cinema_env.scene import Box, Cylinder, Obstacle, primitive_obstacles
 from cinema_env.symbolic import dual
 
 OBSTACLE_SIZE = 9
-"""Numbers per obstacle row: centre (3), half extents (3), cos yaw, sin yaw, cylinder flag."""
+"""Numbers per obstacle row: centre (3), half extents (3), cos yaw, sin yaw, rounding radius."""
 FAR_OBSTACLE = np.array([0.0, 0.0, -1.0e3, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
 """The row of an unused slot: a 2 m cube 1 km under the ground, never near anything."""
 
 
-_EPS2 = 1e-12
+_EPS2 = 1e-16
 """Squared length (m^2) added under square roots so that their derivatives stay finite."""
 
 
@@ -55,7 +57,7 @@ def obstacle_row(obstacle: Box | Cylinder) -> np.ndarray:
         return np.array([*obstacle.center, *obstacle.half_extents, c, s, 0.0])
     x, y, z = obstacle.base_center
     r, half_height = obstacle.radius_m, obstacle.height_m / 2
-    return np.array([x, y, z + half_height, r, r, half_height, 1.0, 0.0, 1.0])
+    return np.array([x, y, z + half_height, r, r, half_height, 1.0, 0.0, r])
 
 
 def obstacle_rows(obstacles: tuple[Obstacle, ...]) -> np.ndarray:
@@ -76,25 +78,23 @@ def signed_distance(point: ca.SX, row: ca.SX) -> ca.SX:
     """Signed distance (m) of a world point (3,) to the primitive of `row` (OBSTACLE_SIZE,):
     the Euclidean distance outside, minus the depth to the nearest face inside.
 
-    Box: q = |local| - h, d = ||max(q, 0)|| + min(max_i q_i, 0). Cylinder: the same over
-    q = (radial distance - r, |local z| - hz).
+    The primitive is the vertical extrusion (half height hz) of a rectangle (half sides hx,
+    hy) whose corners are rounded by rho. In its frame: the footprint's distance
+    d_xy = ||max(q, 0)|| + min(max(q_x, q_y), 0) - rho with q = |local_xy| - (h_xy - rho), then
+    d = ||max((d_xy, q_z), 0)|| + min(max(d_xy, q_z), 0) with q_z = |local_z| - hz: exact for
+    boxes (rho = 0) and vertical cylinders (hx = hy = rho = r).
     """
     local = _local(point, row)
-    box_q = ca.fabs(local) - row[3:6]
-    radial = ca.sqrt(local[0] ** 2 + local[1] ** 2 + _EPS2)
-    cylinder_q = ca.vertcat(radial - row[3], ca.fabs(local[2]) - row[5])
-    box = _rounded_distance(box_q)
-    cylinder = _rounded_distance(cylinder_q)
-    return ca.if_else(row[8] > 0.5, cylinder, box)
+    rho = row[8]
+    q_x, q_y = ca.fabs(local[0]) - (row[3] - rho), ca.fabs(local[1]) - (row[4] - rho)
+    footprint = _outside_norm(q_x, q_y) + ca.fmin(ca.fmax(q_x, q_y), 0) - rho
+    q_z = ca.fabs(local[2]) - row[5]
+    return _outside_norm(footprint, q_z) + ca.fmin(ca.fmax(footprint, q_z), 0)
 
 
-def _rounded_distance(q: ca.SX) -> ca.SX:
-    outside = ca.fmax(q, 0)
-    inside = q[0]
-    for i in range(1, q.shape[0]):
-        inside = ca.fmax(inside, q[i])
-    # the epsilon keeps the derivative finite at the surface; removed again at zero
-    return ca.sqrt(ca.sumsqr(outside) + _EPS2) - math.sqrt(_EPS2) + ca.fmin(inside, 0)
+def _outside_norm(a: ca.SX, b: ca.SX) -> ca.SX:
+    """||max((a, b), 0)||; the epsilon keeps the derivative finite at zero, removed again."""
+    return ca.sqrt(ca.fmax(a, 0) ** 2 + ca.fmax(b, 0) ** 2 + _EPS2) - math.sqrt(_EPS2)
 
 
 _DISTANCE_FUNCTION: ca.Function | None = None

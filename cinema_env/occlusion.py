@@ -59,34 +59,76 @@ def sight_fraction(camera: ca.SX, subject: ca.SX, row: ca.SX) -> ca.SX:
     return _clamp(fraction, *_SIGHT_RANGE)
 
 
-def occlusion_depth(camera: ca.SX, subject: ca.SX, row: ca.SX) -> ca.SX:
-    """margin - d (m) at the sight segment's point judged against one obstacle row: positive
-    when the sight line passes within the margin of the obstacle or through it."""
-    fraction = sight_fraction(camera, subject, row)
+def occlusion_depth(camera: ca.SX, subject: ca.SX, row: ca.SX, fraction: ca.SX) -> ca.SX:
+    """margin - d (m) at the point `fraction` of the way along the sight segment from the
+    camera to the subject: positive when it passes within the margin of the obstacle or
+    through it."""
     point = camera + fraction * (subject - camera)
     return OCCLUSION_MARGIN_M - signed_distance(point, row)
 
 
 def occlusion_residuals(camera: ca.SX, subjects: ca.SX, image_weights: ca.SX, rows: ca.SX,
-                        q_o: ca.SX) -> ca.SX:
-    """r with ||r||^2 = `occlusion_cost`: sqrt(Q_o w_img) max(0, depth) per subject and row."""
+                        fractions: ca.SX, q_o: ca.SX) -> ca.SX:
+    """r with ||r||^2 = `occlusion_cost`: sqrt(Q_o w_img,k) max(0, depth_kj) for subject k
+    and row j, at the sight fractions (P, K) (`sight_fraction`; the MPCC passes them as
+    parameters, computed at the plan it linearises about)."""
     residuals = []
     for k in range(subjects.shape[1]):
         for j in range(rows.shape[1]):
-            depth = occlusion_depth(camera, subjects[:, k], rows[:, j])
+            depth = occlusion_depth(camera, subjects[:, k], rows[:, j], fractions[j, k])
             residuals.append(ca.sqrt(q_o * ca.fmax(image_weights[k], 0)) * ca.fmax(depth, 0))
     return ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
+
+
+def sight_fractions(camera: ca.SX, subjects: ca.SX, rows: ca.SX) -> ca.SX:
+    """(P, K) `sight_fraction` of every row and subject."""
+    return ca.vertcat(*[
+        ca.horzcat(*[sight_fraction(camera, subjects[:, k], rows[:, j])
+                     for k in range(subjects.shape[1])])
+        for j in range(rows.shape[1])
+    ])
 
 
 @dual
 def occlusion_cost(camera: ca.SX, subjects: ca.SX, image_weights: ca.SX, rows: ca.SX,
                    q_o: ca.SX) -> ca.SX:
-    """Q_o sum over subjects k and obstacles j of w_img,k max(0, margin - d_kj)^2.
+    """Q_o sum over subjects k and obstacles j of w_img,k max(0, margin - d_kj)^2, d_kj the
+    signed distance at the sight segment's point of `sight_fraction`.
 
-    camera (3,) the lens position; subjects (3, K) positions; image_weights (K,) each
+    camera (3,) the camera position; subjects (3, K) positions; image_weights (K,) each
     subject's framing image weight (0 = unframed); rows (OBSTACLE_SIZE, P) obstacle rows.
     """
-    return ca.sumsqr(occlusion_residuals(camera, subjects, image_weights, rows, q_o))
+    fractions = sight_fractions(camera, subjects, rows)
+    return ca.sumsqr(occlusion_residuals(camera, subjects, image_weights, rows, fractions, q_o))
+
+
+_FRACTION_FUNCTION: ca.Function | None = None
+
+
+def sight_fraction_values(cameras: np.ndarray, subjects: np.ndarray, rows: np.ndarray
+                          ) -> np.ndarray:
+    """(n, S, K) `sight_fraction` for n camera positions (n, 3), their subjects (n, K, 3) and
+    S rows (S, OBSTACLE_SIZE), evaluated over every combination in one mapped call."""
+    global _FRACTION_FUNCTION
+    if _FRACTION_FUNCTION is None:
+        camera, subject = ca.SX.sym("camera", 3), ca.SX.sym("subject", 3)
+        row = ca.SX.sym("row", OBSTACLE_SIZE)
+        _FRACTION_FUNCTION = ca.Function(
+            "sight_fraction", [camera, subject, row], [sight_fraction(camera, subject, row)]
+        )
+    cameras, subjects = np.asarray(cameras, float), np.asarray(subjects, float)
+    rows = np.asarray(rows, float).reshape(-1, OBSTACLE_SIZE)
+    n, k, s = len(cameras), subjects.shape[1], len(rows)
+    if n * k * s == 0:
+        return np.zeros((n, s, k))
+    shape = (n, s, k)
+    camera_args = np.broadcast_to(cameras[:, None, None, :], (*shape, 3)).reshape(-1, 3)
+    subject_args = np.broadcast_to(subjects[:, None, :, :], (*shape, 3)).reshape(-1, 3)
+    row_args = np.broadcast_to(rows[None, :, None, :], (*shape, OBSTACLE_SIZE))
+    values = _FRACTION_FUNCTION.map(n * s * k)(
+        camera_args.T, subject_args.T, row_args.reshape(-1, OBSTACLE_SIZE).T
+    )
+    return np.asarray(values).reshape(shape)
 
 
 def sight_blocked(camera: np.ndarray, subject: np.ndarray, rows: np.ndarray) -> bool:
@@ -98,7 +140,7 @@ def sight_blocked(camera: np.ndarray, subject: np.ndarray, rows: np.ndarray) -> 
         rotate = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         start = rotate @ (camera - row[0:3])
         delta = rotate @ (subject - camera)
-        if row[8] > 0.5:
+        if row[8] > 0:  # a rounded footprint: the planner's rows round only cylinders
             low, high = _slab(start[2], delta[2], row[5], 0.0, 1.0)
             a = delta[0] ** 2 + delta[1] ** 2
             b = 2 * (start[0] * delta[0] + start[1] * delta[1])

@@ -51,6 +51,7 @@ from cinema_env.model import (
 )
 from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
 from cinema_env.obstacles import OBSTACLE_SIZE
+from cinema_env.occlusion import sight_fraction_values
 from cinema_env.rails import local_rail
 from cinema_env.scene import Scenario
 from controllers.base import Fallback, PolicyStats, brake_action
@@ -290,11 +291,11 @@ class MPCCPolicy:
         theta0 = self._theta0(memory, problem, rail, float(fields["rail_progress"][0]))
         subjects = fields["subjects"].copy()
         subjects[:, 0:3] += fields["position"]
-        obstacles, occluders = self._obstacle_rows(memory, problem, x0, subjects, fields)
+        obstacles, occluders, sight = self._obstacle_rows(memory, problem, x0, subjects, fields)
         p = problem.layout.pack(
             x0, theta0, subjects, rail, fields["framing"], weights,
             float(fields["beta"][0]), self._others(drone, fields),
-            obstacles=obstacles, occluders=occluders,
+            obstacles=obstacles, occluders=occluders, sight=sight,
         )
         if memory.fail_next > 0:
             memory.fail_next -= 1
@@ -338,26 +339,28 @@ class MPCCPolicy:
     def _obstacle_rows(
         self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
         subjects: np.ndarray, fields: dict[str, np.ndarray],
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """This step's keep-out and occluder slot rows: the obstacles nearest to the latest
-        plan's positions (the measured position alone without a plan) and to the sight
-        segments from its first, middle and last stages to the predicted subjects."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This step's keep-out and occluder slot rows and sight fractions (N+1, S, K): the
+        obstacles nearest to the latest plan's positions (the measured position throughout
+        without a plan) and to its sight segments to the predicted subjects, whose fractions
+        are taken at that plan (the point the RTI linearises about)."""
         slots = self._slots
+        n = self.horizon
         if slots.n_obstacles == 0 and slots.n_occluders == 0:
-            return np.zeros((0, OBSTACLE_SIZE)), np.zeros((0, OBSTACLE_SIZE))
+            empty = np.zeros((0, OBSTACLE_SIZE))
+            return empty, empty, np.zeros((n + 1, 0, self.n_subjects))
         if memory.plan is None:
-            positions = x0[None, PX : PZ + 1]
+            positions = np.tile(x0[PX : PZ + 1], (n + 1, 1))
         else:
             positions = memory.plan[problem.state_index[:, PX : PZ + 1]]
-        stages = np.unique([0, self.horizon // 2, self.horizon])
-        stages = stages[stages < len(positions)] if len(positions) > 1 else np.array([0])
-        times = stages * self.dt_s
+        times = np.arange(n + 1) * self.dt_s
         predicted = subjects[None, :, 0:3] + times[:, None, None] * subjects[None, :, 3:6]
-        image_weights = fields["framing"][:, 3]
-        return (
-            slots.keep_out(positions),
-            slots.occluders(positions[stages], predicted, image_weights),
+        sampled = [0, n // 2, n]
+        occluders = slots.occluders(
+            positions[sampled], predicted[sampled], fields["framing"][:, 3]
         )
+        sight = sight_fraction_values(positions, predicted, occluders)
+        return slots.keep_out(positions), occluders, sight
 
     def _guess(self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
                theta0: float) -> np.ndarray:

@@ -127,7 +127,9 @@ class ParameterLayout:
     velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
     vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
     drones' planned positions, column k J + j = drone j at stage k; obstacles and occluders
-    (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`). Matrices are column-major.
+    (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`); sight (occluders, (N+1) K)
+    the sight fractions (`cinema_env.occlusion.sight_fraction`), column k K + s = subject s at
+    stage k. Matrices are column-major.
     """
 
     n_subjects: int
@@ -150,6 +152,7 @@ class ParameterLayout:
             ("others", (3, (n + 1) * j)),
             ("obstacles", (OBSTACLE_SIZE, self.n_obstacles)),
             ("occluders", (OBSTACLE_SIZE, self.n_occluders)),
+            ("sight", (self.n_occluders, (n + 1) * k)),
         )
 
     @cached_property
@@ -168,13 +171,14 @@ class ParameterLayout:
         self, x0: np.ndarray, theta0: float, subjects: np.ndarray, rail: np.ndarray,
         targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
         out: np.ndarray | None = None, obstacles: np.ndarray | None = None,
-        occluders: np.ndarray | None = None,
+        occluders: np.ndarray | None = None, sight: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector (size,).
 
         subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
         observation's framing layout); others (N+1, J, 3) world positions per stage;
-        obstacles and occluders (slots, OBSTACLE_SIZE) rows (required when there are slots).
+        obstacles and occluders (slots, OBSTACLE_SIZE) rows and sight (N+1, occluders, K)
+        fractions (required when there are slots).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
@@ -186,10 +190,12 @@ class ParameterLayout:
         p[s["weights"]] = weights
         p[s["beta"]] = beta
         p[s["others"]] = np.ravel(others)
-        for name, rows in (("obstacles", obstacles), ("occluders", occluders)):
+        ordered = None if sight is None else np.transpose(sight, (0, 2, 1))
+        for name, rows in (("obstacles", obstacles), ("occluders", occluders),
+                           ("sight", ordered)):
             if s[name].stop > s[name].start:
                 if rows is None:
-                    raise ValueError(f"the layout has {name} slots: pass their rows")
+                    raise ValueError(f"the layout has {name} slots: pass their values")
                 p[s[name]] = np.ravel(rows)
         return p
 
@@ -254,9 +260,11 @@ class MPCCProblem:
             )
 
         def occlusion(k: int, zk: ca.SX) -> ca.SX:
+            k_subjects = config.n_subjects
             return occlusion_residuals(
                 zk[PX : PZ + 1], position + k * config.dt_s * velocity, targets[3, :].T,
-                par["occluders"], _weight(weights, "occlusion_per_m2"),
+                par["occluders"], par["sight"][:, k * k_subjects : (k + 1) * k_subjects],
+                _weight(weights, "occlusion_per_m2"),
             )
 
         cost, residuals, linear, constraints, equality = 0, [], 0, [], []

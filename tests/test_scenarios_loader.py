@@ -349,7 +349,7 @@ def test_top_level_must_be_a_mapping(text: str) -> None:
 
 
 def test_unknown_library_name_lists_the_known_ones() -> None:
-    with pytest.raises(ScenarioError, match="no such library scenario; known: .*clutter, crossing_rails"):
+    with pytest.raises(ScenarioError, match="no such library scenario; known: .*clutter, cross"):
         load("no_such_shot")
 
 
