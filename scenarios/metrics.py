@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from cinema_env.costs import DRONE_ELLIPSOID, ellipsoid_value
+
 COLLISION_KINDS = ("ground", "obstacle", "actor", "drone")
 
 
@@ -177,6 +179,7 @@ class EpisodeRecorder:
         )
         distances = np.array(trace.subject_distances, float)
         out["min_actor_separation_m"] = float(np.min(distances)) if distances.size else np.nan
+        out.update(_keep_out_metrics(own, others, dt))
         out["mutual_visibility_fraction"] = (
             float(np.mean(trace.others_in_view)) if others and trace.others_in_view else 0.0
         )
@@ -206,6 +209,26 @@ class EpisodeRecorder:
     def trajectories(self) -> dict[str, list[list[float]]]:
         """Each drone's true positions (steps, 3), world ENU m, for top-view plots."""
         return {a: np.array(t.positions).round(4).tolist() for a, t in self._traces.items()}
+
+
+def _keep_out_metrics(own: np.ndarray, others: list[np.ndarray], dt: float
+                      ) -> dict[str, float]:
+    """The smallest drone-drone ellipsoid value (eq. 3) to any other drone over the episode
+    (< 1: inside a keep-out region) and the first time (s, after the step) at which the drone
+    was outside every other drone's ellipsoid (0 when it never was inside; NaN when never
+    outside)."""
+    if not others or not len(own):
+        return {"min_drone_ellipsoid_value": float("nan"), "keep_out_clear_time_s": float("nan")}
+    values = np.array([
+        min(ellipsoid_value(p, other[k], DRONE_ELLIPSOID) for other in others)
+        for k, p in enumerate(own)
+    ])
+    clear = np.flatnonzero(values >= 1.0)
+    first = float("nan") if clear.size == 0 else float(clear[0] + 1) * dt
+    return {
+        "min_drone_ellipsoid_value": float(values.min()),
+        "keep_out_clear_time_s": 0.0 if values[0] >= 1.0 else first,
+    }
 
 
 TIMING_METRICS = (

@@ -172,3 +172,16 @@ def test_unoccluded_fraction_from_masks_matches_geometry_in_plain_view() -> None
     for agent in ("drone_0", "drone_1"):
         assert geometric["drones"][agent]["subject_unoccluded_fraction"] == 1.0
         assert masked["drones"][agent]["subject_unoccluded_fraction"] == 1.0
+
+
+def test_keep_out_metrics_time_the_first_step_outside_every_ellipsoid() -> None:
+    recorder = EpisodeRecorder(["drone_0", "drone_1"], 0.1)
+    gaps = [0.45, 0.6, 0.95, 1.2]  # horizontal gaps (m); the drone ellipsoid's axis is 0.9 m
+    for gap in gaps:
+        infos = {"drone_0": synthetic_info(0.0, 0.0, [0.0, 0.0, 2.0]),
+                 "drone_1": synthetic_info(0.0, 0.0, [gap, 0.0, 2.0])}
+        recorder.record({a: np.zeros(6) for a in infos}, dict.fromkeys(infos, 0.0), infos,
+                        0.0, 0.0)
+    summary = recorder.summary()["drone_1"]
+    assert summary["min_drone_ellipsoid_value"] == pytest.approx((0.45 / 0.9) ** 2)
+    assert summary["keep_out_clear_time_s"] == pytest.approx(0.3)
