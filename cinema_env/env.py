@@ -389,6 +389,12 @@ class CinemaParallelEnv(ParallelEnv):
                        ) -> None:
         """Each drone's occlusion cost (`costs["occlusion"]`, in its total and its reward) and
         per subject whether an obstacle cuts its sight line (`metrics["subject_occluded"]`)."""
+        if not self._occlusion.rows.shape[0]:  # no obstacle: nothing to cost or to test
+            n_subjects = len(self.scenario.actors)
+            for agent in self.possible_agents:
+                infos[agent]["costs"]["occlusion"] = 0.0
+                infos[agent]["metrics"]["subject_occluded"] = np.zeros(n_subjects, dtype=bool)
+            return
         shots = self._shots
         costs, occluded = self._occlusion.evaluate(
             self._states[:, :3], self._subjects_true,

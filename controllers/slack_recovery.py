@@ -9,8 +9,8 @@ So `SlackMonitor.judge` accepts a plan when
 
 * its first `judged_stages` slacks are all within `tolerance`, or
 * it leads out: its slacks do not grow over the judged stages, its first slack is no deeper
-  than the last accepted plan's first slack plus `tolerance` (or, after a rejection, than the
-  deepest seen), and it is within `tolerance` by `recovery_s`.
+  than the last accepted plan's first slack plus `tolerance`, and it is within `tolerance` by
+  `recovery_s`.
 
 `SlackMonitor.update` raises the alarm only when the trouble persists: `alarm_after` control
 steps in a row of fallbacks, or of accepted plans still deeper than `alarm_slack` that did not
