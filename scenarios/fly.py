@@ -7,6 +7,8 @@ One ``--mavlink-port`` per drone of the scenario, in drone order (the link liste
 the scenario's scripted actor motion is played into `MocapSubjects` (a rehearsal with imaginary
 actors); real actors need a motion-capture client in Python (docs/hardware.md). Every drone is
 wrapped in `SafeLink` with the scenario's flight volume as geofence. Ctrl-C lands every drone.
+``--signing-key`` signs every packet (MAVLink 2 signing) and refuses unsigned ones.
+At the end it logs, per drone, the packets its link dropped and why.
 docs/hardware.md has the checklist.
 """
 
@@ -18,7 +20,9 @@ import threading
 import time
 
 from cinema_env.env import make_actor_motion, resolve_scenario
-from cinema_env.hardware.mavlink import FLAVORS, MavlinkConfig, MavlinkLink, ThrustMap
+from cinema_env.hardware.autopilot import FLAVORS, ThrustMap
+from cinema_env.hardware.mavlink import MavlinkConfig, MavlinkLink
+from cinema_env.hardware.mavlink_signing import parse_signing_key
 from cinema_env.hardware.runner import HardwareRunner
 from cinema_env.hardware.safety import SafeLink, SafetyConfig
 from cinema_env.hardware.subjects import MocapSubjects
@@ -42,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--watchdog", type=float, default=0.3, help="s without input: hover")
     parser.add_argument("--dry-run", action="store_true",
                         help="send nothing to the drones; log what would be sent")
+    parser.add_argument("--signing-key", default=None, metavar="HEX_OR_FILE",
+                        help="MAVLink 2 signing key: 64 hex digits, or a file holding them (or "
+                             "32 raw bytes); every packet is signed and unsigned ones refused")
 
 
 def _policy(name: str, scenario: Scenario) -> object:
@@ -78,13 +85,19 @@ def run(args: argparse.Namespace) -> int:
         _LOG.error("%s has %d drones: give %d --mavlink-port", scenario.name, len(agents),
                    len(agents))
         return 2
-    safety = SafetyConfig(
-        fence=scenario.flight_volume, fence_margin_m=args.fence_margin, watchdog_s=args.watchdog
-    )
+    try:
+        safety = SafetyConfig(
+            fence=scenario.flight_volume, fence_margin_m=args.fence_margin,
+            watchdog_s=args.watchdog,
+        )
+        key = None if args.signing_key is None else parse_signing_key(args.signing_key)
+    except ValueError as error:
+        _LOG.error("%s", error)
+        return 2
     mavlinks = {
         agent: MavlinkLink(MavlinkConfig(
             listen_host=args.listen_host, listen_port=port, flavor=FLAVORS[args.flavor],
-            thrust=ThrustMap(hover_thrust=args.hover_thrust),
+            thrust=ThrustMap(hover_thrust=args.hover_thrust), signing_key=key,
         ))
         for agent, port in zip(agents, args.mavlink_port, strict=True)
     }
@@ -104,6 +117,8 @@ def run(args: argparse.Namespace) -> int:
         stop.set()
     _LOG.info("shot ended by %s after %.1f s (%d late steps)", log.ended_by,
               log.times_s[-1], log.late_steps)
+    for agent, dropped in log.dropped.items():
+        _LOG.info("%s: dropped packets %s", agent, dropped or "none")
     if args.dry_run:
         for agent, mavlink_link in mavlinks.items():
             _LOG.info("%s dry run: would have sent %s", agent, dict(mavlink_link.would_send))

@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cinema_env.hardware import frames
-from cinema_env.hardware.mavlink import ThrustMap
+from cinema_env.hardware.autopilot import ThrustMap
 from cinema_env.hardware.safety import clamp_input
 from cinema_env.hardware.subjects import MocapSubjects
 from cinema_env.model import DEFAULT_PARAMS

@@ -26,8 +26,9 @@ from pymavlink.dialects.v20 import common as mavlink
 import scenarios
 from cinema_env.actors import WaypointWalker
 from cinema_env.camera import BEBOP2_INTRINSICS
+from cinema_env.hardware.autopilot import ARDUPILOT, PX4
 from cinema_env.hardware.link import DroneState, LinkLostError
-from cinema_env.hardware.mavlink import ARDUPILOT, PX4, MavlinkConfig, MavlinkLink
+from cinema_env.hardware.mavlink import MavlinkConfig, MavlinkLink
 from cinema_env.hardware.observer import ShotObserver
 from cinema_env.hardware.runner import HardwareRunner
 from cinema_env.hardware.safety import SafeLink, SafetyConfig

@@ -8,7 +8,9 @@ ENU, body FLU). Protocol details (MAVLink, Parrot ARSDK) stay inside each link.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Protocol
 
 import numpy as np
@@ -39,12 +41,39 @@ class DroneState:
         """The model's state x (10,) of `cinema_env.model` (vz is not part of it)."""
         return np.concatenate([self.position, self.velocity[:2], self.attitude, self.gimbal])
 
+    def is_finite(self) -> bool:
+        """True when every position, velocity, attitude and gimbal value is a finite number."""
+        parts = (self.position, self.velocity, self.attitude, self.gimbal)
+        return all(bool(np.all(np.isfinite(np.asarray(p, dtype=float)))) for p in parts)
+
 
 @dataclass(frozen=True)
 class DroneTelemetry(DroneState):
     """A `DroneState` with the local monotonic time (s) at which its oldest part arrived."""
 
     received_s: float = 0.0
+
+
+class Drop(StrEnum):
+    """Why a link dropped a received packet (the keys of `LinkStatus.dropped`)."""
+
+    UNDECODABLE = "undecodable"
+    """Bytes that do not parse as a message, or a bad checksum."""
+    BAD_SIGNATURE = "bad_signature"
+    """Signing is on and the packet is unsigned, signed with another key, or replayed."""
+    FOREIGN = "foreign"
+    """Not from the vehicle the link locked on to (another system id or source address), or
+    anything before the lock."""
+    OTHER_COMPONENT = "other_component"
+    """From the locked vehicle's address and system, but a component the link does not read
+    (e.g. a camera's heartbeat), or a second gimbal."""
+    REPEATED = "repeated"
+    """A sequence number not ahead of the sender's last one."""
+    STALE = "stale"
+    """Telemetry not newer than the last of its kind."""
+    INVALID = "invalid"
+    """Telemetry with a non-finite or degenerate value (NaN or inf position, attitude or yaw,
+    an attitude angle beyond 2 pi, a zero or non-unit quaternion)."""
 
 
 @dataclass(frozen=True)
@@ -60,8 +89,13 @@ class LinkStatus:
     landing: bool
     """In the autopilot's landing mode."""
     on_ground: bool
-    ignored_packets: int
-    """Undecodable, corrupted, foreign, duplicate or out-of-order packets dropped so far."""
+    dropped: Mapping[str, int] = field(default_factory=dict)
+    """Packets (or measurements) dropped so far, by `Drop` reason."""
+
+    @property
+    def ignored_packets(self) -> int:
+        """All packets dropped so far, whatever the reason."""
+        return sum(self.dropped.values())
 
 
 class Link(Protocol):

@@ -14,13 +14,15 @@ What goes out (MAVLink 2, from `MavlinkConfig.system_id` / ``component_id``):
 - COMMAND_LONG, each retried until its COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM,
   DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND.
 
-What comes in (from the vehicle's system id; component 1 for the autopilot): HEARTBEAT (armed
-flag, custom mode), LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS,
-EXTENDED_SYS_STATE, COMMAND_ACK. Undecodable bytes, bad CRCs, other systems, repeated or older
-sequence numbers (per sender) and telemetry with an older ``time_boot_ms`` are dropped and
-counted. Until the link has taken control it streams nothing but its heartbeat; policy inputs
-are forwarded only while the vehicle reports armed and in the control mode (before that, and
-after a pilot switches modes, the stream holds a level, zero-climb setpoint).
+What comes in (from the vehicle the link locked on to, `mavlink_inbound.InboundFilter`):
+HEARTBEAT (armed flag, custom mode), LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS,
+EXTENDED_SYS_STATE, COMMAND_ACK. Undecodable bytes, bad CRCs, bad signatures, other senders,
+repeated or older sequence numbers, non-finite or degenerate telemetry and telemetry with an
+older ``time_boot_ms`` are dropped and counted by reason (`LinkStatus.dropped`), never stored.
+With `MavlinkConfig.signing_key` every packet out is signed and every unsigned one refused
+(`mavlink_signing`). Until the link has taken control it streams nothing but its heartbeat;
+policy inputs are forwarded only while the vehicle reports armed and in the control mode (before
+that, and after a pilot switches modes, the stream holds a level, zero-climb setpoint).
 """
 
 from __future__ import annotations
@@ -38,9 +40,11 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from cinema_env.hardware import frames
+from cinema_env.hardware.autopilot import PX4, AutopilotFlavor, ThrustMap
 from cinema_env.hardware.link import DroneTelemetry, LinkError, LinkLostError, LinkStatus
+from cinema_env.hardware.mavlink_inbound import InboundFilter
+from cinema_env.hardware.mavlink_signing import enable_signing
 from cinema_env.model import (
-    GRAVITY_M_S2,
     U_GIMBAL_PITCH_RATE,
     U_GIMBAL_YAW_RATE,
     U_PITCH,
@@ -51,94 +55,8 @@ from cinema_env.model import (
 
 _LOG = logging.getLogger(__name__)
 
-_STALE_TIME_WINDOW_MS = 10_000
-"""A telemetry timestamp older than the last one by less than this (ms) is a stale packet;
-a larger jump back is an autopilot reboot and restarts the clock."""
-_SEQUENCE_WINDOW = 128
-"""A sequence number counts as new when it is 1 .. 127 ahead of the last one (mod 256)."""
 _AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
-
-
-@dataclass(frozen=True)
-class FlightMode:
-    """An autopilot mode: HEARTBEAT ``custom_mode`` and MAV_CMD_DO_SET_MODE param2, param3."""
-
-    name: str
-    custom_mode: int
-    set_mode_params: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class AutopilotFlavor:
-    """What differs between autopilots for this link."""
-
-    name: str
-    mav_autopilot: int
-    control_mode: FlightMode
-    """The mode that flies SET_ATTITUDE_TARGET."""
-    land_mode: FlightMode
-    """The mode MAV_CMD_NAV_LAND puts the vehicle in."""
-    thrust_is_climb_rate: bool
-    """ArduPilot (default GUID_OPTIONS) reads SET_ATTITUDE_TARGET.thrust as a climb rate."""
-
-
-def _px4_mode(main: int, sub: int = 0) -> int:
-    """PX4's custom_mode: main mode in bits 16-23, sub mode in bits 24-31 (px4_custom_mode.h)."""
-    return (main << 16) | (sub << 24)
-
-
-PX4 = AutopilotFlavor(
-    "px4", mavlink.MAV_AUTOPILOT_PX4,
-    FlightMode("OFFBOARD", _px4_mode(6), (6.0, 0.0)),
-    FlightMode("AUTO.LAND", _px4_mode(4, 6), (4.0, 6.0)),
-    thrust_is_climb_rate=False,
-)
-ARDUPILOT = AutopilotFlavor(
-    "ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-    FlightMode("GUIDED_NOGPS", 20, (20.0, 0.0)),
-    FlightMode("LAND", 9, (9.0, 0.0)),
-    thrust_is_climb_rate=True,
-)
-FLAVORS = {f.name: f for f in (PX4, ARDUPILOT)}
-
-
-@dataclass(frozen=True)
-class ThrustMap:
-    """Climb rate (m/s, up) <-> SET_ATTITUDE_TARGET.thrust (0..1)."""
-
-    hover_thrust: float = 0.5
-    """PX4 MPC_THR_HOVER: collective thrust that holds altitude when level."""
-    gain_per_m_s: float = 0.2
-    """Thrust per m/s of climb-rate error. With the vehicle's vertical acceleration
-    g (thrust cos(roll) cos(pitch) / hover_thrust - 1) the climb rate follows its command as a
-    first-order lag of time constant hover_thrust / (g gain) = 0.25 s by default."""
-    thrust_range: tuple[float, float] = (0.05, 0.9)
-    """PX4 thrust is clamped into this range (never 0: the attitude loop needs thrust)."""
-    ardupilot_speed_up_m_s: float = 2.5
-    ardupilot_speed_down_m_s: float = 1.5
-    """ArduPilot WPNAV_SPEED_UP / WPNAV_SPEED_DN: the climb rates that thrust 1 and 0 mean."""
-
-    def px4_thrust(self, vz_cmd: float, vz: float, roll: float, pitch: float) -> float:
-        """PX4 thrust for climb-rate command `vz_cmd` at measured climb rate `vz` (m/s) and
-        attitude (rad): P-law around hover, tilt-compensated, clamped."""
-        tilt = max(math.cos(roll) * math.cos(pitch), 0.5)
-        thrust = (self.hover_thrust + self.gain_per_m_s * (vz_cmd - vz)) / tilt
-        return float(np.clip(thrust, *self.thrust_range))
-
-    def vertical_acceleration(self, thrust: float, roll: float, pitch: float) -> float:
-        """The vehicle side: vertical acceleration (m/s^2, up) of a collective thrust."""
-        return GRAVITY_M_S2 * (thrust * math.cos(roll) * math.cos(pitch) / self.hover_thrust - 1)
-
-    def ardupilot_thrust(self, vz_cmd: float) -> float:
-        """ArduPilot's climb-rate encoding of `vz_cmd` (m/s): 0.5 holds altitude."""
-        speed = self.ardupilot_speed_up_m_s if vz_cmd > 0 else self.ardupilot_speed_down_m_s
-        return float(np.clip(0.5 + vz_cmd / (2 * speed), 0.0, 1.0))
-
-    def ardupilot_climb_rate(self, thrust: float) -> float:
-        """The vehicle side (ArduPilot GCS_Mavlink.cpp): climb rate (m/s) of a thrust field."""
-        thrust = float(np.clip(thrust, 0.0, 1.0))
-        speed = self.ardupilot_speed_up_m_s if thrust > 0.5 else self.ardupilot_speed_down_m_s
-        return (thrust - 0.5) * 2 * speed
+"""The component commands go to before the link has locked on to a vehicle."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +73,10 @@ class MavlinkConfig:
     component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
     target_system: int | None = None
     """The vehicle's system id; None: the first autopilot heartbeat's."""
+    signing_key: bytes | None = None
+    """32-byte MAVLink 2 signing key (`mavlink_signing.parse_signing_key`); None: unsigned."""
+    signing_link_id: int = 0
+    """The link id in this link's signatures (0..255)."""
     setpoint_hz: float = 50.0
     heartbeat_period_s: float = 1.0
     heartbeat_timeout_s: float = 3.0
@@ -194,17 +116,18 @@ class MavlinkLink:
         """Dry run: how many messages of each type the link would have sent."""
         self._mav = mavlink.MAVLink(None, config.system_id, config.component_id)
         self._mav.robust_parsing = True
+        if config.signing_key is not None:
+            enable_signing(self._mav, config.signing_key, config.signing_link_id)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((config.listen_host, config.listen_port))
         self._sock.setblocking(False)
         self._lock = threading.Lock()
         self._acks = threading.Condition(self._lock)
         self._ack_results: dict[int, int] = {}
+        self._inbound = InboundFilter(config.target_system)
         self._peer: tuple[str, int] | None = None
-        self._target = config.target_system
-        self._last_seq: dict[tuple[int, int], int] = {}
-        self._last_stamp_ms: dict[str, int] = {}
-        self._ignored = 0
+        self._target: tuple[int, int] = (0, _AUTOPILOT_COMPONENT)
+        """(system, component) that commands and setpoints address (locked on the vehicle)."""
         self._heartbeat_s = -math.inf
         self._armed = False
         self._custom_mode = -1
@@ -273,9 +196,13 @@ class MavlinkLink:
             time.sleep(0.01)
 
     def send_input(self, u: np.ndarray) -> None:
-        """Stream physical input u (6,) (model units) from now on."""
+        """Stream physical input u (6,) (model units) from now on; `ValueError` unless it is
+        6 finite numbers."""
+        value = np.array(u, dtype=float)
+        if value.shape != (6,) or not np.all(np.isfinite(value)):
+            raise ValueError(f"MavlinkLink input must be 6 finite numbers, got {value.tolist()}")
         with self._lock:
-            self._input = np.array(u, dtype=float)
+            self._input = value
 
     def telemetry(self) -> DroneTelemetry | None:
         """Latest position, velocity, attitude and gimbal (ENU/FLU), or None before all arrived."""
@@ -302,7 +229,7 @@ class MavlinkLink:
                 and self._custom_mode == flavor.control_mode.custom_mode,
                 landing=self._custom_mode == flavor.land_mode.custom_mode,
                 on_ground=self._landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
-                ignored_packets=self._ignored,
+                dropped=dict(self._inbound.dropped),
             )
 
     def land(self) -> None:
@@ -355,8 +282,10 @@ class MavlinkLink:
         for attempt in range(self.config.command_retries):
             with self._lock:
                 self._ack_results.pop(command, None)
+            with self._lock:
+                system, component = self._target
             message = self._mav.command_long_encode(
-                self._target or 0, _AUTOPILOT_COMPONENT, command, attempt, *values
+                system, component, command, attempt, *values
             )
             self._write(message)
             with self._acks:
@@ -422,55 +351,24 @@ class MavlinkLink:
             try:
                 messages = self._mav.parse_buffer(data) or []
             except mavlink.MAVError:
-                messages = []
-                with self._lock:
-                    self._ignored += 1
+                messages = [mavlink.MAVLink_bad_data(bytearray(data), "undecodable")]
             for message in messages:
-                if not self._accept(message):
-                    with self._lock:
-                        self._ignored += 1
-                    continue
                 with self._lock:
-                    self._peer = address
-                self._handle(message)
-
-    def _accept(self, message: mavlink.MAVLink_message) -> bool:
-        """Drop corrupted packets, other systems, and repeated or older sequence numbers."""
-        if isinstance(message, mavlink.MAVLink_bad_data):
-            return False
-        system, component = message.get_srcSystem(), message.get_srcComponent()
-        if self._target is None:
-            if not (
-                message.get_type() == "HEARTBEAT"
-                and message.autopilot != mavlink.MAV_AUTOPILOT_INVALID
-            ):
-                return False
-            self._target = system
-        if system != self._target:
-            return False
-        seq, last = message.get_seq(), self._last_seq.get((system, component))
-        if last is not None and not 0 < (seq - last) % 256 < _SEQUENCE_WINDOW:
-            return False
-        self._last_seq[(system, component)] = seq
-        return True
-
-    def _fresh_stamp(self, kind: str, stamp_ms: int) -> bool:
-        """False for telemetry older than (or as old as) the last of its kind."""
-        last = self._last_stamp_ms.get(kind)
-        if last is not None and 0 <= last - stamp_ms < _STALE_TIME_WINDOW_MS:
-            return False
-        self._last_stamp_ms[kind] = stamp_ms
-        return True
+                    accepted = self._inbound.accept(message, address)
+                    vehicle = self._inbound.vehicle
+                    if vehicle is not None and self._peer is None:
+                        self._peer = vehicle.address
+                        self._target = (vehicle.system, vehicle.component)
+                        _LOG.info("locked on to system %d component %d at %s:%d",
+                                  vehicle.system, vehicle.component, *vehicle.address)
+                if accepted:
+                    self._handle(message)
 
     def _handle(self, message: mavlink.MAVLink_message) -> None:
+        """Store an accepted message (the filter passed only the locked vehicle's)."""
         kind, now = message.get_type(), time.monotonic()
-        stamp = getattr(message, "time_boot_ms", None)
-        if stamp is not None and not self._fresh_stamp(kind, stamp):
-            with self._lock:
-                self._ignored += 1
-            return
         with self._lock:
-            if kind == "HEARTBEAT" and message.get_srcComponent() == _AUTOPILOT_COMPONENT:
+            if kind == "HEARTBEAT":
                 self._heartbeat_s = now
                 self._armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 self._custom_mode = message.custom_mode
@@ -499,6 +397,8 @@ class MavlinkLink:
                 return
             u = self._input if (status.in_control and self._input is not None) else np.zeros(6)
             yaw = float(telemetry.attitude[2])
+            if not math.isfinite(self._yaw_setpoint):
+                self._yaw_setpoint = yaw
             error = frames.wrap_angle(self._yaw_setpoint + u[U_YAW_RATE] * dt - yaw)
             lead = self.config.yaw_lead_max_rad
             self._yaw_setpoint = yaw + float(np.clip(error, -lead, lead))
@@ -513,20 +413,21 @@ class MavlinkLink:
             thrust = thrust_map.px4_thrust(float(u[U_VZ]), vz, roll, pitch)
         body_rates = frames.flu_frd([0.0, 0.0, float(u[U_YAW_RATE])])
         q = frames.attitude_quaternion_ned(roll_cmd, pitch_cmd, yaw_setpoint)
-        target = self._target or 0
+        with self._lock:
+            target, component = self._target
         ignore = (
             mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
             | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
         )
         self._write(self._mav.set_attitude_target_encode(
-            int(time.monotonic() * 1000) & 0xFFFFFFFF, target, _AUTOPILOT_COMPONENT, ignore,
+            int(time.monotonic() * 1000) & 0xFFFFFFFF, target, component, ignore,
             q.tolist(), 0.0, 0.0, float(body_rates[2]), thrust,
         ))
         pitch_rate, yaw_rate = frames.gimbal_mavlink(
             float(u[U_GIMBAL_PITCH_RATE]), float(u[U_GIMBAL_YAW_RATE])
         )
         self._write(self._mav.gimbal_manager_set_pitchyaw_encode(
-            target, _AUTOPILOT_COMPONENT, mavlink.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
+            target, component, mavlink.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
             self.config.gimbal_device_id, math.nan, math.nan, pitch_rate, yaw_rate,
         ))
 

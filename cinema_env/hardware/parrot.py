@@ -164,7 +164,7 @@ class ParrotLink:
 
     def status(self) -> LinkStatus:
         connected = self.dry_run or bool(self._drone.connected)
-        return LinkStatus(connected, self._flying, self._flying, False, not self._flying, 0)
+        return LinkStatus(connected, self._flying, self._flying, False, not self._flying)
 
     def land(self) -> None:
         self._send(self._messages("ardrone3.Piloting").Landing())

@@ -40,6 +40,8 @@ class RunLog:
     """Steps whose tick had already passed when the policy answered."""
     ended_by: str = "duration"
     """"duration", "alarm <agent>", "link lost", "interrupted" or "error"."""
+    dropped: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Per agent, the packets its link dropped by `link.Drop` reason, read at the end."""
 
 
 class HardwareRunner:
@@ -94,13 +96,17 @@ class HardwareRunner:
         deadline = self._clock() + self.ready_timeout_s
         while True:
             telemetry = [self.links[a].telemetry() for a in self.possible_agents]
-            if all(t is not None for t in telemetry) and self.subjects.seen_all():
+            usable = all(t is not None and t.is_finite() for t in telemetry)
+            if usable and self.subjects.seen_all():
                 break
             if self._clock() > deadline:
                 agents = self.possible_agents
-                missing = [a for a, t in zip(agents, telemetry, strict=True) if t is None]
+                missing = [
+                    a for a, t in zip(agents, telemetry, strict=True)
+                    if t is None or not t.is_finite()
+                ]
                 raise LinkLostError(
-                    f"not ready after {self.ready_timeout_s} s: no telemetry from {missing} "
+                    f"not ready after {self.ready_timeout_s} s: no finite telemetry from {missing} "
                     f"or a subject never measured"
                 )
             time.sleep(0.01)
@@ -132,8 +138,12 @@ class HardwareRunner:
             telemetry = link.telemetry()
             if not link.status().connected or telemetry is None:
                 raise LinkLostError(f"{agent}: heartbeat lost")
-            if time.monotonic() - telemetry.received_s > self.telemetry_timeout_s:
+            if not time.monotonic() - telemetry.received_s <= self.telemetry_timeout_s:
                 raise LinkLostError(f"{agent}: telemetry older than {self.telemetry_timeout_s} s")
+            if not telemetry.is_finite():
+                raise LinkLostError(
+                    f"{agent}: non-finite telemetry {telemetry.model_state().tolist()}"
+                )
             states.append(telemetry)
         self._states = states
         time_s = now - self.start_time_s
@@ -183,6 +193,7 @@ class HardwareRunner:
             _LOG.info("run ended by %s: stopping every link", log.ended_by)
             for agent, link in self.links.items():
                 try:
+                    log.dropped[agent] = dict(link.status().dropped)
                     link.stop()
                 except Exception:
                     _LOG.exception("%s: stop failed", agent)

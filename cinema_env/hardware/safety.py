@@ -1,12 +1,17 @@
 """`SafeLink`: the safety layer every flight goes through, around any `Link`.
 
 - Limits: each input is clamped to the model's box (+-`QuadrotorParams.input_scale`) and
-  gimbal rates that push past the gimbal's range are zeroed, before the link sees them.
+  gimbal rates that push past the gimbal's range (or where the gimbal angle is not finite) are
+  zeroed, before the link sees them; an input with a non-finite value is replaced by the level
+  hover input (an "invalid_input" event).
 - Watchdog: no fresh `send_input` for `SafetyConfig.watchdog_s` while in control -> the level
   hover input (zero climb rate, level attitude, no yaw or gimbal rate); fresh inputs resume.
 - Geofence: telemetry outside the fence box (less `fence_margin_m`) -> the autopilot lands
-  (it brakes, holds x-y and descends); later inputs are ignored (latched).
-- Stale telemetry while in control (older than `telemetry_timeout_s`) -> land, latched.
+  (it brakes, holds x-y and descends); later inputs are ignored (latched). A non-finite
+  position is outside every fence.
+- Stale telemetry while in control (older than `telemetry_timeout_s`, or with a non-finite
+  arrival time) -> land, latched; telemetry with any non-finite value -> land, latched
+  ("invalid_telemetry").
 - `emergency_land(reason)`: e.g. the MPCC's alarm; latched as well.
 - Dry run: the wrapped link transmits nothing (MAVLink: not even heartbeats) and only logs.
 
@@ -17,6 +22,7 @@ even while the policy is stuck in a solve. Every intervention is logged and kept
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -52,6 +58,21 @@ class SafetyConfig:
     check_hz: float = 50.0
     params: QuadrotorParams = DEFAULT_PARAMS
 
+    def __post_init__(self) -> None:
+        for name in ("watchdog_s", "telemetry_timeout_s", "check_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SafetyConfig.{name} must be finite and > 0, got {value!r}")
+        margin = self.fence_margin_m
+        if not (math.isfinite(margin) and margin >= 0):
+            raise ValueError(f"SafetyConfig.fence_margin_m must be finite and >= 0, got {margin!r}")
+        low, high = fence_box(self.fence, margin)
+        if not np.all(low < high):
+            raise ValueError(
+                f"SafetyConfig.fence_margin_m = {margin} m leaves no room inside the fence "
+                f"{list(self.fence.min_corner)} .. {list(self.fence.max_corner)}"
+            )
+
 
 @dataclass(frozen=True)
 class SafetyEvent:
@@ -59,23 +80,61 @@ class SafetyEvent:
 
     time_s: float
     kind: str
-    """"watchdog", "resumed", "geofence", "stale_telemetry" or "emergency"."""
+    """"watchdog", "resumed", "invalid_input", "geofence", "stale_telemetry",
+    "invalid_telemetry" or "emergency"."""
     detail: str
+
+
+def fence_box(fence: FlightVolume, margin_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The fence's (low, high) corners (3,) each (world ENU, m), shrunk by `margin_m`."""
+    low = np.asarray(fence.min_corner, dtype=float) + margin_m
+    high = np.asarray(fence.max_corner, dtype=float) - margin_m
+    return low, high
+
+
+def outside_fence(position: np.ndarray, fence: FlightVolume, margin_m: float) -> bool:
+    """True unless every coordinate of `position` (3,) is finite and inside the shrunk fence
+    (so NaN and inf are breaches)."""
+    low, high = fence_box(fence, margin_m)
+    p = np.asarray(position, dtype=float)
+    inside = np.isfinite(p) & (p >= low) & (p <= high)
+    return not bool(np.all(inside))
+
+
+def telemetry_fault(
+    telemetry: DroneTelemetry | None, now_s: float, config: SafetyConfig
+) -> tuple[str, str] | None:
+    """(kind, detail) of what is wrong with telemetry at local monotonic time `now_s`: missing
+    or stale ("stale_telemetry"), a non-finite value ("invalid_telemetry"), outside the fence
+    ("geofence"); None when it is fine."""
+    if telemetry is None or not now_s - telemetry.received_s <= config.telemetry_timeout_s:
+        return "stale_telemetry", "no fresh telemetry while in control"
+    if not telemetry.is_finite():
+        return "invalid_telemetry", f"non-finite telemetry {telemetry.model_state().tolist()}"
+    if outside_fence(telemetry.position, config.fence, config.fence_margin_m):
+        position = np.round(telemetry.position, 2).tolist()
+        return "geofence", f"position {position} outside the fence"
+    return None
 
 
 def clamp_input(
     u: np.ndarray, gimbal: np.ndarray | None, params: QuadrotorParams = DEFAULT_PARAMS
 ) -> np.ndarray:
-    """u (6,) clipped to +-input_scale; a gimbal rate is zeroed where the gimbal angle (2,)
-    (pitch down, yaw left; None: unknown) is at its range and the rate pushes further out."""
+    """u (6,) clipped to +-input_scale (the hover input when any value is not finite); a gimbal
+    rate is zeroed where the gimbal angle (2,) (pitch down, yaw left; None: unknown) is at its
+    range and the rate pushes further out, or where the angle is not finite."""
     scale = params.input_scale
-    out = np.clip(np.nan_to_num(np.asarray(u, dtype=float)), -scale, scale)
+    value = np.asarray(u, dtype=float)
+    if value.shape != (INPUT_DIM,) or not np.all(np.isfinite(value)):
+        return HOVER_INPUT.copy()
+    out = np.clip(value, -scale, scale)
     if gimbal is not None:
         ranges = (params.gimbal_pitch_range_rad, params.gimbal_yaw_range_rad)
         for index, angle, (low, high) in zip(
             (U_GIMBAL_PITCH_RATE, U_GIMBAL_YAW_RATE), gimbal, ranges, strict=True
         ):
-            if (angle >= high and out[index] > 0) or (angle <= low and out[index] < 0):
+            pushing_out = (angle >= high and out[index] > 0) or (angle <= low and out[index] < 0)
+            if pushing_out or not math.isfinite(angle):
                 out[index] = 0.0
     return out
 
@@ -115,7 +174,10 @@ class SafeLink:
             return
         telemetry = self.link.telemetry()
         u_safe = clamp_input(u, None if telemetry is None else telemetry.gimbal, self.config.params)
-        if not np.array_equal(u_safe, np.asarray(u, dtype=float)):
+        value = np.asarray(u, dtype=float)
+        if value.shape != (INPUT_DIM,) or not np.all(np.isfinite(value)):
+            self._record("invalid_input", f"input {value.tolist()} is not 6 finite numbers: hover")
+        elif not np.array_equal(u_safe, value):
             _LOG.debug("input clamped from %s to %s", u, u_safe)
         with self._lock:
             self._last_input_s = time.monotonic()
@@ -155,25 +217,15 @@ class SafeLink:
         self.events.append(event)
         _LOG.warning("safety: %s: %s", kind, detail)
 
-    def _fence_breach(self, telemetry: DroneTelemetry) -> bool:
-        fence, margin = self.config.fence, self.config.fence_margin_m
-        low = np.asarray(fence.min_corner) + margin
-        high = np.asarray(fence.max_corner) - margin
-        return bool(np.any(telemetry.position < low) or np.any(telemetry.position > high))
-
     def _monitor(self) -> None:
         period = 1.0 / self.config.check_hz
         while not self._stop.wait(period):
             if not self._controlling or self._latched is not None:
                 continue
             now = time.monotonic()
-            telemetry = self.link.telemetry()
-            if telemetry is None or now - telemetry.received_s > self.config.telemetry_timeout_s:
-                self._latch("stale_telemetry", "no fresh telemetry while in control")
-                continue
-            if self._fence_breach(telemetry):
-                position = np.round(telemetry.position, 2).tolist()
-                self._latch("geofence", f"position {position} outside the fence")
+            fault = telemetry_fault(self.link.telemetry(), now, self.config)
+            if fault is not None:
+                self._latch(*fault)
                 continue
             with self._lock:
                 stalled = (

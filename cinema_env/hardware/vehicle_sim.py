@@ -24,7 +24,10 @@ Vehicle behaviour (wall-clock time, `--rate-hz` ticks, each integrated in steps 
 Telemetry at the tick rate: LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS (from
 the gimbal component); EXTENDED_SYS_STATE at 10 Hz; HEARTBEAT at 1 Hz. Commands get
 COMMAND_ACK. ``--misbehave`` adds, every tenth tick, garbage bytes, a position with a broken
-CRC, one with an old timestamp and one with an old sequence number (each 100 m off).
+CRC, one with an old timestamp and one with an old sequence number (each 100 m off), and
+poisoned telemetry with fresh sequence numbers and timestamps: a NaN position, an infinite
+velocity, a NaN yaw, an all-zero and a non-unit gimbal quaternion. ``--signing-key`` signs
+everything it sends and ignores unsigned or wrongly signed packets (MAVLink 2 signing).
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from cinema_env.hardware import frames
-from cinema_env.hardware.mavlink import FLAVORS, AutopilotFlavor, FlightMode, ThrustMap
+from cinema_env.hardware.autopilot import FLAVORS, AutopilotFlavor, FlightMode, ThrustMap
+from cinema_env.hardware.mavlink_signing import enable_signing, parse_signing_key
 from cinema_env.model import (
     DEFAULT_PARAMS,
     GIMBAL_PITCH,
@@ -170,7 +174,8 @@ class Vehicle:
 class VehicleServer:
     """The vehicle's MAVLink side: one UDP socket, receive, act, send telemetry."""
 
-    def __init__(self, vehicle: Vehicle, link_port: int, system_id: int, misbehave: bool):
+    def __init__(self, vehicle: Vehicle, link_port: int, system_id: int, misbehave: bool,
+                 signing_key: bytes | None = None):
         self.vehicle = vehicle
         self.link = ("127.0.0.1", link_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -179,6 +184,9 @@ class VehicleServer:
         self.mav = mavlink.MAVLink(None, system_id, mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.mav.robust_parsing = True
         self.gimbal_mav = mavlink.MAVLink(None, system_id, GIMBAL_COMPONENT)
+        if signing_key is not None:
+            enable_signing(self.mav, signing_key)
+            enable_signing(self.gimbal_mav, signing_key)
         self.system_id = system_id
         self.misbehave = misbehave
         self.rng = np.random.default_rng(0)
@@ -311,7 +319,8 @@ class VehicleServer:
         ))
 
     def _misbehave(self, stamp: int, position: np.ndarray, velocity: np.ndarray) -> None:
-        """Garbage, a broken CRC, an old timestamp and an old sequence number, 100 m off."""
+        """Garbage, a broken CRC, an old timestamp and an old sequence number, 100 m off; then
+        poisoned values with a fresh sequence number and timestamp."""
         self._sendto(self.rng.integers(0, 256, size=40, dtype=np.uint8).tobytes())
         off = position + 100.0
         message = self.mav.local_position_ned_encode(stamp, *off, *velocity)
@@ -324,6 +333,16 @@ class VehicleServer:
         self.mav.seq = (current - 10) % 256
         self._sendto(bytes(message.pack(self.mav)))
         self.mav.seq = current
+        fresh = stamp + 1
+        nan, inf = math.nan, math.inf
+        self.send(self.mav.local_position_ned_encode(fresh, nan, *position[1:], *velocity))
+        self.send(self.mav.local_position_ned_encode(fresh, *position, inf, *velocity[1:]))
+        self.send(self.mav.attitude_encode(fresh, 0.0, 0.0, nan, 0.0, 0.0, 0.0))
+        flags = mavlink.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+        for q in ([0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0]):
+            self.send(self.gimbal_mav.gimbal_device_attitude_status_encode(
+                0, 0, fresh, flags, q, nan, nan, nan, 0,
+            ), self.gimbal_mav)
 
     def summary(self) -> dict[str, object]:
         vehicle = self.vehicle
@@ -388,6 +407,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--hover-thrust", type=float, default=ThrustMap().hover_thrust)
     parser.add_argument("--max-duration-s", type=float, default=120.0)
     parser.add_argument("--misbehave", action="store_true")
+    parser.add_argument("--signing-key", default=None, metavar="HEX_OR_FILE",
+                        help="MAVLink 2 signing key (64 hex digits or a file)")
     args = parser.parse_args(argv)
     x, y, z, yaw, gimbal_pitch = args.start
     flavor = FLAVORS[args.flavor]
@@ -396,7 +417,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         flavor, hover_state(np.array([x, y, z]), yaw, gimbal_pitch),
         ThrustMap(hover_thrust=args.hover_thrust), args.land_speed, mode=initial_mode,
     )
-    server = VehicleServer(vehicle, args.link_port, args.system_id, args.misbehave)
+    key = None if args.signing_key is None else parse_signing_key(args.signing_key)
+    server = VehicleServer(vehicle, args.link_port, args.system_id, args.misbehave, key)
     print(f"PORT {server.port}", flush=True)
     try:
         serve(server, args.rate_hz, args.max_duration_s)
