@@ -43,7 +43,7 @@ from cinema_env.hardware import frames
 from cinema_env.hardware.autopilot import PX4, AutopilotFlavor, ThrustMap
 from cinema_env.hardware.link import DroneTelemetry, LinkError, LinkLostError, LinkStatus
 from cinema_env.hardware.mavlink_inbound import InboundFilter
-from cinema_env.hardware.mavlink_signing import enable_signing
+from cinema_env.hardware.mavlink_signing import Codec, enable_signing
 from cinema_env.model import (
     U_GIMBAL_PITCH_RATE,
     U_GIMBAL_YAW_RATE,
@@ -114,7 +114,7 @@ class MavlinkLink:
         self.dry_run = dry_run
         self.would_send: collections.Counter[str] = collections.Counter()
         """Dry run: how many messages of each type the link would have sent."""
-        self._mav = mavlink.MAVLink(None, config.system_id, config.component_id)
+        self._mav = Codec(None, config.system_id, config.component_id)
         self._mav.robust_parsing = True
         if config.signing_key is not None:
             enable_signing(self._mav, config.signing_key, config.signing_link_id)

@@ -4,10 +4,15 @@ A signed packet carries a link id, a 48-bit timestamp (10 us units since 2015-01
 the first 6 bytes of SHA-256(key + packet); pymavlink checks the signature and refuses a
 timestamp not newer than the last one of the same (link id, system, component) stream, so
 replayed packets are refused too. With a key set, pymavlink refuses every unsigned packet.
+
+`Codec` is pymavlink's codec with one fix: pymavlink records a stream's timestamp before it
+compares the signature, so one forged packet with a timestamp far ahead would make every
+genuine packet of that stream look replayed; `Codec` checks the signature first.
 """
 
 from __future__ import annotations
 
+import hashlib
 import string
 import time
 from pathlib import Path
@@ -17,6 +22,18 @@ from pymavlink.dialects.v20 import common as mavlink
 KEY_BYTES = 32
 _SIGNING_EPOCH_UNIX_S = 1_420_070_400
 """2015-01-01 00:00:00 UTC, the origin of MAVLink signing timestamps."""
+
+
+class Codec(mavlink.MAVLink):
+    """pymavlink's MAVLink 2 codec whose signature check cannot be moved by forged packets."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        """True for a packet signed with this codec's key and newer than its stream's last."""
+        key = self.signing.secret_key
+        assert key is not None
+        if hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        return bool(super().check_signature(msgbuf, srcSystem, srcComponent))
 
 
 def parse_signing_key(value: str) -> bytes:

@@ -49,7 +49,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from cinema_env.hardware import frames
 from cinema_env.hardware.autopilot import FLAVORS, AutopilotFlavor, FlightMode, ThrustMap
-from cinema_env.hardware.mavlink_signing import enable_signing, parse_signing_key
+from cinema_env.hardware.mavlink_signing import Codec, enable_signing, parse_signing_key
 from cinema_env.model import (
     DEFAULT_PARAMS,
     GIMBAL_PITCH,
@@ -181,9 +181,9 @@ class VehicleServer:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
-        self.mav = mavlink.MAVLink(None, system_id, mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.mav = Codec(None, system_id, mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.mav.robust_parsing = True
-        self.gimbal_mav = mavlink.MAVLink(None, system_id, GIMBAL_COMPONENT)
+        self.gimbal_mav = Codec(None, system_id, GIMBAL_COMPONENT)
         if signing_key is not None:
             enable_signing(self.mav, signing_key)
             enable_signing(self.gimbal_mav, signing_key)
