@@ -5,8 +5,13 @@
                                            `cinema demo ARGS...`
     python3 quickstart.py test [ARGS...]   install every extra, run `ruff check .`, then
                                            `pytest -n 2 ARGS...`
+    python3 quickstart.py test-parrot [ARGS...]
+                                           in `.venv-parrot`, install the `parrot` extra
+                                           (Parrot's Olympe, whose protobuf pin cannot share a
+                                           venv with the `rl` extra), run the Olympe tests
 
-The virtual environment is `.venv` beside this file; it is created when missing. Installing is
+The virtual environment is `.venv` beside this file (`.venv-parrot` for test-parrot); it is
+created when missing. Installing is
 skipped when a stamp file in `.venv`, keyed by a hash of `pyproject.toml` and the extras, says the
 same install already succeeded. torch is installed first at the exact pin of the `rl` extra, so
 that pip never resolves an unpinned (multi-gigabyte CUDA) build. Standard library only; the exit
@@ -24,7 +29,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
-BIN = VENV / "bin"
 PYPROJECT = ROOT / "pyproject.toml"
 MIN_PYTHON = (3, 11)
 
@@ -36,7 +40,9 @@ class Command:
     extras: tuple[str, ...]
     needs_torch: bool
     steps: tuple[tuple[str, ...], ...]
-    """Programs in `.venv/bin` with their arguments; the user's extra arguments go to the last."""
+    """Programs in the venv's bin with their arguments; the user's extra arguments go to the
+    last."""
+    venv_dir: Path = VENV
 
 
 COMMANDS: dict[str, Command] = {
@@ -45,6 +51,12 @@ COMMANDS: dict[str, Command] = {
         extras=("dev", "rl", "viz", "ray", "hardware"),
         needs_torch=True,
         steps=(("ruff", "check", "."), ("pytest", "-n", "2")),
+    ),
+    "test-parrot": Command(
+        extras=("dev", "parrot"),
+        needs_torch=False,
+        steps=(("pytest", "-q", "tests/test_hardware_olympe.py"),),
+        venv_dir=ROOT / ".venv-parrot",
     ),
 }
 
@@ -71,23 +83,24 @@ def torch_pin() -> str:
     return pins[0]
 
 
-def ensure_venv() -> None:
-    """Create `.venv` with pip when it has no Python yet."""
-    if (BIN / "python").exists():
+def ensure_venv(venv_dir: Path) -> None:
+    """Create the venv `venv_dir` with pip when it has no Python yet."""
+    if (venv_dir / "bin" / "python").exists():
         return
-    say(f"creating virtual environment {VENV.relative_to(ROOT)}")
-    venv.EnvBuilder(with_pip=True).create(VENV)
+    say(f"creating virtual environment {venv_dir.relative_to(ROOT)}")
+    venv.EnvBuilder(with_pip=True).create(venv_dir)
 
 
 def install(command: Command) -> int:
     """Install what `command` needs unless its stamp is current; pip's exit code (0: done)."""
     extras = ",".join(command.extras)
     key = hashlib.sha256(PYPROJECT.read_bytes() + b"\0" + extras.encode()).hexdigest()
-    stamp = VENV / f".quickstart-stamp-{'-'.join(command.extras)}"
+    stamp = command.venv_dir / f".quickstart-stamp-{'-'.join(command.extras)}"
     if stamp.exists() and stamp.read_text().strip() == key:
         say(f"dependencies for [{extras}] are up to date (stamp {stamp.name})")
         return 0
-    pip = [str(BIN / "python"), "-m", "pip", "--disable-pip-version-check", "-q", "install"]
+    python = str(command.venv_dir / "bin" / "python")
+    pip = [python, "-m", "pip", "--disable-pip-version-check", "-q", "install"]
     if command.needs_torch:
         code = run([*pip, torch_pin()])
         if code != 0:
@@ -107,13 +120,13 @@ def main(argv: list[str]) -> int:
         print(__doc__, file=sys.stderr)
         return 2
     command = COMMANDS[argv[0]]
-    ensure_venv()
+    ensure_venv(command.venv_dir)
     code = install(command)
     if code != 0:
         return code
     for i, step in enumerate(command.steps):
         extra = argv[1:] if i == len(command.steps) - 1 else []
-        code = run([str(BIN / step[0]), *step[1:], *extra])
+        code = run([str(command.venv_dir / "bin" / step[0]), *step[1:], *extra])
         if code != 0:
             return code
     return 0

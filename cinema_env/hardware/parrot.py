@@ -16,11 +16,19 @@ yaw action is dropped and the reported gimbal yaw is 0.
 
 Telemetry: ANAFI reports attitude (``AttitudeChanged``, rad, NED/FRD) and velocity
 (``SpeedChanged``, NED) but no local position, so drone positions come from motion capture
-through `ParrotLink.push_position`. Not tested against a drone or Parrot's Sphinx simulator.
+through `ParrotLink.push_position` (a non-finite position is refused and counted). Olympe's
+gimbal ``attitude`` state is a map keyed by gimbal id; the ANAFI's gimbal is id 0.
+
+Olympe (``pip install "cinema-env[parrot]"``) pins protobuf 3.19.4, which the ``rl`` extra's
+tensorboard cannot share a venv with, so it lives in a venv of its own (``quickstart.py
+test-parrot`` builds ``.venv-parrot``). tests/test_hardware_olympe.py runs this module against
+Olympe there: the commands are encoded by Olympe's ARSDK encoder, the drone's events are fed
+into an `olympe.Drone`. Not tested against a drone or Parrot's Sphinx simulator.
 """
 
 from __future__ import annotations
 
+import collections
 import importlib
 import threading
 import time
@@ -30,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from cinema_env.hardware import frames
-from cinema_env.hardware.link import DroneTelemetry, LinkError, LinkStatus
+from cinema_env.hardware.link import DroneTelemetry, Drop, LinkError, LinkStatus
 from cinema_env.model import (
     DEFAULT_PARAMS,
     U_GIMBAL_PITCH_RATE,
@@ -42,6 +50,10 @@ from cinema_env.model import (
     QuadrotorParams,
     input_to_action,
 )
+
+_COMMAND_TIMEOUT_S = 10.0
+GIMBAL_ID = 0
+"""The ANAFI's one gimbal."""
 
 
 @dataclass(frozen=True)
@@ -74,8 +86,9 @@ def _import_olympe() -> Any:
         return importlib.import_module("olympe")
     except ImportError as error:
         raise ImportError(
-            "ParrotLink needs Parrot's Olympe: pip install parrot-olympe (Linux x86_64 wheels; "
-            "the PyPI name 'olympe' is an unrelated placeholder)"
+            'ParrotLink needs Parrot\'s Olympe: pip install "cinema-env[parrot]" (parrot-olympe, '
+            "Linux x86_64 wheels, in a venv without the rl extra; the PyPI name 'olympe' is an "
+            "unrelated placeholder)"
         ) from error
 
 
@@ -83,7 +96,9 @@ class ParrotLink:
     """One ANAFI over Olympe; the same `Link` interface as `MavlinkLink`.
 
     `ip` is the drone's address (192.168.42.1 on its own Wi-Fi, 10.202.0.1 in Sphinx).
-    A PCMD is sent on every `send_input` (Olympe's piloting thread repeats it at 25 Hz).
+    A PCMD is sent on every `send_input` (Olympe's piloting thread repeats it at 25 Hz). In a
+    dry run nothing is sent and the drone is not connected; every command is still built with
+    Olympe's message classes and kept in `would_send`.
     """
 
     def __init__(
@@ -98,14 +113,24 @@ class ParrotLink:
         self._lock = threading.Lock()
         self._position: tuple[np.ndarray, float] | None = None
         self._flying = False
+        self._closed = False
+        self._dropped: collections.Counter[str] = collections.Counter()
+        self.would_send: list[Any] = []
+        """Dry run: the Olympe command expectations the link would have sent, in order."""
         if not self.dry_run and not self._drone.connect():
             raise LinkError(f"Olympe could not connect to {ip}")
 
-    def push_position(self, position: np.ndarray, stamp_s: float | None = None) -> None:
-        """The drone's mocap position (3,) (world ENU, m) at local monotonic `stamp_s`."""
+    def push_position(self, position: np.ndarray, stamp_s: float | None = None) -> bool:
+        """The drone's mocap position (3,) (world ENU, m) at local monotonic `stamp_s`; False
+        (and counted as `Drop.INVALID`) when it is not 3 finite numbers."""
+        p = np.asarray(position, dtype=float)
+        stamp = time.monotonic() if stamp_s is None else float(stamp_s)
         with self._lock:
-            self._position = (np.asarray(position, dtype=float).copy(),
-                              time.monotonic() if stamp_s is None else stamp_s)
+            if p.shape != (3,) or not np.all(np.isfinite(p)) or not np.isfinite(stamp):
+                self._dropped[Drop.INVALID.value] += 1
+                return False
+            self._position = (p.copy(), stamp)
+        return True
 
     def _messages(self, path: str) -> Any:
         return importlib.import_module(f"olympe.messages.{path}")
@@ -122,7 +147,7 @@ class ParrotLink:
             settings.MaxTilt(float(np.degrees(p.max_tilt_rad))),
             speed.MaxVerticalSpeed(p.max_vertical_speed_m_s),
             speed.MaxRotationSpeed(float(np.degrees(p.max_yaw_rate_rad_s))),
-            gimbal.set_max_speed(gimbal_id=0, yaw=rate_deg, pitch=rate_deg, roll=rate_deg),
+            gimbal.set_max_speed(gimbal_id=GIMBAL_ID, yaw=rate_deg, pitch=rate_deg, roll=rate_deg),
             piloting.TakeOff(),
         ):
             self._send(message)
@@ -131,58 +156,77 @@ class ParrotLink:
         self._flying = True
 
     def send_input(self, u: np.ndarray) -> None:
-        """PCMD and gimbal velocity of physical input u (6,)."""
-        action = input_to_action(np.asarray(u, dtype=float), self.params)
+        """PCMD and gimbal velocity of physical input u (6,); `ValueError` unless it is 6
+        finite numbers."""
+        value = np.asarray(u, dtype=float)
+        if value.shape != (6,) or not np.all(np.isfinite(value)):
+            raise ValueError(f"ParrotLink input must be 6 finite numbers, got {value.tolist()}")
+        action = input_to_action(value, self.params)
         command = pcmd_from_action(action)
         pitch, _ = gimbal_velocity_from_action(action)
-        if self.dry_run:
-            return
-        self._drone.piloting(command.roll, command.pitch, command.yaw, command.gaz, 0.05)
         gimbal = self._messages("gimbal")
-        self._drone(gimbal.set_target(
-            gimbal_id=0, control_mode="velocity", yaw_frame_of_reference="none", yaw=0.0,
+        gimbal_target = gimbal.set_target(
+            gimbal_id=GIMBAL_ID, control_mode="velocity", yaw_frame_of_reference="none", yaw=0.0,
             pitch_frame_of_reference="relative", pitch=pitch,
             roll_frame_of_reference="none", roll=0.0,
-        ))
+        )
+        if self.dry_run:
+            pcmd = self._messages("ardrone3.Piloting").PCMD(
+                command.flag, command.roll, command.pitch, command.yaw, command.gaz, 0
+            )
+            self.would_send.extend([pcmd, gimbal_target])
+            return
+        self._drone.piloting(command.roll, command.pitch, command.yaw, command.gaz, 0.05)
+        self._drone(gimbal_target)
 
     def telemetry(self) -> DroneTelemetry | None:
-        """Mocap position, Olympe's speed and attitude states converted to ENU/FLU."""
+        """Mocap position, Olympe's speed and attitude states converted to ENU/FLU; None before
+        all have arrived, or while any of them is not finite."""
         state = self._messages("ardrone3.PilotingState")
         gimbal = self._messages("gimbal")
         with self._lock:
             if self._position is None:
                 return None
             position, stamp = self._position
-        speed = self._drone.get_state(state.SpeedChanged)
-        attitude = self._drone.get_state(state.AttitudeChanged)
-        pitch_up = self._drone.get_state(gimbal.attitude)["pitch_relative"]
+        try:
+            speed = self._drone.get_state(state.SpeedChanged)
+            attitude = self._drone.get_state(state.AttitudeChanged)
+            pitch_up = self._drone.get_state(gimbal.attitude)[GIMBAL_ID]["pitch_relative"]
+        except (KeyError, ValueError):  # Olympe: "state is uninitialized" before the event
+            return None
         velocity = frames.enu_ned([speed["speedX"], speed["speedY"], speed["speedZ"]])
         euler = frames.euler_enu_ned(attitude["roll"], attitude["pitch"], attitude["yaw"])
         gimbal_pitch, _ = frames.gimbal_mavlink(float(np.radians(pitch_up)), 0.0)
         gimbal_angles = np.array([gimbal_pitch, 0.0])
-        return DroneTelemetry(position, velocity, np.array(euler), gimbal_angles, stamp)
+        telemetry = DroneTelemetry(position, velocity, np.array(euler), gimbal_angles, stamp)
+        return telemetry if telemetry.is_finite() else None
 
     def status(self) -> LinkStatus:
         connected = self.dry_run or bool(self._drone.connected)
-        return LinkStatus(connected, self._flying, self._flying, False, not self._flying)
+        with self._lock:
+            dropped = dict(self._dropped)
+        return LinkStatus(connected, self._flying, self._flying, False, not self._flying, dropped)
 
     def land(self) -> None:
         self._send(self._messages("ardrone3.Piloting").Landing())
         self._flying = False
 
     def stop(self) -> None:
-        """Land if flying, stop piloting, disconnect."""
+        """Land if flying, stop piloting, disconnect; release Olympe's threads."""
+        if self._closed:
+            return
+        self._closed = True
         if self._flying:
             self.land()
         if not self.dry_run:
             self._drone.stop_piloting()
             self._drone.disconnect()
+        self._drone.destroy()
 
     def _send(self, message: Any) -> None:
         if self.dry_run:
+            self.would_send.append(message)
             return
         if not self._drone(message).wait(_COMMAND_TIMEOUT_S).success():
             raise LinkError(f"Parrot command {message} failed")
 
-
-_COMMAND_TIMEOUT_S = 10.0
