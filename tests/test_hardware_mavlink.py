@@ -7,13 +7,13 @@ a loaded machine.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
@@ -27,12 +27,13 @@ import scenarios
 from cinema_env.actors import WaypointWalker
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.hardware.autopilot import ARDUPILOT, PX4
-from cinema_env.hardware.link import DroneState, LinkLostError
+from cinema_env.hardware.link import DroneState, Drop, LinkLostError
+from cinema_env.hardware.lockstep import LockstepClock
 from cinema_env.hardware.mavlink import MavlinkConfig, MavlinkLink
 from cinema_env.hardware.observer import ShotObserver
-from cinema_env.hardware.runner import HardwareRunner
+from cinema_env.hardware.runner import HardwareRunner, RunLog
 from cinema_env.hardware.safety import SafeLink, SafetyConfig
-from cinema_env.hardware.subjects import MocapSubjects
+from cinema_env.hardware.subjects import MocapSubjects, ScriptedSubjects
 from cinema_env.metrics import framing_geometry
 from cinema_env.model import DEFAULT_PARAMS, action_to_input, discrete_step, hover_state
 from cinema_env.rails import VirtualRail
@@ -248,8 +249,8 @@ def short_dolly(duration_s: float) -> Scenario:
     return replace(scenario, duration_s=duration_s)
 
 
-def walker(scenario: Scenario) -> WaypointWalker:
-    spec = scenario.actors[0]
+def walker(scenario: Scenario, actor: int = 0) -> WaypointWalker:
+    spec = scenario.actors[actor]
     motion = spec.motion
     assert isinstance(motion, WaypointMotion)
     return WaypointWalker(
@@ -258,8 +259,8 @@ def walker(scenario: Scenario) -> WaypointWalker:
     )
 
 
-def start_pose(scenario: Scenario) -> tuple[float, ...]:
-    d = scenario.drones[0]
+def start_pose(scenario: Scenario, drone: int = 0) -> tuple[float, ...]:
+    d = scenario.drones[drone]
     return (*d.start_position, d.start_yaw_rad, d.start_gimbal_pitch_rad)
 
 
@@ -278,70 +279,123 @@ def shot_metrics(
     return {"framing_px": float(np.mean(errors)), "contour_m": float(np.mean(contour))}
 
 
-def reference_run(scenario: Scenario, policy: MPCCPolicy) -> tuple[list[float], list[np.ndarray]]:
-    """The same policy on the same model in-process: discrete_step through ShotObserver."""
-    motion, dt = walker(scenario), 1.0 / scenario.control_hz
-    x = hover_state(np.array(scenario.drones[0].start_position), *start_pose(scenario)[3:])
-    vz, observer = 0.0, ShotObserver(scenario)
+def reference_run(
+    scenario: Scenario, policy: MPCCPolicy
+) -> tuple[list[float], dict[str, list[np.ndarray]]]:
+    """The same policy on the same model in-process: every drone through discrete_step, the
+    observations through ShotObserver; times and each agent's states."""
+    motions = [walker(scenario, k) for k in range(len(scenario.actors))]
+    dt, observer = 1.0 / scenario.control_hz, ShotObserver(scenario)
+    xs = [hover_state(np.array(d.start_position), *start_pose(scenario, i)[3:])
+          for i, d in enumerate(scenario.drones)]
+    vzs = [0.0] * len(xs)
 
-    def state() -> DroneState:
-        return DroneState(x[:3].copy(), np.array([x[3], x[4], vz]), x[5:8].copy(), x[8:].copy())
+    def drone_states() -> list[DroneState]:
+        return [DroneState(x[:3].copy(), np.array([x[3], x[4], vz]), x[5:8].copy(), x[8:].copy())
+                for x, vz in zip(xs, vzs, strict=True)]
 
-    observations = observer.reset([state()], [motion.position_at(0.0)])
+    def subjects(t: float) -> list[np.ndarray]:
+        return [m.position_at(t) for m in motions]
+
+    observations = observer.reset(drone_states(), subjects(0.0))
     policy.reset()
-    times, states = [0.0], [x.copy()]
+    times, states = [0.0], {a: [x.copy()] for a, x in zip(observer.agents, xs, strict=True)}
     for k in range(1, round(scenario.duration_s / dt) + 1):
-        u = action_to_input(np.clip(policy.act(observations)["drone_0"], -1, 1), DEFAULT_PARAMS)
-        x, vz = np.asarray(discrete_step(x, u, dt)), float(u[0])
-        observations = observer.update(k * dt, [state()], [motion.position_at(k * dt)])
+        actions = policy.act(observations)
+        for i, agent in enumerate(observer.agents):
+            u = action_to_input(np.clip(actions[agent], -1, 1), DEFAULT_PARAMS)
+            xs[i], vzs[i] = np.asarray(discrete_step(xs[i], u, dt)), float(u[0])
+            states[agent].append(xs[i].copy())
+        observations = observer.update(k * dt, drone_states(), subjects(k * dt))
         times.append(k * dt)
-        states.append(x.copy())
     return times, states
+
+
+def lockstep_flight(
+    scenario: Scenario, policy: MPCCPolicy, starts: list[tuple[float, ...]],
+) -> tuple[HardwareRunner, RunLog, list[dict[str, object]], dict[str, SafeLink]]:
+    """Fly `policy` through one MAVLink link and one vehicle_sim --lockstep per drone, on one
+    `LockstepClock`, subjects scripted at the clock's shot time; every vehicle's summary."""
+    clock = LockstepClock()
+    mavlinks = [make_link(setpoint_clock=clock) for _ in starts]
+    clock.links = mavlinks
+    # Wall-time thresholds measure the machine's load here, not the flight: lockstep stops the
+    # vehicles while the policy computes.
+    safety = SafetyConfig(fence=scenario.flight_volume, watchdog_s=30, telemetry_timeout_s=30)
+    links = {f"drone_{i}": SafeLink(link, safety) for i, link in enumerate(mavlinks)}
+    motions = [walker(scenario, k) for k in range(len(scenario.actors))]
+    runner: HardwareRunner | None = None
+
+    def shot_time() -> float:
+        start = None if runner is None else runner.start_time_s
+        return 0.0 if start is None else clock() - start
+
+    subjects = ScriptedSubjects(lambda t: [m.position_at(t) for m in motions], shot_time)
+    runner = HardwareRunner(
+        scenario, links, subjects, ready_timeout_s=20, telemetry_timeout_s=30,
+        clock=clock, wait_until=clock.wait_until,
+    )
+    with contextlib.ExitStack() as stack:
+        sims = [stack.enter_context(vehicle(link, start, "--lockstep"))
+                for link, start in zip(mavlinks, starts, strict=True)]
+        for link in mavlinks:
+            link.open(timeout_s=20)
+        log = runner.run(policy)
+        summaries = [sim.summary() for sim in sims]
+    return runner, log, summaries, links
 
 
 def test_mpcc_flies_the_dolly_shot_through_mavlink_like_in_process() -> None:
     scenario = short_dolly(5.0)
     policy = MPCCPolicy(scenario, solver="rti")
     ref_times, ref_states = reference_run(scenario, policy)
-    reference = shot_metrics(scenario, ref_times, ref_states)
+    reference = shot_metrics(scenario, ref_times, ref_states["drone_0"])
 
-    link = make_link()
-    safe = SafeLink(link, SafetyConfig(fence=scenario.flight_volume))
-    subjects = MocapSubjects(1)
-    runner = HardwareRunner(scenario, {"drone_0": safe}, subjects, ready_timeout_s=20)
-    motion, stop = walker(scenario), threading.Event()
-
-    def mocap() -> None:  # 100 Hz, positions at the runner's shot time
-        for _ in range(3000):
-            t0 = runner.start_time_s
-            subjects.push(0, motion.position_at(0.0 if t0 is None else time.monotonic() - t0))
-            if stop.wait(0.01):
-                return
-
-    feeder = threading.Thread(target=mocap, daemon=True)
-    with vehicle(link, start_pose(scenario)) as sim:
-        feeder.start()
-        try:
-            link.open(timeout_s=20)
-            log = runner.run(policy)
-        finally:
-            stop.set()
-            feeder.join(timeout=5)
-        summary = sim.summary()
+    _, log, (summary,), links = lockstep_flight(scenario, policy, [start_pose(scenario)])
     hardware = shot_metrics(scenario, log.times_s, log.states["drone_0"])
     assert log.ended_by == "duration"
-    assert len(log.times_s) == len(ref_times)
-    assert log.late_steps < len(log.times_s) // 4
-    assert not safe.events  # no watchdog, no fence
-    # Tolerances: the vehicle adds a 0.25 s climb-rate lag, 20 ms attitude quantisation and
-    # loop jitter; the reference has none.
-    assert hardware["framing_px"] == pytest.approx(reference["framing_px"], abs=8.0)
-    assert hardware["contour_m"] == pytest.approx(reference["contour_m"], abs=0.1)
-    progress_hw = log.states["drone_0"][-1][:2] - log.states["drone_0"][0][:2]
-    progress_ref = ref_states[-1][:2] - ref_states[0][:2]
-    assert np.linalg.norm(progress_hw - progress_ref) < 0.5
+    # Lockstep: the same control ticks as the in-process run, none late, whatever the load.
+    assert log.times_s == pytest.approx(ref_times, abs=1e-9)
+    assert log.late_steps == 0
+    assert not links["drone_0"].events  # no watchdog, no fence
+    # The vehicle adds a 0.25 s climb-rate lag (PX4 thrust), tracks yaw with a P-law and sends
+    # float32 telemetry; the reference has none of these. Measured (the same at a load of 5):
+    # framing 4.27 px vs 4.25 px, contour 0.0461 m vs 0.0462 m, largest position gap 6 mm.
+    assert hardware["framing_px"] == pytest.approx(reference["framing_px"], abs=1.0)
+    assert hardware["contour_m"] == pytest.approx(reference["contour_m"], abs=0.01)
+    gaps = [float(np.linalg.norm(h[:3] - r[:3]))
+            for h, r in zip(log.states["drone_0"], ref_states["drone_0"], strict=True)]
+    assert max(gaps) < 0.05
     assert mavlink.MAV_CMD_NAV_LAND in commands_received(summary)
-    print("reference", reference, "hardware", hardware, "late", log.late_steps)
+    print("reference", reference, "hardware", hardware, "largest gap", max(gaps))
+
+
+def test_two_vehicles_fly_the_house_shot_at_once_through_the_runner() -> None:
+    scenario = replace(scenarios.load("house"), duration_s=4.0)
+    policy = MPCCPolicy(scenario, solver="rti")
+    ref_times, ref_states = reference_run(scenario, policy)
+    starts = [start_pose(scenario, i) for i in range(2)]
+    runner, log, summaries, links = lockstep_flight(scenario, policy, starts)
+    assert log.ended_by == "duration" and log.late_steps == 0
+    assert len(log.times_s) == len(ref_times)
+    for i, agent in enumerate(runner.possible_agents):
+        states, reference = np.array(log.states[agent]), np.array(ref_states[agent])
+        # Each vehicle started at its own drone's start and flew its own drone's inputs: it
+        # stays with the same drone of the in-process run, far from the other one.
+        assert states[0][:3] == pytest.approx(scenario.drones[i].start_position, abs=1e-4)
+        gaps = np.linalg.norm(states[:, :3] - reference[:, :3], axis=1)
+        other = np.array(ref_states[runner.possible_agents[1 - i]])
+        to_other = np.linalg.norm(states[:, :3] - other[:, :3], axis=1)
+        moved = float(np.linalg.norm(reference[-1, :3] - reference[0, :3]))
+        print(agent, "largest gap", gaps.max(), "moved", moved, "nearest other", to_other.min())
+        assert gaps.max() < 0.3  # measured 0.135 m (drone_0) and 0.076 m (drone_1)
+        assert moved > 0.5  # the shot makes each drone move, so the match is not trivial
+        assert to_other.min() > 1.0
+        assert not links[agent].events
+        assert log.dropped[agent].get(Drop.FOREIGN, 0) <= 4  # telemetry before the heartbeat
+        summary = summaries[i]
+        assert summary["received"]["SET_ATTITUDE_TARGET"] > len(ref_times)  # type: ignore[index]
+        assert mavlink.MAV_CMD_NAV_LAND in commands_received(summary)
 
 
 class _Interrupting:

@@ -34,6 +34,7 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +56,8 @@ from cinema_env.model import (
 
 _LOG = logging.getLogger(__name__)
 
+TELEMETRY_KINDS = ("LOCAL_POSITION_NED", "ATTITUDE", "GIMBAL_DEVICE_ATTITUDE_STATUS")
+"""The messages `MavlinkLink.telemetry` is made of."""
 _AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
 """The component commands go to before the link has locked on to a vehicle."""
 
@@ -92,6 +95,10 @@ class MavlinkConfig:
     """How long `stop` waits for touchdown (and the autopilot's own disarm) after landing."""
     gimbal_device_id: int = 0
     """GIMBAL_MANAGER_SET_PITCHYAW.gimbal_device_id (0: all gimbals)."""
+    setpoint_clock: Callable[[], float] = time.monotonic
+    """Time base (s) of SET_ATTITUDE_TARGET.time_boot_ms and of the yaw-setpoint integration.
+    A `lockstep.LockstepClock` makes a vehicle_sim started with --lockstep advance exactly to
+    each stamp."""
 
 
 def _encode(mav: mavlink.MAVLink, message: mavlink.MAVLink_message) -> bytes:
@@ -138,6 +145,7 @@ class MavlinkLink:
         self._streaming = False
         self._input: np.ndarray | None = None
         self._yaw_setpoint = 0.0
+        self._last_setpoint_s: float | None = None
         self._stop = threading.Event()
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="mavlink-link", daemon=True)
@@ -216,6 +224,12 @@ class MavlinkLink:
             position.copy(), velocity.copy(), attitude.copy(), gimbal.copy(),
             min(t_local, t_att, t_gimbal),
         )
+
+    def vehicle_time_ms(self) -> int | None:
+        """The vehicle's clock (time_boot_ms) of the oldest of the latest LOCAL_POSITION_NED,
+        ATTITUDE and GIMBAL_DEVICE_ATTITUDE_STATUS; None before all three arrived."""
+        with self._lock:
+            return self._inbound.telemetry_stamp_ms(TELEMETRY_KINDS)
 
     def status(self) -> LinkStatus:
         """Health and flight state from the latest heartbeat and EXTENDED_SYS_STATE."""
@@ -316,7 +330,6 @@ class MavlinkLink:
     def _run(self) -> None:
         config = self.config
         next_heartbeat = next_setpoint = time.monotonic()
-        last_setpoint = None
         announced = False
         setpoint_period = 1.0 / config.setpoint_hz
         while not self._stop.is_set():
@@ -336,9 +349,7 @@ class MavlinkLink:
                 ))
             if now >= next_setpoint:
                 next_setpoint = max(next_setpoint + setpoint_period, now)
-                dt = setpoint_period if last_setpoint is None else now - last_setpoint
-                last_setpoint = now
-                self._stream_setpoint(dt)
+                self._stream_setpoint()
 
     def _receive(self) -> None:
         while True:
@@ -388,14 +399,19 @@ class MavlinkLink:
                 self._ack_results[message.command] = message.result
                 self._acks.notify_all()
 
-    def _stream_setpoint(self, dt: float) -> None:
-        """One SET_ATTITUDE_TARGET and one GIMBAL_MANAGER_SET_PITCHYAW from the latest input."""
+    def _stream_setpoint(self) -> None:
+        """One GIMBAL_MANAGER_SET_PITCHYAW, then one SET_ATTITUDE_TARGET (its time_boot_ms is
+        `MavlinkConfig.setpoint_clock`, read before the input: a setpoint stamped t carries an
+        input sent before t), from the latest input."""
+        stamp_s = self.config.setpoint_clock()
         telemetry = self.telemetry()
         status = self.status()
         with self._lock:
             if not self._streaming or telemetry is None:
                 return
             u = self._input if (status.in_control and self._input is not None) else np.zeros(6)
+            last, self._last_setpoint_s = self._last_setpoint_s, stamp_s
+            dt = 1.0 / self.config.setpoint_hz if last is None else stamp_s - last
             yaw = float(telemetry.attitude[2])
             if not math.isfinite(self._yaw_setpoint):
                 self._yaw_setpoint = yaw
@@ -419,15 +435,15 @@ class MavlinkLink:
             mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
             | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
         )
-        self._write(self._mav.set_attitude_target_encode(
-            int(time.monotonic() * 1000) & 0xFFFFFFFF, target, component, ignore,
-            q.tolist(), 0.0, 0.0, float(body_rates[2]), thrust,
-        ))
         pitch_rate, yaw_rate = frames.gimbal_mavlink(
             float(u[U_GIMBAL_PITCH_RATE]), float(u[U_GIMBAL_YAW_RATE])
         )
         self._write(self._mav.gimbal_manager_set_pitchyaw_encode(
             target, component, mavlink.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
             self.config.gimbal_device_id, math.nan, math.nan, pitch_rate, yaw_rate,
+        ))
+        self._write(self._mav.set_attitude_target_encode(
+            round(stamp_s * 1000) & 0xFFFFFFFF, target, component, ignore,
+            q.tolist(), 0.0, 0.0, float(body_rates[2]), thrust,
         ))
 

@@ -118,6 +118,11 @@ class InboundFilter:
             return self.drop(Drop.STALE)
         return True
 
+    def telemetry_stamp_ms(self, kinds: tuple[str, ...]) -> int | None:
+        """The oldest of the latest accepted ``time_boot_ms`` of `kinds` (None: one is missing)."""
+        stamps = [self._last_stamp_ms.get(kind) for kind in kinds]
+        return None if any(s is None for s in stamps) else min(s for s in stamps if s is not None)
+
     def _lock_on(self, message: mavlink.MAVLink_message, address: tuple[str, int]) -> bool:
         """Lock on to the sender of an autopilot heartbeat (of the target system, if set)."""
         if message.get_type() != "HEARTBEAT" or message.autopilot == mavlink.MAV_AUTOPILOT_INVALID:

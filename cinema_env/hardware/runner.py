@@ -3,7 +3,8 @@ real drones, one `Link` per drone and a `SubjectSource` for the subjects.
 
 Each step maps every action through `cinema_env.model.action_to_input` (the one mapping),
 hands it to the drone's link, waits for the next tick of the control clock
-(``scenario.control_hz``, wall time), reads every link's telemetry and the fresh subject
+(``scenario.control_hz``; wall time, or a `lockstep.LockstepClock` as `clock` with its
+`wait_until`), reads every link's telemetry and the fresh subject
 measurements, and builds the observations with `ShotObserver`, the env's observation code.
 A policy cannot tell this from `CinemaParallelEnv` (there are no rewards: the world is real).
 """
@@ -51,6 +52,7 @@ class HardwareRunner:
         self, scenario: Scenario, links: Mapping[str, Link], subjects: SubjectSource, *,
         params: QuadrotorParams = DEFAULT_PARAMS, telemetry_timeout_s: float = 0.5,
         ready_timeout_s: float = 10.0, clock: Callable[[], float] = time.monotonic,
+        wait_until: Callable[[float], None] | None = None,
     ) -> None:
         self.scenario = scenario
         self.observer = ShotObserver(scenario)
@@ -68,6 +70,7 @@ class HardwareRunner:
         self.start_time_s: float | None = None
         """Clock time (s) of the last reset: time 0 of the shot."""
         self._clock = clock
+        self._wait_until = self._sleep_until if wait_until is None else wait_until
         self._step_count = 0
         self._states: list[DroneTelemetry] = []
 
@@ -93,13 +96,13 @@ class HardwareRunner:
 
     def _wait_ready(self) -> list[DroneTelemetry]:
         """Every link's telemetry once it and every subject's first measurement are there."""
-        deadline = self._clock() + self.ready_timeout_s
+        deadline = time.monotonic() + self.ready_timeout_s
         while True:
             telemetry = [self.links[a].telemetry() for a in self.possible_agents]
             usable = all(t is not None and t.is_finite() for t in telemetry)
             if usable and self.subjects.seen_all():
                 break
-            if self._clock() > deadline:
+            if time.monotonic() > deadline:
                 agents = self.possible_agents
                 missing = [
                     a for a, t in zip(agents, telemetry, strict=True)
@@ -129,8 +132,7 @@ class HardwareRunner:
         self._step_count += 1
         tick = self.start_time_s + self._step_count * self.control_dt_s
         late = self._clock() > tick
-        while (remaining := tick - self._clock()) > 0:
-            time.sleep(min(remaining, 0.002))
+        self._wait_until(tick)
         now = self._clock()
         states = []
         for agent in self.possible_agents:
@@ -149,6 +151,11 @@ class HardwareRunner:
         time_s = now - self.start_time_s
         observations = self.observer.update(time_s, states, self.subjects.fresh())
         return observations, self._infos(time_s, late)
+
+    def _sleep_until(self, tick_s: float) -> None:
+        """Real time: sleep until `clock` reads `tick_s`."""
+        while (remaining := tick_s - self._clock()) > 0:
+            time.sleep(min(remaining, 0.002))
 
     def run(self, policy: Any, duration_s: float | None = None) -> RunLog:
         """Take control of every drone, reset, fly `policy` for `duration_s` (default: the

@@ -1,10 +1,11 @@
-"""Subject positions pushed in by a motion-capture client (the runner's `SubjectSource`)."""
+"""Where the runner's subject measurements come from (`SubjectSource`): positions pushed in by a
+motion-capture client (`MocapSubjects`), or a script of shot time (`ScriptedSubjects`)."""
 
 from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -63,3 +64,21 @@ class MocapSubjects:
     def seen_all(self) -> bool:
         with self._lock:
             return all(latest is not None for latest in self._latest)
+
+
+class ScriptedSubjects:
+    """Imaginary subjects whose positions (world ENU, m) are a function of shot time (s):
+    every `fresh` call measures each of them at ``shot_time()``, so a runner on a
+    `lockstep.LockstepClock` sees the same subjects whatever the machine's load."""
+
+    def __init__(
+        self, positions_at: Callable[[float], Sequence[np.ndarray]], shot_time: Callable[[], float]
+    ) -> None:
+        self._positions_at = positions_at
+        self._shot_time = shot_time
+
+    def fresh(self) -> list[np.ndarray | None]:
+        return [np.asarray(p, dtype=float).copy() for p in self._positions_at(self._shot_time())]
+
+    def seen_all(self) -> bool:
+        return True

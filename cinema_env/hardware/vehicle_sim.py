@@ -8,7 +8,10 @@ It sends to the link at 127.0.0.1:``--link-port`` from a free port of its own, p
 ``--max-duration-s``), one JSON line summarising what it received and did.
 
 Vehicle behaviour (wall-clock time, `--rate-hz` ticks, each integrated in steps of at most
-20 ms with `cinema_env.model.discrete_step`):
+20 ms with `cinema_env.model.discrete_step`; with ``--lockstep``, while armed in the control
+mode, the physics instead advances exactly to the ``time_boot_ms`` of each SET_ATTITUDE_TARGET
+with that setpoint, and the telemetry is sent then, stamped with that time: see
+`cinema_env.hardware.lockstep`; failsafes keep wall time):
 
 - Disarmed: frozen at its pose (on a stand), reported on the ground.
 - Armed, control mode (PX4 OFFBOARD / ArduPilot GUIDED_NOGPS): roll and pitch commands from the
@@ -124,12 +127,8 @@ class Vehicle:
         """Advance `dt` seconds at wall time `now`."""
         if not self.armed:
             return
+        self.failsafe(now)
         control, land = self.flavor.control_mode.custom_mode, self.flavor.land_mode.custom_mode
-        if self.mode == control and (
-            now - self.setpoint.received_s > SETPOINT_LOSS_S
-            or now - self.link_heartbeat_s > HEARTBEAT_LOSS_S
-        ):
-            self.set_mode(land, now, "link or setpoint loss failsafe")
         u = np.zeros(INPUT_DIM)
         if self.mode == control:
             sp = self.setpoint
@@ -159,6 +158,19 @@ class Vehicle:
                 self.events.append(f"{now - self.origin_s:.2f}s landed, disarmed")
         self.x = x
 
+    @property
+    def in_control_mode(self) -> bool:
+        """Armed and in the mode that flies the link's setpoints."""
+        return self.armed and self.mode == self.flavor.control_mode.custom_mode
+
+    def failsafe(self, now: float) -> None:
+        """Land when the setpoints or the link's heartbeat stopped (wall time `now`, s)."""
+        if self.in_control_mode and (
+            now - self.setpoint.received_s > SETPOINT_LOSS_S
+            or now - self.link_heartbeat_s > HEARTBEAT_LOSS_S
+        ):
+            self.set_mode(self.flavor.land_mode.custom_mode, now, "link or setpoint loss failsafe")
+
     def _hold_attitude(self) -> tuple[float, float]:
         """Roll and pitch commands (rad) that hold `hold_xy`: a position and a velocity P-law."""
         v_ref = HOLD_POSITION_GAIN_PER_S * (self.hold_xy - self.x[:2])
@@ -175,7 +187,7 @@ class VehicleServer:
     """The vehicle's MAVLink side: one UDP socket, receive, act, send telemetry."""
 
     def __init__(self, vehicle: Vehicle, link_port: int, system_id: int, misbehave: bool,
-                 signing_key: bytes | None = None):
+                 signing_key: bytes | None = None, lockstep: bool = False):
         self.vehicle = vehicle
         self.link = ("127.0.0.1", link_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -194,13 +206,45 @@ class VehicleServer:
         self.bad_packets = 0
         self.commands: list[tuple[int, int]] = []
         self.start_s = vehicle.origin_s = time.monotonic()
+        self.lockstep = lockstep
+        self.clock_ms = 0.0
+        """The vehicle's clock (time_boot_ms): wall time since start, except that lockstep
+        moves it to each setpoint's stamp."""
+        self.tick = 0
+        self.synced = False
+        """Lockstep: the clock has jumped to the first setpoint's stamp since control began."""
 
     @property
     def port(self) -> int:
         return int(self.sock.getsockname()[1])
 
-    def time_boot_ms(self, now: float) -> int:
-        return int((now - self.start_s) * 1000)
+    def time_boot_ms(self) -> int:
+        return int(round(self.clock_ms))
+
+    @property
+    def lockstepping(self) -> bool:
+        """Lockstep is on and the vehicle flies the link's setpoints."""
+        return self.lockstep and self.vehicle.in_control_mode
+
+    def advance_to(self, stamp_ms: int, now: float) -> None:
+        """Lockstep: integrate from the vehicle's clock to `stamp_ms` with the setpoint just
+        received, then report telemetry at that time (nothing when the stamp is not ahead).
+        The first setpoint after control begins only moves the clock forward to its stamp."""
+        if not self.synced:
+            self.synced = True
+            self.clock_ms = max(self.clock_ms, float(stamp_ms))
+            self.telemetry(self.tick)
+            self.tick += 1
+            return
+        dt = (stamp_ms - self.clock_ms) / 1000
+        if dt <= 0:
+            return
+        steps = max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
+        for _ in range(steps):
+            self.vehicle.step(now, dt / steps)
+        self.clock_ms = float(stamp_ms)
+        self.telemetry(self.tick)
+        self.tick += 1
 
     def send(self, message: mavlink.MAVLink_message, mav: mavlink.MAVLink | None = None) -> None:
         mav = self.mav if mav is None else mav
@@ -243,6 +287,8 @@ class VehicleServer:
             if not message.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE:
                 yaw_rate = float(frames.flu_frd([0.0, 0.0, message.body_yaw_rate])[2])
             vehicle.setpoint = _Setpoint(roll, pitch, yaw, yaw_rate, message.thrust, now)
+            if self.lockstepping:
+                self.advance_to(message.time_boot_ms, now)
         elif kind == "GIMBAL_MANAGER_SET_PITCHYAW":
             vehicle.gimbal_rates = np.array(
                 frames.gimbal_mavlink(message.pitch_rate, message.yaw_rate)
@@ -282,9 +328,9 @@ class VehicleServer:
             return accepted
         return mavlink.MAV_RESULT_UNSUPPORTED
 
-    def telemetry(self, now: float, tick: int) -> None:
+    def telemetry(self, tick: int) -> None:
         vehicle, x = self.vehicle, self.vehicle.x
-        stamp = self.time_boot_ms(now)
+        stamp = self.time_boot_ms()
         position = frames.enu_ned(x[:3])
         velocity = frames.enu_ned([x[VX], x[VY], vehicle.vz])
         self.send(self.mav.local_position_ned_encode(stamp, *position, *velocity))
@@ -365,29 +411,35 @@ def _mode_of(flavor: AutopilotFlavor, params: tuple[float, float]) -> FlightMode
 
 
 def serve(server: VehicleServer, rate_hz: float, max_duration_s: float) -> None:
-    """Run ticks at `rate_hz` (wall clock) until SIGTERM/SIGINT or `max_duration_s`."""
+    """Run ticks at `rate_hz` (wall clock) until SIGTERM/SIGINT or `max_duration_s`; while
+    lockstepping, the ticks only send heartbeats and check the failsafes."""
     stopping = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stopping.append(True))
     period = 1.0 / rate_hz
     last = next_tick = time.monotonic()
-    tick, next_heartbeat = 0, last
+    next_heartbeat = last
     while not stopping and last - server.start_s < max_duration_s:
         now = time.monotonic()
         server.receive(now)
         elapsed = now - last
-        steps = max(1, math.ceil(elapsed / MAX_SUBSTEP_S))
-        for _ in range(steps):
-            server.vehicle.step(now, elapsed / steps)
         last = now
-        server.telemetry(now, tick)
+        if server.lockstepping:
+            server.vehicle.failsafe(now)
+        else:
+            server.synced = False
+            steps = max(1, math.ceil(elapsed / MAX_SUBSTEP_S))
+            for _ in range(steps):
+                server.vehicle.step(now, elapsed / steps)
+            server.clock_ms += elapsed * 1000
+            server.telemetry(server.tick)
+            server.tick += 1
         if now >= next_heartbeat:
             server.heartbeat()
             next_heartbeat = now + 1.0
-        tick += 1
         next_tick += period
         while (remaining := next_tick - time.monotonic()) > 0 and not stopping:
-            time.sleep(min(remaining, 0.005))
+            time.sleep(min(remaining, 0.005 if not server.lockstepping else 0.0005))
             server.receive(time.monotonic())
         next_tick = max(next_tick, time.monotonic() - period)
 
@@ -407,6 +459,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--hover-thrust", type=float, default=ThrustMap().hover_thrust)
     parser.add_argument("--max-duration-s", type=float, default=120.0)
     parser.add_argument("--misbehave", action="store_true")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="in the control mode, advance to each setpoint's time_boot_ms")
     parser.add_argument("--signing-key", default=None, metavar="HEX_OR_FILE",
                         help="MAVLink 2 signing key (64 hex digits or a file)")
     args = parser.parse_args(argv)
@@ -418,7 +472,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         ThrustMap(hover_thrust=args.hover_thrust), args.land_speed, mode=initial_mode,
     )
     key = None if args.signing_key is None else parse_signing_key(args.signing_key)
-    server = VehicleServer(vehicle, args.link_port, args.system_id, args.misbehave, key)
+    server = VehicleServer(
+        vehicle, args.link_port, args.system_id, args.misbehave, key, args.lockstep
+    )
     print(f"PORT {server.port}", flush=True)
     try:
         serve(server, args.rate_hz, args.max_duration_s)
