@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from cinema_env.hardware import frames
 from cinema_env.hardware.autopilot import PX4
 from cinema_env.hardware.link import DroneTelemetry, Drop, LinkLostError
 from cinema_env.hardware.mavlink_inbound import telemetry_problem
@@ -105,21 +106,24 @@ def test_poisoned_telemetry_is_dropped_counted_and_never_reaches_the_setpoints()
         assert wait_for(lambda: link.telemetry() is not None, 5)
         link.take_control()
         link.send_input(np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0]))  # yaw left 0.3 rad/s
-        for _ in range(75):  # 1.5 s: about seven bursts of five poisoned packets
+        sent_s = time.monotonic()
+        deadline = sent_s + 20.0
+        # At least five bursts of five poisoned packets (one burst every tenth vehicle tick).
+        while link.status().dropped.get(Drop.INVALID, 0) < 25 and time.monotonic() < deadline:
             time.sleep(0.02)
             telemetry = link.telemetry()
             assert telemetry is not None and telemetry.is_finite()
             assert telemetry.position == pytest.approx([3.0, -1.0, 2.0], abs=0.05)
         status = link.status()
-        assert status.dropped[Drop.INVALID] >= 5 * 5
+        assert status.dropped[Drop.INVALID] >= 25
         assert status.dropped[Drop.UNDECODABLE] >= 5  # the garbage and the broken CRC
         assert status.in_control
-        yaw = link.telemetry().attitude[2]  # type: ignore[union-attr]
+        yaw, flown_s = link.telemetry().attitude[2], time.monotonic() - sent_s  # type: ignore[union-attr]
         link.close()
         summary = sim.summary()
     # The setpoints stayed finite: the vehicle turned as commanded and its state is finite.
     assert np.all(np.isfinite(summary["state"]))  # type: ignore[arg-type]
-    assert yaw - 0.4 == pytest.approx(0.3 * 1.5, abs=0.2)
+    assert frames.wrap_angle(yaw - 0.4 - 0.3 * flown_s) == pytest.approx(0.0, abs=0.2)
 
 
 def _message(encode: str, *fields: object) -> mavlink.MAVLink_message:
