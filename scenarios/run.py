@@ -8,7 +8,7 @@ subject projections) of `cinema_env.overlays.ShotFrames`, encoded with libx264 b
 imageio-ffmpeg. The recording is `cinema_env.recording.EpisodeRecording`; the report is
 `scenarios.episode_report.plot_episode` (PNG and PDF). The policy is flown through a
 `cinema_env.director.Director`; with ``--gui`` (a display is needed) PyBullet's GUI shows the
-set and its sliders and keys direct the shot live (`cinema_env.director.GuiControls`).
+set and its sliders and keys direct the shot live (`cinema_env.director_gui.GuiControls`).
 """
 
 from __future__ import annotations
@@ -98,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     """Fly the episode and write the requested outputs; 0 on success, 2 on bad arguments."""
     import pybullet
 
-    from cinema_env.director import Director, GuiControls
+    from cinema_env.director import Director
+    from cinema_env.director_gui import GuiControls
     from cinema_env.env import CinemaParallelEnv
     from cinema_env.overlays import ShotFrames, actor_positions
     from scenarios.episode_report import EpisodeLog, plot_episode

@@ -20,7 +20,8 @@ from collections.abc import Callable
 import numpy as np
 from PIL import ImageGrab
 
-from cinema_env.director import Director, GuiControls
+from cinema_env.director import Director
+from cinema_env.director_gui import GuiControls
 from cinema_env.env import CinemaParallelEnv
 from scenarios.policies import make_policy
 

@@ -76,7 +76,7 @@ class MavlinkConfig:
     component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
     target_system: int | None = None
     """The vehicle's system id; None: the first autopilot heartbeat's."""
-    signing_key: bytes | None = None
+    signing_key: bytes | None = field(default=None, repr=False)
     """32-byte MAVLink 2 signing key (`mavlink_signing.parse_signing_key`); None: unsigned."""
     signing_link_id: int = 0
     """The link id in this link's signatures (0..255)."""

@@ -11,6 +11,7 @@ A policy cannot tell this from `CinemaParallelEnv` (there are no rewards: the wo
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections.abc import Callable, Mapping
@@ -199,8 +200,9 @@ class HardwareRunner:
         finally:
             _LOG.info("run ended by %s: stopping every link", log.ended_by)
             for agent, link in self.links.items():
-                try:
+                with contextlib.suppress(Exception):  # a broken link must still be stopped
                     log.dropped[agent] = dict(link.status().dropped)
+                try:
                     link.stop()
                 except Exception:
                     _LOG.exception("%s: stop failed", agent)
