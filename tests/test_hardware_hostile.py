@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from cinema_env.hardware import frames
 from cinema_env.hardware.autopilot import PX4
 from cinema_env.hardware.link import DroneTelemetry, Drop, LinkLostError
-from cinema_env.hardware.mavlink_inbound import telemetry_problem
+from cinema_env.hardware.mavlink_inbound import InboundFilter, VehicleAddress, telemetry_problem
 from cinema_env.hardware.mavlink_signing import enable_signing, parse_signing_key
 from cinema_env.hardware.safety import (
     HOVER_INPUT,
@@ -208,6 +208,53 @@ def test_safety_config_names_a_bad_threshold(field: str, value: float, message: 
 
 
 # -- lock-on ----------------------------------------------------------------------------------
+
+
+def test_inbound_filter_locks_on_and_counts_every_reason() -> None:
+    vehicle_addr, other_addr = ("127.0.0.1", 5000), ("127.0.0.1", 5001)
+    autopilot = mavlink.MAVLink(None, 7, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    camera = mavlink.MAVLink(None, 7, mavlink.MAV_COMP_ID_CAMERA)
+    gimbals = [mavlink.MAVLink(None, 7, c) for c in (mavlink.MAV_COMP_ID_GIMBAL, 155)]
+    decoder = mavlink.MAVLink(None, 245, 191)
+
+    def packet(mav: mavlink.MAVLink, encode: str, *fields: object) -> mavlink.MAVLink_message:
+        data = getattr(mav, encode)(*fields).pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        return decoder.parse_buffer(data)[0]
+
+    def heartbeat(mav: mavlink.MAVLink, autopilot_kind: int) -> mavlink.MAVLink_message:
+        return packet(mav, "heartbeat_encode", mavlink.MAV_TYPE_QUADROTOR, autopilot_kind, 0, 0, 0)
+
+    def gimbal(mav: mavlink.MAVLink, stamp: int) -> mavlink.MAVLink_message:
+        return packet(mav, "gimbal_device_attitude_status_encode", 0, 0, stamp, 0,
+                      [1.0, 0.0, 0.0, 0.0], math.nan, math.nan, math.nan, 0)
+
+    inbound = InboundFilter(target_system=7)
+    other_system = mavlink.MAVLink(None, 8, 1)
+    assert not inbound.accept(heartbeat(other_system, mavlink.MAV_AUTOPILOT_PX4), vehicle_addr)
+    assert not inbound.accept(heartbeat(camera, mavlink.MAV_AUTOPILOT_INVALID), vehicle_addr)
+    assert inbound.vehicle is None  # neither the wrong system nor a non-autopilot locks on
+    assert inbound.accept(heartbeat(autopilot, mavlink.MAV_AUTOPILOT_PX4), vehicle_addr)
+    assert inbound.vehicle == VehicleAddress(7, mavlink.MAV_COMP_ID_AUTOPILOT1, vehicle_addr)
+    # The same system and component from another address is another sender.
+    spoof = mavlink.MAVLink(None, 7, mavlink.MAV_COMP_ID_AUTOPILOT1)
+    assert not inbound.accept(heartbeat(spoof, mavlink.MAV_AUTOPILOT_PX4), other_addr)
+    assert not inbound.accept(heartbeat(camera, mavlink.MAV_AUTOPILOT_INVALID), vehicle_addr)
+    assert inbound.accept(gimbal(gimbals[0], 100), vehicle_addr)  # the first gimbal is read
+    assert not inbound.accept(gimbal(gimbals[1], 200), vehicle_addr)  # a second one is not
+    assert not inbound.accept(gimbal(gimbals[0], 100), vehicle_addr)  # not newer: stale
+    position = packet(autopilot, "local_position_ned_encode", 10, 1.0, 2.0, -3.0, 0, 0, 0)
+    assert inbound.accept(position, vehicle_addr)
+    assert not inbound.accept(position, vehicle_addr)  # the same sequence number again
+    nan_yaw = packet(autopilot, "attitude_encode", 20, 0.0, 0.0, math.nan, 0, 0, 0)
+    assert not inbound.accept(nan_yaw, vehicle_addr) and "attitude" in str(inbound.last_problem)
+    assert not inbound.accept(mavlink.MAVLink_bad_data(b"xx", "bad CRC"), vehicle_addr)
+    assert dict(inbound.dropped) == {
+        Drop.FOREIGN: 3, Drop.OTHER_COMPONENT: 2, Drop.STALE: 1, Drop.REPEATED: 1,
+        Drop.INVALID: 1, Drop.UNDECODABLE: 1,
+    }
+    assert inbound.telemetry_stamp_ms(("GIMBAL_DEVICE_ATTITUDE_STATUS", "LOCAL_POSITION_NED")) == 10
+
 
 
 def test_a_second_sender_spoofing_the_system_id_is_ignored_and_counted() -> None:

@@ -239,6 +239,7 @@ def test_cinema_fly_dry_run_flies_the_policy_but_sends_nothing(
     assert code == 0
     assert summary["received"] == {} and not summary["armed"]
     assert "would have sent" in caplog.text and "SET_ATTITUDE_TARGET" in caplog.text
+    assert "drone_0: dropped packets" in caplog.text  # the per-drone drop counts are reported
 
 
 # -- runner, closed loop ----------------------------------------------------------------------
