@@ -15,8 +15,8 @@ never touches vz, roll or pitch, which carry the policy's collision avoidance; s
 `OperatorOverride.apply` for why that keeps avoidance intact (yaw rotates the direction of the
 tilt, which is compensated).
 
-`GuiControls` drives the same API from PyBullet's GUI (debug sliders and keys) in
-``render_mode="human"``.
+`cinema_env.director_gui.GuiControls` drives the same API from PyBullet's GUI (debug sliders
+and keys) in ``render_mode="human"``.
 """
 
 from __future__ import annotations
@@ -116,6 +116,11 @@ class OperatorOverride:
         self.release()
         for applied in self._applied.values():
             applied[:] = 0.0
+
+    def stick(self, agent: str) -> np.ndarray:
+        """The operator's stick (2,) of `agent` as held now: yaw rate and gimbal pitch rate
+        (rad/s), before blending and limits."""
+        return self._stick[agent].copy()
 
     def applied(self, agent: str) -> np.ndarray:
         """The override (2,) applied at the last step: yaw rate and gimbal pitch rate (rad/s)."""
@@ -382,75 +387,3 @@ class Director:
         for n in matches:
             framing[n] = replace(framing[n], **changes)
         self.set_framing(agent, framing)
-
-
-class GuiControls:
-    """PyBullet GUI sliders and keys driving a `Director` (``render_mode="human"`` only).
-
-    Sliders: the drone being directed, its operator override (yaw rate and gimbal pitch rate,
-    deg/s), its beta and its first framing target's pixel (u, v) and distance. A slider edits
-    the shot only when it moves, so it never fights scheduled edits. Keys: ``f`` refocuses the
-    selected drone on the next subject; ``space`` releases every override stick.
-    Needs a display; it is not exercised by the headless tests.
-    """
-
-    def __init__(self, director: Director) -> None:
-        import pybullet as pb
-
-        self._pb = pb
-        self.director = director
-        client = director.env.world.client
-        self._client = client
-        env = director.env
-        k, limits = env.intrinsics, director.override.limits
-        n = len(env.possible_agents)
-        yaw_deg = math.degrees(limits.max_yaw_rate_rad_s)
-        gimbal_deg = math.degrees(limits.max_gimbal_pitch_rate_rad_s)
-        first = env.shot(env.possible_agents[0])
-        target = first.framing[0] if first.framing else None
-        self._sliders = {
-            "drone": client.addUserDebugParameter("drone", 0, max(n - 1, 0), 0),
-            "yaw": client.addUserDebugParameter("override yaw deg/s", -yaw_deg, yaw_deg, 0),
-            "gimbal": client.addUserDebugParameter(
-                "override gimbal deg/s", -gimbal_deg, gimbal_deg, 0
-            ),
-            "beta": client.addUserDebugParameter("beta", 0, 2, first.beta),
-            "u": client.addUserDebugParameter("target u px", 0, k.width_px,
-                                              target.pixel[0] if target else k.cx),
-            "v": client.addUserDebugParameter("target v px", 0, k.height_px,
-                                              target.pixel[1] if target else k.cy),
-            "distance": client.addUserDebugParameter(
-                "target distance m", 1, 15, target.distance_m if target else 5.0
-            ),
-        }
-        self._last = self._read()
-
-    def _read(self) -> dict[str, float]:
-        return {name: self._client.readUserDebugParameter(uid)
-                for name, uid in self._sliders.items()}
-
-    def poll(self) -> None:
-        """Read sliders and keys once (call every control step) and apply what changed."""
-        d, pb = self.director, self._pb
-        values = self._read()
-        changed = {name for name, value in values.items() if value != self._last[name]}
-        self._last = values
-        agent = d.env.possible_agents[int(round(values["drone"]))]
-        if changed & {"drone", "yaw", "gimbal"}:
-            d.override.command(
-                agent, math.radians(values["yaw"]), math.radians(values["gimbal"])
-            )
-        if "beta" in changed:
-            d.set_beta(agent, values["beta"])
-        framing = d.env.shot(agent).framing
-        if framing and changed & {"u", "v"}:
-            d.set_target_pixel(agent, framing[0].subject, (values["u"], values["v"]))
-        if framing and "distance" in changed:
-            d.set_target_distance(agent, framing[0].subject, values["distance"])
-        keys = self._client.getKeyboardEvents()
-        if keys.get(ord("f"), 0) & pb.KEY_WAS_TRIGGERED:
-            n_subjects = len(d.env.scenario.actors)
-            current = framing[0].subject if framing else -1
-            d.focus(agent, (current + 1) % n_subjects)
-        if keys.get(ord(" "), 0) & pb.KEY_WAS_TRIGGERED:
-            d.override.release()
