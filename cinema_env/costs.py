@@ -68,9 +68,11 @@ class CostWeights:
     volume. Every stage cost is positive, so ending a take early saves the cost of the rest of
     it: the penalty must dwarf what a poor but complete take costs, or learners crash on
     purpose (they did at 100). 1e4 is 3-4 orders above a well-framed step's cost."""
-    occlusion_per_m2: float = 40.0
+    occlusion_per_m2: float = 10.0
     """Q_o of `cinema_env.occlusion.occlusion_cost`: a sight line through the middle of a
-    0.3 m pillar costs about 10, ten well-framed stages."""
+    0.3 m pillar costs 2.5 (m^2 Q_o). 40 trapped drones behind a pillar's shadow edge (a
+    barrier the plan would not cross within its horizon: 0.64 of frames unoccluded in a
+    pillar_gallery seed); 10 crosses shadows quickly."""
 
     def vector(self) -> np.ndarray:
         """The weights as numbers in field order (WEIGHT_SIZE,), the solver's parameter."""

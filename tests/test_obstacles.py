@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import cinema_env
+from cinema_env.costs import DEFAULT_WEIGHTS
 from cinema_env.obstacles import (
     FAR_OBSTACLE,
     UnmodelledObstacleError,
@@ -192,7 +193,8 @@ def test_env_reward_carries_the_occlusion_cost_and_the_metric() -> None:
         costs = info["costs"]
         framed = np.isfinite(info["metrics"]["framing_error_px"]).astype(float)
         expected = occlusion_cost(
-            info["true_state"][:3], env.world.actor_targets.T.copy(), framed, rows.T, 40.0
+            info["true_state"][:3], env.world.actor_targets.T.copy(), framed, rows.T,
+            DEFAULT_WEIGHTS.occlusion_per_m2,
         )
         assert costs["occlusion"] == pytest.approx(expected)
         assert rewards[agent] == pytest.approx(-costs["total"])
