@@ -15,13 +15,14 @@ as parameters, so the obstacles near a drone can change every control step witho
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
 import numpy as np
 
 from cinema_env.scene import Box, Cylinder, Obstacle, primitive_obstacles
-from cinema_env.symbolic import dual
+from cinema_env.symbolic import array_buffer, dual
 
 OBSTACLE_SIZE = 9
 """Numbers per obstacle row: centre (3), half extents (3), cos yaw, sin yaw, rounding radius."""
@@ -97,17 +98,27 @@ def _outside_norm(a: ca.SX, b: ca.SX) -> ca.SX:
     return ca.sqrt(ca.fmax(a, 0) ** 2 + ca.fmax(b, 0) ** 2 + _EPS2) - math.sqrt(_EPS2)
 
 
-_DISTANCE_FUNCTION: ca.Function | None = None
+class MappedEvaluator:
+    """A one-column CasADi Function mapped over `count` columns, evaluated through CasADi's
+    buffer API (`cinema_env.symbolic.array_buffer`: no per-call SWIG conversion)."""
+
+    def __init__(self, single: ca.Function, count: int) -> None:
+        self._inputs, self._outputs, self._buffer, self._run = array_buffer(single.map(count))
+
+    def __call__(self, *columns: np.ndarray) -> np.ndarray:
+        """The outputs (count,) for inputs given as (count, size) rows, one array per input."""
+        for target, rows in zip(self._inputs, columns, strict=True):
+            target[:] = np.ravel(rows)
+        self._run()
+        return self._outputs[0].copy()
 
 
-def _distance_function() -> ca.Function:
-    global _DISTANCE_FUNCTION
-    if _DISTANCE_FUNCTION is None:
-        point, row = ca.SX.sym("point", 3), ca.SX.sym("row", OBSTACLE_SIZE)
-        _DISTANCE_FUNCTION = ca.Function(
-            "obstacle_signed_distance", [point, row], [signed_distance(point, row)]
-        )
-    return _DISTANCE_FUNCTION
+@functools.cache
+def _distance_map(pairs: int) -> MappedEvaluator:
+    """`signed_distance` over `pairs` (point, row) columns, built once per count."""
+    point, row = ca.SX.sym("point", 3), ca.SX.sym("row", OBSTACLE_SIZE)
+    single = ca.Function("obstacle_signed_distance", [point, row], [signed_distance(point, row)])
+    return MappedEvaluator(single, pairs)
 
 
 def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -118,8 +129,7 @@ def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
     n, p = len(points), len(rows)
     if n == 0 or p == 0:
         return np.zeros((n, p))
-    pairs = _distance_function().map(n * p)
-    values = pairs(np.repeat(points, p, axis=0).T, np.tile(rows, (n, 1)).T)
+    values = _distance_map(n * p)(np.repeat(points, p, axis=0), np.tile(rows, (n, 1)))
     return np.asarray(values).reshape(n, p)
 
 

@@ -14,10 +14,12 @@ segment from the camera to the subject's centre meets an obstacle.
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 
-from cinema_env.obstacles import OBSTACLE_SIZE, signed_distance
+from cinema_env.obstacles import OBSTACLE_SIZE, MappedEvaluator, signed_distance
 from cinema_env.symbolic import dual
 
 OCCLUSION_MARGIN_M = 0.2
@@ -102,20 +104,21 @@ def occlusion_cost(camera: ca.SX, subjects: ca.SX, image_weights: ca.SX, rows: c
     return ca.sumsqr(occlusion_residuals(camera, subjects, image_weights, rows, fractions, q_o))
 
 
-_FRACTION_FUNCTION: ca.Function | None = None
+@functools.cache
+def _fraction_map(count: int) -> MappedEvaluator:
+    """`sight_fraction` over `count` (camera, subject, row) columns, built once per count."""
+    camera, subject = ca.SX.sym("camera", 3), ca.SX.sym("subject", 3)
+    row = ca.SX.sym("row", OBSTACLE_SIZE)
+    single = ca.Function(
+        "sight_fraction", [camera, subject, row], [sight_fraction(camera, subject, row)]
+    )
+    return MappedEvaluator(single, count)
 
 
 def sight_fraction_values(cameras: np.ndarray, subjects: np.ndarray, rows: np.ndarray
                           ) -> np.ndarray:
     """(n, S, K) `sight_fraction` for n camera positions (n, 3), their subjects (n, K, 3) and
     S rows (S, OBSTACLE_SIZE), evaluated over every combination in one mapped call."""
-    global _FRACTION_FUNCTION
-    if _FRACTION_FUNCTION is None:
-        camera, subject = ca.SX.sym("camera", 3), ca.SX.sym("subject", 3)
-        row = ca.SX.sym("row", OBSTACLE_SIZE)
-        _FRACTION_FUNCTION = ca.Function(
-            "sight_fraction", [camera, subject, row], [sight_fraction(camera, subject, row)]
-        )
     cameras, subjects = np.asarray(cameras, float), np.asarray(subjects, float)
     rows = np.asarray(rows, float).reshape(-1, OBSTACLE_SIZE)
     n, k, s = len(cameras), subjects.shape[1], len(rows)
@@ -125,9 +128,7 @@ def sight_fraction_values(cameras: np.ndarray, subjects: np.ndarray, rows: np.nd
     camera_args = np.broadcast_to(cameras[:, None, None, :], (*shape, 3)).reshape(-1, 3)
     subject_args = np.broadcast_to(subjects[:, None, :, :], (*shape, 3)).reshape(-1, 3)
     row_args = np.broadcast_to(rows[None, :, None, :], (*shape, OBSTACLE_SIZE))
-    values = _FRACTION_FUNCTION.map(n * s * k)(
-        camera_args.T, subject_args.T, row_args.reshape(-1, OBSTACLE_SIZE).T
-    )
+    values = _fraction_map(n * s * k)(camera_args, subject_args, row_args)
     return np.asarray(values).reshape(shape)
 
 
