@@ -54,8 +54,8 @@ def comparison_table(scenario: str, runs: Sequence[Path], n_seeds: int) -> str:
         ("hover", HoverPolicy(len(shot.actors), len(shot.drones))),
     ]
     lines = [
-        "| policy | return (mean ± std) | framing error px | in frame | |distance error| m "
-        "| |contour error| m | crashed |",
+        "| policy | return (mean ± std) | framing error px | in frame | abs. distance error m "
+        "| abs. contour error m | crashed |",
         "|---|---|---|---|---|---|---|",
     ]
     for name, policy in policies:
