@@ -392,7 +392,7 @@ class RandomWalker:
 
 
 class ConstantVelocityKalmanFilter:
-    """Linear Kalman filter of a subject's state ξ = (p, v) ∈ R^6 (paper 3.1, MATH.md).
+    """Linear Kalman filter of a subject's state ξ = (p, v) ∈ R^6 (paper 3.1, docs/math.md).
 
     Model (world ENU, m, m/s): ``ṗ = v``, ``v̇ = w`` with w a white acceleration. Discretised
     over dt as the discrete white-noise-acceleration model, per axis

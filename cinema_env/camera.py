@@ -111,7 +111,7 @@ def viewing_direction(rotation: ca.SX) -> ca.SX:
 
 
 def cone_slope(intrinsics: Intrinsics) -> float:
-    """Radius of the view cone per metre of depth: max(Cx, Cy) / max(fx, fy) (MATH.md)."""
+    """Radius of the view cone per metre of depth: max(Cx, Cy) / max(fx, fy) (docs/math.md)."""
     return max(intrinsics.cx, intrinsics.cy) / max(intrinsics.fx, intrinsics.fy)
 
 

@@ -1,4 +1,4 @@
-"""Every cost term of the paper (MATH.md), written once for the env's reward and the MPCC.
+"""Every cost term of the paper (docs/math.md), written once for the env's reward and the MPCC.
 
 Each formula is a `dual` function: called with CasADi symbols it builds the expression the
 solver minimises; called with numpy arrays it evaluates the same expression numerically (the

@@ -125,7 +125,7 @@ class OperatorOverride:
         """The policy's normalised actions (6,) with the override added, float32.
 
         Only yaw rate and gimbal pitch rate change. Why avoidance still holds: in the model
-        (MATH.md) position and velocity depend on vz and on the tilt, i.e. on roll and pitch,
+        (docs/math.md) position and velocity depend on vz and on the tilt, i.e. on roll and pitch,
         rotated into the world by the yaw; the gimbal is a camera-only state and the yaw rate
         enters only through that rotation. An extra yaw rate d would turn the world direction
         of the policy's tilt by d t during the step, so the tilt command (tan pitch, -tan roll)

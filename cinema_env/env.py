@@ -6,7 +6,7 @@ piloting command); the PyBullet world runs its firmware-like inner loops for
 `scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
 Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
 
-Reward of drone i = -(stage cost + input cost) of MATH.md, evaluated on the simulated (true)
+Reward of drone i = -(stage cost + input cost) of docs/math.md, evaluated on the simulated (true)
 state with `cinema_env.costs.stage_cost_terms` — the very function the MPCC minimises — minus
 `CostWeights.collision_penalty` on a step with a real collision or a flight out of the
 volume. Progress along the rail is measured at the closest point theta* (so the lag error is

@@ -1,7 +1,7 @@
 """Bebop-2-like camera quadrotor: parameters, limits, the paper's model and the action mapping.
 
 Frames: world ENU (x east, y north, z up), body FLU (x forward, y left, z up); metres, seconds,
-radians. Sign conventions (MATH.md): positive pitch = nose down = forward acceleration, positive
+radians. Sign conventions (docs/math.md): positive pitch = nose down = forward acceleration, positive
 roll = right side down = acceleration to the right (-y body), positive gimbal pitch = camera
 looking down.
 
@@ -64,7 +64,7 @@ class QuadrotorParams:
     """Low-speed linear drag C. Parrot quotes 16 m/s top speed at the SDK's 35-degree max
     tilt; g tan(35 deg) / 16 m/s = 0.43 1/s."""
     attitude_rate_per_s: float = 5.0
-    """tau_a of MATH.md (1/s): roll and pitch follow their command as a first-order lag with
+    """tau_a of docs/math.md (1/s): roll and pitch follow their command as a first-order lag with
     time constant 1/tau_a = 0.2 s, the order of Bebop 2 step responses."""
     max_tilt_rad: float = math.radians(20.0)
     """PilotingSettings.MaxTilt: SDK range 5-35 degrees; 20 degrees for filming."""
@@ -156,7 +156,7 @@ def clip_action(action: np.ndarray) -> np.ndarray:
 
 @dual
 def dynamics(x: ca.SX, u: ca.SX, params: QuadrotorParams = DEFAULT_PARAMS) -> ca.SX:
-    """Continuous-time model of MATH.md: dx/dt (10,) for state x (10,) and physical input u (6,).
+    """Continuous-time model of docs/math.md: dx/dt (10,) for state x (10,) and physical input u (6,).
 
     p_z' = v_z;  [vx, vy]' = R(yaw) g [tan pitch, -tan roll] - C [vx, vy];
     roll' = tau_a (roll_cmd - roll);  pitch' = tau_a (pitch_cmd - pitch);  yaw' = yaw_rate;

@@ -15,7 +15,7 @@ the terminal stage needs no inputs (hpipm allows none there) and no slack sits u
 fixed initial state. When the control period is shorter than the planning step, stage 0 also
 constrains the state one control period ahead (the only piece of a plan that is flown).
 
-Slack norm (**choice**; MATH.md writes lambda ||zeta||_inf): each stage has one slack zeta_k
+Slack norm (**choice**; the paper's eq. 8 writes lambda ||zeta||_inf): each stage has one slack zeta_k
 shared by all its ellipsoid rows (every subject and every other drone), so zeta_k is the
 stage's largest violation: the infinity norm over the ellipsoids of a stage. Over the stages
 the penalty is ``slack_l1 sum_k zeta_k + slack_l2 sum_k zeta_k^2``, an exact L1 penalty plus a
@@ -82,7 +82,7 @@ class ProblemConfig:
     n_others: int
     horizon: int = 20
     dt_s: float = 0.1
-    """Planning step Ts (s), integrated with RK4 (MATH.md)."""
+    """Planning step Ts (s), integrated with RK4 (docs/math.md)."""
     control_period_s: float | None = None
     """The period at which the plan's first input is actually applied (s), when shorter than
     dt_s: the state reached after it gets the ellipsoid constraints too (with stage 0's

@@ -1,4 +1,4 @@
-"""Independent numpy restatements of MATH.md, written from the formulas, for the tests only."""
+"""Independent numpy restatements of docs/math.md, written from the formulas, for the tests only."""
 
 from __future__ import annotations
 

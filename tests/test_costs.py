@@ -1,4 +1,4 @@
-"""Cost terms of eq. 1, 2, 3/9, 6, 7 and 10, numeric against symbolic and against MATH.md."""
+"""Cost terms of eq. 1, 2, 3/9, 6, 7 and 10, numeric against symbolic and against docs/math.md."""
 
 from __future__ import annotations
 

@@ -33,7 +33,7 @@ CROSSING_END_S = 9.0
 
 def _world_tilt(u: np.ndarray, yaw: float) -> np.ndarray:
     """World-frame (x, y) tilt vector R(yaw) (tan pitch, -tan roll): the model's horizontal
-    acceleration per g (MATH.md), written out here independently of the override's code."""
+    acceleration per g (docs/math.md), written out here independently of the override's code."""
     forward, left = math.tan(u[U_PITCH]), -math.tan(u[U_ROLL])
     return np.array([
         math.cos(yaw) * forward - math.sin(yaw) * left,

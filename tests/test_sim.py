@@ -1,4 +1,4 @@
-"""The PyBullet world: inner-loop responses against MATH.md's model, contacts, lifecycle,
+"""The PyBullet world: inner-loop responses against docs/math.md's model, contacts, lifecycle,
 determinism and the pinhole rendering."""
 
 from __future__ import annotations

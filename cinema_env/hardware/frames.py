@@ -1,6 +1,6 @@
 """Frame conversions between the project's frames and MAVLink's, in one place.
 
-Project (MATH.md): world ENU (x east, y north, z up), body FLU (x forward, y left, z up), Euler
+Project (docs/math.md): world ENU (x east, y north, z up), body FLU (x forward, y left, z up), Euler
 angles roll, pitch, yaw applied as ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (so positive pitch = nose
 down, positive roll = right side down, yaw counter-clockwise from east), gimbal pitch positive
 = looking down, gimbal yaw positive = to the left of the nose.

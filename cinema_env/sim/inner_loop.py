@@ -5,7 +5,7 @@ What a Parrot autopilot does with a piloting command, run at the physics rate:
 - roll / pitch: a first-order reference model ``ref' = tau_a (cmd - ref)`` (tau_a =
   `QuadrotorParams.attitude_rate_per_s`) tracked by a high-bandwidth PD on the Euler angles with
   the reference's rate and acceleration fed forward; torques from the inertia, so the closed
-  loop follows the reference closely and the whole behaves like MATH.md's first-order lag;
+  loop follows the reference closely and the whole behaves like docs/math.md's first-order lag;
 - yaw: a rate loop on the Euler yaw rate;
 - vertical: a velocity loop on world vz whose collective thrust is divided by
   cos(roll) cos(pitch) so tilting does not lose altitude;
