@@ -1,9 +1,9 @@
 """Bebop-2-like camera quadrotor: parameters, limits, the paper's model and the action mapping.
 
 Frames: world ENU (x east, y north, z up), body FLU (x forward, y left, z up); metres, seconds,
-radians. Sign conventions (docs/math.md): positive pitch = nose down = forward acceleration, positive
-roll = right side down = acceleration to the right (-y body), positive gimbal pitch = camera
-looking down.
+radians. Sign conventions (docs/math.md): positive pitch = nose down = forward acceleration,
+positive roll = right side down = acceleration to the right (-y body), positive gimbal pitch =
+camera looking down.
 
 State ``x`` (10,) = ``[px, py, pz, vx, vy, roll, pitch, yaw, gimbal_pitch, gimbal_yaw]``
 (position in world, horizontal velocity in world, Euler angles, gimbal angles relative to yaw).
@@ -156,7 +156,7 @@ def clip_action(action: np.ndarray) -> np.ndarray:
 
 @dual
 def dynamics(x: ca.SX, u: ca.SX, params: QuadrotorParams = DEFAULT_PARAMS) -> ca.SX:
-    """Continuous-time model of docs/math.md: dx/dt (10,) for state x (10,) and physical input u (6,).
+    """Continuous-time model of docs/math.md: dx/dt (10,) for state x (10,), physical input u (6,).
 
     p_z' = v_z;  [vx, vy]' = R(yaw) g [tan pitch, -tan roll] - C [vx, vy];
     roll' = tau_a (roll_cmd - roll);  pitch' = tau_a (pitch_cmd - pitch);  yaw' = yaw_rate;

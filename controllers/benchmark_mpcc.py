@@ -11,14 +11,13 @@ total) and fallbacks (drone steps that did not apply a fresh plan).
 
 ``--cooperation priority`` replaces Algorithm 2's sequential consensus by priority planning
 (drone i avoids and looks around only drones 0..i-1; paper Fig. 4), for comparison.
-``cinema bench-mpcc --json`` prints ``{"results": [...]}``.
+The command line is ``cinema bench-mpcc`` (`scenarios.bench_mpcc`); with ``--json`` it prints
+``{"results": [...]}``.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,8 +28,8 @@ from tqdm import tqdm
 
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Scenario
-from controllers.mpcc import Cooperation, MPCCPolicy
-from controllers.mpcc_solvers import SOLVER_NAMES, SolverName
+from controllers.mpcc import MPCCPolicy
+from controllers.names import SOLVER_NAMES, Cooperation, SolverName
 from scenarios.loader import load
 
 BENCHMARK_SCENARIO = "four_drones"
@@ -149,39 +148,3 @@ def plot_timings(results: list[dict[str, Any]], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=120)
     plt.close(figure)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``cinema bench-mpcc``."""
-    parser.add_argument("--drones", type=int, nargs="+", default=[1, 2, 3, 4])
-    parser.add_argument("--solvers", nargs="+", choices=SOLVER_NAMES, default=list(SOLVER_NAMES))
-    parser.add_argument("--steps", type=int, default=300, help="control steps per run")
-    parser.add_argument("--rti-steps", type=int, default=1, help="Gauss-Newton steps per RTI")
-    parser.add_argument(
-        "--cooperation", choices=("sequential", "priority"), default="sequential",
-        help="Algorithm 2 (every drone avoids all others) or priority planning (paper Fig. 4)",
-    )
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    parser.add_argument("--plot", type=Path, help="also write a timing plot (PNG) here")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run the benchmark and print it; 0 on success."""
-    report = run_benchmark(
-        args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation,
-        progress=not args.no_progress,
-    )
-    if args.plot is not None:
-        plot_timings(report["results"], args.plot)
-    if args.json:
-        print(json.dumps(report, indent=2))
-        return 0
-    columns = ("drones", "solver", "solve_ms_median", "solve_ms_p95", "solve_ms_max",
-               "step_ms_median", "collisions", "min_separation_m", "framing_error_px_median",
-               "contour_error_m_rms", "closed_loop_cost", "fallbacks")
-    print(" ".join(f"{c:>12.12}" for c in columns))
-    for row in report["results"]:
-        cells = [row[c] for c in columns]
-        print(" ".join(f"{c:>12.3f}" if isinstance(c, float) else f"{c!s:>12}" for c in cells))
-    return 0

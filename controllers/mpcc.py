@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
@@ -56,8 +55,8 @@ from controllers.mpcc_problem import (
     augmented_step,
 )
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
+from controllers.names import Cooperation
 
-Cooperation = Literal["sequential", "priority"]
 _NLP_SLACK_FLOOR = 0.1
 """Interior-point NLP solvers (fatrop especially) fail often from slacks exactly at their
 bound: their warm-start slacks are raised to at least this."""

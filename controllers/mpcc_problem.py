@@ -15,8 +15,8 @@ the terminal stage needs no inputs (hpipm allows none there) and no slack sits u
 fixed initial state. When the control period is shorter than the planning step, stage 0 also
 constrains the state one control period ahead (the only piece of a plan that is flown).
 
-Slack norm (**choice**; the paper's eq. 8 writes lambda ||zeta||_inf): each stage has one slack zeta_k
-shared by all its ellipsoid rows (every subject and every other drone), so zeta_k is the
+Slack norm (**choice**; the paper's eq. 8 writes lambda ||zeta||_inf): each stage has one slack
+zeta_k shared by all its ellipsoid rows (every subject and every other drone), so zeta_k is the
 stage's largest violation: the infinity norm over the ellipsoids of a stage. Over the stages
 the penalty is ``slack_l1 sum_k zeta_k + slack_l2 sum_k zeta_k^2``, an exact L1 penalty plus a
 small quadratic term. It is stage-separable (one infinity norm over the whole horizon couples

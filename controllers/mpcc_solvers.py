@@ -25,9 +25,8 @@ import numpy as np
 
 from cinema_env.symbolic import array_buffer, native
 from controllers.mpcc_problem import MPCCProblem
+from controllers.names import SolverName
 
-SolverName = Literal["rti", "fatrop", "ipopt"]
-SOLVER_NAMES: tuple[SolverName, ...] = ("rti", "fatrop", "ipopt")
 _QP_INFINITY = 1e3
 """Infinite QP bounds are replaced by this step size: hpipm's interior point then converges in
 about 10 iterations, where CasADi's default 1e8 makes it run out of its iteration budget."""

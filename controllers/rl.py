@@ -30,7 +30,6 @@ import functools
 import json
 import math
 import pickle
-import re
 import shlex
 import subprocess as sp
 import time
@@ -66,6 +65,17 @@ import cinema_env
 from cinema_env.env import CinemaParallelEnv, resolve_scenario
 from cinema_env.scene import Scenario
 from controllers.base import Policy
+from controllers.checkpoints import (
+    CHECKPOINTS_DIR,
+    MODEL_FILE,
+    NORMALIZE_FILE,
+    PERIODIC_DIR,
+    RUN_FILE,
+    SNAPSHOT_PATTERN,
+    SNAPSHOT_PREFIX,
+    checked_checkpoint,
+    snapshot_files,
+)
 from controllers.vec_adapter import (
     HELD_OUT_SEED_BASE,
     ParallelVecEnv,
@@ -77,15 +87,6 @@ from controllers.vec_adapter import (
 Algorithm = Literal["ppo", "sac"]
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 
-CHECKPOINTS_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
-"""The repository's trusted checkpoint directory: RLPolicy loads elsewhere only if trusted."""
-
-MODEL_FILE = "model.zip"
-NORMALIZE_FILE = "vecnormalize.pkl"
-RUN_FILE = "run.json"
-PERIODIC_DIR = "periodic"
-SNAPSHOT_PREFIX = "rl_model"
-_SNAPSHOT = re.compile(rf"^{SNAPSHOT_PREFIX}_(\d+)_steps\.zip$")
 
 
 def hyperparameters(algo: Algorithm, steps: int) -> dict[str, Any]:
@@ -340,21 +341,9 @@ def latest_snapshot(out: Path) -> tuple[int, Path] | None:
     found = [
         (int(m.group(1)), p)
         for p in (out / PERIODIC_DIR).glob(f"{SNAPSHOT_PREFIX}_*_steps.zip")
-        if (m := _SNAPSHOT.match(p.name))
+        if (m := SNAPSHOT_PATTERN.match(p.name))
     ]
     return max(found) if found else None
-
-
-def _snapshot_files(zip_path: Path) -> tuple[Path, Path]:
-    """The VecNormalize and replay-buffer files CheckpointCallback writes beside a snapshot."""
-    steps = _SNAPSHOT.match(zip_path.name)
-    if steps is None:
-        raise ValueError(f"{zip_path} is not a '{SNAPSHOT_PREFIX}_<N>_steps.zip' snapshot")
-    n = steps.group(1)
-    return (
-        zip_path.with_name(f"{SNAPSHOT_PREFIX}_vecnormalize_{n}_steps.pkl"),
-        zip_path.with_name(f"{SNAPSHOT_PREFIX}_replay_buffer_{n}_steps.pkl"),
-    )
 
 
 def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
@@ -362,7 +351,7 @@ def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
     zip_path = out / PERIODIC_DIR / f"{SNAPSHOT_PREFIX}_{model.num_timesteps}_steps.zip"
     zip_path.parent.mkdir(parents=True, exist_ok=True)
     model.save(zip_path)
-    normalize_path, buffer_path = _snapshot_files(zip_path)
+    normalize_path, buffer_path = snapshot_files(zip_path)
     venv = model.get_vec_normalize_env()
     if venv is not None:
         venv.save(normalize_path)
@@ -422,7 +411,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         )
     else:
         done_steps, zip_path = snapshot
-        normalize_path, buffer_path = _snapshot_files(zip_path)
+        normalize_path, buffer_path = snapshot_files(zip_path)
         venv = VecNormalize.load(str(normalize_path), training_env)
         model = algorithm.load(zip_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         if isinstance(model, OffPolicyAlgorithm) and buffer_path.exists():
@@ -477,27 +466,14 @@ def train(config: TrainConfig) -> dict[str, Any]:
 # -- loading -----------------------------------------------------------------------------------
 
 
-class UntrustedCheckpointError(PermissionError):
-    """A checkpoint outside the repository's checkpoints/ was loaded without trusted=True."""
-
-
-def _checkpoint_files(path: Path) -> tuple[Path, Path, Path]:
-    """(model zip, VecNormalize pickle, run.json) of a run directory or one of its zips."""
-    if path.is_dir():
-        return path / MODEL_FILE, path / NORMALIZE_FILE, path / RUN_FILE
-    if path.name == MODEL_FILE:
-        return path, path.with_name(NORMALIZE_FILE), path.with_name(RUN_FILE)
-    normalize_path, _ = _snapshot_files(path)
-    return path, normalize_path, path.parent.parent / RUN_FILE
-
-
 class RLPolicy:
     """A trained SB3 policy acting for every agent given (parameter sharing).
 
     checkpoint_path: a run directory of `train` (model.zip + vecnormalize.pkl + run.json), its
-    model.zip, or a ``periodic/rl_model_<N>_steps.zip`` snapshot. SB3 zips and VecNormalize
-    files carry pickles, which can run code: a path outside the repository's ``checkpoints/``
-    directory is refused unless ``trusted=True``. Observations are normalised with the saved
+    model.zip, or a ``periodic/rl_model_<N>_steps.zip`` snapshot, found and checked by
+    `controllers.checkpoints.checked_checkpoint` (working directory first, then the
+    repository's ``checkpoints/``; a path outside it is refused unless ``trusted=True``, since
+    SB3 files carry pickles). Observations are normalised with the saved
     statistics, which are never updated. deterministic: the mean action (else sampled; then
     `reset(seed)` seeds torch's global generator).
     """
@@ -505,17 +481,7 @@ class RLPolicy:
     def __init__(
         self, checkpoint_path: str | Path, *, trusted: bool = False, deterministic: bool = True
     ) -> None:
-        path = Path(checkpoint_path).resolve()
-        if not trusted and not path.is_relative_to(CHECKPOINTS_DIR):
-            raise UntrustedCheckpointError(
-                f"refusing to load {path}: it lies outside {CHECKPOINTS_DIR}, and SB3 "
-                "checkpoints contain pickles that can run arbitrary code; pass trusted=True "
-                "if you made this file or trust its author"
-            )
-        model_path, normalize_path, run_path = _checkpoint_files(path)
-        for required in (model_path, normalize_path, run_path):
-            if not required.is_file():
-                raise FileNotFoundError(f"checkpoint {path}: missing {required}")
+        model_path, normalize_path, run_path = checked_checkpoint(checkpoint_path, trusted)
         self.run = json.loads(run_path.read_text())
         self.model = ALGORITHMS[self.run["algo"]].load(model_path, device="cpu")
         with normalize_path.open("rb") as f:

@@ -9,61 +9,75 @@ the same seeds give the same records with either, except wall-clock timings.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
-from scenarios.loader import ScenarioError, load, names
+from scenarios.cli_options import (
+    CommandError,
+    add_progress,
+    add_trusted,
+    check_policies,
+    comma_list,
+    int_at_least,
+    progress_enabled,
+    require,
+)
 from scenarios.policies import DEFAULT_POLICIES, POLICY_NAMES
-from scenarios.report import markdown_table, write_report
-from scenarios.suite import episode_specs, run_suite
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenarios", help="comma-separated names or paths (default: all)")
-    parser.add_argument(
-        "--policies", help=f"comma-separated (default: {','.join(DEFAULT_POLICIES)})"
-    )
-    parser.add_argument("--seeds", type=int, default=3, help="number of seeds, 0..N-1")
+    parser.add_argument("--scenarios", type=comma_list(str),
+                        help="comma-separated library names or YAML paths (default: all)")
+    parser.add_argument("--policies", type=comma_list(str), default=list(DEFAULT_POLICIES),
+                        help=f"comma-separated, from {', '.join(POLICY_NAMES)} or rl:PATH")
+    parser.add_argument("--seeds", type=int_at_least(1), default=3,
+                        help="number of seeds, 0..N-1")
     parser.add_argument("--out", type=Path, default=Path("runs/bench"), help="output directory")
-    parser.add_argument("--executor", choices=("local", "ray"), default="local")
+    parser.add_argument("--executor", choices=("local", "ray"), default="local",
+                        help="where episodes run: processes on this machine, or Ray")
     parser.add_argument("--ray-address", help="address of a running Ray cluster")
-    parser.add_argument("--workers", type=int, help="parallel episodes (default: CPU count)")
-    parser.add_argument("--max-steps", type=int, help="cut every episode after this many steps")
+    parser.add_argument("--workers", type=int_at_least(1),
+                        help="parallel episodes (default: CPU count)")
+    parser.add_argument("--max-steps", type=int_at_least(1),
+                        help="cut every episode after this many steps")
     parser.add_argument("--masks", action="store_true",
                         help="measure mutual visibility from rendered segmentation masks")
-    parser.add_argument("--trusted", action="store_true",
-                        help="allow rl:PATH checkpoints from outside checkpoints/")
+    add_trusted(parser)
+    add_progress(parser)
 
 
-def _check(scenario_names: list[str], policies: list[str]) -> str | None:
-    """The first problem with the requested scenarios or policies, before any worker starts."""
+def _check(scenario_names: list[str], policies: list[str], trusted: bool) -> None:
+    """CommandError for the first problem with the requested scenarios or policies, before any
+    worker starts."""
+    from scenarios.loader import ScenarioError, load
+
     for name in scenario_names:
         try:
             load(name)
         except (ScenarioError, FileNotFoundError) as error:
-            return str(error)
-    for policy in policies:
-        if not (policy in POLICY_NAMES or policy.startswith("rl:")):
-            return f"unknown policy {policy!r}; known: {', '.join(POLICY_NAMES)} or rl:PATH"
-    return None
+            raise CommandError(str(error)) from None
+    check_policies(policies, POLICY_NAMES, trusted)
 
 
 def run(args: argparse.Namespace) -> int:
-    scenario_names = args.scenarios.split(",") if args.scenarios else names()
-    policies = args.policies.split(",") if args.policies else list(DEFAULT_POLICIES)
-    problem = _check(scenario_names, policies)
-    if problem is not None:
-        print(f"cinema bench: {problem}", file=sys.stderr)
-        return 2
+    require(("matplotlib",), "the report's plots")
+    if args.executor == "ray":
+        require(("ray",), "--executor ray")
+    from scenarios.loader import names
+    from scenarios.report import markdown_table, write_report
+    from scenarios.suite import episode_specs, run_suite
+
+    scenario_names = args.scenarios or names()
+    _check(scenario_names, args.policies, args.trusted)
     specs = episode_specs(
-        scenario_names, policies, range(args.seeds), max_steps=args.max_steps, masks=args.masks,
-        trusted=args.trusted,
+        scenario_names, args.policies, range(args.seeds), max_steps=args.max_steps,
+        masks=args.masks, trusted=args.trusted,
     )
     started = time.perf_counter()
-    records = run_suite(specs, args.executor, args.workers, args.ray_address)
+    records = run_suite(specs, args.executor, args.workers, args.ray_address,
+                        progress=progress_enabled(args))
     config = {
-        "scenarios": scenario_names, "policies": policies, "seeds": args.seeds,
+        "scenarios": scenario_names, "policies": args.policies, "seeds": args.seeds,
         "executor": args.executor, "max_steps": args.max_steps, "masks": args.masks,
         "wall_time_s": time.perf_counter() - started,
     }

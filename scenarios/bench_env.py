@@ -18,7 +18,8 @@ is what the env's own work (observations, reward, Kalman filters, infos) costs. 
 ``--repeats N`` every row is measured N times (seeds 0 … N-1, each run timing the env and the
 three loops back to back) and each rate and the reset time is the median over the runs, the
 ratios those medians' ratios: on a noisy machine, a steadier figure than one run. A progress
-bar goes to stderr. Prints a table, or JSON with ``--json``: ``{"results": [{"drones": 4,
+bar goes to stderr (none with ``--no-progress`` or when stderr is not a terminal). Prints a
+table, or JSON with ``--json``: ``{"results": [{"drones": 4,
 "actors": 2, "env_steps_per_s": ..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ...,
 "floor_steps_per_s": ..., "floor_ratio": ..., "world_steps_per_s": ..., "world_ratio": ...},
 ...]}``.
@@ -28,30 +29,29 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import statistics
 import time
+from typing import TYPE_CHECKING
 
-import numpy as np
-from tqdm import tqdm
+from scenarios.cli_options import add_progress, comma_list, int_at_least, progress_enabled
 
-from cinema_env.env import CinemaParallelEnv
-from cinema_env.scene import (
-    ActorSpec,
-    DroneSpec,
-    FlightVolume,
-    FramingTarget,
-    Scenario,
-    Shot,
-    WaypointMotion,
-)
-from cinema_env.sim import (
-    bare_loop_steps_per_s,
-    floor_loop_steps_per_s,
-    world_loop_steps_per_s,
-)
+if TYPE_CHECKING:
+    from cinema_env.scene import Scenario
 
 
 def benchmark_scenario(n_drones: int, n_actors: int = 2) -> Scenario:
     """Drones on parallel 20 m rails 3 m apart beside actors walking along them."""
+    from cinema_env.scene import (
+        ActorSpec,
+        DroneSpec,
+        FlightVolume,
+        FramingTarget,
+        Scenario,
+        Shot,
+        WaypointMotion,
+    )
+
     drones = tuple(
         DroneSpec(
             f"cam{i}", (0.0, -4.0 - 3.0 * i, 2.0),
@@ -59,7 +59,7 @@ def benchmark_scenario(n_drones: int, n_actors: int = 2) -> Scenario:
                 ((0.0, -4.0 - 3.0 * i, 2.0), (20.0, -4.0 - 3.0 * i, 2.0)),
                 tuple(FramingTarget(k, (428.0, 240.0), 5.0) for k in range(n_actors)), 0.1,
             ),
-            start_yaw_rad=np.pi / 2,
+            start_yaw_rad=math.pi / 2,
         )
         for i in range(n_drones)
     )
@@ -75,6 +75,15 @@ def benchmark_scenario(n_drones: int, n_actors: int = 2) -> Scenario:
 
 def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
     """One row of the benchmark."""
+    import numpy as np
+
+    from cinema_env.env import CinemaParallelEnv
+    from cinema_env.sim import (
+        bare_loop_steps_per_s,
+        floor_loop_steps_per_s,
+        world_loop_steps_per_s,
+    )
+
     scenario = benchmark_scenario(n_drones)
     env = CinemaParallelEnv(scenario)
     rng = np.random.default_rng(seed)
@@ -120,7 +129,7 @@ def median_row(runs: list[dict[str, float]]) -> dict[str, float]:
     the reset time, the ratios of the median rates."""
     row = dict(runs[0])
     for key in (*_RATES, "reset_ms"):
-        row[key] = round(float(np.median([r[key] for r in runs])), 2 if key == "reset_ms" else 1)
+        row[key] = round(statistics.median(r[key] for r in runs), 2 if key == "reset_ms" else 1)
     bare = row["bare_steps_per_s"]
     for ratio, rate in (("ratio", "env_steps_per_s"), ("floor_ratio", "floor_steps_per_s"),
                         ("world_ratio", "world_steps_per_s")):
@@ -129,25 +138,22 @@ def median_row(runs: list[dict[str, float]]) -> dict[str, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--drones", default="1,2,4,8", help="comma-separated drone counts")
-    parser.add_argument("--steps", type=int, default=3000, help="env steps per row")
-    parser.add_argument("--repeats", type=int, default=1,
+    positive = int_at_least(1)
+    parser.add_argument("--drones", type=comma_list(positive, what="an integer >= 1"),
+                        default=[1, 2, 4, 8], help="comma-separated drone counts")
+    parser.add_argument("--steps", type=positive, default=3000, help="env steps per row")
+    parser.add_argument("--repeats", type=positive, default=1,
                         help="runs per row; rates and reset time are their medians")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_progress(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        counts = [int(n) for n in args.drones.split(",")]
-    except ValueError:
-        raise SystemExit(
-            f"--drones must be comma-separated integers, got {args.drones!r}"
-        ) from None
-    for name, value in (("--drones", min(counts)), ("--steps", args.steps),
-                        ("--repeats", args.repeats)):
-        if value < 1:
-            raise SystemExit(f"{name} must be at least 1, got {value}")
-    bar = tqdm(total=len(counts) * args.repeats, desc="bench-env", unit="run")
+    from tqdm import tqdm
+
+    counts = args.drones
+    bar = tqdm(total=len(counts) * args.repeats, desc="bench-env", unit="run",
+               disable=not progress_enabled(args))
     results = []
     for n in counts:
         runs = []

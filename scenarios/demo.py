@@ -13,15 +13,21 @@ import argparse
 from pathlib import Path
 
 from scenarios import run as run_command
+from scenarios.cli_options import add_progress, add_trusted, int_at_least
+from scenarios.policies import POLICY_NAMES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema demo``."""
     parser.add_argument("--scenario", default="house", help="library shot or YAML path")
-    parser.add_argument("--policy", default="mpcc", help="policy name (see cinema bench)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--width", type=int, default=240, help="onboard view width in the video")
+    parser.add_argument("--policy", default="mpcc",
+                        help=f"one of {', '.join(POLICY_NAMES)} or rl:PATH")
+    parser.add_argument("--seed", type=int, default=0, help="seed of noise and random actors")
+    parser.add_argument("--width", type=int_at_least(16), default=240,
+                        help="onboard view width in the video (px)")
     parser.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
+    add_trusted(parser)
+    add_progress(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,5 +39,6 @@ def run(args: argparse.Namespace) -> int:
         args.scenario, "--policy", args.policy, "--seed", str(args.seed),
         "--width", str(args.width),
         "--video", str(args.out / f"{name}.mp4"), "--report", str(args.out / f"{name}.png"),
+        *(["--trusted"] if args.trusted else []), *(["--no-progress"] if args.no_progress else []),
     ])
     return run_command.run(run_args)

@@ -3,16 +3,20 @@
 ``mpcc`` (the default solver mode, RTI), ``mpcc-fatrop`` and ``mpcc-ipopt`` (full NLP solves),
 ``mpcc-priority`` (priority planning instead of Algorithm 2's sequential consensus),
 ``heuristic`` (look at the subjects, follow the rail), ``hover``, ``random``, and
-``rl:PATH`` (a stable-baselines3 checkpoint; paths outside the repository's ``checkpoints/``
-need ``trusted=True``, since SB3 zips carry pickles).
+``rl:PATH`` (a stable-baselines3 checkpoint, found from the working directory first, then the
+repository's ``checkpoints/``; paths outside it need ``trusted=True``, since SB3 zips carry
+pickles: `controllers.checkpoints`). Importing this module is cheap (no numpy): the CLI's
+options read its names.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from cinema_env.scene import Scenario
-from controllers.base import HoverPolicy, Policy, RandomPolicy
+if TYPE_CHECKING:
+    from cinema_env.scene import Scenario
+    from controllers.base import Policy
 
 POLICY_NAMES = (
     "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "heuristic", "hover", "random",
@@ -35,14 +39,26 @@ def _heuristic(scenario: Scenario, seed: int) -> Policy:
     return HeuristicPolicy(scenario)
 
 
+def _hover(scenario: Scenario, seed: int) -> Policy:
+    from controllers.base import HoverPolicy
+
+    return HoverPolicy(len(scenario.actors), len(scenario.drones))
+
+
+def _random(scenario: Scenario, seed: int) -> Policy:
+    from controllers.base import RandomPolicy
+
+    return RandomPolicy(seed)
+
+
 _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
     "mpcc": _mpcc(solver="rti"),
     "mpcc-fatrop": _mpcc(solver="fatrop"),
     "mpcc-ipopt": _mpcc(solver="ipopt"),
     "mpcc-priority": _mpcc(solver="rti", cooperation="priority"),
     "heuristic": _heuristic,
-    "hover": lambda scenario, seed: HoverPolicy(len(scenario.actors), len(scenario.drones)),
-    "random": lambda scenario, seed: RandomPolicy(seed),
+    "hover": _hover,
+    "random": _random,
 }
 
 

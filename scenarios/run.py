@@ -15,33 +15,51 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from tqdm import tqdm
-
+from scenarios.cli_options import (
+    CommandError,
+    add_progress,
+    add_trusted,
+    check_policies,
+    int_at_least,
+    progress_enabled,
+    require,
+)
 from scenarios.policies import POLICY_NAMES
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema run``."""
     parser.add_argument("scenario", help="library shot name or YAML path (e.g. house)")
     parser.add_argument("--policy", default="mpcc",
-                        help=f"one of {', '.join(POLICY_NAMES)} or rl:PATH (default mpcc)")
+                        help=f"one of {', '.join(POLICY_NAMES)} or rl:PATH")
     parser.add_argument("--video", type=Path, help="write the director's cut to this .mp4")
     parser.add_argument("--record", type=Path, help="write a rerun recording to this .rrd")
     parser.add_argument("--report", type=Path, help="write the episode figure (.png and .pdf)")
     parser.add_argument("--seed", type=int, default=0, help="seed of noise and random actors")
-    parser.add_argument("--width", type=int, default=320,
-                        help="width of each view in the video (px, default 320)")
-    parser.add_argument("--record-width", type=int, default=160,
+    parser.add_argument("--width", type=int_at_least(16), default=320,
+                        help="width of each view in the video (px)")
+    parser.add_argument("--record-width", type=int_at_least(0), default=160,
                         help="width of the onboard images in the recording (px, 0: none)")
-    parser.add_argument("--max-steps", type=int, help="stop after this many control steps")
+    parser.add_argument("--max-steps", type=int_at_least(1),
+                        help="stop after this many control steps")
     parser.add_argument("--gui", action="store_true",
                         help="PyBullet GUI with the director's sliders (needs a display)")
+    add_trusted(parser)
+    add_progress(parser)
+
+
+def required_modules(args: argparse.Namespace) -> list[str]:
+    """The optional modules the requested outputs need (see `cli_options.EXTRA_OF_MODULE`)."""
+    return [module for wanted, module in ((args.video, "imageio_ffmpeg"),
+                                          (args.record, "rerun"), (args.report, "matplotlib"))
+            if wanted is not None]
 
 
 class VideoWriter:
@@ -56,6 +74,8 @@ class VideoWriter:
 
     def append(self, frame: np.ndarray) -> None:
         """Add one uint8 (H, W, 3) frame (every frame must have the first one's size)."""
+        import numpy as np
+
         h, w, _ = frame.shape
         padded = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)))
         if self._writer is None:
@@ -78,6 +98,8 @@ class VideoWriter:
 
 def _panel_lines(time_s: float, policy_name: str, agents: list[str],
                  infos: dict[str, dict[str, Any]], stats: dict[str, Any]) -> list[str]:
+    import numpy as np
+
     lines = [f"t = {time_s:5.2f} s   policy {policy_name}"]
     for agent in agents:
         errors = np.asarray(infos[agent]["metrics"]["framing_error_px"], float)
@@ -96,7 +118,10 @@ def _size(path: Path) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Fly the episode and write the requested outputs; 0 on success, 2 on bad arguments."""
+    require(required_modules(args), "the requested outputs")
+    check_policies([args.policy], POLICY_NAMES, args.trusted)
     import pybullet
+    from tqdm import tqdm
 
     from cinema_env.director import Director, GuiControls
     from cinema_env.env import CinemaParallelEnv
@@ -106,15 +131,11 @@ def run(args: argparse.Namespace) -> int:
     from scenarios.metrics import EpisodeRecorder
     from scenarios.policies import make_policy
 
-    if args.width < 16 or args.record_width < 0:
-        print("--width must be >= 16 px and --record-width >= 0", file=sys.stderr)
-        return 2
     try:
         scenario = load(args.scenario)
-        policy = make_policy(args.policy, scenario, args.seed)
+        policy = make_policy(args.policy, scenario, args.seed, trusted=args.trusted)
     except (ValueError, FileNotFoundError) as error:
-        print(f"cinema run: {error}", file=sys.stderr)
-        return 2
+        raise CommandError(str(error)) from None
     env = CinemaParallelEnv(
         scenario, render_mode="human" if args.gui else None, render_width_px=args.width
     )
@@ -138,7 +159,9 @@ def run(args: argparse.Namespace) -> int:
         total = min(total, args.max_steps)
     started = time.perf_counter()
     terminated = truncated = False
-    for _ in tqdm(range(total), desc=f"{scenario.name}/{args.policy}", unit="step"):
+    bar = tqdm(total=total, desc=f"{scenario.name}/{args.policy}", unit="step",
+               disable=not progress_enabled(args))
+    for _ in range(total):
         if gui is not None:
             gui.poll()
         t0 = time.perf_counter()
@@ -158,8 +181,10 @@ def run(args: argparse.Namespace) -> int:
             time.sleep(max(0.0, env.control_dt_s - (time.perf_counter() - t0)))
         terminated = any(terminations.values())
         truncated = any(truncations.values())
+        bar.update()
         if not env.agents:
             break
+    bar.close()
     metrics.finish(terminated, truncated)
     wall = time.perf_counter() - started
     if video is not None:

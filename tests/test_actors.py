@@ -1,4 +1,4 @@
-"""Actor motion scripts and the constant-velocity Kalman filter (paper 3.1, docs/math.md "Subjects")."""
+"""Actor motion scripts and the constant-velocity Kalman filter (paper 3.1, docs/math.md)."""
 
 from __future__ import annotations
 

@@ -355,7 +355,7 @@ def test_bench_mpcc_prints_only_json_on_stdout_and_writes_its_plot(
     from scenarios.cli import main
 
     plot = tmp_path / "timings.png"
-    code = main(["bench-mpcc", "--json", "--steps", "10", "--drones", "1", "2",
+    code = main(["bench-mpcc", "--json", "--steps", "10", "--drones", "1,2",
                  "--solvers", "rti", "--plot", str(plot), "--no-progress"])
     assert code == 0
     report = json.loads(capfd.readouterr().out)

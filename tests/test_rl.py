@@ -21,12 +21,15 @@ import cinema_env
 from cinema_env.observation import ObservationLayout
 from cinema_env.scene import Scenario
 from controllers.base import HoverPolicy
-from controllers.rl import (
+from controllers.checkpoints import (
     CHECKPOINTS_DIR,
+    CheckpointNotFoundError,
+    UntrustedCheckpointError,
+)
+from controllers.rl import (
     RLPolicy,
     TerminationPenalty,
     TrainConfig,
-    UntrustedCheckpointError,
     evaluate_policy_on,
     train,
 )
@@ -135,10 +138,34 @@ def test_cli_trains_a_shared_policy_on_two_drones(tmp_path: Path) -> None:
 
 
 def test_rl_policy_refuses_an_untrusted_path(tmp_path: Path) -> None:
+    (tmp_path / "anything").mkdir()
     with pytest.raises(UntrustedCheckpointError, match="trusted=True"):
         RLPolicy(tmp_path / "anything")
     with pytest.raises(UntrustedCheckpointError):
         RLPolicy(CHECKPOINTS_DIR / ".." / "README.md")
+
+
+def test_rl_policy_tells_a_missing_path_from_an_untrusted_one(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointNotFoundError, match="does not exist"):
+        RLPolicy(tmp_path / "nosuch")
+    with pytest.raises(CheckpointNotFoundError, match="does not exist"):
+        RLPolicy(tmp_path / "nosuch", trusted=True)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CheckpointNotFoundError, match="incomplete"):
+        RLPolicy(tmp_path / "empty", trusted=True)
+
+
+def test_checkpoint_paths_resolve_from_the_working_directory_then_the_repository(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from controllers.checkpoints import resolve_checkpoint
+
+    monkeypatch.chdir(tmp_path)
+    assert resolve_checkpoint("checkpoints/ppo_dolly") == CHECKPOINTS_DIR / "ppo_dolly"
+    assert resolve_checkpoint("ppo_dolly") == CHECKPOINTS_DIR / "ppo_dolly"
+    (tmp_path / "checkpoints" / "ppo_dolly").mkdir(parents=True)
+    local = (tmp_path / "checkpoints" / "ppo_dolly").resolve()
+    assert resolve_checkpoint("checkpoints/ppo_dolly") == local
 
 
 @pytest.mark.parametrize("name", COMMITTED)

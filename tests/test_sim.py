@@ -416,10 +416,12 @@ def test_bench_env_repeats_report_medians_and_bad_arguments_are_named(
     assert (row["ratio"], row["floor_ratio"], row["world_ratio"]) == (0.3, 0.006, 0.01)
     assert main(["bench-env", "--json", "--steps", "10", "--drones", "1", "--repeats", "2"]) == 0
     assert len(json.loads(capfd.readouterr().out)["results"]) == 1
-    with pytest.raises(SystemExit, match="--repeats must be at least 1"):
-        main(["bench-env", "--repeats", "0"])
-    with pytest.raises(SystemExit, match="--drones must be comma-separated integers"):
-        main(["bench-env", "--drones", "four"])
+    for argv, named in ((["--repeats", "0"], "--repeats: must be >= 1, got 0"),
+                        (["--drones", "four"], "--drones: item 'four': expected an integer")):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["bench-env", *argv])
+        assert exit_info.value.code == 2
+        assert named in capfd.readouterr().err
 
 
 def test_tick_plugin_worlds_in_one_process_do_not_share_state() -> None:
