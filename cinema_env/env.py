@@ -16,6 +16,27 @@ Episodes end for every drone at once: terminated when any drone touches the grou
 obstacle, an actor or another drone, or leaves the flight volume (a crash ruins the take);
 truncated at `scenario.duration_s` (and `infos[agent]["TimeLimit.truncated"]` says so, for
 SB3-style bootstrapping).
+
+Infos hold no NaN, so two equal episodes give infos that compare equal (PettingZoo's and
+Gymnasium's checkers compare them). After `reset`, ``infos[agent]`` is ``{"progress_m": θ*}``;
+after `step` it holds (world ENU, SI units; K subjects, arrays fresh every step):
+
+- ``progress_m``: θ* (m along the rail), in the same place as after `reset`;
+- ``costs``: every term of the stage and input cost (`cinema_env.costs.COST_TERM_NAMES`);
+- ``metrics``: ``framed`` (K,) bool, the subjects this drone's shot frames;
+  ``framing_error_px`` (K,) and ``distance_error_m`` (K,), the pixel distance of each subject
+  from its target pixel and its distance minus the target distance, **0.0 for a subject that
+  is not framed** (read them where ``framed``); ``in_frame`` (K,) bool, the subject projects
+  into the image; ``subject_distances_m`` (K,); ``contour_error_m``, ``lag_error_m`` and
+  ``rail_length_m``; ``drones_in_view``, the names of the other drones inside the view cone;
+- ``collisions`` (this drone's `CollisionEvent`s), ``left_volume``, ``true_state`` (10,),
+  ``true_velocity`` (3,), ``time_s``, ``TimeLimit.truncated``;
+- ``truth``: what the reward was computed from, for analysis: ``subjects_m`` (K, 3) the
+  subjects' true positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*),
+  ``theta_dot_m_s`` the rate of θ*, ``targets`` (5, K) the framing targets as
+  `cinema_env.costs.targets_array` lays them out ([u px, v px, distance m, image weight,
+  distance weight] per subject), ``weights`` the `CostWeights`, ``beta`` and ``action`` (6,)
+  the clipped normalised action. ``subjects_m`` is one array shared by every agent's infos.
 """
 
 from __future__ import annotations
@@ -209,9 +230,14 @@ class CinemaParallelEnv(ParallelEnv):
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: np.ndarray | None = None
-        """(M, 3, K): NaN where a shot does not frame a subject in its framing and distance
-        error rows, 0 elsewhere (added to the evaluator's subject metrics), with the
-        evaluator's inputs of targets, weights and betas written; None after an edit."""
+        """(M, 3, K): 0 where a shot does not frame a subject in its framing and distance
+        error rows, 1 elsewhere (the evaluator's subject metrics are multiplied by it), with
+        the evaluator's inputs of targets, weights and betas written and `_team_targets`,
+        `_team_framed` made; None after an edit."""
+        self._team_targets = np.zeros((n_drones, TARGET_SIZE, n_subjects))
+        """(M, TARGET_SIZE, K): every shot's `targets_array` (copied into the infos)."""
+        self._team_framed = np.zeros((n_drones, n_subjects), dtype=bool)
+        """(M, K): the subjects each shot frames (a positive image weight)."""
         self._other_names = [
             [agent for j, agent in enumerate(self.possible_agents) if j != i]
             for i in range(n_drones)
@@ -333,37 +359,45 @@ class CinemaParallelEnv(ParallelEnv):
             if contacts.events else [()] * len(agents)
         )
         terms, subject_metrics, in_frame, in_view, rail_errors = self._evaluate_team()
-        # Fresh arrays every step (NaN where a subject is not framed, the numbers elsewhere,
-        # never -0); their rows, and those of the states and velocities (fresh copies), are
-        # the infos' arrays.
-        metrics = subject_metrics + self._team_constants
+        # Fresh arrays every step (0.0 where a subject is not framed, the numbers elsewhere,
+        # never -0); their rows, and those of the states, velocities, rail frames and actions
+        # (fresh copies), are the infos' arrays.
+        metrics = subject_metrics * self._team_constants + 0.0
         framing_errors, distance_errors, subject_distances = (
             metrics[:, 0], metrics[:, 1], metrics[:, 2]
         )
+        subjects = self._subjects_true.copy()
+        points, tangents = kernel.points.copy(), kernel.tangents.copy()
+        theta_dots = kernel.theta_dots.tolist()
+        clipped = self._actions.copy()
+        targets, framed_rows = self._team_targets.copy(), self._team_framed.copy()
         penalty = self.weights.collision_penalty
         rewards: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
         # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
         for (
-            agent, costs, hits, left, state, velocity, framing_error, framed, distance_error,
-            distance, (lag, contour), theta, shot, names, view,
+            agent, costs, hits, left, state, velocity, framing_error, visible, distance_error,
+            distance, (lag, contour), theta, shot, names, view, point, tangent, theta_dot,
+            action, target, framed,
         ) in zip(
             agents, starmap(cost_terms_dict, terms.tolist()), events, left_volume, self._states,
             self._velocities, framing_errors, in_frame != 0, distance_errors, subject_distances,
             rail_errors.tolist(), progress, self._shots, self._other_names, in_view.tolist(),
+            points, tangents, theta_dots, clipped, targets, framed_rows,
             strict=False,
         ):
             rewards[agent] = -costs["total"] - (penalty if hits or left else 0.0)
             infos[agent] = {
+                "progress_m": theta,
                 "costs": costs,
                 "metrics": {
+                    "framed": framed,
                     "framing_error_px": framing_error,
-                    "in_frame": framed,
+                    "in_frame": visible,
                     "distance_error_m": distance_error,
                     "subject_distances_m": distance,
                     "contour_error_m": contour,
                     "lag_error_m": lag,
-                    "progress_m": theta,
                     "rail_length_m": shot.rail.length,
                     "drones_in_view": list(compress(names, view)),
                 },
@@ -373,6 +407,16 @@ class CinemaParallelEnv(ParallelEnv):
                 "true_velocity": velocity,
                 "time_s": time_s,
                 "TimeLimit.truncated": truncated,
+                "truth": {
+                    "subjects_m": subjects,
+                    "rail_point_m": point,
+                    "rail_tangent": tangent,
+                    "theta_dot_m_s": theta_dot,
+                    "targets": target,
+                    "weights": shot.weights,
+                    "beta": shot.beta,
+                    "action": action,
+                },
             }
         terminations = dict.fromkeys(agents, crashed)
         truncations = dict.fromkeys(agents, truncated)
@@ -442,9 +486,9 @@ class CinemaParallelEnv(ParallelEnv):
     # -- rendering -----------------------------------------------------------------------------
 
     def render(self) -> np.ndarray | None:
-        """rgb_array: uint8 (H, W, 3), the overview beside every drone's onboard view."""
+        """rgb_array: uint8 (H, W, 3), the overview beside every drone's onboard view; "human":
+        None (PyBullet's GUI shows the world); no render mode: None, without a warning."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called with render_mode=None")
             return None
         if self.render_mode == "human":
             return None
@@ -582,9 +626,11 @@ class CinemaParallelEnv(ParallelEnv):
         evaluator = self._team_evaluator
         inputs = evaluator.inputs
         if self._team_constants is None:
-            framed = np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, 1, k)
+            self._team_targets = np.array([shot.targets for shot in shots])
+            self._team_framed = self._team_targets[:, 3] > 0
+            framed = self._team_framed.reshape(m, 1, k)
             distances_row = (np.arange(3) == 2)[:, None]
-            self._team_constants = np.where(framed | distances_row, 0.0, np.nan)
+            self._team_constants = np.where(framed | distances_row, 1.0, 0.0)
             inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]

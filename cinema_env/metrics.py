@@ -3,11 +3,16 @@
 Written once over CasADi (`dual`) so one compiled call per drone gives every subject's pixel,
 depth and camera distance, and every other drone's pixel and depth. Frames as in
 `cinema_env.camera`; the camera centre is the drone's position, as in the cost terms.
+`framed_values` reads a per-subject error of the env's infos for analysis.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import casadi as ca
+import numpy as np
 
 from cinema_env.camera import Intrinsics, camera_rotation, project
 from cinema_env.model import PX, PZ
@@ -43,3 +48,10 @@ def framing_geometry(
         ca.horzcat(*other_pixels) if other_pixels else ca.SX(2, 0),
         ca.vertcat(*other_depths) if other_depths else ca.SX(0, 1),
     )
+
+
+def framed_values(metrics: Mapping[str, Any], key: str) -> np.ndarray:
+    """A per-subject metric of ``infos[agent]["metrics"]`` (``framing_error_px`` or
+    ``distance_error_m``, (K,)) as floats with NaN for the subjects the shot does not frame
+    (the infos hold 0.0 there, so that equal infos compare equal)."""
+    return np.where(metrics["framed"], np.asarray(metrics[key], dtype=float), np.nan)

@@ -19,7 +19,6 @@ The recorder is a viewer: it reads the simulator's true poses through the world'
 from __future__ import annotations
 
 import io
-import math
 from pathlib import Path
 from typing import Any
 
@@ -144,8 +143,9 @@ class EpisodeRecording:
         for agent, info in (infos or {}).items():
             for term, value in info["costs"].items():
                 s.log(f"costs/{agent}/{term}", rr.Scalars(float(value)))
-            for k, error in enumerate(np.asarray(info["metrics"]["framing_error_px"], float)):
-                if math.isfinite(error):
+            metrics = info["metrics"]
+            for k, error in enumerate(np.asarray(metrics["framing_error_px"], float)):
+                if metrics["framed"][k]:
                     s.log(f"framing_error_px/{agent}/subject_{k}", rr.Scalars(float(error)))
         for agent, seconds in (solve_times_s or {}).items():
             s.log(f"solve_ms/{agent}", rr.Scalars(1e3 * seconds))

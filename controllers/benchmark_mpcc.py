@@ -74,8 +74,8 @@ def run_one(
         collisions += any(info["collisions"] for info in infos.values())
         for info in infos.values():
             cost += info["costs"]["total"]
-            errors = np.asarray(info["metrics"]["framing_error_px"], dtype=float)
-            framing.extend(errors[np.isfinite(errors)].tolist())
+            metrics = info["metrics"]
+            framing.extend(np.asarray(metrics["framing_error_px"])[metrics["framed"]].tolist())
             contour.append(info["metrics"]["contour_error_m"])
         if any(terminations.values()) or any(truncations.values()):
             break

@@ -199,12 +199,12 @@ def evaluate_policy_on(
                 for agent, reward in rewards.items():
                     returns[agent] += reward
                     metrics = infos[agent]["metrics"]
-                    framed = ~np.isnan(metrics["framing_error_px"])
+                    framed = metrics["framed"]
                     framing.extend(metrics["framing_error_px"][framed])
                     in_frame.extend(metrics["in_frame"][framed])
                     distance.extend(np.abs(metrics["distance_error_m"][framed]))
                     contour.append(abs(metrics["contour_error_m"]))
-                    progress[agent] = metrics["progress_m"] / metrics["rail_length_m"]
+                    progress[agent] = infos[agent]["progress_m"] / metrics["rail_length_m"]
                 terminated = any(terminations.values())
             results.append(
                 EpisodeResult(

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from cinema_env.metrics import framed_values
 from cinema_env.overlays import DRONE_COLORS, rail_samples
 from cinema_env.scene import Box, Scenario, primitive_obstacles
 
@@ -48,7 +49,7 @@ class EpisodeLog:
         self.drone_positions.append(np.array([infos[a]["true_state"][:3] for a in self.agents]))
         self.actor_positions.append(np.asarray(actor_positions, dtype=float).copy())
         self.framing_errors_px.append(
-            np.array([np.asarray(infos[a]["metrics"]["framing_error_px"], float)
+            np.array([framed_values(infos[a]["metrics"], "framing_error_px")
                       for a in self.agents])
         )
         self.solve_times_s.append(np.array([

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from cinema_env.metrics import framed_values
+
 COLLISION_KINDS = ("ground", "obstacle", "actor", "drone")
 
 
@@ -82,13 +84,13 @@ class EpisodeRecorder:
         for agent, info in infos.items():
             trace = self._traces[agent]
             metrics = info["metrics"]
-            trace.framing_errors.append(list(np.asarray(metrics["framing_error_px"], float)))
+            trace.framing_errors.append(list(framed_values(metrics, "framing_error_px")))
             trace.in_frame.append(list(np.asarray(metrics["in_frame"], bool)))
-            trace.distance_errors.append(list(np.asarray(metrics["distance_error_m"], float)))
+            trace.distance_errors.append(list(framed_values(metrics, "distance_error_m")))
             trace.subject_distances.append(list(np.asarray(metrics["subject_distances_m"])))
             trace.contour.append(float(metrics["contour_error_m"]))
             trace.lag.append(float(metrics["lag_error_m"]))
-            trace.progress.append(float(metrics["progress_m"]))
+            trace.progress.append(float(info["progress_m"]))
             trace.rail_length = float(metrics["rail_length_m"])
             seen = (
                 masks_in_view[agent] if masks_in_view is not None

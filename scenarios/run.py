@@ -102,8 +102,9 @@ def _panel_lines(time_s: float, policy_name: str, agents: list[str],
 
     lines = [f"t = {time_s:5.2f} s   policy {policy_name}"]
     for agent in agents:
-        errors = np.asarray(infos[agent]["metrics"]["framing_error_px"], float)
-        shown = ", ".join(f"{e:4.0f}" for e in errors if math.isfinite(e))
+        metrics = infos[agent]["metrics"]
+        errors = np.asarray(metrics["framing_error_px"], float)[metrics["framed"]]
+        shown = ", ".join(f"{e:4.0f}" for e in errors)
         solve = getattr(stats.get(agent), "solve_time_s", math.nan)
         lines.append(f"{agent}: framing err {shown} px")
         if math.isfinite(solve):

@@ -173,8 +173,10 @@ def test_heuristic_follows_a_refocus() -> None:
     observations, _ = director.reset(seed=0)
     for _ in range(round(3.0 / DT)):
         observations, _, _, _, infos = director.step(observations)
-    errors = infos["drone_1"]["metrics"]["framing_error_px"]
-    assert math.isnan(errors[0]) and errors[1] < 40.0
+    metrics = infos["drone_1"]["metrics"]
+    errors = metrics["framing_error_px"]
+    assert list(metrics["framed"]) == [False, True]
+    assert errors[0] == 0.0 and errors[1] < 40.0
     env.close()
 
 

@@ -63,10 +63,12 @@ def test_known_offset_gives_the_exact_pixel_and_contour_error() -> None:
 
 def synthetic_info(error: float, contour: float, position: list[float]) -> dict:
     return {
+        "progress_m": 1.0,
         "metrics": {
+            "framed": np.array([True]),
             "framing_error_px": np.array([error]), "in_frame": np.array([error < 100]),
             "distance_error_m": np.array([0.0]), "subject_distances_m": np.array([4.0]),
-            "contour_error_m": contour, "lag_error_m": 0.0, "progress_m": 1.0,
+            "contour_error_m": contour, "lag_error_m": 0.0,
             "rail_length_m": 10.0, "drones_in_view": [],
         },
         "true_state": np.array([*position, 0, 0, 0, 0, 0, 0, 0]),
