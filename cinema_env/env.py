@@ -31,12 +31,13 @@ after `step` it holds (world ENU, SI units; K subjects, arrays fresh every step)
   ``rail_length_m``; ``drones_in_view``, the names of the other drones inside the view cone;
 - ``collisions`` (this drone's `CollisionEvent`s), ``left_volume``, ``true_state`` (10,),
   ``true_velocity`` (3,), ``time_s``, ``TimeLimit.truncated``;
-- ``truth``: what the reward was computed from, for analysis: ``subjects_m`` (K, 3) the
-  subjects' true positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*),
-  ``theta_dot_m_s`` the rate of θ*, ``targets`` (5, K) the framing targets as
-  `cinema_env.costs.targets_array` lays them out ([u px, v px, distance m, image weight,
-  distance weight] per subject), ``weights`` the `CostWeights`, ``beta`` and ``action`` (6,)
-  the clipped normalised action. ``subjects_m`` is one array shared by every agent's infos.
+- ``truth``: what the reward was computed from, for analysis, as plain floats and nested
+  lists (``np.asarray`` gives the arrays): ``subjects_m`` (K, 3) the subjects' true
+  positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*), ``theta_dot_m_s``
+  the rate of θ*, ``targets`` (5, K) the framing targets as `cinema_env.costs.targets_array`
+  lays them out ([u px, v px, distance m, image weight, distance weight] per subject),
+  ``weights`` the `CostWeights`, ``beta`` and ``action`` (6,) the clipped normalised action.
+  ``subjects_m`` is one list shared by every agent's infos of a step.
 """
 
 from __future__ import annotations
@@ -362,15 +363,12 @@ class CinemaParallelEnv(ParallelEnv):
         # Fresh arrays every step (0.0 where a subject is not framed, the numbers elsewhere,
         # never -0); their rows, and those of the states, velocities, rail frames and actions
         # (fresh copies), are the infos' arrays.
-        metrics = subject_metrics * self._team_constants + 0.0
+        metrics = subject_metrics * self._team_constants
+        metrics += 0.0
         framing_errors, distance_errors, subject_distances = (
             metrics[:, 0], metrics[:, 1], metrics[:, 2]
         )
-        subjects = self._subjects_true.copy()
-        points, tangents = kernel.points.copy(), kernel.tangents.copy()
-        theta_dots = kernel.theta_dots.tolist()
-        clipped = self._actions.copy()
-        targets, framed_rows = self._team_targets.copy(), self._team_framed.copy()
+        subjects = self._subjects_true.tolist()
         penalty = self.weights.collision_penalty
         rewards: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
@@ -383,7 +381,8 @@ class CinemaParallelEnv(ParallelEnv):
             agents, starmap(cost_terms_dict, terms.tolist()), events, left_volume, self._states,
             self._velocities, framing_errors, in_frame != 0, distance_errors, subject_distances,
             rail_errors.tolist(), progress, self._shots, self._other_names, in_view.tolist(),
-            points, tangents, theta_dots, clipped, targets, framed_rows,
+            kernel.points.tolist(), kernel.tangents.tolist(), kernel.theta_dots.tolist(),
+            self._actions.tolist(), self._team_targets.tolist(), self._team_framed.copy(),
             strict=False,
         ):
             rewards[agent] = -costs["total"] - (penalty if hits or left else 0.0)
