@@ -5,12 +5,19 @@
                                            `cinema demo ARGS...`
     python3 quickstart.py test [ARGS...]   install every extra, run `ruff check .`, then
                                            `pytest -n 2 ARGS...`
+    python3 quickstart.py upgrade          upgrade every dependency of every extra to the
+                                           newest release pyproject.toml allows and write
+                                           their versions to constraints.txt
 
-The virtual environment is `.venv` beside this file; it is created when missing. Installing is
-skipped when a stamp file in `.venv`, keyed by a hash of `pyproject.toml` and the extras, says the
-same install already succeeded. torch is installed first at the exact pin of the `rl` extra, so
-that pip never resolves an unpinned (multi-gigabyte CUDA) build. Standard library only; the exit
-code is that of the step that failed, or of the last one.
+The virtual environment is `.venv` beside this file; it is created when missing. `demo` and
+`test` install with ``-c constraints.txt``: the versions the test suite last passed with, so that
+a fresh machine gets what was tested, not whatever is newest. `upgrade` is how that file moves
+on: run it, then `python3 quickstart.py test`, and commit constraints.txt if the suite passes.
+Installing is skipped when a stamp file in `.venv`, keyed by a hash of `pyproject.toml`,
+constraints.txt and the extras, says the same install already succeeded. torch is installed
+first at the exact pin of the `rl` extra, so that pip never resolves an unpinned
+(multi-gigabyte CUDA) build. Standard library only; the exit code is that of the step that
+failed, or of the last one.
 """
 
 from __future__ import annotations
@@ -26,7 +33,15 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 BIN = VENV / "bin"
 PYPROJECT = ROOT / "pyproject.toml"
+CONSTRAINTS = ROOT / "constraints.txt"
 MIN_PYTHON = (3, 11)
+ALL_EXTRAS = ("dev", "rl", "viz", "ray", "hardware")
+CONSTRAINTS_HEADER = """\
+# The versions the test suite passed with (pip freeze of .venv with every extra, without
+# cinema-env itself). quickstart.py installs with -c constraints.txt; to move to newer
+# releases run `python3 quickstart.py upgrade`, then `python3 quickstart.py test`, and commit
+# this file if the suite passes.
+"""
 
 
 @dataclass(frozen=True)
@@ -42,10 +57,11 @@ class Command:
 COMMANDS: dict[str, Command] = {
     "demo": Command(extras=("viz",), needs_torch=False, steps=(("cinema", "demo"),)),
     "test": Command(
-        extras=("dev", "rl", "viz", "ray", "hardware"),
+        extras=ALL_EXTRAS,
         needs_torch=True,
         steps=(("ruff", "check", "."), ("pytest", "-n", "2")),
     ),
+    "upgrade": Command(extras=ALL_EXTRAS, needs_torch=True, steps=()),
 }
 
 
@@ -79,23 +95,59 @@ def ensure_venv() -> None:
     venv.EnvBuilder(with_pip=True).create(VENV)
 
 
+def _pip_install(command: Command, options: list[str]) -> int:
+    """pip install torch (when needed), then the package with the command's extras."""
+    pip = [str(BIN / "python"), "-m", "pip", "--disable-pip-version-check", "-q", "install"]
+    if command.needs_torch:
+        code = run([*pip, *options, torch_pin()])
+        if code != 0:
+            return code
+    return run([*pip, *options, "-e", f".[{','.join(command.extras)}]"])
+
+
 def install(command: Command) -> int:
-    """Install what `command` needs unless its stamp is current; pip's exit code (0: done)."""
+    """Install what `command` needs, with the tested versions of constraints.txt, unless its
+    stamp is current; pip's exit code (0: done)."""
     extras = ",".join(command.extras)
-    key = hashlib.sha256(PYPROJECT.read_bytes() + b"\0" + extras.encode()).hexdigest()
+    constraints = CONSTRAINTS.read_bytes() if CONSTRAINTS.exists() else b""
+    key = hashlib.sha256(
+        PYPROJECT.read_bytes() + b"\0" + constraints + b"\0" + extras.encode()
+    ).hexdigest()
     stamp = VENV / f".quickstart-stamp-{'-'.join(command.extras)}"
     if stamp.exists() and stamp.read_text().strip() == key:
         say(f"dependencies for [{extras}] are up to date (stamp {stamp.name})")
         return 0
-    pip = [str(BIN / "python"), "-m", "pip", "--disable-pip-version-check", "-q", "install"]
-    if command.needs_torch:
-        code = run([*pip, torch_pin()])
-        if code != 0:
-            return code
-    code = run([*pip, "-e", f".[{extras}]"])
+    options = ["-c", str(CONSTRAINTS)] if CONSTRAINTS.exists() else []
+    code = _pip_install(command, options)
     if code == 0:
         stamp.write_text(key + "\n")
     return code
+
+
+def upgrade(command: Command) -> int:
+    """Upgrade every dependency to the newest allowed release and record them all in
+    constraints.txt; pip's exit code."""
+    code = _pip_install(command, ["--upgrade", "--upgrade-strategy", "eager"])
+    if code != 0:
+        return code
+    frozen = subprocess.run(
+        [str(BIN / "python"), "-m", "pip", "--disable-pip-version-check", "freeze",
+         "--exclude-editable"], cwd=ROOT, capture_output=True, text=True, check=False,
+    )
+    if frozen.returncode != 0:
+        print(frozen.stderr, file=sys.stderr)
+        return frozen.returncode
+    lines = sorted(
+        (line for line in frozen.stdout.splitlines()
+         if line and not line.startswith("#") and not line.lower().startswith("cinema-env")),
+        key=str.lower,
+    )
+    CONSTRAINTS.write_text(CONSTRAINTS_HEADER + "\n".join(lines) + "\n")
+    for stamp in VENV.glob(".quickstart-stamp-*"):
+        stamp.unlink()
+    say(f"wrote {len(lines)} versions to {CONSTRAINTS.name}; now run `python3 quickstart.py "
+        "test` and commit it if the suite passes")
+    return 0
 
 
 def main(argv: list[str]) -> int:
@@ -108,6 +160,8 @@ def main(argv: list[str]) -> int:
         return 2
     command = COMMANDS[argv[0]]
     ensure_venv()
+    if argv[0] == "upgrade":
+        return upgrade(command)
     code = install(command)
     if code != 0:
         return code

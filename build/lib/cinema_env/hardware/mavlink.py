@@ -1,0 +1,532 @@
+"""MAVLink link (PX4 OFFBOARD / ArduPilot GUIDED_NOGPS) over UDP, with pymavlink's codec.
+
+What goes out (MAVLink 2, from `MavlinkConfig.system_id` / ``component_id``):
+
+- HEARTBEAT at 1 Hz (type ONBOARD_CONTROLLER).
+- While this link is flying the drone, at `MavlinkConfig.setpoint_hz`: SET_ATTITUDE_TARGET
+  with the attitude quaternion (roll and pitch commands of u, and a yaw setpoint integrated
+  from u's yaw rate, kept within `yaw_lead_max_rad` of the measured yaw), the yaw rate as
+  ``body_yaw_rate`` feed-forward (roll and pitch rates ignored) and a collective ``thrust``:
+  PX4 takes thrust, which `ThrustMap.px4_thrust` computes from u's climb rate with a P-law
+  around the hover thrust, divided by cos(roll) cos(pitch); ArduPilot reads the same field as a
+  climb rate (0.5 = hold, `ThrustMap.ardupilot_thrust`). Then GIMBAL_MANAGER_SET_PITCHYAW with
+  the gimbal rates (angles NaN, yaw in the vehicle frame).
+- COMMAND_LONG, each retried until its COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM,
+  DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND.
+
+What comes in (from the vehicle's system id; component 1 for the autopilot): HEARTBEAT (armed
+flag, custom mode), LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS,
+EXTENDED_SYS_STATE, COMMAND_ACK. Undecodable bytes, bad CRCs, other systems, repeated or older
+sequence numbers (per sender) and telemetry with an older ``time_boot_ms`` are dropped and
+counted. Until the link has taken control it streams nothing but its heartbeat; policy inputs
+are forwarded only while the vehicle reports armed and in the control mode (before that, and
+after a pilot switches modes, the stream holds a level, zero-climb setpoint).
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import select
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from cinema_env.hardware import frames
+from cinema_env.hardware.link import DroneTelemetry, LinkError, LinkLostError, LinkStatus
+from cinema_env.model import (
+    GRAVITY_M_S2,
+    U_GIMBAL_PITCH_RATE,
+    U_GIMBAL_YAW_RATE,
+    U_PITCH,
+    U_ROLL,
+    U_VZ,
+    U_YAW_RATE,
+)
+
+_LOG = logging.getLogger(__name__)
+
+_STALE_TIME_WINDOW_MS = 10_000
+"""A telemetry timestamp older than the last one by less than this (ms) is a stale packet;
+a larger jump back is an autopilot reboot and restarts the clock."""
+_SEQUENCE_WINDOW = 128
+"""A sequence number counts as new when it is 1 .. 127 ahead of the last one (mod 256)."""
+_AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
+
+
+@dataclass(frozen=True)
+class FlightMode:
+    """An autopilot mode: HEARTBEAT ``custom_mode`` and MAV_CMD_DO_SET_MODE param2, param3."""
+
+    name: str
+    custom_mode: int
+    set_mode_params: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class AutopilotFlavor:
+    """What differs between autopilots for this link."""
+
+    name: str
+    mav_autopilot: int
+    control_mode: FlightMode
+    """The mode that flies SET_ATTITUDE_TARGET."""
+    land_mode: FlightMode
+    """The mode MAV_CMD_NAV_LAND puts the vehicle in."""
+    thrust_is_climb_rate: bool
+    """ArduPilot (default GUID_OPTIONS) reads SET_ATTITUDE_TARGET.thrust as a climb rate."""
+
+
+def _px4_mode(main: int, sub: int = 0) -> int:
+    """PX4's custom_mode: main mode in bits 16-23, sub mode in bits 24-31 (px4_custom_mode.h)."""
+    return (main << 16) | (sub << 24)
+
+
+PX4 = AutopilotFlavor(
+    "px4", mavlink.MAV_AUTOPILOT_PX4,
+    FlightMode("OFFBOARD", _px4_mode(6), (6.0, 0.0)),
+    FlightMode("AUTO.LAND", _px4_mode(4, 6), (4.0, 6.0)),
+    thrust_is_climb_rate=False,
+)
+ARDUPILOT = AutopilotFlavor(
+    "ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    FlightMode("GUIDED_NOGPS", 20, (20.0, 0.0)),
+    FlightMode("LAND", 9, (9.0, 0.0)),
+    thrust_is_climb_rate=True,
+)
+FLAVORS = {f.name: f for f in (PX4, ARDUPILOT)}
+
+
+@dataclass(frozen=True)
+class ThrustMap:
+    """Climb rate (m/s, up) <-> SET_ATTITUDE_TARGET.thrust (0..1)."""
+
+    hover_thrust: float = 0.5
+    """PX4 MPC_THR_HOVER: collective thrust that holds altitude when level."""
+    gain_per_m_s: float = 0.2
+    """Thrust per m/s of climb-rate error. With the vehicle's vertical acceleration
+    g (thrust cos(roll) cos(pitch) / hover_thrust - 1) the climb rate follows its command as a
+    first-order lag of time constant hover_thrust / (g gain) = 0.25 s by default."""
+    thrust_range: tuple[float, float] = (0.05, 0.9)
+    """PX4 thrust is clamped into this range (never 0: the attitude loop needs thrust)."""
+    ardupilot_speed_up_m_s: float = 2.5
+    ardupilot_speed_down_m_s: float = 1.5
+    """ArduPilot WPNAV_SPEED_UP / WPNAV_SPEED_DN: the climb rates that thrust 1 and 0 mean."""
+
+    def px4_thrust(self, vz_cmd: float, vz: float, roll: float, pitch: float) -> float:
+        """PX4 thrust for climb-rate command `vz_cmd` at measured climb rate `vz` (m/s) and
+        attitude (rad): P-law around hover, tilt-compensated, clamped."""
+        tilt = max(math.cos(roll) * math.cos(pitch), 0.5)
+        thrust = (self.hover_thrust + self.gain_per_m_s * (vz_cmd - vz)) / tilt
+        return float(np.clip(thrust, *self.thrust_range))
+
+    def vertical_acceleration(self, thrust: float, roll: float, pitch: float) -> float:
+        """The vehicle side: vertical acceleration (m/s^2, up) of a collective thrust."""
+        return GRAVITY_M_S2 * (thrust * math.cos(roll) * math.cos(pitch) / self.hover_thrust - 1)
+
+    def ardupilot_thrust(self, vz_cmd: float) -> float:
+        """ArduPilot's climb-rate encoding of `vz_cmd` (m/s): 0.5 holds altitude."""
+        speed = self.ardupilot_speed_up_m_s if vz_cmd > 0 else self.ardupilot_speed_down_m_s
+        return float(np.clip(0.5 + vz_cmd / (2 * speed), 0.0, 1.0))
+
+    def ardupilot_climb_rate(self, thrust: float) -> float:
+        """The vehicle side (ArduPilot GCS_Mavlink.cpp): climb rate (m/s) of a thrust field."""
+        thrust = float(np.clip(thrust, 0.0, 1.0))
+        speed = self.ardupilot_speed_up_m_s if thrust > 0.5 else self.ardupilot_speed_down_m_s
+        return (thrust - 0.5) * 2 * speed
+
+
+@dataclass(frozen=True)
+class MavlinkConfig:
+    """Addresses, ids, rates and timeouts of a `MavlinkLink` (seconds, Hz)."""
+
+    listen_host: str = "127.0.0.1"
+    listen_port: int = 14540
+    """UDP port the link listens on (PX4 SITL's offboard port); 0 picks a free one. The link
+    replies to the address the vehicle's packets come from."""
+    flavor: AutopilotFlavor = PX4
+    thrust: ThrustMap = field(default_factory=ThrustMap)
+    system_id: int = 245
+    component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: int | None = None
+    """The vehicle's system id; None: the first autopilot heartbeat's."""
+    setpoint_hz: float = 50.0
+    heartbeat_period_s: float = 1.0
+    heartbeat_timeout_s: float = 3.0
+    """No vehicle heartbeat for this long: the link is lost."""
+    yaw_lead_max_rad: float = 0.5
+    command_timeout_s: float = 1.0
+    command_retries: int = 3
+    prestream_s: float = 0.5
+    """Setpoints streamed before asking for the control mode (PX4 refuses OFFBOARD without)."""
+    control_timeout_s: float = 5.0
+    """How long `take_control` waits for the heartbeat to show armed and in control."""
+    land_wait_s: float = 20.0
+    """How long `stop` waits for touchdown (and the autopilot's own disarm) after landing."""
+    gimbal_device_id: int = 0
+    """GIMBAL_MANAGER_SET_PITCHYAW.gimbal_device_id (0: all gimbals)."""
+
+
+def _encode(mav: mavlink.MAVLink, message: mavlink.MAVLink_message) -> bytes:
+    """Pack one message with the encoder's sequence number, then advance it (as MAVLink.send)."""
+    data = message.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return bytes(data)
+
+
+class MavlinkLink:
+    """One vehicle over MAVLink/UDP; a background thread receives, heartbeats and streams.
+
+    Call `open` (wait for the vehicle's heartbeat), then `take_control`, `send_input` each
+    control step, and `stop` at the end. `telemetry` is the latest state converted to world
+    ENU / body FLU with `cinema_env.hardware.frames`.
+    """
+
+    def __init__(self, config: MavlinkConfig = MavlinkConfig(), dry_run: bool = False) -> None:
+        self.config = config
+        self.dry_run = dry_run
+        self.would_send: collections.Counter[str] = collections.Counter()
+        """Dry run: how many messages of each type the link would have sent."""
+        self._mav = mavlink.MAVLink(None, config.system_id, config.component_id)
+        self._mav.robust_parsing = True
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((config.listen_host, config.listen_port))
+        self._sock.setblocking(False)
+        self._lock = threading.Lock()
+        self._acks = threading.Condition(self._lock)
+        self._ack_results: dict[int, int] = {}
+        self._peer: tuple[str, int] | None = None
+        self._target = config.target_system
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._last_stamp_ms: dict[str, int] = {}
+        self._ignored = 0
+        self._heartbeat_s = -math.inf
+        self._armed = False
+        self._custom_mode = -1
+        self._landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self._local: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._attitude: tuple[np.ndarray, float] | None = None
+        self._gimbal: tuple[np.ndarray, float] | None = None
+        self._streaming = False
+        self._input: np.ndarray | None = None
+        self._yaw_setpoint = 0.0
+        self._stop = threading.Event()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="mavlink-link", daemon=True)
+        self._thread.start()
+
+    @property
+    def port(self) -> int:
+        """The UDP port this link listens on."""
+        return int(self._sock.getsockname()[1])
+
+    # -- Link protocol -------------------------------------------------------------------------
+
+    def open(self, timeout_s: float = 10.0) -> None:
+        """Wait for the vehicle's first heartbeat; raise `LinkLostError` after `timeout_s`."""
+        deadline = time.monotonic() + timeout_s
+        while not self.status().connected:
+            if time.monotonic() > deadline:
+                raise LinkLostError(
+                    f"no heartbeat on udp {self.config.listen_host}:{self.port} in {timeout_s} s"
+                )
+            time.sleep(0.01)
+
+    def take_control(self) -> None:
+        """Stream a level hold setpoint, switch to the control mode, take the gimbal, arm;
+        return once the heartbeat shows armed and in control (`LinkError` otherwise)."""
+        config = self.config
+        telemetry = self.telemetry()
+        if telemetry is None:
+            raise LinkError("take_control needs telemetry (LOCAL_POSITION_NED, ATTITUDE, gimbal)")
+        with self._lock:
+            self._yaw_setpoint = float(telemetry.attitude[2])
+            self._streaming = True
+        if self.dry_run:
+            _LOG.info(
+                "dry run: would set %s, configure the gimbal and arm",
+                config.flavor.control_mode.name,
+            )
+            return
+        time.sleep(config.prestream_s)
+        self._command(
+            mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            *config.flavor.control_mode.set_mode_params,
+        )
+        gimbal_result = self._command(
+            mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, config.system_id, config.component_id,
+            -1, -1, 0, 0, config.gimbal_device_id, required=False,
+        )
+        if gimbal_result != mavlink.MAV_RESULT_ACCEPTED:
+            _LOG.warning("gimbal manager refused control (result %s): gimbal rates may be ignored",
+                         gimbal_result)
+        self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        deadline = time.monotonic() + config.control_timeout_s
+        while not self.status().in_control:
+            if time.monotonic() > deadline:
+                raise LinkError(f"vehicle not armed in {config.flavor.control_mode.name}")
+            time.sleep(0.01)
+
+    def send_input(self, u: np.ndarray) -> None:
+        """Stream physical input u (6,) (model units) from now on."""
+        with self._lock:
+            self._input = np.array(u, dtype=float)
+
+    def telemetry(self) -> DroneTelemetry | None:
+        """Latest position, velocity, attitude and gimbal (ENU/FLU), or None before all arrived."""
+        with self._lock:
+            if self._local is None or self._attitude is None or self._gimbal is None:
+                return None
+            position, velocity, t_local = self._local
+            attitude, t_att = self._attitude
+            gimbal, t_gimbal = self._gimbal
+        return DroneTelemetry(
+            position.copy(), velocity.copy(), attitude.copy(), gimbal.copy(),
+            min(t_local, t_att, t_gimbal),
+        )
+
+    def status(self) -> LinkStatus:
+        """Health and flight state from the latest heartbeat and EXTENDED_SYS_STATE."""
+        flavor = self.config.flavor
+        with self._lock:
+            connected = time.monotonic() - self._heartbeat_s < self.config.heartbeat_timeout_s
+            return LinkStatus(
+                connected=connected,
+                armed=self._armed,
+                in_control=connected and self._armed
+                and self._custom_mode == flavor.control_mode.custom_mode,
+                landing=self._custom_mode == flavor.land_mode.custom_mode,
+                on_ground=self._landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND,
+                ignored_packets=self._ignored,
+            )
+
+    def land(self) -> None:
+        """MAV_CMD_NAV_LAND (the autopilot holds x-y and descends); stop streaming setpoints."""
+        with self._lock:
+            self._streaming = False
+        self._command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+
+    def disarm(self) -> None:
+        """MAV_CMD_COMPONENT_ARM_DISARM(0): stop the motors (the autopilot refuses in the air)."""
+        self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+
+    def stop(self) -> None:
+        """Land if flying it, wait for touchdown, disarm if still armed on the ground, close."""
+        if self._closed:
+            return
+        try:
+            status = self.status()
+            if status.connected and not self.dry_run:
+                if status.in_control:
+                    self.land()
+                deadline = time.monotonic() + self.config.land_wait_s
+                while self.status().armed and not self.status().on_ground:
+                    if time.monotonic() > deadline or not self.status().connected:
+                        break
+                    time.sleep(0.02)
+                if self.status().armed and self.status().on_ground:
+                    self.disarm()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop the thread and close the socket (no land or disarm: see `stop`)."""
+        self._closed = True
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._sock.close()
+
+    # -- commands ------------------------------------------------------------------------------
+
+    def _command(self, command: int, *params: float, required: bool = True) -> int:
+        """Send COMMAND_LONG until its COMMAND_ACK; the MAV_RESULT. `LinkError` when `required`
+        and not accepted (or never acknowledged)."""
+        values = list(params) + [0.0] * (7 - len(params))
+        if self.dry_run:
+            self.would_send["COMMAND_LONG"] += 1
+            _LOG.info("dry run: would send COMMAND_LONG %d %s", command, values)
+            return mavlink.MAV_RESULT_ACCEPTED
+        result: int | None = None
+        for attempt in range(self.config.command_retries):
+            with self._lock:
+                self._ack_results.pop(command, None)
+            message = self._mav.command_long_encode(
+                self._target or 0, _AUTOPILOT_COMPONENT, command, attempt, *values
+            )
+            self._write(message)
+            with self._acks:
+                self._acks.wait_for(
+                    lambda: command in self._ack_results, timeout=self.config.command_timeout_s
+                )
+                result = self._ack_results.pop(command, None)
+            if result is not None:
+                break
+        if required and result != mavlink.MAV_RESULT_ACCEPTED:
+            raise LinkError(f"command {command} not accepted (result {result})")
+        return mavlink.MAV_RESULT_FAILED if result is None else result
+
+    # -- background thread ---------------------------------------------------------------------
+
+    def _write(self, message: mavlink.MAVLink_message) -> None:
+        """The one place bytes leave the link (nothing in dry run)."""
+        if self.dry_run:
+            self.would_send[message.get_type()] += 1
+            _LOG.debug("dry run: would send %s", message)
+            return
+        with self._lock:
+            data = _encode(self._mav, message)
+            peer = self._peer
+        if peer is not None:
+            self._sock.sendto(data, peer)
+
+    def _run(self) -> None:
+        config = self.config
+        next_heartbeat = next_setpoint = time.monotonic()
+        last_setpoint = None
+        announced = False
+        setpoint_period = 1.0 / config.setpoint_hz
+        while not self._stop.is_set():
+            now = time.monotonic()
+            wait = max(0.0, min(next_heartbeat, next_setpoint) - now)
+            readable, _, _ = select.select([self._sock], [], [], min(wait, 0.01))
+            if readable:
+                self._receive()
+            now = time.monotonic()
+            if not announced and self._peer is not None:  # greet a vehicle as soon as it appears
+                announced, next_heartbeat = True, now
+            if now >= next_heartbeat:
+                next_heartbeat = now + config.heartbeat_period_s
+                self._write(self._mav.heartbeat_encode(
+                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                    mavlink.MAV_STATE_ACTIVE,
+                ))
+            if now >= next_setpoint:
+                next_setpoint = max(next_setpoint + setpoint_period, now)
+                dt = setpoint_period if last_setpoint is None else now - last_setpoint
+                last_setpoint = now
+                self._stream_setpoint(dt)
+
+    def _receive(self) -> None:
+        while True:
+            try:
+                data, address = self._sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # closed under us, or an ICMP port-unreachable reported on read
+                return
+            try:
+                messages = self._mav.parse_buffer(data) or []
+            except mavlink.MAVError:
+                messages = []
+                with self._lock:
+                    self._ignored += 1
+            for message in messages:
+                if not self._accept(message):
+                    with self._lock:
+                        self._ignored += 1
+                    continue
+                with self._lock:
+                    self._peer = address
+                self._handle(message)
+
+    def _accept(self, message: mavlink.MAVLink_message) -> bool:
+        """Drop corrupted packets, other systems, and repeated or older sequence numbers."""
+        if isinstance(message, mavlink.MAVLink_bad_data):
+            return False
+        system, component = message.get_srcSystem(), message.get_srcComponent()
+        if self._target is None:
+            if not (
+                message.get_type() == "HEARTBEAT"
+                and message.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+            ):
+                return False
+            self._target = system
+        if system != self._target:
+            return False
+        seq, last = message.get_seq(), self._last_seq.get((system, component))
+        if last is not None and not 0 < (seq - last) % 256 < _SEQUENCE_WINDOW:
+            return False
+        self._last_seq[(system, component)] = seq
+        return True
+
+    def _fresh_stamp(self, kind: str, stamp_ms: int) -> bool:
+        """False for telemetry older than (or as old as) the last of its kind."""
+        last = self._last_stamp_ms.get(kind)
+        if last is not None and 0 <= last - stamp_ms < _STALE_TIME_WINDOW_MS:
+            return False
+        self._last_stamp_ms[kind] = stamp_ms
+        return True
+
+    def _handle(self, message: mavlink.MAVLink_message) -> None:
+        kind, now = message.get_type(), time.monotonic()
+        stamp = getattr(message, "time_boot_ms", None)
+        if stamp is not None and not self._fresh_stamp(kind, stamp):
+            with self._lock:
+                self._ignored += 1
+            return
+        with self._lock:
+            if kind == "HEARTBEAT" and message.get_srcComponent() == _AUTOPILOT_COMPONENT:
+                self._heartbeat_s = now
+                self._armed = bool(message.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                self._custom_mode = message.custom_mode
+            elif kind == "LOCAL_POSITION_NED":
+                position = frames.enu_ned([message.x, message.y, message.z])
+                velocity = frames.enu_ned([message.vx, message.vy, message.vz])
+                self._local = (position, velocity, now)
+            elif kind == "ATTITUDE":
+                attitude = frames.euler_enu_ned(message.roll, message.pitch, message.yaw)
+                self._attitude = (np.array(attitude), now)
+            elif kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+                _, pitch, yaw = frames.euler_from_quaternion(message.q)
+                self._gimbal = (np.array(frames.gimbal_mavlink(pitch, yaw)), now)
+            elif kind == "EXTENDED_SYS_STATE":
+                self._landed_state = message.landed_state
+            elif kind == "COMMAND_ACK":
+                self._ack_results[message.command] = message.result
+                self._acks.notify_all()
+
+    def _stream_setpoint(self, dt: float) -> None:
+        """One SET_ATTITUDE_TARGET and one GIMBAL_MANAGER_SET_PITCHYAW from the latest input."""
+        telemetry = self.telemetry()
+        status = self.status()
+        with self._lock:
+            if not self._streaming or telemetry is None:
+                return
+            u = self._input if (status.in_control and self._input is not None) else np.zeros(6)
+            yaw = float(telemetry.attitude[2])
+            error = frames.wrap_angle(self._yaw_setpoint + u[U_YAW_RATE] * dt - yaw)
+            lead = self.config.yaw_lead_max_rad
+            self._yaw_setpoint = yaw + float(np.clip(error, -lead, lead))
+            yaw_setpoint = self._yaw_setpoint
+        roll_cmd, pitch_cmd = float(u[U_ROLL]), float(u[U_PITCH])
+        thrust_map = self.config.thrust
+        if self.config.flavor.thrust_is_climb_rate:
+            thrust = thrust_map.ardupilot_thrust(float(u[U_VZ]))
+        else:
+            roll, pitch = float(telemetry.attitude[0]), float(telemetry.attitude[1])
+            vz = float(telemetry.velocity[2])
+            thrust = thrust_map.px4_thrust(float(u[U_VZ]), vz, roll, pitch)
+        body_rates = frames.flu_frd([0.0, 0.0, float(u[U_YAW_RATE])])
+        q = frames.attitude_quaternion_ned(roll_cmd, pitch_cmd, yaw_setpoint)
+        target = self._target or 0
+        ignore = (
+            mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+            | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+        )
+        self._write(self._mav.set_attitude_target_encode(
+            int(time.monotonic() * 1000) & 0xFFFFFFFF, target, _AUTOPILOT_COMPONENT, ignore,
+            q.tolist(), 0.0, 0.0, float(body_rates[2]), thrust,
+        ))
+        pitch_rate, yaw_rate = frames.gimbal_mavlink(
+            float(u[U_GIMBAL_PITCH_RATE]), float(u[U_GIMBAL_YAW_RATE])
+        )
+        self._write(self._mav.gimbal_manager_set_pitchyaw_encode(
+            target, _AUTOPILOT_COMPONENT, mavlink.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
+            self.config.gimbal_device_id, math.nan, math.nan, pitch_rate, yaw_rate,
+        ))
+

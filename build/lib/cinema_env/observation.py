@@ -1,0 +1,268 @@
+"""The per-drone observation: one documented float32 layout shared by sim and hardware.
+
+Everything a policy may know arrives here (ARCHITECTURE.md): the drone's own state, each
+subject's Kalman estimate, the rail near the drone (including its fixed-size solver
+representation, so a live rail edit reaches every policy), the framing targets and the other
+drones' positions. Frames: world ENU, metres, seconds, radians; "rel" means minus the drone's
+own position (still world axes); pixels as in `cinema_env.camera`.
+
+Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
+
+    position (3) | velocity (3) | attitude: roll, pitch, yaw (3) | gimbal: pitch, yaw (2)
+    subjects (K x 6): estimated position rel, estimated velocity
+    rail_progress theta* (1) | rail_length L (1) | rail_closest rel (3) | rail_tangent (3)
+    rail_lookahead rel at theta* + LOOKAHEAD_M (3 x 3) | beta (1) | time_remaining_s (1)
+    rail_contour_error (1) | rail_params (RAIL_PARAM_SIZE)
+    framing (K x 5): [u px, v px, distance m, image weight, distance weight] per subject
+    others (M-1 x 3): other drones' positions rel, in drone-index order skipping self
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import gymnasium
+import numpy as np
+
+from cinema_env.costs import TARGET_SIZE
+from cinema_env.model import STATE_DIM
+from cinema_env.rails import RAIL_PARAM_SIZE, VirtualRail
+
+LOOKAHEAD_M = (1.0, 2.0, 4.0)
+"""Distances ahead of theta* (m) at which the rail is sampled for the observation."""
+RAIL_WINDOW_BEHIND_M = 1.0
+RAIL_WINDOW_AHEAD_M = 5.0
+"""Window of rail (m around theta*) packed into `rail_params`; a horizon must stay inside."""
+THETA_SEARCH_WINDOW_M = 1.5
+"""theta* is searched within this distance (m) of its previous value, so that a rail passing
+near itself does not make the progress jump (the env and the hardware observer alike)."""
+OBSERVATION_BOUND = 1.0e4
+"""Every entry lies within +-this (m, m/s, rad, px, weights); finite so that checkers and
+learners get a proper Box. Values are never clipped: a set far beyond 10 km is not supported."""
+
+
+def agent_name(index: int) -> str:
+    """The agent name of drone `index`: ``drone_<index>``."""
+    return f"drone_{index}"
+
+
+def agent_names(n_drones: int) -> list[str]:
+    """`drone_0 … drone_{n-1}`."""
+    return [agent_name(i) for i in range(n_drones)]
+
+
+def agent_index(agent: str) -> int:
+    """Drone index of an agent name ``drone_<i>``."""
+    prefix, _, number = agent.rpartition("_")
+    if prefix != "drone" or not number.isdigit():
+        raise ValueError(f"agent names are 'drone_<index>', got {agent!r}")
+    return int(number)
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Named slices of the observation vector for `n_subjects` subjects and `n_drones` drones."""
+
+    n_subjects: int
+    n_drones: int
+
+    @property
+    def fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """(name, shape) of every field, in order."""
+        k, m = self.n_subjects, self.n_drones
+        return (
+            ("position", (3,)),
+            ("velocity", (3,)),
+            ("attitude", (3,)),
+            ("gimbal", (2,)),
+            ("subjects", (k, 6)),
+            ("rail_progress", (1,)),
+            ("rail_length", (1,)),
+            ("rail_closest", (3,)),
+            ("rail_tangent", (3,)),
+            ("rail_lookahead", (len(LOOKAHEAD_M), 3)),
+            ("beta", (1,)),
+            ("time_remaining_s", (1,)),
+            ("rail_contour_error", (1,)),
+            ("rail_params", (RAIL_PARAM_SIZE,)),
+            ("framing", (k, TARGET_SIZE)),
+            ("others", (m - 1, 3)),
+        )
+
+    @functools.cached_property
+    def slices(self) -> dict[str, slice]:
+        """Field name -> slice into the flat vector."""
+        result, start = {}, 0
+        for name, shape in self.fields:
+            size = int(np.prod(shape))
+            result[name] = slice(start, start + size)
+            start += size
+        return result
+
+    @functools.cached_property
+    def size(self) -> int:
+        """Length of the flat observation vector."""
+        return sum(int(np.prod(shape)) for _, shape in self.fields)
+
+    @functools.cached_property
+    def relative_axis(self) -> np.ndarray:
+        """(size,) ints: for each entry that holds a world position's axis made relative to
+        the drone ("rel" fields: subjects' positions, rail_closest, rail_lookahead, others),
+        that axis (0, 1, 2); -1 for every other entry."""
+        axis = np.full(self.size, -1)
+        s = self.slices
+        relative = {
+            "subjects": 6, "rail_closest": 3, "rail_lookahead": 3, "others": 3,
+        }
+        for name, stride in relative.items():
+            start, stop = s[name].start, s[name].stop
+            for a in range(3):
+                axis[start + a : stop : stride] = a
+        return axis
+
+    @functools.cached_property
+    def relative_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The entries of `relative_axis` 0, 1 and 2, as three index arrays."""
+        axis = self.relative_axis
+        return tuple(np.flatnonzero(axis == a) for a in range(3))  # type: ignore[return-value]
+
+    def space(self) -> gymnasium.spaces.Box:
+        """The float32 observation space, bounded by +-OBSERVATION_BOUND in every entry."""
+        return gymnasium.spaces.Box(
+            -OBSERVATION_BOUND, OBSERVATION_BOUND, shape=(self.size,), dtype=np.float32
+        )
+
+    def split(self, observation: np.ndarray) -> dict[str, np.ndarray]:
+        """Each field of one observation, reshaped to its documented shape (float64 views)."""
+        obs = np.asarray(observation, dtype=float)
+        slices = self.slices
+        return {name: obs[slices[name]].reshape(shape) for name, shape in self.fields}
+
+
+def framing_row(targets: np.ndarray) -> list[float]:
+    """A drone's framing targets (TARGET_SIZE, K) as the observation's framing field holds
+    them: subject by subject."""
+    return targets.T.ravel().tolist()
+
+
+def model_state(fields: dict[str, np.ndarray]) -> np.ndarray:
+    """The model's state x (10,) from split observation fields (vz is not part of it)."""
+    x = np.empty(STATE_DIM)
+    x[0:3] = fields["position"]
+    x[3:5] = fields["velocity"][:2]
+    x[5:8] = fields["attitude"]
+    x[8:10] = fields["gimbal"]
+    return x
+
+
+@dataclass
+class DroneView:
+    """What one drone's observation is built from (all world ENU, SI units)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    attitude: np.ndarray
+    gimbal: np.ndarray
+    rail: VirtualRail
+    rail_progress: float
+    beta: float
+    targets: np.ndarray
+    """(TARGET_SIZE, K) framing targets, `cinema_env.costs.targets_array`."""
+
+
+def build_observation(
+    layout: ObservationLayout,
+    drone: DroneView,
+    subject_estimates: np.ndarray,
+    other_positions: np.ndarray,
+    time_remaining_s: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Fill one drone's float32 observation (layout.size,).
+
+    `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
+    `other_positions` (M-1, 3) other drones' positions (world).
+    """
+    others = np.asarray(other_positions, dtype=float).reshape(1, -1, 3)
+    row = build_observations(layout, [drone], subject_estimates, others, time_remaining_s)[0]
+    if out is None:
+        return row
+    out[:] = row
+    return out
+
+
+def build_observations(
+    layout: ObservationLayout,
+    drones: Sequence[DroneView],
+    subject_estimates: np.ndarray,
+    other_positions: np.ndarray,
+    time_remaining_s: float,
+) -> np.ndarray:
+    """Every drone's float32 observation at once, (N, layout.size) for N views.
+
+    `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
+    `other_positions` (N, M-1, 3): for each view, the other drones' positions (world).
+    """
+    own = np.array(
+        [np.concatenate([d.position, d.velocity, d.attitude, d.gimbal]) for d in drones],
+        dtype=float,
+    ).reshape(len(drones), -1)
+    return observation_rows(
+        layout, own, [d.rail for d in drones], [d.rail_progress for d in drones],
+        [d.beta for d in drones], [framing_row(d.targets) for d in drones],
+        subject_estimates,
+        other_positions, time_remaining_s,
+    )
+
+
+def observation_rows(
+    layout: ObservationLayout,
+    own: np.ndarray,
+    rails: Sequence[VirtualRail],
+    rail_progress: Sequence[float],
+    betas: Sequence[float],
+    framing_rows: Sequence[Sequence[float]],
+    subject_estimates: np.ndarray,
+    other_positions: np.ndarray,
+    time_remaining_s: float,
+) -> np.ndarray:
+    """`build_observations` from arrays: (N, layout.size) float32 for N drones.
+
+    `own` (N, 11): position, velocity, attitude, gimbal of each drone (world; the layout's
+    leading fields, in its order);
+    per drone its rail, theta* (m), beta and framing field (TARGET_SIZE K,): its
+    (TARGET_SIZE, K) targets subject by subject;
+    `subject_estimates` (K, 6) and `other_positions` (N, M-1, 3) as in `build_observations`.
+    """
+    n = len(rails)
+    slices = layout.slices
+    obs = np.empty((n, layout.size))
+    # Field blocks for all drones at once; the rail and framing block (contiguous from
+    # rail_progress to framing) row by row in plain floats. Then the "rel" entries are
+    # shifted by the drone's position in one product.
+    obs[:, slices["position"].start : slices["gimbal"].stop] = own
+    obs[:, slices["subjects"]] = np.asarray(subject_estimates, dtype=float).ravel()
+    obs[:, slices["rail_progress"].start : slices["framing"].stop] = [
+        [
+            theta, rail.length, *rail.frame(theta, LOOKAHEAD_M), beta, time_remaining_s, 0.0,
+            *rail.solver_parameters(theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M).tolist(),
+            *framing,
+        ]
+        for rail, theta, beta, framing in zip(
+            rails, rail_progress, betas, framing_rows, strict=True
+        )
+    ]
+    obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
+    # Element-wise, in a fixed order (no BLAS or einsum sums whose order depends on the
+    # machine), as step_kernel.c does it; a zero position is subtracted as +0.
+    positions = obs[:, slices["position"]] + 0.0
+    for axis, columns in enumerate(layout.relative_columns):
+        obs[:, columns] -= positions[:, axis : axis + 1]
+    closest = obs[:, slices["rail_closest"]]
+    obs[:, slices["rail_contour_error"].start] = np.sqrt(
+        (closest[:, 0] * closest[:, 0] + closest[:, 2] * closest[:, 2])
+        + closest[:, 1] * closest[:, 1]
+    )
+    return obs.astype(np.float32)

@@ -1,0 +1,150 @@
+"""Closed-loop MPCC benchmark in the PyBullet env: solve times, safety and shot quality.
+
+For each number of drones (the first d drones of the library shot ``four_drones``: two actors
+walking side by side, pairs of rails that cross and force avoidance, N = 20) and each solver,
+the env runs `steps` control steps under `MPCCPolicy`. Reported per run:
+solve_ms_* over every drone solve (median, p95, max), step_ms_median for one whole control
+step of Algorithm 2 (all drones planning in sequence), collisions (steps with a physical
+contact), min_separation_m between drone centres, framing_error_px_median over framed
+subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of the env's cost
+total) and fallbacks (drone steps that did not apply a fresh plan).
+
+``--cooperation priority`` replaces Algorithm 2's sequential consensus by priority planning
+(drone i avoids and looks around only drones 0..i-1; paper Fig. 4), for comparison.
+The command line is ``cinema bench-mpcc`` (`scenarios.bench_mpcc`); with ``--json`` it prints
+``{"results": [...]}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from cinema_env.env import CinemaParallelEnv
+from cinema_env.scene import Scenario
+from controllers.mpcc import MPCCPolicy
+from controllers.names import SOLVER_NAMES, Cooperation, SolverName
+from scenarios.loader import load
+
+BENCHMARK_SCENARIO = "four_drones"
+
+
+def benchmark_scenario(n_drones: int) -> Scenario:
+    """The first `n_drones` drones of the benchmark shot (2 subjects)."""
+    scenario = load(BENCHMARK_SCENARIO)
+    if not 1 <= n_drones <= len(scenario.drones):
+        raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
+    events = tuple(e for e in scenario.events if e.drone < n_drones)
+    return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
+
+
+def run_one(
+    n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1,
+    cooperation: Cooperation = "sequential",
+) -> dict[str, Any]:
+    """One closed-loop run; the solver is built (or taken from the cache) before timing."""
+    scenario = benchmark_scenario(n_drones)
+    policy = MPCCPolicy(
+        scenario, solver=solver, horizon=20, rti_steps=rti_steps, cooperation=cooperation
+    )
+    env = CinemaParallelEnv(scenario)
+    observations, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    solve_ms, step_ms, framing, contour = [], [], [], []
+    collisions, fallbacks, cost = 0, 0, 0.0
+    min_separation = np.inf
+    for _ in range(steps):
+        start = time.perf_counter()
+        actions = policy.act(observations)
+        step_ms.append(1e3 * (time.perf_counter() - start))
+        for stats in policy.last_stats.values():
+            solve_ms.append(1e3 * stats.solve_time_s)
+            fallbacks += stats.fallback != "none"
+        observations, _, terminations, truncations, infos = env.step(actions)
+        positions = np.array([info["true_state"][:3] for info in infos.values()])
+        for i in range(len(positions)):
+            for j in range(i + 1, len(positions)):
+                min_separation = min(min_separation, np.linalg.norm(positions[i] - positions[j]))
+        collisions += any(info["collisions"] for info in infos.values())
+        for info in infos.values():
+            cost += info["costs"]["total"]
+            metrics = info["metrics"]
+            framing.extend(np.asarray(metrics["framing_error_px"])[metrics["framed"]].tolist())
+            contour.append(info["metrics"]["contour_error_m"])
+        if any(terminations.values()) or any(truncations.values()):
+            break
+    env.close()
+    return {
+        "drones": n_drones,
+        "solver": solver,
+        "rti_steps": rti_steps if solver == "rti" else None,
+        "cooperation": cooperation,
+        "steps": len(step_ms),
+        "solve_ms_median": float(np.median(solve_ms)),
+        "solve_ms_p95": float(np.percentile(solve_ms, 95)),
+        "solve_ms_max": float(np.max(solve_ms)),
+        "step_ms_median": float(np.median(step_ms)),
+        "collisions": int(collisions),
+        "min_separation_m": float(min_separation) if n_drones > 1 else None,
+        "framing_error_px_median": float(np.median(framing)) if framing else None,
+        "contour_error_m_rms": float(np.sqrt(np.mean(np.square(contour)))),
+        "closed_loop_cost": float(cost),
+        "fallbacks": int(fallbacks),
+    }
+
+
+def run_benchmark(
+    drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
+    steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
+    progress: bool = False,
+) -> dict[str, list[dict[str, Any]]]:
+    """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s).
+    `progress` draws a bar on stderr, one tick per run."""
+    runs = [(d, s) for d in drones for s in solvers]
+    results = []
+    for d, s in tqdm(runs, desc="bench-mpcc", unit="run", disable=not progress):
+        results.append(run_one(d, s, steps, 0, rti_steps, cooperation))
+    return {"results": results}
+
+
+def plot_timings(results: list[dict[str, Any]], path: Path) -> None:
+    """Solve time per drone (median, p95 whiskers) and planning time per control step against
+    the number of drones, one line per solver, log scale (as the paper's Fig. 7)."""
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (solve_axis, step_axis) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for solver in dict.fromkeys(r["solver"] for r in results):
+        rows = sorted((r for r in results if r["solver"] == solver), key=lambda r: r["drones"])
+        drones = [r["drones"] for r in rows]
+        median = np.array([r["solve_ms_median"] for r in rows])
+        p95 = np.array([r["solve_ms_p95"] for r in rows])
+        solve_axis.errorbar(drones, median, yerr=[np.zeros_like(median), p95 - median],
+                            marker="o", capsize=3, label=solver)
+        step_axis.plot(drones, [r["step_ms_median"] for r in rows], marker="o", label=solver)
+    counts = sorted({r["drones"] for r in results})
+    for axis, title in ((solve_axis, "solve per drone (median, p95)"),
+                        (step_axis, "Algorithm 2 step, all drones (median)")):
+        axis.set_yscale("log")
+        axis.set_xticks(counts)
+        axis.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        axis.set_xlabel("drones")
+        axis.set_ylabel("ms")
+        axis.set_title(title)
+        axis.grid(True, which="both", alpha=0.3)
+        axis.legend()
+    step_axis.axhline(1e3 / 30, color="grey", linestyle="--", linewidth=1)
+    step_axis.annotate("30 Hz control period", (1, 1e3 / 30), fontsize=8, color="grey",
+                       xytext=(0, 3), textcoords="offset points")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)

@@ -1,0 +1,329 @@
+"""The paper's MPCC (eq. 8) as a policy, with Algorithm 2 for several drones.
+
+Each control step every drone builds its parameter vector from its own observation only
+(`cinema_env.observation`): its state, the subjects' Kalman estimates (constant-velocity
+prediction over the horizon), the local rail vector, beta, the framing targets and the other
+drones' latest plans. The solver is built once per configuration (subjects, other drones,
+horizon, step, solver; `SOLVER_CACHE` counts builds): rails, framing, beta and weights are
+parameters, so live changes never rebuild it.
+
+Warm start: the previous solution shifted by one control period (``1/control_hz``; the
+planning step ``dt_s`` is at least that long and stages are interpolated), with its
+multipliers. Theta is the drone's own state: it starts at the observation's theta* and then
+follows the shifted plan; it is re-synchronised to theta* when the rail changed (the rail
+vector no longer describes the old curve at theta) or theta drifted more than
+``resync_distance_m`` from theta*, and it is always kept inside the observation's rail window.
+
+Several drones (Algorithm 2): in ``"sequential"`` mode drones plan one after another each step;
+drone i puts an ellipsoid constraint and the mutual-visibility cost on every other drone, at
+their latest plans (re-planned this step, else last step's plan shifted, else the constant
+position from the observation's ``others`` field). In ``"priority"`` mode drone i only knows
+drones of higher priority (lower index).
+
+Never dies in the loop: a failed solve or a slack above ``slack_tolerance`` falls back to the
+shifted previous plan, or, without one, to `brake_action`. `last_stats` reports each step;
+`fallback_counts` counts them; ``alarm`` rises after ``alarm_after`` fallbacks in a row or a
+slack above ``alarm_slack``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
+from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
+from cinema_env.model import (
+    DEFAULT_PARAMS,
+    INPUT_DIM,
+    PX,
+    PZ,
+    YAW,
+    QuadrotorParams,
+)
+from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
+from cinema_env.rails import local_rail
+from cinema_env.scene import Scenario
+from controllers.base import Fallback, PolicyStats, brake_action
+from controllers.mpcc_problem import (
+    N_CONTROLS,
+    THETA,
+    MPCCProblem,
+    ProblemConfig,
+    augmented_step,
+)
+from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
+from controllers.names import Cooperation
+
+_NLP_SLACK_FLOOR = 0.1
+"""Interior-point NLP solvers (fatrop especially) fail often from slacks exactly at their
+bound: their warm-start slacks are raised to at least this."""
+_RAIL_CHANGE_M = 0.05
+"""A rail vector whose curve moved more than this at the drone's theta is a new rail (m);
+re-fits of the same rail in a shifted window agree far better."""
+
+class SolverCache:
+    """Built problems and solvers by (configuration, solver name); counts builds."""
+
+    def __init__(self) -> None:
+        self._solvers: dict[tuple[ProblemConfig, SolverName], Solver] = {}
+        self.builds = 0
+
+    def get(self, config: ProblemConfig, name: SolverName) -> Solver:
+        key = (config, name)
+        solver = self._solvers.get(key)
+        if solver is None:
+            solver = build_solver(MPCCProblem(config, gap_sign(name)), name)
+            self._solvers[key] = solver
+            self.builds += 1
+        return solver
+
+SOLVER_CACHE = SolverCache()
+"""Shared by all policies of the process: a configuration is built once."""
+
+@dataclass
+class _DroneMemory:
+    """What one drone carries from step to step."""
+
+    plan: np.ndarray | None = None
+    """Latest plan w, shifted to the current step (None: no usable plan)."""
+    lam_w: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+    plan_age: int = 0
+    """Control steps since the plan was solved."""
+    rail: np.ndarray | None = None
+    streak: int = 0
+    """Fallbacks in a row."""
+    fail_next: int = 0
+    """Injected failures still to come."""
+    counts: dict[str, int] = field(
+        default_factory=lambda: {"none": 0, "shifted": 0, "hover": 0}
+    )
+
+class MPCCPolicy:
+    """Model predictive contouring control of every drone of a scenario (Algorithm 2).
+
+    `dt_s` is the planning step (s); the env's control period ``1 / scenario.control_hz``
+    must not be longer. `rail_speed_m_s` bounds theta_dot (m/s), by default +-max horizontal
+    speed (a negative lower bound lets framing pull the drone back along its rail). A shifted
+    plan serves as fallback for at most `max_shifted_steps` control steps (it goes stale as
+    the plant departs from it), then the drone brakes to a hover. The RTI takes `rti_steps`
+    Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from). One
+    step is the real-time iteration proper; in the four-drone benchmark it flies with no
+    collision and a lower closed-loop cost than two (a crash seen with one step came from the
+    simulator's yaw mixing, since fixed).
+    """
+
+    def __init__(
+        self, scenario: Scenario, *, horizon: int = 20, dt_s: float = 0.1,
+        solver: SolverName = "rti", weights: CostWeights = DEFAULT_WEIGHTS,
+        cooperation: Cooperation = "sequential", intrinsics: Intrinsics = BEBOP2_INTRINSICS,
+        params: QuadrotorParams = DEFAULT_PARAMS, rail_speed_m_s: tuple[float, float] | None = None,
+        slack_tolerance: float = 0.3, alarm_slack: float = 0.6, alarm_after: int = 5,
+        resync_distance_m: float = 1.0, max_shifted_steps: int = 5, rti_steps: int = 1,
+        rti_cold_steps: int = 10,
+        cache: SolverCache = SOLVER_CACHE,
+    ) -> None:
+        control_period = 1.0 / scenario.control_hz
+        if dt_s < control_period - 1e-9:
+            raise ValueError(f"dt_s = {dt_s} s is shorter than the control period {control_period}")
+        if cooperation not in ("sequential", "priority"):
+            raise ValueError(f"cooperation must be 'sequential' or 'priority', got {cooperation!r}")
+        self.n_drones, self.n_subjects = len(scenario.drones), len(scenario.actors)
+        self.layout = ObservationLayout(self.n_subjects, self.n_drones)
+        self.horizon, self.dt_s, self.solver_name = horizon, dt_s, solver
+        self.weights = weights
+        self.cooperation = cooperation
+        self.intrinsics, self.params = intrinsics, params
+        v = params.max_horizontal_speed_m_s
+        self.rail_speed_m_s = (-v, v) if rail_speed_m_s is None else rail_speed_m_s
+        self.slack_tolerance, self.alarm_slack, self.alarm_after = (
+            slack_tolerance, alarm_slack, alarm_after,
+        )
+        self.resync_distance_m = resync_distance_m
+        self.max_shifted_steps = max_shifted_steps
+        self.rti_steps, self.rti_cold_steps = rti_steps, rti_cold_steps
+        self.control_period_s = control_period
+        self.shift_fraction = control_period / dt_s
+        self._cache = cache
+        self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
+        self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        self.last_stats: dict[str, PolicyStats] = {}
+
+    def _config(self, drone: int) -> ProblemConfig:
+        others = self.n_drones - 1 if self.cooperation == "sequential" else drone
+        return ProblemConfig(
+            self.n_subjects, others, self.horizon, self.dt_s, self.control_period_s,
+            self.intrinsics, self.params,
+        )
+
+    @property
+    def solver_builds(self) -> int:
+        """Solvers built so far by this policy's cache (all policies sharing it)."""
+        return self._cache.builds
+
+    @property
+    def fallback_counts(self) -> dict[str, dict[str, int]]:
+        """Per agent: how many steps used each of "none", "shifted", "hover"."""
+        return {agent_name(i): dict(m.counts) for i, m in enumerate(self._memory)}
+
+    def plans(self) -> dict[str, np.ndarray]:
+        """Each drone's latest planned positions (N+1, 3), world ENU, at t + k dt_s."""
+        result = {}
+        for i, memory in enumerate(self._memory):
+            if memory.plan is not None:
+                problem = self._solvers[i].problem
+                result[agent_name(i)] = memory.plan[problem.state_index[:, PX : PZ + 1]]
+        return result
+
+    def inject_failure(self, agent: str, steps: int = 1) -> None:
+        """Make the next `steps` solves of `agent` fail: their parameters carry NaN, so the
+        solver itself fails (the real code path) and the fallback logic runs."""
+        self._memory[agent_index(agent)].fail_next += steps
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget plans, theta and statistics (the built solvers stay)."""
+        self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        self.last_stats = {}
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        fields = {agent_index(a): self.layout.split(obs) for a, obs in observations.items()}
+        for i, memory in enumerate(self._memory):
+            if memory.plan is not None:
+                memory.plan = self._shift(i, memory.plan)
+                memory.plan_age += 1
+        actions, stats = {}, {}
+        weights = self.weights.vector()
+        for i in sorted(fields):
+            action, stats[agent_name(i)] = self._act_one(i, fields[i], weights)
+            actions[agent_name(i)] = action.astype(np.float32)
+        self.last_stats = stats
+        return actions
+
+    def _shift(self, drone: int, w: np.ndarray) -> np.ndarray:
+        """A plan moved forward by one control period: stages interpolated at k + fraction,
+        the stage after the last one simulated with the last input held."""
+        problem = self._solvers[drone].problem
+        z, v = w[problem.state_index], w[problem.input_index]
+        z_ext = np.vstack([z, augmented_step(z[-1], v[-1], self.dt_s, self.params)])
+        v_ext = np.vstack([v, v[-1]])
+        s = self.shift_fraction
+        shifted = np.empty_like(w)
+        shifted[problem.state_index] = (1 - s) * z_ext[:-1] + s * z_ext[1:]
+        shifted[problem.input_index] = (1 - s) * v_ext[:-1] + s * v_ext[1:]
+        return shifted
+
+    def _others(self, drone: int, fields: dict[str, np.ndarray]) -> np.ndarray:
+        """(N+1, J, 3) other drones' positions per stage, in the observation's order."""
+        n = self.horizon
+        own = fields["position"]
+        known = range(self.n_drones) if self.cooperation == "sequential" else range(drone)
+        columns = []
+        for row, j in enumerate(k for k in range(self.n_drones) if k != drone):
+            if j not in known:
+                continue
+            memory = self._memory[j]
+            if memory.plan is not None:
+                problem = self._solvers[j].problem
+                columns.append(memory.plan[problem.state_index[:, PX : PZ + 1]])
+            else:
+                columns.append(np.tile(own + fields["others"][row], (n + 1, 1)))
+        if not columns:
+            return np.zeros((n + 1, 0, 3))
+        return np.stack(columns, axis=1)
+
+    def _theta0(self, memory: _DroneMemory, problem: MPCCProblem, rail: np.ndarray,
+                theta_star: float) -> float:
+        """The drone's own theta at this step, re-synchronised to theta* when needed."""
+        theta = theta_star
+        if memory.plan is not None and memory.rail is not None:
+            planned = float(memory.plan[problem.state_index[0, THETA]])
+            old_point, _ = local_rail(memory.rail, planned)
+            new_point, _ = local_rail(rail, planned)
+            same_rail = (
+                abs(rail[2] - memory.rail[2]) < 1e-6
+                and np.linalg.norm(old_point - new_point) < _RAIL_CHANGE_M
+            )
+            if same_rail and abs(planned - theta_star) <= self.resync_distance_m:
+                theta = planned
+        lo, hi = max(0.0, rail[0] - rail[1]), min(rail[2], rail[0] + rail[1])
+        return float(np.clip(theta, lo, hi))
+
+    def _act_one(
+        self, drone: int, fields: dict[str, np.ndarray], weights: np.ndarray
+    ) -> tuple[np.ndarray, PolicyStats]:
+        memory = self._memory[drone]
+        solver = self._solvers[drone]
+        problem = solver.problem
+        x0 = model_state(fields)
+        if memory.plan is not None:  # observed yaw wraps at +-pi; the planned yaw does not
+            planned_yaw = memory.plan[problem.state_index[0, YAW]]
+            x0[YAW] = planned_yaw + (x0[YAW] - planned_yaw + np.pi) % (2 * np.pi) - np.pi
+        rail = fields["rail_params"].copy()
+        theta0 = self._theta0(memory, problem, rail, float(fields["rail_progress"][0]))
+        subjects = fields["subjects"].copy()
+        subjects[:, 0:3] += fields["position"]
+        p = problem.layout.pack(
+            x0, theta0, subjects, rail, fields["framing"], weights,
+            float(fields["beta"][0]), self._others(drone, fields),
+        )
+        if memory.fail_next > 0:
+            memory.fail_next -= 1
+            p[problem.layout.slices["x0"]] = np.nan
+        lbw, ubw = problem.bounds(x0, rail, self.rail_speed_m_s)
+        cold = memory.plan is None
+        guess = self._guess(memory, problem, x0, theta0)
+        guess = np.clip(guess, lbw, ubw)
+        lam_w = np.zeros(problem.n_w) if cold or memory.lam_w is None else memory.lam_w
+        lam_g = np.zeros(problem.g.shape[0]) if cold or memory.lam_g is None else memory.lam_g
+        start = time.perf_counter()
+        result = solver.solve(
+            guess, lam_w, lam_g, p, lbw, ubw, self.rti_cold_steps if cold else self.rti_steps
+        )
+        solve_time = time.perf_counter() - start
+        slacks = problem.slack_values(result.w)
+        max_slack = float(np.max(slacks, initial=0.0)) if result.success else float("nan")
+        accepted = result.success and max_slack <= self.slack_tolerance
+        fallback: Fallback
+        if accepted:
+            memory.plan, memory.lam_w, memory.lam_g = result.w, result.lam_w, result.lam_g
+            memory.plan_age, memory.streak, memory.rail = 0, 0, rail
+            action = result.w[problem.input_index[0, :INPUT_DIM]]
+            fallback = "none"
+        else:
+            memory.streak += 1
+            if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
+                action = memory.plan[problem.input_index[0, :INPUT_DIM]]
+                fallback = "shifted"
+            else:
+                memory.plan = None
+                action = brake_action(x0[3:5], float(x0[YAW]), self.params)
+                fallback = "hover"
+        memory.counts[fallback] += 1
+        alarm = memory.streak >= self.alarm_after or (
+            result.success and max_slack > self.alarm_slack
+        )
+        stats = PolicyStats(
+            solve_time, result.status, max_slack, fallback, result.iterations, bool(alarm)
+        )
+        return np.clip(action, -1.0, 1.0), stats
+
+    def _guess(self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
+               theta0: float) -> np.ndarray:
+        """Shifted plan with its first state replaced by the measurement (theta trajectory
+        moved by the re-synchronisation), or a cold hover guess."""
+        z0 = np.append(x0, theta0)
+        slack_floor = 0.0 if self.solver_name == "rti" else _NLP_SLACK_FLOOR
+        if memory.plan is None:
+            guess = np.zeros(problem.n_w)
+            guess[problem.state_index] = z0
+        else:
+            guess = memory.plan.copy()
+            thetas = problem.state_index[:, THETA]
+            guess[thetas] += theta0 - guess[thetas[0]]
+            guess[problem.state_index[0]] = z0
+        slack_index = problem.input_index[:, N_CONTROLS:]
+        guess[slack_index] = np.maximum(guess[slack_index], slack_floor)
+        return guess

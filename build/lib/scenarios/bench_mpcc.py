@@ -1,0 +1,74 @@
+"""Benchmark the MPCC in closed loop: solve times, safety and shot quality per solver and team size.
+
+The runs are `controllers.benchmark_mpcc.run_benchmark`'s: the first 1-4 drones of the library
+shot ``four_drones``, each solver, ``--steps`` control steps each. Prints a table, or
+``{"results": [...]}`` with ``--json``; ``--plot`` also draws the solve and step times against
+the number of drones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from controllers.names import COOPERATION_MODES, SOLVER_NAMES
+from scenarios.cli_options import (
+    CommandError,
+    add_progress,
+    comma_list,
+    int_at_least,
+    progress_enabled,
+    require,
+)
+
+COLUMNS = ("drones", "solver", "solve_ms_median", "solve_ms_p95", "solve_ms_max",
+           "step_ms_median", "collisions", "min_separation_m", "framing_error_px_median",
+           "contour_error_m_rms", "closed_loop_cost", "fallbacks")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``cinema bench-mpcc``."""
+    positive = int_at_least(1)
+    parser.add_argument("--drones", type=comma_list(positive, what="an integer >= 1"),
+                        default=[1, 2, 3, 4], help="comma-separated team sizes")
+    parser.add_argument("--solvers", type=comma_list(str, choices=SOLVER_NAMES),
+                        default=list(SOLVER_NAMES),
+                        help=f"comma-separated, from {', '.join(SOLVER_NAMES)}")
+    parser.add_argument("--steps", type=positive, default=300, help="control steps per run")
+    parser.add_argument("--rti-steps", type=positive, default=1,
+                        help="Gauss-Newton steps per RTI")
+    parser.add_argument(
+        "--cooperation", choices=COOPERATION_MODES, default="sequential",
+        help="Algorithm 2 (every drone avoids all others) or priority planning (paper Fig. 4)",
+    )
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--plot", type=Path, help="also write a timing plot (PNG) here")
+    add_progress(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark and print it; 0 on success."""
+    if args.plot is not None:
+        require(("matplotlib",), "--plot")
+    from controllers.benchmark_mpcc import benchmark_scenario, plot_timings, run_benchmark
+
+    for n in args.drones:
+        try:
+            benchmark_scenario(n)
+        except ValueError as error:
+            raise CommandError(f"--drones: {error}") from None
+    report = run_benchmark(
+        args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation,
+        progress=progress_enabled(args),
+    )
+    if args.plot is not None:
+        plot_timings(report["results"], args.plot)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(" ".join(f"{c:>12.12}" for c in COLUMNS))
+    for row in report["results"]:
+        cells = [row[c] for c in COLUMNS]
+        print(" ".join(f"{c:>12.3f}" if isinstance(c, float) else f"{c!s:>12}" for c in cells))
+    return 0

@@ -1,0 +1,70 @@
+# Paper Fig. 8: a multi-view, multi-person shot on a film set. Two actors walk into a
+# roofless house through its south door, stop inside, and walk out again; a wide drone
+# south of the house and a door drone south-east of the door film them, and the subject
+# focus is changed mid-shot. As in the paper, the drones' speeds are driven by the
+# subjects' motion (beta = 0). Rails keep >= 1.5 m from the walls.
+name: house
+description: >-
+  Two drones, two actors walking into and out of a 6 x 5 m house through its door; the door
+  drone refocuses from the first to the second actor at 12 s and the wide drone switches to
+  a two-shot of the pair walking out in single file at 16 s.
+duration_s: 30.0
+control_hz: 30.0
+physics_hz: 240.0
+flight_volume: {min_corner: [-12.0, -15.0, 0.0], max_corner: [10.0, 8.0, 6.0]}
+sensor_noise: {actor_position_std_m: 0.02}
+obstacles:
+  - type: house
+    origin: [0.0, 0.0]        # walls span x in [-3, 3], y in [-2.5, 2.5]
+    size: [6.0, 5.0]
+    height_m: 2.6
+    door_side: south          # door centred at (0, -2.5), 1.2 m wide, 2.1 m high
+    door_width_m: 1.2
+    door_height_m: 2.1
+actors:
+  - name: lead
+    motion:
+      type: waypoints
+      # approach, through the door, wait inside, back out through the door, leave
+      waypoints: [[-5.0, -8.0], [0.0, -5.0], [0.0, -1.0], [1.2, 0.5],
+                  [0.0, -1.0], [0.0, -5.0], [3.0, -9.0]]
+      speeds_m_s: 1.0
+      pauses_s: [0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0]
+  - name: second
+    color: [0.25, 0.45, 0.85, 1.0]
+    motion:
+      type: waypoints
+      waypoints: [[-6.0, -7.0], [0.0, -5.0], [0.0, -1.0], [-1.2, 0.5],
+                  [0.0, -1.0], [0.0, -5.0], [-4.0, -8.0]]
+      speeds_m_s: 1.0
+      pauses_s: [0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]
+      start_time_s: 2.5
+drones:
+  - name: wide
+    yaw_deg: 53.0
+    gimbal_pitch_deg: 21.0
+    shot:
+      rail: [[-8.0, -12.0, 2.8], [-1.0, -12.5, 2.8], [6.0, -12.0, 2.8]]
+      beta: 0.0
+      framing:
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 9.0}
+  - name: door
+    yaw_deg: -158.0
+    gimbal_pitch_deg: 10.0
+    shot:
+      rail: [[6.2, -4.0, 2.8], [6.5, -6.0, 2.5], [7.0, -9.0, 2.2]]
+      beta: 0.0
+      framing:
+        - {subject: 0, pixel: [285.0, 200.0], distance_m: 6.5}
+events:
+  - type: framing_change      # refocus: the door drone follows the second actor in
+    time_s: 12.0
+    drone: 1
+    framing:
+      - {subject: 1, pixel: [571.0, 200.0], distance_m: 6.5}
+  - type: framing_change      # the wide drone frames both actors as they come out
+    time_s: 16.0              # in single file towards it: both near the image centre
+    drone: 0
+    framing:
+      - {subject: 0, pixel: [428.0, 250.0], distance_m: 7.0}
+      - {subject: 1, pixel: [428.0, 230.0], distance_m: 8.5}

@@ -1,0 +1,343 @@
+"""Load and validate scenario files (YAML) into `cinema_env.scene.Scenario`.
+
+`load("dolly")` reads the library file ``scenarios/library/dolly.yaml``; `load(path)` reads any
+file; `loads(text)` parses a string. Anything wrong raises one `ScenarioError` that lists every
+problem found as ``<file>: <field path>: <what is wrong>``, with field paths written as in the
+file (``drones[1].shot.rail``, ``actors[0].motion.speed_m_s``) and YAML syntax errors located
+by line. The format is documented in ``docs/scenarios.md``; the per-value checks live in
+`scenarios.schema`, the checks across the file here.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import math
+import os
+import types
+from collections.abc import Sequence
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Annotated, Any, Union, get_args, get_origin
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
+
+from cinema_env.model import DEFAULT_PARAMS
+from cinema_env.rails import RailError, VirtualRail
+from cinema_env.scene import (
+    BetaChange,
+    FlightVolume,
+    FramingChange,
+    FramingTarget,
+    RailChange,
+    RandomMotion,
+    Scenario,
+    Vec3,
+    WaypointMotion,
+    primitive_obstacles,
+)
+from scenarios.schema import ScenarioFile
+
+Problem = tuple[str, str]
+"""(field path or "line N", what is wrong)."""
+
+_DRONE_MARGIN_M = DEFAULT_PARAMS.bounding_radius_m
+"""A drone must start at least its bounding radius (m) away from every obstacle."""
+_EVENT_KEYS: dict[type, str] = {
+    RailChange: "rail_change", FramingChange: "framing_change", BetaChange: "beta_change",
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded: the file, and each bad field's path and problem."""
+
+    def __init__(self, source: str, problems: Sequence[Problem]) -> None:
+        self.source = source
+        """The file (or the ``source`` given to `loads`)."""
+        self.problems = tuple(problems)
+        """Every (field path, what is wrong) found; a YAML syntax error's path is "line N"."""
+        super().__init__(
+            "\n".join(f"{source}: {path}: {why}" if path else f"{source}: {why}"
+                      for path, why in self.problems)
+        )
+
+
+def names() -> list[str]:
+    """The library's scenario names, sorted (the stems of ``scenarios/library/*.yaml``)."""
+    return sorted(
+        entry.name.removesuffix(".yaml")
+        for entry in _library().iterdir()
+        if entry.name.endswith(".yaml")
+    )
+
+
+def load(name_or_path: str | os.PathLike[str]) -> Scenario:
+    """The scenario named `name_or_path` in the library, or the one in that file.
+
+    A string without a directory separator or a ``.yaml``/``.yml`` suffix is a library name;
+    anything else (including every `os.PathLike`) is a path.
+    """
+    if isinstance(name_or_path, str) and not _looks_like_path(name_or_path):
+        entry = _library() / f"{name_or_path}.yaml"
+        if not entry.is_file():
+            raise ScenarioError(
+                name_or_path, [("", f"no such library scenario; known: {', '.join(names())}")]
+            )
+        return loads(entry.read_text(encoding="utf-8"), source=f"scenarios/library/{entry.name}")
+    path = Path(name_or_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ScenarioError(str(path), [("", f"cannot read the file: {error.strerror}")]) from None
+    return loads(text, source=str(path))
+
+
+def loads(text: str, source: str = "<string>") -> Scenario:
+    """The scenario described by YAML `text`; `source` names it in error messages."""
+    data = _parse_yaml(text, source)
+    try:
+        parsed = ScenarioFile.model_validate(data)
+    except ValidationError as error:
+        raise ScenarioError(source, [_describe(e) for e in error.errors()]) from None
+    scenario = parsed.to_scene()
+    problems = _cross_check(scenario)
+    if problems:
+        raise ScenarioError(source, problems)
+    return scenario
+
+
+def _library() -> Traversable:
+    return importlib.resources.files("scenarios") / "library"
+
+
+def _looks_like_path(text: str) -> bool:
+    separators = {os.sep, "/"} | ({os.altsep} if os.altsep else set())
+    return any(s in text for s in separators) or text.endswith((".yaml", ".yml"))
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe YAML loader that rejects a key repeated in one mapping (PyYAML keeps the last)."""
+
+
+def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    mapping = loader.construct_mapping(node)
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                "while reading a mapping", node.start_mark, f"duplicate key {key!r}",
+                key_node.start_mark,
+            )
+        seen.add(key)
+    return mapping
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
+)
+
+
+def _parse_yaml(text: str, source: str) -> dict[str, Any]:
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark or error.context_mark
+        where = f"line {mark.line + 1}" if mark is not None else ""
+        column = f" (column {mark.column + 1})" if mark is not None else ""
+        problem = f"YAML syntax error: {error.problem}{column}"
+        raise ScenarioError(source, [(where, problem)]) from None
+    except yaml.YAMLError as error:
+        raise ScenarioError(source, [("", f"YAML error: {error}")]) from None
+    if not isinstance(data, dict):
+        kind = "an empty file" if data is None else f"a {type(data).__name__}"
+        raise ScenarioError(source, [("", f"expected a mapping of scenario keys, got {kind}")])
+    return data
+
+
+# --- pydantic errors, with paths as written in the file ---------------------------------------
+
+
+def _describe(error: ErrorDetails) -> Problem:
+    path, _ = _walk(error["loc"])
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        _, parent = _walk(error["loc"][:-1])
+        allowed = f"; allowed keys: {', '.join(parent.model_fields)}" if parent else ""
+        return path, f"unknown key{allowed}"
+    if kind == "missing":
+        return path, "missing required key"
+    if kind == "value_error":
+        return path, error["msg"].removeprefix("Value error, ")
+    if kind.startswith("union_tag"):
+        return path, error["msg"]
+    shown = repr(error["input"])
+    shown = shown if len(shown) <= 60 else shown[:57] + "..."
+    return path, f"{error['msg']} (got {shown})"
+
+
+def _walk(loc: tuple[int | str, ...]) -> tuple[str, type[BaseModel] | None]:
+    """The file's field path for a pydantic error location, and the model found there (if any).
+
+    Pydantic puts the ``type`` tag of a discriminated union in the location; the file has no
+    such level, so it is dropped.
+    """
+    node: Any = ScenarioFile
+    path = ""
+    for key in loc:
+        node = _strip_annotated(node)
+        members = _union_models(node)
+        if members and isinstance(key, str):
+            node = next((m for m in members if key in get_args(m.model_fields["type"].annotation)),
+                        None)
+            continue
+        if isinstance(key, int):
+            path += f"[{key}]"
+            args = get_args(node)
+            node = args[0] if get_origin(node) in (list, tuple) and args else None
+        else:
+            path += f".{key}" if path else key
+            is_model = isinstance(node, type) and issubclass(node, BaseModel)
+            field = node.model_fields.get(key) if is_model else None
+            node = _strip_optional(field.annotation) if field is not None else None
+    node = _strip_annotated(node)
+    model = node if isinstance(node, type) and issubclass(node, BaseModel) else None
+    return path, model
+
+
+def _union_models(node: Any) -> tuple[type[BaseModel], ...]:
+    if get_origin(node) not in (Union, types.UnionType):
+        return ()
+    members = get_args(node)
+    is_models = all(isinstance(m, type) and issubclass(m, BaseModel) for m in members)
+    return members if is_models else ()
+
+
+def _strip_annotated(annotation: Any) -> Any:
+    return get_args(annotation)[0] if get_origin(annotation) is Annotated else annotation
+
+
+def _strip_optional(annotation: Any) -> Any:
+    if get_origin(annotation) in (Union, types.UnionType):
+        rest = [a for a in get_args(annotation) if a is not type(None)]
+        if len(rest) == 1:
+            return rest[0]
+    return annotation
+
+
+# --- checks across the file ---------------------------------------------------------------
+
+
+def _cross_check(scenario: Scenario) -> list[Problem]:
+    """Every problem that involves more than one value of a parsed scenario."""
+    problems: list[Problem] = []
+    ratio = scenario.physics_hz / scenario.control_hz
+    if ratio < 1 or not math.isclose(ratio, round(ratio), abs_tol=1e-9):
+        problems.append((
+            "control_hz",
+            f"physics_hz / control_hz = {scenario.physics_hz:g} / {scenario.control_hz:g} = "
+            f"{ratio:g} must be a whole number of physics steps per control step",
+        ))
+    obstacles = primitive_obstacles(scenario.obstacles)
+    volume = scenario.flight_volume
+    n_actors, n_drones = len(scenario.actors), len(scenario.drones)
+    for i, drone in enumerate(scenario.drones):
+        where = f"drones[{i}].start_position"
+        start = np.asarray(drone.start_position)
+        on_rail = drone.start_position == drone.shot.rail_points[0]
+        note = " (the rail's first point)" if on_rail else ""
+        if not volume.contains(start):
+            problems.append((where, f"{drone.start_position}{note} {_outside(volume)}"))
+        for obstacle in obstacles:
+            if obstacle.contains(start, _DRONE_MARGIN_M):
+                problems.append((
+                    where,
+                    f"{drone.start_position}{note} is inside obstacle {obstacle.name!r} "
+                    f"(grown by the drone's {_DRONE_MARGIN_M} m radius)",
+                ))
+        problems += _rail_problems(f"drones[{i}].shot.rail", drone.shot.rail_points, volume)
+        problems += _framing_problems(f"drones[{i}].shot.framing", drone.shot.framing, n_actors)
+    for i, actor in enumerate(scenario.actors):
+        motion = actor.motion
+        where = f"actors[{i}].motion"
+        if isinstance(motion, WaypointMotion):
+            problems += _waypoint_problems(where, motion)
+            points = [(f"{where}.waypoints[{k}]", p) for k, p in enumerate(motion.waypoints)]
+        elif isinstance(motion, RandomMotion) and motion.start_xy is not None:
+            x, y = motion.start_xy
+            points = [(f"{where}.start_xy", (x, y, actor.height_m / 2))]
+        else:
+            points = []
+        for path, point in points:
+            for obstacle in obstacles:
+                if obstacle.contains(np.asarray(point), actor.radius_m):
+                    problems.append((path, f"{point} is inside obstacle {obstacle.name!r}"))
+    for k, event in enumerate(scenario.events):
+        where = f"events[{k}]"
+        if not 0 <= event.time_s <= scenario.duration_s:
+            problems.append((
+                f"{where}.time_s",
+                f"{_EVENT_KEYS[type(event)]} at {event.time_s:g} s is outside the shot "
+                f"[0, {scenario.duration_s:g}] s",
+            ))
+        if event.drone >= n_drones:
+            problems.append((
+                f"{where}.drone", f"drone index {event.drone} does not exist (drones: {n_drones})"
+            ))
+        if isinstance(event, RailChange):
+            problems += _rail_problems(f"{where}.rail", event.rail_points, volume)
+        elif isinstance(event, FramingChange):
+            problems += _framing_problems(f"{where}.framing", event.framing, n_actors)
+    return problems
+
+
+def _rail_problems(where: str, points: tuple[Vec3, ...], volume: FlightVolume) -> list[Problem]:
+    try:
+        VirtualRail(np.asarray(points, dtype=float))
+    except RailError as error:
+        return [(where, str(error))]
+    return [
+        (f"{where}[{k}]", f"rail point {p} {_outside(volume)}")
+        for k, p in enumerate(points)
+        if not volume.contains(np.asarray(p))
+    ]
+
+
+def _framing_problems(
+    where: str, framing: tuple[FramingTarget, ...], n_actors: int
+) -> list[Problem]:
+    return [
+        (f"{where}[{j}].subject",
+         f"subject index {target.subject} does not exist (actors: {n_actors})")
+        for j, target in enumerate(framing)
+        if target.subject >= n_actors
+    ]
+
+
+def _waypoint_problems(where: str, motion: WaypointMotion) -> list[Problem]:
+    problems: list[Problem] = []
+    n = len(motion.waypoints)
+    closed = motion.loop and n > 1
+    n_legs = n if closed else n - 1
+    for leg in range(n_legs):
+        a, b = motion.waypoints[leg], motion.waypoints[(leg + 1) % n]
+        if math.dist(a, b) == 0:
+            problems.append((
+                f"{where}.waypoints[{(leg + 1) % n}]",
+                f"repeats waypoint {leg}: a leg of zero length",
+            ))
+    for key, values, count in (
+        ("speeds_m_s", motion.speeds_m_s, max(n_legs, 1)),
+        ("pauses_s", motion.pauses_s, n),
+    ):
+        if len(values) not in (1, count):
+            problems.append((
+                f"{where}.{key}", f"needs 1 value or {count} (got {len(values)})"
+            ))
+    return problems
+
+
+def _outside(volume: FlightVolume) -> str:
+    return f"is outside the flight volume {volume.min_corner} .. {volume.max_corner}"

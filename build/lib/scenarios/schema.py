@@ -1,0 +1,395 @@
+"""The scenario file format: pydantic models of one YAML shot, and their conversion to scene.py.
+
+Each model mirrors one frozen dataclass of `cinema_env.scene` and rejects unknown keys and
+values of the wrong type (numbers are not read from strings, booleans are not numbers). What a
+single value or a single object can check (sizes > 0, a door that fits its wall, a pixel inside
+the image) is checked here; checks across the file (drone starts against obstacles, subject
+and drone indices, rates) are in `scenarios.loader`. Units: SI, except the angles a person
+types (``yaw_deg``, ``gimbal_pitch_deg``), which are degrees in the file and radians in the
+scene. Positions are world ENU (m); pixels are in the Bebop 2 image (u right, v down, px).
+
+Polymorphic entries (obstacles, actor motions, events) carry a ``type`` key; error paths
+leave it out (``obstacles[0].radius_m``, not ``obstacles[0].cylinder.radius_m``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    StrictBool,
+    StrictStr,
+    field_validator,
+    model_validator,
+)
+
+from cinema_env import scene
+from cinema_env.camera import BEBOP2_INTRINSICS
+from cinema_env.model import DEFAULT_PARAMS
+
+Real = Annotated[float, Strict()]
+Positive = Annotated[float, Strict(), Field(gt=0)]
+NonNegative = Annotated[float, Strict(), Field(ge=0)]
+Unit = Annotated[float, Strict(), Field(ge=0, le=1)]
+Index = Annotated[int, Strict(), Field(ge=0)]
+Vec2 = tuple[Real, Real]
+Vec3 = tuple[Real, Real, Real]
+PositiveVec2 = tuple[Positive, Positive]
+PositiveVec3 = tuple[Positive, Positive, Positive]
+Rgba = tuple[Unit, Unit, Unit, Unit]
+Rail = Annotated[list[Vec3], Field(min_length=2)]
+"""Virtual-rail points (world ENU, m); that >= 2 of them are distinct is checked by the loader
+through `cinema_env.rails.VirtualRail`."""
+PositiveList = Annotated[list[Positive], Field(min_length=1)]
+NonNegativeList = Annotated[list[NonNegative], Field(min_length=1)]
+GroundOrBody = Annotated[list[Real], Field(min_length=2, max_length=3)]
+"""A waypoint: (x, y) on the ground, or (x, y, z) of the body centre (world ENU, m)."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class BoxModel(_Model):
+    """`scene.Box`: centre (m), half extents (m, > 0), yaw about z (degrees)."""
+
+    type: Literal["box"]
+    center: Vec3
+    half_extents: PositiveVec3
+    yaw_deg: Real = 0.0
+    name: StrictStr = scene.Box.name
+    color: Rgba = scene.Box.color
+
+    def to_scene(self) -> scene.Box:
+        return scene.Box(
+            center=self.center, half_extents=self.half_extents,
+            yaw_rad=math.radians(self.yaw_deg), name=self.name, color=self.color,
+        )
+
+
+class CylinderModel(_Model):
+    """`scene.Cylinder`: a pillar with base centre (m), radius (m, > 0), height (m, > 0)."""
+
+    type: Literal["cylinder"]
+    base_center: Vec3
+    radius_m: Positive
+    height_m: Positive
+    name: StrictStr = scene.Cylinder.name
+    color: Rgba = scene.Cylinder.color
+
+    def to_scene(self) -> scene.Cylinder:
+        return scene.Cylinder(
+            base_center=self.base_center, radius_m=self.radius_m, height_m=self.height_m,
+            name=self.name, color=self.color,
+        )
+
+
+class HouseModel(_Model):
+    """`scene.House`: floor centre (x, y, m), outer footprint (m), walls and a door (m)."""
+
+    type: Literal["house"]
+    origin: Vec2
+    size: PositiveVec2
+    height_m: Positive = scene.House.height_m
+    wall_thickness_m: Positive = scene.House.wall_thickness_m
+    door_width_m: Positive = scene.House.door_width_m
+    door_height_m: Positive = scene.House.door_height_m
+    door_side: Literal["south", "north", "east", "west"] = scene.House.door_side
+    name: StrictStr = scene.House.name
+
+    @model_validator(mode="after")
+    def _door_fits(self) -> HouseModel:
+        if 2 * self.wall_thickness_m >= min(self.size):
+            raise ValueError(
+                f"walls {self.wall_thickness_m} m thick do not fit a {self.size} m footprint"
+            )
+        wall = self.size[0] if self.door_side in ("south", "north") else self.size[1]
+        if self.door_width_m >= wall:
+            raise ValueError(
+                f"door_width_m {self.door_width_m} must be < the {self.door_side} wall's "
+                f"length {wall} m"
+            )
+        if self.door_height_m >= self.height_m:
+            raise ValueError(
+                f"door_height_m {self.door_height_m} must be < height_m {self.height_m}"
+            )
+        return self
+
+    def to_scene(self) -> scene.House:
+        return scene.House(
+            origin=self.origin, size=self.size, height_m=self.height_m,
+            wall_thickness_m=self.wall_thickness_m, door_width_m=self.door_width_m,
+            door_height_m=self.door_height_m, door_side=self.door_side, name=self.name,
+        )
+
+
+Obstacle = Annotated[BoxModel | CylinderModel | HouseModel, Field(discriminator="type")]
+
+
+class WaypointsModel(_Model):
+    """`scene.WaypointMotion`: a scripted walk; 2-D waypoints get z = half the actor height."""
+
+    type: Literal["waypoints"]
+    waypoints: Annotated[list[GroundOrBody], Field(min_length=1)]
+    speeds_m_s: PositiveList = list(scene.WaypointMotion.speeds_m_s)
+    """Cruise speed per leg (m/s); one number (or a list of one) for every leg."""
+    pauses_s: NonNegativeList = list(scene.WaypointMotion.pauses_s)
+    """Wait at each waypoint (s); one number (or a list of one) for every waypoint."""
+    loop: StrictBool = scene.WaypointMotion.loop
+    start_time_s: NonNegative = scene.WaypointMotion.start_time_s
+
+    @model_validator(mode="before")
+    @classmethod
+    def _scalars_as_lists(cls, data: object) -> object:
+        if not isinstance(data, dict):
+            return data
+        return {
+            key: [value] if key in ("speeds_m_s", "pauses_s") and not isinstance(value, list)
+            else value
+            for key, value in data.items()
+        }
+
+    def to_scene(self, actor_height_m: float) -> scene.WaypointMotion:
+        points = tuple(
+            (p[0], p[1], p[2] if len(p) == 3 else actor_height_m / 2) for p in self.waypoints
+        )
+        return scene.WaypointMotion(
+            waypoints=points, speeds_m_s=tuple(self.speeds_m_s), pauses_s=tuple(self.pauses_s),
+            loop=self.loop, start_time_s=self.start_time_s,
+        )
+
+
+class RandomModel(_Model):
+    """`scene.RandomMotion`: a seeded random walk in a ground rectangle (m) at a speed (m/s)."""
+
+    type: Literal["random"]
+    region_min_xy: Vec2
+    region_max_xy: Vec2
+    speed_m_s: Positive = scene.RandomMotion.speed_m_s
+    start_xy: Vec2 | None = None
+
+    @model_validator(mode="after")
+    def _region(self) -> RandomModel:
+        if not all(lo < hi for lo, hi in zip(self.region_min_xy, self.region_max_xy, strict=True)):
+            raise ValueError(
+                f"region_min_xy {self.region_min_xy} must lie below region_max_xy "
+                f"{self.region_max_xy} in x and y"
+            )
+        if self.start_xy is not None and not all(
+            lo <= v <= hi
+            for lo, v, hi in zip(self.region_min_xy, self.start_xy, self.region_max_xy, strict=True)
+        ):
+            raise ValueError(f"start_xy {self.start_xy} is outside the region")
+        return self
+
+    def to_scene(self) -> scene.RandomMotion:
+        return scene.RandomMotion(
+            region_min_xy=self.region_min_xy, region_max_xy=self.region_max_xy,
+            speed_m_s=self.speed_m_s, start_xy=self.start_xy,
+        )
+
+
+Motion = Annotated[WaypointsModel | RandomModel, Field(discriminator="type")]
+
+
+class ActorModel(_Model):
+    """`scene.ActorSpec`: a subject's name, motion, body radius and height (m)."""
+
+    name: StrictStr
+    motion: Motion
+    radius_m: Positive = scene.ActorSpec.radius_m
+    height_m: Positive = scene.ActorSpec.height_m
+    color: Rgba = scene.ActorSpec.color
+
+    def to_scene(self) -> scene.ActorSpec:
+        motion = (
+            self.motion.to_scene(self.height_m)
+            if isinstance(self.motion, WaypointsModel)
+            else self.motion.to_scene()
+        )
+        return scene.ActorSpec(
+            name=self.name, motion=motion, radius_m=self.radius_m, height_m=self.height_m,
+            color=self.color,
+        )
+
+
+class FramingModel(_Model):
+    """`scene.FramingTarget`: subject index, image pixel (u, v, px), distance (m), weights."""
+
+    subject: Index
+    pixel: Vec2
+    distance_m: Positive
+    image_weight: NonNegative = scene.FramingTarget.image_weight
+    distance_weight: NonNegative = scene.FramingTarget.distance_weight
+
+    @field_validator("pixel")
+    @classmethod
+    def _in_image(cls, pixel: Vec2) -> Vec2:
+        w, h = BEBOP2_INTRINSICS.width_px, BEBOP2_INTRINSICS.height_px
+        if not (0 <= pixel[0] < w and 0 <= pixel[1] < h):
+            raise ValueError(f"{pixel} is outside the {w} x {h} px image")
+        return pixel
+
+    def to_scene(self) -> scene.FramingTarget:
+        return scene.FramingTarget(
+            subject=self.subject, pixel=self.pixel, distance_m=self.distance_m,
+            image_weight=self.image_weight, distance_weight=self.distance_weight,
+        )
+
+
+class ShotModel(_Model):
+    """`scene.Shot`: the virtual rail (world points, m), framing targets, progress weight."""
+
+    rail: Rail
+    framing: list[FramingModel] = []
+    beta: NonNegative = scene.Shot.beta
+
+    def to_scene(self) -> scene.Shot:
+        return scene.Shot(
+            rail_points=tuple(self.rail),
+            framing=tuple(f.to_scene() for f in self.framing),
+            beta=self.beta,
+        )
+
+
+_GIMBAL_PITCH_RANGE_DEG = tuple(math.degrees(a) for a in DEFAULT_PARAMS.gimbal_pitch_range_rad)
+
+
+class DroneModel(_Model):
+    """`scene.DroneSpec`: start position (m; default the rail's first point), yaw and gimbal
+    pitch (degrees; pitch positive down, within the gimbal's range), and the shot."""
+
+    name: StrictStr
+    shot: ShotModel
+    start_position: Vec3 | None = None
+    yaw_deg: Real = 0.0
+    gimbal_pitch_deg: Real = 0.0
+
+    @field_validator("gimbal_pitch_deg")
+    @classmethod
+    def _gimbal_range(cls, pitch_deg: float) -> float:
+        lo, hi = _GIMBAL_PITCH_RANGE_DEG
+        if not lo <= pitch_deg <= hi:
+            raise ValueError(
+                f"{pitch_deg} is outside the gimbal's range [{lo:.0f}, {hi:.0f}] degrees"
+            )
+        return pitch_deg
+
+    def to_scene(self) -> scene.DroneSpec:
+        start = self.shot.rail[0] if self.start_position is None else self.start_position
+        return scene.DroneSpec(
+            name=self.name, start_position=start, shot=self.shot.to_scene(),
+            start_yaw_rad=math.radians(self.yaw_deg),
+            start_gimbal_pitch_rad=math.radians(self.gimbal_pitch_deg),
+        )
+
+
+class RailChangeModel(_Model):
+    """`scene.RailChange`: at `time_s` (s) drone `drone` gets a new rail (world points, m)."""
+
+    type: Literal["rail_change"]
+    time_s: Real
+    drone: Index
+    rail: Rail
+
+    def to_scene(self) -> scene.RailChange:
+        return scene.RailChange(time_s=self.time_s, drone=self.drone, rail_points=tuple(self.rail))
+
+
+class FramingChangeModel(_Model):
+    """`scene.FramingChange`: at `time_s` (s) drone `drone` gets new framing targets."""
+
+    type: Literal["framing_change"]
+    time_s: Real
+    drone: Index
+    framing: list[FramingModel]
+
+    def to_scene(self) -> scene.FramingChange:
+        return scene.FramingChange(
+            time_s=self.time_s, drone=self.drone,
+            framing=tuple(f.to_scene() for f in self.framing),
+        )
+
+
+class BetaChangeModel(_Model):
+    """`scene.BetaChange`: at `time_s` (s) drone `drone` switches its progress weight beta."""
+
+    type: Literal["beta_change"]
+    time_s: Real
+    drone: Index
+    beta: NonNegative
+
+    def to_scene(self) -> scene.BetaChange:
+        return scene.BetaChange(time_s=self.time_s, drone=self.drone, beta=self.beta)
+
+
+Event = Annotated[
+    RailChangeModel | FramingChangeModel | BetaChangeModel, Field(discriminator="type")
+]
+
+
+class FlightVolumeModel(_Model):
+    """`scene.FlightVolume`: the box (world, m) a drone must stay in."""
+
+    min_corner: Vec3 = scene.FlightVolume.min_corner
+    max_corner: Vec3 = scene.FlightVolume.max_corner
+
+    @model_validator(mode="after")
+    def _ordered(self) -> FlightVolumeModel:
+        if not all(lo < hi for lo, hi in zip(self.min_corner, self.max_corner, strict=True)):
+            raise ValueError(
+                f"min_corner {self.min_corner} must lie below max_corner {self.max_corner} "
+                "on every axis"
+            )
+        return self
+
+    def to_scene(self) -> scene.FlightVolume:
+        return scene.FlightVolume(min_corner=self.min_corner, max_corner=self.max_corner)
+
+
+class SensorNoiseModel(_Model):
+    """`scene.SensorNoise`: standard deviations (m, m/s, rad) of the measurements."""
+
+    actor_position_std_m: NonNegative = scene.SensorNoise.actor_position_std_m
+    drone_position_std_m: NonNegative = scene.SensorNoise.drone_position_std_m
+    drone_velocity_std_m_s: NonNegative = scene.SensorNoise.drone_velocity_std_m_s
+    drone_angle_std_rad: NonNegative = scene.SensorNoise.drone_angle_std_rad
+
+    def to_scene(self) -> scene.SensorNoise:
+        return scene.SensorNoise(**self.model_dump())
+
+
+class ScenarioFile(_Model):
+    """A whole scenario file; `to_scene` gives the `scene.Scenario`."""
+
+    name: StrictStr
+    description: StrictStr = scene.Scenario.description
+    duration_s: Positive = scene.Scenario.duration_s
+    control_hz: Positive = scene.Scenario.control_hz
+    physics_hz: Positive = scene.Scenario.physics_hz
+    flight_volume: FlightVolumeModel = FlightVolumeModel()
+    sensor_noise: SensorNoiseModel = SensorNoiseModel()
+    obstacles: list[Obstacle] = []
+    actors: list[ActorModel] = []
+    drones: Annotated[list[DroneModel], Field(min_length=1)]
+    events: list[Event] = []
+
+    def to_scene(self) -> scene.Scenario:
+        return scene.Scenario(
+            name=self.name,
+            drones=tuple(d.to_scene() for d in self.drones),
+            actors=tuple(a.to_scene() for a in self.actors),
+            obstacles=tuple(o.to_scene() for o in self.obstacles),
+            duration_s=self.duration_s,
+            control_hz=self.control_hz,
+            physics_hz=self.physics_hz,
+            flight_volume=self.flight_volume.to_scene(),
+            sensor_noise=self.sensor_noise.to_scene(),
+            events=tuple(e.to_scene() for e in self.events),
+            description=self.description,
+        )
