@@ -113,6 +113,12 @@ def _panel_lines(time_s: float, policy_name: str, agents: list[str],
     return lines
 
 
+def _shown(value: float, digits: int, unit: str) -> str:
+    """A summary number with its unit, or "n/a" where the episode gives none (a lone drone's
+    separation, a policy without solves, no framed subject)."""
+    return f"{value:.{digits}f} {unit}" if math.isfinite(value) else "n/a"
+
+
 def _size(path: Path) -> str:
     return f"{path} ({path.stat().st_size / 1e6:.2f} MB)"
 
@@ -197,10 +203,13 @@ def run(args: argparse.Namespace) -> int:
           f"{metrics.steps * env.control_dt_s:.2f} s simulated in {wall:.1f} s wall; "
           f"{log.collisions} collision(s){' (terminated)' if terminated else ''}")
     for agent, summary in metrics.summary().items():
-        print(f"  {agent}: framing error median {summary['framing_error_px_median']:.1f} px, "
-              f"p95 {summary['framing_error_px_p95']:.1f} px; min drone separation "
-              f"{summary['min_drone_separation_m']:.2f} m; solve median "
-              f"{summary['solve_ms_median']:.1f} ms")
+        parts = [
+            f"framing error median {_shown(summary['framing_error_px_median'], 1, 'px')}, "
+            f"p95 {_shown(summary['framing_error_px_p95'], 1, 'px')}",
+            f"min drone separation {_shown(summary['min_drone_separation_m'], 2, 'm')}",
+            f"solve median {_shown(summary['solve_ms_median'], 1, 'ms')}",
+        ]
+        print(f"  {agent}: " + "; ".join(parts))
     if video is not None:
         print(f"video: {_size(args.video)}, {video.frames} frames at {video.fps:g} fps")
     if recording is not None:
