@@ -49,6 +49,14 @@ def aec_factory(name: str, **kwargs: Any) -> Any:
     return cinema_env.env(short(name), render_width_px=RENDER_WIDTH_PX, **kwargs)
 
 
+@pytest.fixture(autouse=True)
+def headless(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No display for these checks: render_test and check_env make several "human" envs, and
+    PyBullet allows one GUI per process; headless, "human" runs in DIRECT mode."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+
+
 def test_the_library_is_read_from_its_directory() -> None:
     assert len(LIBRARY) >= 8 and "house" in LIBRARY and "dolly" in LIBRARY
 
