@@ -1,1 +1,0 @@
-"""Policies that map an observation to a normalised action: MPCC, heuristics, RL glue."""
