@@ -4,6 +4,7 @@ prints."""
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -24,6 +25,20 @@ NOT_IN_THE_REPOSITORY = {
     "pybullet.c": "PyBullet's own source, cited by the plugin's design note",
 }
 """File names the docs mention that are outputs or other projects' files, not ours."""
+
+
+_SKIPPED = {"build", "dist", "runs", "out", "__pycache__"}
+
+
+@functools.cache
+def _repository_names() -> frozenset[str]:
+    """The names of every file and folder of the repository (not .venv, caches or builds)."""
+    names = set()
+    for path in ROOT.rglob("*"):
+        parts = path.relative_to(ROOT).parts
+        if not any(p.startswith(".") and p != ".ci" or p in _SKIPPED for p in parts):
+            names.add(path.name)
+    return frozenset(names)
 
 
 def _ids(paths: list[Path]) -> list[str]:
@@ -56,9 +71,7 @@ def _named_paths(text: str) -> list[str]:
         first = token.split("/")[0]
         if "/" in token and first in TOP_LEVEL and (
             token.endswith("/") or "." in token.rsplit("/", 1)[-1]
-        ):
-            names.append(token)
-        elif _FILE_NAME.match(token):
+        ) or _FILE_NAME.match(token):
             names.append(token)
     return names
 
@@ -72,7 +85,7 @@ def test_every_file_name_in_code_spans_exists(doc: Path) -> None:
         if "/" in name:
             if not list(ROOT.glob(name.rstrip("/"))):
                 missing.append(name)
-        elif not any(ROOT.rglob(name)):
+        elif name not in _repository_names():
             missing.append(name)
     assert not missing, f"{doc.name}: names no file of the repository has: {missing}"
 
@@ -82,7 +95,7 @@ def test_the_readme_tree_names_only_what_exists() -> None:
     tree = text.split("## What is inside", 1)[1].split("\n## ", 1)[0]
     names = re.findall(r"(?:^|\s)([\w.-]+(?:\.py|\.txt|/)|LICENSE)(?=\s)", tree, re.M)
     assert len(names) > 10
-    missing = [n for n in names if not any(ROOT.rglob(n.rstrip("/")))]
+    missing = [n for n in names if n.rstrip("/") not in _repository_names()]
     assert not missing, f"README's tree names what does not exist: {missing}"
 
 
