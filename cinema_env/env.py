@@ -231,8 +231,8 @@ class CinemaParallelEnv(ParallelEnv):
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: np.ndarray | None = None
-        """(M, 3, K): 0 where a shot does not frame a subject in its framing and distance
-        error rows, 1 elsewhere (the evaluator's subject metrics are multiplied by it), with
+        """(M, 3, K) bool: False where a shot does not frame a subject in its framing and
+        distance error rows, True elsewhere (where the evaluator's subject metrics are kept), with
         the evaluator's inputs of targets, weights and betas written and `_team_targets`,
         `_team_framed` made; None after an edit."""
         self._team_targets = np.zeros((n_drones, TARGET_SIZE, n_subjects))
@@ -360,11 +360,10 @@ class CinemaParallelEnv(ParallelEnv):
             if contacts.events else [()] * len(agents)
         )
         terms, subject_metrics, in_frame, in_view, rail_errors = self._evaluate_team()
-        # Fresh arrays every step (0.0 where a subject is not framed, the numbers elsewhere,
-        # never -0); their rows, and those of the states, velocities, rail frames and actions
-        # (fresh copies), are the infos' arrays.
-        metrics = subject_metrics * self._team_constants
-        metrics += 0.0
+        # Fresh arrays every step (0.0 where a subject is not framed, the evaluator's numbers
+        # elsewhere); their rows, and those of the states and velocities (fresh copies), are
+        # the infos' arrays; the truth entry's lists are made here too.
+        metrics = np.where(self._team_constants, subject_metrics, 0.0)
         framing_errors, distance_errors, subject_distances = (
             metrics[:, 0], metrics[:, 1], metrics[:, 2]
         )
@@ -629,7 +628,7 @@ class CinemaParallelEnv(ParallelEnv):
             self._team_framed = self._team_targets[:, 3] > 0
             framed = self._team_framed.reshape(m, 1, k)
             distances_row = (np.arange(3) == 2)[:, None]
-            self._team_constants = np.where(framed | distances_row, 1.0, 0.0)
+            self._team_constants = framed | distances_row
             inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]
