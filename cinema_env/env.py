@@ -32,7 +32,7 @@ after `step` it holds (world ENU, SI units; K subjects, arrays fresh every step)
 - ``collisions`` (this drone's `CollisionEvent`s), ``left_volume``, ``true_state`` (10,),
   ``true_velocity`` (3,), ``time_s``, ``TimeLimit.truncated``;
 - ``truth``: what the reward was computed from, for analysis, as plain floats and nested
-  lists (``np.asarray`` gives the arrays): ``subjects_m`` (K, 3) the subjects' true
+  lists or tuples (``np.asarray`` gives the arrays): ``subjects_m`` (K, 3) the subjects' true
   positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*), ``theta_dot_m_s``
   the rate of θ*, ``targets`` (5, K) the framing targets as `cinema_env.costs.targets_array`
   lays them out ([u px, v px, distance m, image weight, distance weight] per subject),
@@ -233,10 +233,11 @@ class CinemaParallelEnv(ParallelEnv):
         self._team_constants: np.ndarray | None = None
         """(M, 3, K) bool: False where a shot does not frame a subject in its framing and
         distance error rows, True elsewhere (where the evaluator's subject metrics are kept), with
-        the evaluator's inputs of targets, weights and betas written and `_team_targets`,
-        `_team_framed` made; None after an edit."""
-        self._team_targets = np.zeros((n_drones, TARGET_SIZE, n_subjects))
-        """(M, TARGET_SIZE, K): every shot's `targets_array` (copied into the infos)."""
+        the evaluator's inputs of targets, weights and betas written and
+        `_team_target_rows`, `_team_framed` made; None after an edit."""
+        self._team_target_rows: list[tuple[tuple[float, ...], ...]] = []
+        """Per drone, its shot's `targets_array` (TARGET_SIZE, K) as nested tuples: the
+        infos' truth entry (immutable, so shared by every step's infos without a copy)."""
         self._team_framed = np.zeros((n_drones, n_subjects), dtype=bool)
         """(M, K): the subjects each shot frames (a positive image weight)."""
         self._other_names = [
@@ -381,7 +382,7 @@ class CinemaParallelEnv(ParallelEnv):
             self._velocities, framing_errors, in_frame != 0, distance_errors, subject_distances,
             rail_errors.tolist(), progress, self._shots, self._other_names, in_view.tolist(),
             kernel.points.tolist(), kernel.tangents.tolist(), kernel.theta_dots.tolist(),
-            self._actions.tolist(), self._team_targets.tolist(), self._team_framed.copy(),
+            self._actions.tolist(), self._team_target_rows, self._team_framed.copy(),
             strict=False,
         ):
             rewards[agent] = -costs["total"] - (penalty if hits or left else 0.0)
@@ -624,8 +625,9 @@ class CinemaParallelEnv(ParallelEnv):
         evaluator = self._team_evaluator
         inputs = evaluator.inputs
         if self._team_constants is None:
-            self._team_targets = np.array([shot.targets for shot in shots])
-            self._team_framed = self._team_targets[:, 3] > 0
+            targets = np.array([shot.targets for shot in shots])
+            self._team_target_rows = [tuple(map(tuple, t)) for t in targets.tolist()]
+            self._team_framed = targets[:, 3] > 0
             framed = self._team_framed.reshape(m, 1, k)
             distances_row = (np.arange(3) == 2)[:, None]
             self._team_constants = framed | distances_row

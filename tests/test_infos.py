@@ -21,7 +21,7 @@ def test_the_reward_is_recomputed_from_the_truth_entry(name: str) -> None:
         actions = {a: rng.uniform(-1.5, 1.5, 6).astype(np.float32) for a in env.agents}
         _, rewards, _, _, infos = env.step(actions)
     for i, agent in enumerate(env.possible_agents):
-        truth = {key: np.asarray(value) if isinstance(value, list) else value
+        truth = {key: np.asarray(value) if isinstance(value, list | tuple) else value
                  for key, value in infos[agent]["truth"].items()}
         np.testing.assert_array_equal(truth["action"], np.clip(actions[agent], -1.0, 1.0))
         np.testing.assert_array_equal(truth["subjects_m"], env.world.actor_targets)
