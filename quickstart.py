@@ -5,19 +5,24 @@
                                            `cinema demo ARGS...`
     python3 quickstart.py test [ARGS...]   install every extra, run `ruff check .`, then
                                            `pytest -n 2 ARGS...`
-    python3 quickstart.py upgrade          upgrade every dependency of every extra to the
-                                           newest release pyproject.toml allows and write
-                                           their versions to constraints.txt
+    python3 quickstart.py test-parrot [ARGS...]
+                                           in `.venv-parrot`, install the `parrot` extra
+                                           (Parrot's Olympe, whose protobuf pin cannot share a
+                                           venv with the `rl` extra), run the Olympe tests
+    python3 quickstart.py upgrade          upgrade every dependency of every extra in `.venv`
+                                           to the newest release pyproject.toml allows and
+                                           write their versions to constraints.txt
 
-The virtual environment is `.venv` beside this file; it is created when missing. `demo` and
-`test` install with ``-c constraints.txt``: the versions the test suite last passed with, so that
-a fresh machine gets what was tested, not whatever is newest. `upgrade` is how that file moves
-on: run it, then `python3 quickstart.py test`, and commit constraints.txt if the suite passes.
-Installing is skipped when a stamp file in `.venv`, keyed by a hash of `pyproject.toml`,
-constraints.txt and the extras, says the same install already succeeded. torch is installed
-first at the exact pin of the `rl` extra, so that pip never resolves an unpinned
-(multi-gigabyte CUDA) build. Standard library only; the exit code is that of the step that
-failed, or of the last one.
+The virtual environment is `.venv` beside this file (`.venv-parrot` for test-parrot); it is
+created when missing. `demo` and `test` install with ``-c constraints.txt``: the versions the
+test suite last passed with, so that a fresh machine gets what was tested, not whatever is
+newest (test-parrot's own venv resolves Olympe's pins without it). `upgrade` is how that file
+moves on: run it, then `python3 quickstart.py test`, and commit constraints.txt if the suite
+passes. Installing is skipped when a stamp file in the venv, keyed by a hash of
+`pyproject.toml`, the constraints and the extras, says the same install already succeeded.
+torch is installed first at the exact pin of the `rl` extra, so that pip never resolves an
+unpinned (multi-gigabyte CUDA) build. Standard library only; the exit code is that of the step
+that failed, or of the last one.
 """
 
 from __future__ import annotations
@@ -31,7 +36,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
-BIN = VENV / "bin"
 PYPROJECT = ROOT / "pyproject.toml"
 CONSTRAINTS = ROOT / "constraints.txt"
 MIN_PYTHON = (3, 11)
@@ -51,7 +55,11 @@ class Command:
     extras: tuple[str, ...]
     needs_torch: bool
     steps: tuple[tuple[str, ...], ...]
-    """Programs in `.venv/bin` with their arguments; the user's extra arguments go to the last."""
+    """Programs in the venv's bin with their arguments; the user's extra arguments go to the
+    last."""
+    venv_dir: Path = VENV
+    constraints: Path | None = CONSTRAINTS
+    """The versions to install with (pip's -c), or None."""
 
 
 COMMANDS: dict[str, Command] = {
@@ -61,7 +69,14 @@ COMMANDS: dict[str, Command] = {
         needs_torch=True,
         steps=(("ruff", "check", "."), ("pytest", "-n", "2")),
     ),
-    "upgrade": Command(extras=ALL_EXTRAS, needs_torch=True, steps=()),
+    "test-parrot": Command(
+        extras=("dev", "parrot"),
+        needs_torch=False,
+        steps=(("pytest", "-q", "tests/test_hardware_olympe.py"),),
+        venv_dir=ROOT / ".venv-parrot",
+        constraints=None,
+    ),
+    "upgrade": Command(extras=ALL_EXTRAS, needs_torch=True, steps=(), constraints=None),
 }
 
 
@@ -87,37 +102,43 @@ def torch_pin() -> str:
     return pins[0]
 
 
-def ensure_venv() -> None:
-    """Create `.venv` with pip when it has no Python yet."""
-    if (BIN / "python").exists():
+def ensure_venv(venv_dir: Path) -> None:
+    """Create the venv `venv_dir` with pip when it has no Python yet."""
+    if (venv_dir / "bin" / "python").exists():
         return
-    say(f"creating virtual environment {VENV.relative_to(ROOT)}")
-    venv.EnvBuilder(with_pip=True).create(VENV)
+    say(f"creating virtual environment {venv_dir.relative_to(ROOT)}")
+    venv.EnvBuilder(with_pip=True).create(venv_dir)
+
+
+def _pip(command: Command) -> list[str]:
+    """The venv's pip, quiet."""
+    return [str(command.venv_dir / "bin" / "python"), "-m", "pip", "--disable-pip-version-check"]
 
 
 def _pip_install(command: Command, options: list[str]) -> int:
     """pip install torch (when needed), then the package with the command's extras."""
-    pip = [str(BIN / "python"), "-m", "pip", "--disable-pip-version-check", "-q", "install"]
+    pip = [*_pip(command), "-q", "install", *options]
     if command.needs_torch:
-        code = run([*pip, *options, torch_pin()])
+        code = run([*pip, torch_pin()])
         if code != 0:
             return code
-    return run([*pip, *options, "-e", f".[{','.join(command.extras)}]"])
+    return run([*pip, "-e", f".[{','.join(command.extras)}]"])
 
 
 def install(command: Command) -> int:
-    """Install what `command` needs, with the tested versions of constraints.txt, unless its
+    """Install what `command` needs, with its constraints (the tested versions), unless its
     stamp is current; pip's exit code (0: done)."""
     extras = ",".join(command.extras)
-    constraints = CONSTRAINTS.read_bytes() if CONSTRAINTS.exists() else b""
+    constraints = command.constraints
+    pinned = constraints.read_bytes() if constraints is not None and constraints.exists() else b""
     key = hashlib.sha256(
-        PYPROJECT.read_bytes() + b"\0" + constraints + b"\0" + extras.encode()
+        PYPROJECT.read_bytes() + b"\0" + pinned + b"\0" + extras.encode()
     ).hexdigest()
-    stamp = VENV / f".quickstart-stamp-{'-'.join(command.extras)}"
+    stamp = command.venv_dir / f".quickstart-stamp-{'-'.join(command.extras)}"
     if stamp.exists() and stamp.read_text().strip() == key:
         say(f"dependencies for [{extras}] are up to date (stamp {stamp.name})")
         return 0
-    options = ["-c", str(CONSTRAINTS)] if CONSTRAINTS.exists() else []
+    options = ["-c", str(constraints)] if pinned else []
     code = _pip_install(command, options)
     if code == 0:
         stamp.write_text(key + "\n")
@@ -131,8 +152,8 @@ def upgrade(command: Command) -> int:
     if code != 0:
         return code
     frozen = subprocess.run(
-        [str(BIN / "python"), "-m", "pip", "--disable-pip-version-check", "freeze",
-         "--exclude-editable"], cwd=ROOT, capture_output=True, text=True, check=False,
+        [*_pip(command), "freeze", "--exclude-editable"], cwd=ROOT, capture_output=True,
+        text=True, check=False,
     )
     if frozen.returncode != 0:
         print(frozen.stderr, file=sys.stderr)
@@ -143,7 +164,7 @@ def upgrade(command: Command) -> int:
         key=str.lower,
     )
     CONSTRAINTS.write_text(CONSTRAINTS_HEADER + "\n".join(lines) + "\n")
-    for stamp in VENV.glob(".quickstart-stamp-*"):
+    for stamp in command.venv_dir.glob(".quickstart-stamp-*"):
         stamp.unlink()
     say(f"wrote {len(lines)} versions to {CONSTRAINTS.name}; now run `python3 quickstart.py "
         "test` and commit it if the suite passes")
@@ -159,7 +180,7 @@ def main(argv: list[str]) -> int:
         print(__doc__, file=sys.stderr)
         return 2
     command = COMMANDS[argv[0]]
-    ensure_venv()
+    ensure_venv(command.venv_dir)
     if argv[0] == "upgrade":
         return upgrade(command)
     code = install(command)
@@ -167,7 +188,7 @@ def main(argv: list[str]) -> int:
         return code
     for i, step in enumerate(command.steps):
         extra = argv[1:] if i == len(command.steps) - 1 else []
-        code = run([str(BIN / step[0]), *step[1:], *extra])
+        code = run([str(command.venv_dir / "bin" / step[0]), *step[1:], *extra])
         if code != 0:
             return code
     return 0

@@ -32,6 +32,7 @@ EXTRA_OF_MODULE: dict[str, tuple[str, str]] = {
     "tensorboard": ("tensorboard", "rl"),
     "ray": ("ray", "ray"),
     "pymavlink": ("pymavlink", "hardware"),
+    "olympe": ("parrot-olympe", "parrot"),
 }
 """Top-level import name -> (distribution, extra of pyproject.toml that installs it)."""
 

@@ -67,14 +67,15 @@ def test_every_third_party_import_is_declared() -> None:
     assert not undeclared
 
 
-def test_the_cli_knows_every_extra_requirement() -> None:
-    """Each distribution of an extra (but dev's) has a module the CLI can name."""
-    named = {_name(dist): extra for dist, extra in EXTRA_OF_MODULE.values()}
-    for extra, requirements in PROJECT["optional-dependencies"].items():
-        if extra == "dev":
-            continue
-        for requirement in requirements:
-            assert named.get(_name(requirement)) == extra, requirement
+def test_the_cli_names_every_extra_truthfully() -> None:
+    """Every module the CLI maps to an extra is a requirement of that extra, and every extra
+    (but dev's) has one, so a missing extra can always be named."""
+    extras = {name: {_name(r) for r in reqs}
+              for name, reqs in PROJECT["optional-dependencies"].items()}
+    for module, (dist, extra) in EXTRA_OF_MODULE.items():
+        assert _name(dist) in extras[extra], (module, dist, extra)
+    named = {extra for _, extra in EXTRA_OF_MODULE.values()}
+    assert named == set(extras) - {"dev"}
 
 
 def test_missing_extra_maps_submodules_and_ignores_other_import_errors() -> None:
@@ -133,7 +134,7 @@ def test_fly_help_needs_no_pymavlink(tmp_path: Path) -> None:
 
 
 def test_the_fly_flavors_are_the_links_flavors() -> None:
-    from cinema_env.hardware.mavlink import FLAVORS
+    from cinema_env.hardware.autopilot import FLAVORS
     from scenarios.fly import FLAVOR_NAMES
 
     assert set(FLAVOR_NAMES) == set(FLAVORS)

@@ -8,23 +8,22 @@ It sends to the link at 127.0.0.1:``--link-port`` from a free port of its own, p
 ``--max-duration-s``), one JSON line summarising what it received and did.
 
 Vehicle behaviour (wall-clock time, `--rate-hz` ticks, each integrated in steps of at most
-20 ms with `cinema_env.model.discrete_step`):
+20 ms with `cinema_env.model.discrete_step`; with ``--lockstep``, while armed in the control
+mode, the physics instead advances exactly to the ``time_boot_ms`` of each SET_ATTITUDE_TARGET
+with that setpoint, and the telemetry is sent then, stamped with that time: see
+`cinema_env.hardware.lockstep`; failsafes keep wall time):
 
 - Disarmed: frozen at its pose (on a stand), reported on the ground.
-- Armed, control mode (PX4 OFFBOARD / ArduPilot GUIDED_NOGPS): roll and pitch commands from the
-  SET_ATTITUDE_TARGET quaternion; yaw rate = ``body_yaw_rate`` + `YAW_GAIN_PER_S` times the
-  error to the quaternion's yaw; climb rate from thrust, the inverse of the link's map
-  (PX4: vertical acceleration g (thrust cos roll cos pitch / hover - 1); ArduPilot: the
-  climb-rate encoding); gimbal rates from GIMBAL_MANAGER_SET_PITCHYAW, clamped to the range.
-  No setpoint for `SETPOINT_LOSS_S`, or no link heartbeat for `HEARTBEAT_LOSS_S`: it lands.
-- Land mode (MAV_CMD_NAV_LAND or a failsafe): holds the x-y where landing began, descends at
-  ``--land-speed``, disarms `AUTO_DISARM_S` after touchdown.
-- Any other armed mode: holds position.
+- Armed: `cinema_env.hardware.vehicle_model.Vehicle` (control mode, land mode, position hold,
+  failsafes).
 
 Telemetry at the tick rate: LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS (from
 the gimbal component); EXTENDED_SYS_STATE at 10 Hz; HEARTBEAT at 1 Hz. Commands get
 COMMAND_ACK. ``--misbehave`` adds, every tenth tick, garbage bytes, a position with a broken
-CRC, one with an old timestamp and one with an old sequence number (each 100 m off).
+CRC, one with an old timestamp and one with an old sequence number (each 100 m off), and
+poisoned telemetry with fresh sequence numbers and timestamps: a NaN position, an infinite
+velocity, a NaN yaw, an all-zero and a non-unit gimbal quaternion. ``--signing-key`` signs
+everything it sends and ignores unsigned or wrongly signed packets (MAVLink 2 signing).
 """
 
 from __future__ import annotations
@@ -39,146 +38,40 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from cinema_env.hardware import frames
-from cinema_env.hardware.mavlink import FLAVORS, AutopilotFlavor, FlightMode, ThrustMap
-from cinema_env.model import (
-    DEFAULT_PARAMS,
-    GIMBAL_PITCH,
-    GIMBAL_YAW,
-    GRAVITY_M_S2,
-    INPUT_DIM,
-    PITCH,
-    PZ,
-    ROLL,
-    VX,
-    VY,
-    YAW,
-    discrete_step,
-    hover_state,
+from cinema_env.hardware.autopilot import FLAVORS, AutopilotFlavor, FlightMode, ThrustMap
+from cinema_env.hardware.mavlink_signing import Codec, enable_signing, parse_signing_key
+from cinema_env.hardware.vehicle_model import (
+    MAX_SUBSTEP_S,
+    SETPOINT_LOSS_S,
+    Setpoint,
+    Vehicle,
 )
+from cinema_env.model import GIMBAL_PITCH, GIMBAL_YAW, PITCH, ROLL, VX, VY, YAW, hover_state
 
-SETPOINT_LOSS_S = 0.5
-"""PX4 COM_OF_LOSS_T default: offboard setpoints missing this long trigger the failsafe."""
-HEARTBEAT_LOSS_S = 3.0
-"""Link heartbeats missing this long (while armed in the control mode) trigger landing."""
-AUTO_DISARM_S = 0.5
-YAW_GAIN_PER_S = 2.8
-"""PX4 MC_YAW_P default."""
-HOLD_POSITION_GAIN_PER_S = 1.0
-HOLD_VELOCITY_GAIN_PER_S = 2.0
-MAX_SUBSTEP_S = 0.02
 GIMBAL_COMPONENT = mavlink.MAV_COMP_ID_GIMBAL
-
-
-@dataclass
-class _Setpoint:
-    roll: float = 0.0
-    pitch: float = 0.0
-    yaw: float = 0.0
-    yaw_rate: float = 0.0
-    thrust: float = 0.5
-    received_s: float = -math.inf
-
-
-@dataclass
-class Vehicle:
-    """The simulated vehicle's state machine and physics (world ENU, model units)."""
-
-    flavor: AutopilotFlavor
-    x: np.ndarray
-    thrust_map: ThrustMap = field(default_factory=ThrustMap)
-    land_speed_m_s: float = 1.0
-    vz: float = 0.0
-    armed: bool = False
-    mode: int = 0
-    setpoint: _Setpoint = field(default_factory=_Setpoint)
-    gimbal_rates: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    hold_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    touchdown_s: float | None = None
-    link_heartbeat_s: float = math.inf
-    """Time of the link's last heartbeat; inf before the first (no link to lose yet)."""
-    events: list[str] = field(default_factory=list)
-    origin_s: float = 0.0
-    """Monotonic time (s) of the simulator's start; event labels count from it."""
-
-    @property
-    def on_ground(self) -> bool:
-        return not self.armed or self.x[PZ] <= 1e-3
-
-    def set_mode(self, mode: int, now: float, reason: str) -> None:
-        if mode != self.mode:
-            self.events.append(f"{now - self.origin_s:.2f}s mode {mode} ({reason})")
-        self.mode = mode
-        self.hold_xy = self.x[:2].copy()
-
-    def step(self, now: float, dt: float) -> None:
-        """Advance `dt` seconds at wall time `now`."""
-        if not self.armed:
-            return
-        control, land = self.flavor.control_mode.custom_mode, self.flavor.land_mode.custom_mode
-        if self.mode == control and (
-            now - self.setpoint.received_s > SETPOINT_LOSS_S
-            or now - self.link_heartbeat_s > HEARTBEAT_LOSS_S
-        ):
-            self.set_mode(land, now, "link or setpoint loss failsafe")
-        u = np.zeros(INPUT_DIM)
-        if self.mode == control:
-            sp = self.setpoint
-            u[1], u[2] = sp.roll, sp.pitch
-            u[3] = sp.yaw_rate + YAW_GAIN_PER_S * frames.wrap_angle(sp.yaw - self.x[YAW])
-            if self.flavor.thrust_is_climb_rate:
-                self.vz = self.thrust_map.ardupilot_climb_rate(sp.thrust)
-            else:
-                accel = self.thrust_map.vertical_acceleration(
-                    sp.thrust, self.x[ROLL], self.x[PITCH]
-                )
-                self.vz += accel * dt
-            u[4:6] = self.gimbal_rates
-        else:
-            u[1], u[2] = self._hold_attitude()
-            self.vz = -self.land_speed_m_s if self.mode == land else 0.0
-        u[0] = self.vz
-        x = np.asarray(discrete_step(self.x, u, dt))
-        low, high = DEFAULT_PARAMS.gimbal_pitch_range_rad, DEFAULT_PARAMS.gimbal_yaw_range_rad
-        x[GIMBAL_PITCH] = np.clip(x[GIMBAL_PITCH], *low)
-        x[GIMBAL_YAW] = np.clip(x[GIMBAL_YAW], *high)
-        if x[PZ] <= 0.0:
-            x[PZ], x[VX], x[VY], self.vz = 0.0, 0.0, 0.0, 0.0
-            self.touchdown_s = now if self.touchdown_s is None else self.touchdown_s
-            if now - self.touchdown_s >= AUTO_DISARM_S:
-                self.armed = False
-                self.events.append(f"{now - self.origin_s:.2f}s landed, disarmed")
-        self.x = x
-
-    def _hold_attitude(self) -> tuple[float, float]:
-        """Roll and pitch commands (rad) that hold `hold_xy`: a position and a velocity P-law."""
-        v_ref = HOLD_POSITION_GAIN_PER_S * (self.hold_xy - self.x[:2])
-        accel = HOLD_VELOCITY_GAIN_PER_S * (v_ref - self.x[VX:VY + 1])
-        c, s = math.cos(self.x[YAW]), math.sin(self.x[YAW])
-        forward, left = c * accel[0] + s * accel[1], -s * accel[0] + c * accel[1]
-        tilt = DEFAULT_PARAMS.max_tilt_rad
-        roll = float(np.clip(math.atan(-left / GRAVITY_M_S2), -tilt, tilt))
-        pitch = float(np.clip(math.atan(forward / GRAVITY_M_S2), -tilt, tilt))
-        return roll, pitch
 
 
 class VehicleServer:
     """The vehicle's MAVLink side: one UDP socket, receive, act, send telemetry."""
 
-    def __init__(self, vehicle: Vehicle, link_port: int, system_id: int, misbehave: bool):
+    def __init__(self, vehicle: Vehicle, link_port: int, system_id: int, misbehave: bool,
+                 signing_key: bytes | None = None, lockstep: bool = False):
         self.vehicle = vehicle
         self.link = ("127.0.0.1", link_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
-        self.mav = mavlink.MAVLink(None, system_id, mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.mav = Codec(None, system_id, mavlink.MAV_COMP_ID_AUTOPILOT1)
         self.mav.robust_parsing = True
-        self.gimbal_mav = mavlink.MAVLink(None, system_id, GIMBAL_COMPONENT)
+        self.gimbal_mav = Codec(None, system_id, GIMBAL_COMPONENT)
+        if signing_key is not None:
+            enable_signing(self.mav, signing_key)
+            enable_signing(self.gimbal_mav, signing_key)
         self.system_id = system_id
         self.misbehave = misbehave
         self.rng = np.random.default_rng(0)
@@ -186,13 +79,45 @@ class VehicleServer:
         self.bad_packets = 0
         self.commands: list[tuple[int, int]] = []
         self.start_s = vehicle.origin_s = time.monotonic()
+        self.lockstep = lockstep
+        self.clock_ms = 0.0
+        """The vehicle's clock (time_boot_ms): wall time since start, except that lockstep
+        moves it to each setpoint's stamp."""
+        self.tick = 0
+        self.synced = False
+        """Lockstep: the clock has jumped to the first setpoint's stamp since control began."""
 
     @property
     def port(self) -> int:
         return int(self.sock.getsockname()[1])
 
-    def time_boot_ms(self, now: float) -> int:
-        return int((now - self.start_s) * 1000)
+    def time_boot_ms(self) -> int:
+        return int(round(self.clock_ms))
+
+    @property
+    def lockstepping(self) -> bool:
+        """Lockstep is on and the vehicle flies the link's setpoints."""
+        return self.lockstep and self.vehicle.in_control_mode
+
+    def advance_to(self, stamp_ms: int, now: float) -> None:
+        """Lockstep: integrate from the vehicle's clock to `stamp_ms` with the setpoint just
+        received, then report telemetry at that time (nothing when the stamp is not ahead).
+        The first setpoint after control begins only moves the clock forward to its stamp."""
+        if not self.synced:
+            self.synced = True
+            self.clock_ms = max(self.clock_ms, float(stamp_ms))
+            self.telemetry(self.tick)
+            self.tick += 1
+            return
+        dt = (stamp_ms - self.clock_ms) / 1000
+        if dt <= 0:
+            return
+        steps = max(1, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
+        for _ in range(steps):
+            self.vehicle.step(now, dt / steps)
+        self.clock_ms = float(stamp_ms)
+        self.telemetry(self.tick)
+        self.tick += 1
 
     def send(self, message: mavlink.MAVLink_message, mav: mavlink.MAVLink | None = None) -> None:
         mav = self.mav if mav is None else mav
@@ -234,7 +159,9 @@ class VehicleServer:
             yaw_rate = 0.0
             if not message.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE:
                 yaw_rate = float(frames.flu_frd([0.0, 0.0, message.body_yaw_rate])[2])
-            vehicle.setpoint = _Setpoint(roll, pitch, yaw, yaw_rate, message.thrust, now)
+            vehicle.setpoint = Setpoint(roll, pitch, yaw, yaw_rate, message.thrust, now)
+            if self.lockstepping:
+                self.advance_to(message.time_boot_ms, now)
         elif kind == "GIMBAL_MANAGER_SET_PITCHYAW":
             vehicle.gimbal_rates = np.array(
                 frames.gimbal_mavlink(message.pitch_rate, message.yaw_rate)
@@ -274,9 +201,9 @@ class VehicleServer:
             return accepted
         return mavlink.MAV_RESULT_UNSUPPORTED
 
-    def telemetry(self, now: float, tick: int) -> None:
+    def telemetry(self, tick: int) -> None:
         vehicle, x = self.vehicle, self.vehicle.x
-        stamp = self.time_boot_ms(now)
+        stamp = self.time_boot_ms()
         position = frames.enu_ned(x[:3])
         velocity = frames.enu_ned([x[VX], x[VY], vehicle.vz])
         self.send(self.mav.local_position_ned_encode(stamp, *position, *velocity))
@@ -311,7 +238,8 @@ class VehicleServer:
         ))
 
     def _misbehave(self, stamp: int, position: np.ndarray, velocity: np.ndarray) -> None:
-        """Garbage, a broken CRC, an old timestamp and an old sequence number, 100 m off."""
+        """Garbage, a broken CRC, an old timestamp and an old sequence number, 100 m off; then
+        poisoned values with a fresh sequence number and timestamp."""
         self._sendto(self.rng.integers(0, 256, size=40, dtype=np.uint8).tobytes())
         off = position + 100.0
         message = self.mav.local_position_ned_encode(stamp, *off, *velocity)
@@ -324,6 +252,16 @@ class VehicleServer:
         self.mav.seq = (current - 10) % 256
         self._sendto(bytes(message.pack(self.mav)))
         self.mav.seq = current
+        fresh = stamp + 1
+        nan, inf = math.nan, math.inf
+        self.send(self.mav.local_position_ned_encode(fresh, nan, *position[1:], *velocity))
+        self.send(self.mav.local_position_ned_encode(fresh, *position, inf, *velocity[1:]))
+        self.send(self.mav.attitude_encode(fresh, 0.0, 0.0, nan, 0.0, 0.0, 0.0))
+        flags = mavlink.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+        for q in ([0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0]):
+            self.send(self.gimbal_mav.gimbal_device_attitude_status_encode(
+                0, 0, fresh, flags, q, nan, nan, nan, 0,
+            ), self.gimbal_mav)
 
     def summary(self) -> dict[str, object]:
         vehicle = self.vehicle
@@ -346,29 +284,35 @@ def _mode_of(flavor: AutopilotFlavor, params: tuple[float, float]) -> FlightMode
 
 
 def serve(server: VehicleServer, rate_hz: float, max_duration_s: float) -> None:
-    """Run ticks at `rate_hz` (wall clock) until SIGTERM/SIGINT or `max_duration_s`."""
+    """Run ticks at `rate_hz` (wall clock) until SIGTERM/SIGINT or `max_duration_s`; while
+    lockstepping, the ticks only send heartbeats and check the failsafes."""
     stopping = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stopping.append(True))
     period = 1.0 / rate_hz
     last = next_tick = time.monotonic()
-    tick, next_heartbeat = 0, last
+    next_heartbeat = last
     while not stopping and last - server.start_s < max_duration_s:
         now = time.monotonic()
         server.receive(now)
         elapsed = now - last
-        steps = max(1, math.ceil(elapsed / MAX_SUBSTEP_S))
-        for _ in range(steps):
-            server.vehicle.step(now, elapsed / steps)
         last = now
-        server.telemetry(now, tick)
+        if server.lockstepping:
+            server.vehicle.failsafe(now)
+        else:
+            server.synced = False
+            steps = max(1, math.ceil(elapsed / MAX_SUBSTEP_S))
+            for _ in range(steps):
+                server.vehicle.step(now, elapsed / steps)
+            server.clock_ms += elapsed * 1000
+            server.telemetry(server.tick)
+            server.tick += 1
         if now >= next_heartbeat:
             server.heartbeat()
             next_heartbeat = now + 1.0
-        tick += 1
         next_tick += period
         while (remaining := next_tick - time.monotonic()) > 0 and not stopping:
-            time.sleep(min(remaining, 0.005))
+            time.sleep(min(remaining, 0.005 if not server.lockstepping else 0.0005))
             server.receive(time.monotonic())
         next_tick = max(next_tick, time.monotonic() - period)
 
@@ -388,6 +332,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--hover-thrust", type=float, default=ThrustMap().hover_thrust)
     parser.add_argument("--max-duration-s", type=float, default=120.0)
     parser.add_argument("--misbehave", action="store_true")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="in the control mode, advance to each setpoint's time_boot_ms")
+    parser.add_argument("--signing-key", default=None, metavar="HEX_OR_FILE",
+                        help="MAVLink 2 signing key (64 hex digits or a file)")
     args = parser.parse_args(argv)
     x, y, z, yaw, gimbal_pitch = args.start
     flavor = FLAVORS[args.flavor]
@@ -396,7 +344,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         flavor, hover_state(np.array([x, y, z]), yaw, gimbal_pitch),
         ThrustMap(hover_thrust=args.hover_thrust), args.land_speed, mode=initial_mode,
     )
-    server = VehicleServer(vehicle, args.link_port, args.system_id, args.misbehave)
+    key = None if args.signing_key is None else parse_signing_key(args.signing_key)
+    server = VehicleServer(
+        vehicle, args.link_port, args.system_id, args.misbehave, key, args.lockstep
+    )
     print(f"PORT {server.port}", flush=True)
     try:
         serve(server, args.rate_hz, args.max_duration_s)
