@@ -96,19 +96,22 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Parse ``argv`` (default: ``sys.argv[1:]``), run the chosen subcommand, return its code."""
+    """Parse ``argv`` (default: ``sys.argv[1:]``), run the chosen subcommand, return its exit
+    code (also for ``--help``, ``--version`` and bad arguments: argparse's exit is caught)."""
     args_in = list(sys.argv[1:] if argv is None else argv)
     parser, commands = build_parser()
     chosen = next((a for a in args_in if not a.startswith("-")), None)
-    if chosen not in SUBCOMMANDS:
-        parser.parse_args(args_in)
-        return 2
     try:
+        if chosen not in SUBCOMMANDS:
+            parser.parse_args(args_in)
+            return 2
         module = importlib.import_module(SUBCOMMANDS[chosen])
         module.add_arguments(commands[chosen])
         args = parser.parse_args(args_in)
         _report_compilation()
         return int(module.run(args))
+    except SystemExit as exit_info:  # argparse: --help, --version (0) or a bad argument (2)
+        return exit_info.code if isinstance(exit_info.code, int) else 2
     except CommandError as error:
         print(f"cinema {chosen}: {error}", file=sys.stderr)
         return 2

@@ -34,9 +34,17 @@ FLAVOR_NAMES = ("ardupilot", "px4")
 pymavlink or numpy (a test checks that both agree)."""
 
 
+def _udp_port(text: str) -> int:
+    """An argparse type: a UDP port to listen on, 1-65535."""
+    port = int_at_least(1)(text)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"must be <= 65535, got {port}")
+    return port
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="library shot name or YAML path")
-    parser.add_argument("--mavlink-port", type=comma_list(int_at_least(1), what="a UDP port"),
+    parser.add_argument("--mavlink-port", type=comma_list(_udp_port, what="a UDP port"),
                         required=True,
                         help="comma-separated UDP ports to listen on, one per drone in order")
     parser.add_argument("--listen-host", default="127.0.0.1", help="address to listen on")

@@ -358,9 +358,9 @@ def test_parse_signing_key_reads_hex_a_hex_file_or_raw_bytes(tmp_path: Path) -> 
 
 
 def test_cinema_fly_refuses_a_bad_signing_key_and_a_bad_fence_margin(
-    caplog: pytest.LogCaptureFixture,
+    capfd: pytest.CaptureFixture[str],
 ) -> None:
-    assert cli.main(["fly", "dolly", "--mavlink-port", "0", "--signing-key", "zz"]) == 2
-    assert "'zz' is neither 64 hex digits" in caplog.text
-    assert cli.main(["fly", "dolly", "--mavlink-port", "0", "--fence-margin", "nan"]) == 2
-    assert "fence_margin_m" in caplog.text
+    assert cli.main(["fly", "dolly", "--mavlink-port", "14540", "--signing-key", "zz"]) == 2
+    assert "'zz' is neither 64 hex digits" in capfd.readouterr().err
+    assert cli.main(["fly", "dolly", "--mavlink-port", "14540", "--fence-margin", "nan"]) == 2
+    assert "fence_margin_m" in capfd.readouterr().err

@@ -418,9 +418,7 @@ def test_bench_env_repeats_report_medians_and_bad_arguments_are_named(
     assert len(json.loads(capfd.readouterr().out)["results"]) == 1
     for argv, named in ((["--repeats", "0"], "--repeats: must be >= 1, got 0"),
                         (["--drones", "four"], "--drones: item 'four': expected an integer")):
-        with pytest.raises(SystemExit) as exit_info:
-            main(["bench-env", *argv])
-        assert exit_info.value.code == 2
+        assert main(["bench-env", *argv]) == 2
         assert named in capfd.readouterr().err
 
 
