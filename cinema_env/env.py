@@ -6,7 +6,7 @@ piloting command); the PyBullet world runs its firmware-like inner loops for
 `scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
 Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
 
-Reward of drone i = -(stage cost + input cost) of MATH.md, evaluated on the simulated (true)
+Reward of drone i = -(stage cost + input cost) of docs/math.md, evaluated on the simulated (true)
 state with `cinema_env.costs.stage_cost_terms` — the very function the MPCC minimises — minus
 `CostWeights.collision_penalty` on a step with a real collision or a flight out of the
 volume. Progress along the rail is measured at the closest point theta* (so the lag error is
@@ -16,6 +16,28 @@ Episodes end for every drone at once: terminated when any drone touches the grou
 obstacle, an actor or another drone, or leaves the flight volume (a crash ruins the take);
 truncated at `scenario.duration_s` (and `infos[agent]["TimeLimit.truncated"]` says so, for
 SB3-style bootstrapping).
+
+Infos hold no NaN, so two equal episodes give infos that compare equal (PettingZoo's and
+Gymnasium's checkers compare them). After `reset`, ``infos[agent]`` is ``{"progress_m": θ*}``;
+after `step` it holds (world ENU, SI units; K subjects, arrays fresh every step):
+
+- ``progress_m``: θ* (m along the rail), in the same place as after `reset`;
+- ``costs``: every term of the stage and input cost (`cinema_env.costs.COST_TERM_NAMES`);
+- ``metrics``: ``framed`` (K,) bool, the subjects this drone's shot frames;
+  ``framing_error_px`` (K,) and ``distance_error_m`` (K,), the pixel distance of each subject
+  from its target pixel and its distance minus the target distance, **0.0 for a subject that
+  is not framed** (read them where ``framed``); ``in_frame`` (K,) bool, the subject projects
+  into the image; ``subject_distances_m`` (K,); ``contour_error_m``, ``lag_error_m`` and
+  ``rail_length_m``; ``drones_in_view``, the names of the other drones inside the view cone;
+- ``collisions`` (this drone's `CollisionEvent`s), ``left_volume``, ``true_state`` (10,),
+  ``true_velocity`` (3,), ``time_s``, ``TimeLimit.truncated``;
+- ``truth``: what the reward was computed from, for analysis, as plain floats and nested
+  lists or tuples (``np.asarray`` gives the arrays): ``subjects_m`` (K, 3) the subjects' true
+  positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*), ``theta_dot_m_s``
+  the rate of θ*, ``targets`` (5, K) the framing targets as `cinema_env.costs.targets_array`
+  lays them out ([u px, v px, distance m, image weight, distance weight] per subject),
+  ``weights`` the `CostWeights`, ``beta`` and ``action`` (6,) the clipped normalised action.
+  ``subjects_m`` is one list shared by every agent's infos of a step.
 """
 
 from __future__ import annotations
@@ -213,9 +235,15 @@ class CinemaParallelEnv(ParallelEnv):
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first reset and shared by later ones."""
         self._team_constants: np.ndarray | None = None
-        """(M, 3, K): NaN where a shot does not frame a subject in its framing and distance
-        error rows, 0 elsewhere (added to the evaluator's subject metrics), with the
-        evaluator's inputs of targets, weights and betas written; None after an edit."""
+        """(M, 3, K) bool: False where a shot does not frame a subject in its framing and
+        distance error rows, True elsewhere (where the evaluator's subject metrics are kept), with
+        the evaluator's inputs of targets, weights and betas written and
+        `_team_target_rows`, `_team_framed` made; None after an edit."""
+        self._team_target_rows: list[tuple[tuple[float, ...], ...]] = []
+        """Per drone, its shot's `targets_array` (TARGET_SIZE, K) as nested tuples: the
+        infos' truth entry (immutable, so shared by every step's infos without a copy)."""
+        self._team_framed = np.zeros((n_drones, n_subjects), dtype=bool)
+        """(M, K): the subjects each shot frames (a positive image weight)."""
         self._other_names = [
             [agent for j, agent in enumerate(self.possible_agents) if j != i]
             for i in range(n_drones)
@@ -337,37 +365,42 @@ class CinemaParallelEnv(ParallelEnv):
             if contacts.events else [()] * len(agents)
         )
         terms, subject_metrics, in_frame, in_view, rail_errors = self._evaluate_team()
-        # Fresh arrays every step (NaN where a subject is not framed, the numbers elsewhere,
-        # never -0); their rows, and those of the states and velocities (fresh copies), are
-        # the infos' arrays.
-        metrics = subject_metrics + self._team_constants
+        # Fresh arrays every step (0.0 where a subject is not framed, the evaluator's numbers
+        # elsewhere); their rows, and those of the states and velocities (fresh copies), are
+        # the infos' arrays; the truth entry's lists are made here too.
+        metrics = np.where(self._team_constants, subject_metrics, 0.0)
         framing_errors, distance_errors, subject_distances = (
             metrics[:, 0], metrics[:, 1], metrics[:, 2]
         )
+        subjects = self._subjects_true.tolist()
         penalty = self.weights.collision_penalty
         rewards: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
         # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
         for (
-            agent, costs, hits, left, state, velocity, framing_error, framed, distance_error,
-            distance, (lag, contour), theta, shot, names, view,
+            agent, costs, hits, left, state, velocity, framing_error, visible, distance_error,
+            distance, (lag, contour), theta, shot, names, view, point, tangent, theta_dot,
+            action, target, framed,
         ) in zip(
             agents, starmap(cost_terms_dict, terms.tolist()), events, left_volume, self._states,
             self._velocities, framing_errors, in_frame != 0, distance_errors, subject_distances,
             rail_errors.tolist(), progress, self._shots, self._other_names, in_view.tolist(),
+            kernel.points.tolist(), kernel.tangents.tolist(), kernel.theta_dots.tolist(),
+            self._actions.tolist(), self._team_target_rows, self._team_framed.copy(),
             strict=False,
         ):
             rewards[agent] = -costs["total"] - (penalty if hits or left else 0.0)
             infos[agent] = {
+                "progress_m": theta,
                 "costs": costs,
                 "metrics": {
+                    "framed": framed,
                     "framing_error_px": framing_error,
-                    "in_frame": framed,
+                    "in_frame": visible,
                     "distance_error_m": distance_error,
                     "subject_distances_m": distance,
                     "contour_error_m": contour,
                     "lag_error_m": lag,
-                    "progress_m": theta,
                     "rail_length_m": shot.rail.length,
                     "drones_in_view": list(compress(names, view)),
                 },
@@ -377,6 +410,16 @@ class CinemaParallelEnv(ParallelEnv):
                 "true_velocity": velocity,
                 "time_s": time_s,
                 "TimeLimit.truncated": truncated,
+                "truth": {
+                    "subjects_m": subjects,
+                    "rail_point_m": point,
+                    "rail_tangent": tangent,
+                    "theta_dot_m_s": theta_dot,
+                    "targets": target,
+                    "weights": shot.weights,
+                    "beta": shot.beta,
+                    "action": action,
+                },
             }
         self._add_occlusion(rewards, infos)
         terminations = dict.fromkeys(agents, crashed)
@@ -471,9 +514,9 @@ class CinemaParallelEnv(ParallelEnv):
     # -- rendering -----------------------------------------------------------------------------
 
     def render(self) -> np.ndarray | None:
-        """rgb_array: uint8 (H, W, 3), the overview beside every drone's onboard view."""
+        """rgb_array: uint8 (H, W, 3), the overview beside every drone's onboard view; "human":
+        None (PyBullet's GUI shows the world); no render mode: None, without a warning."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called with render_mode=None")
             return None
         if self.render_mode == "human":
             return None
@@ -611,9 +654,12 @@ class CinemaParallelEnv(ParallelEnv):
         evaluator = self._team_evaluator
         inputs = evaluator.inputs
         if self._team_constants is None:
-            framed = np.array([shot.targets[3] > 0 for shot in shots]).reshape(m, 1, k)
+            targets = np.array([shot.targets for shot in shots])
+            self._team_target_rows = [tuple(map(tuple, t)) for t in targets.tolist()]
+            self._team_framed = targets[:, 3] > 0
+            framed = self._team_framed.reshape(m, 1, k)
             distances_row = (np.arange(3) == 2)[:, None]
-            self._team_constants = np.where(framed | distances_row, 0.0, np.nan)
+            self._team_constants = framed | distances_row
             inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
             inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
             inputs[8][:] = [shot.beta for shot in shots]

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
@@ -68,9 +67,9 @@ from controllers.mpcc_problem import (
     augmented_step,
 )
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
+from controllers.names import Cooperation
 from controllers.slack_recovery import SlackMonitor, SlackRules
 
-Cooperation = Literal["sequential", "priority"]
 _NLP_SLACK_FLOOR = 0.1
 """Interior-point NLP solvers (fatrop especially) fail often from slacks exactly at their
 bound: their warm-start slacks are raised to at least this."""

@@ -1,4 +1,4 @@
-"""The PyBullet world: inner-loop responses against MATH.md's model, contacts, lifecycle,
+"""The PyBullet world: inner-loop responses against docs/math.md's model, contacts, lifecycle,
 determinism and the pinhole rendering."""
 
 from __future__ import annotations
@@ -416,10 +416,10 @@ def test_bench_env_repeats_report_medians_and_bad_arguments_are_named(
     assert (row["ratio"], row["floor_ratio"], row["world_ratio"]) == (0.3, 0.006, 0.01)
     assert main(["bench-env", "--json", "--steps", "10", "--drones", "1", "--repeats", "2"]) == 0
     assert len(json.loads(capfd.readouterr().out)["results"]) == 1
-    with pytest.raises(SystemExit, match="--repeats must be at least 1"):
-        main(["bench-env", "--repeats", "0"])
-    with pytest.raises(SystemExit, match="--drones must be comma-separated integers"):
-        main(["bench-env", "--drones", "four"])
+    for argv, named in ((["--repeats", "0"], "--repeats: must be >= 1, got 0"),
+                        (["--drones", "four"], "--drones: item 'four': expected an integer")):
+        assert main(["bench-env", *argv]) == 2
+        assert named in capfd.readouterr().err
 
 
 def test_tick_plugin_worlds_in_one_process_do_not_share_state() -> None:
