@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import cinema_env
-from cinema_env.costs import DEFAULT_WEIGHTS
+from cinema_env.costs import DEFAULT_WEIGHTS, targets_array
 from cinema_env.obstacles import (
     FAR_OBSTACLE,
     UnmodelledObstacleError,
@@ -191,7 +191,9 @@ def test_env_reward_carries_the_occlusion_cost_and_the_metric() -> None:
     subjects = np.array([infos[a]["true_state"][:3] for a in env.agents])
     for agent, info in infos.items():
         costs = info["costs"]
-        framed = np.isfinite(info["metrics"]["framing_error_px"]).astype(float)
+        framed = targets_array(
+            env.scenario.drones[int(agent.split("_")[1])].shot.framing, len(env.scenario.actors)
+        )[3]
         expected = occlusion_cost(
             info["true_state"][:3], env.world.actor_targets.T.copy(), framed, rows.T,
             DEFAULT_WEIGHTS.occlusion_per_m2,
@@ -201,3 +203,12 @@ def test_env_reward_carries_the_occlusion_cost_and_the_metric() -> None:
         assert len(info["metrics"]["subject_occluded"]) == len(env.scenario.actors)
     assert subjects.shape == (2, 3)
     env.close()
+
+
+def test_collision_events_compare_field_by_field() -> None:
+    from cinema_env.sim.contacts import CollisionEvent
+
+    event = CollisionEvent(0, "drone", "drone_1", 0.5, np.array([1.0, 2.0, 3.0]))
+    assert event == CollisionEvent(0, "drone", "drone_1", 0.5, np.array([1.0, 2.0, 3.0]))
+    assert event != CollisionEvent(0, "drone", "drone_1", 0.5, np.array([1.0, 2.0, 3.5]))
+    assert len({event, CollisionEvent(0, "drone", "drone_1", 0.5, np.array([1.0, 2.0, 3.0]))}) == 1

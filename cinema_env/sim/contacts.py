@@ -27,7 +27,7 @@ class BodyInfo:
     index: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CollisionEvent:
     """Drone `drone` touched a body of kind `other_kind` named `other_name`.
 
@@ -41,6 +41,19 @@ class CollisionEvent:
     other_name: str
     time_s: float
     position: np.ndarray
+
+    def __eq__(self, other: object) -> bool:
+        """Field by field, the contact point element-wise (the generated == would compare the
+        arrays' truth value, an error)."""
+        if not isinstance(other, CollisionEvent):
+            return NotImplemented
+        return self._key() == other._key() and bool(np.array_equal(self.position, other.position))
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def _key(self) -> tuple[int, str, str, float]:
+        return (self.drone, self.other_kind, self.other_name, self.time_s)
 
 
 @dataclass(frozen=True)
