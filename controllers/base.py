@@ -28,6 +28,16 @@ from cinema_env.model import (
 from cinema_env.observation import ObservationLayout
 
 Fallback = Literal["none", "shifted", "hover"]
+FaultReason = Literal[
+    "solver_error", "solver_failed", "non_finite", "deadline", "slack", "policy_error"
+]
+"""Why an optimising policy's drone did not apply a fresh plan in a step: its solver raised or
+returned the wrong shapes; reported failure; answered with a non-finite number (plan or
+multipliers); the step's solve-time budget ran out (answer late, or no time left to start);
+the plan's ellipsoid slack exceeded the tolerance; or the policy's own step code raised."""
+FAULT_REASONS: tuple[FaultReason, ...] = (
+    "solver_error", "solver_failed", "non_finite", "deadline", "slack", "policy_error",
+)
 
 
 class Policy(Protocol):
@@ -58,6 +68,8 @@ class PolicyStats:
     iterations: int
     alarm: bool = False
     """Persistent trouble (several fallbacks in a row or a large slack): a runner may land."""
+    fallback_reason: FaultReason | Literal[""] = ""
+    """Why a fallback was taken; "" without one."""
 
 
 def velocity_tracking_action(

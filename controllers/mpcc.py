@@ -20,10 +20,12 @@ their latest plans (re-planned this step, else last step's plan shifted, else th
 position from the observation's ``others`` field). In ``"priority"`` mode drone i only knows
 drones of higher priority (lower index).
 
-Never dies in the loop: a failed solve or a slack above ``slack_tolerance`` falls back to the
-shifted previous plan, or, without one, to `brake_action`. `last_stats` reports each step;
-`fallback_counts` counts them; ``alarm`` rises after ``alarm_after`` fallbacks in a row or a
-slack above ``alarm_slack``.
+Never dies in the loop: a solver that raises, fails, answers with a non-finite number or after
+the step's solve-time budget, a slack above ``slack_tolerance``, or an error in the policy's own
+step code (`controllers.mpcc_guard`) falls back to the shifted previous plan, or, without one,
+to `brake_action` (the level hover where even that is not finite). `last_stats` reports each
+step; `fallback_counts` counts them by kind and `fallback_reasons` by cause; ``alarm`` rises
+after ``alarm_after`` fallbacks in a row or a slack above ``alarm_slack``.
 """
 
 from __future__ import annotations
@@ -47,7 +49,12 @@ from cinema_env.model import (
 from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
 from cinema_env.rails import local_rail
 from cinema_env.scene import Scenario
-from controllers.base import Fallback, PolicyStats, brake_action
+from controllers.base import FAULT_REASONS, Fallback, PolicyStats, brake_action
+from controllers.mpcc_guard import (
+    default_solve_budget_s,
+    finite_action,
+    guarded_solve,
+)
 from controllers.mpcc_problem import (
     N_CONTROLS,
     THETA,
@@ -55,7 +62,7 @@ from controllers.mpcc_problem import (
     ProblemConfig,
     augmented_step,
 )
-from controllers.mpcc_solvers import Solver, SolverName, build_solver, gap_sign
+from controllers.mpcc_solvers import Solver, SolverName, build_solver, error_summary, gap_sign
 
 Cooperation = Literal["sequential", "priority"]
 _NLP_SLACK_FLOOR = 0.1
@@ -102,6 +109,8 @@ class _DroneMemory:
     counts: dict[str, int] = field(
         default_factory=lambda: {"none": 0, "shifted": 0, "hover": 0}
     )
+    reasons: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FAULT_REASONS, 0))
+    """Fallbacks by `FaultReason`."""
 
 class MPCCPolicy:
     """Model predictive contouring control of every drone of a scenario (Algorithm 2).
@@ -111,7 +120,12 @@ class MPCCPolicy:
     speed (a negative lower bound lets framing pull the drone back along its rail). A shifted
     plan serves as fallback for at most `max_shifted_steps` control steps (it goes stale as
     the plant departs from it), then the drone brakes to a hover. The RTI takes `rti_steps`
-    Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from). One
+    Gauss-Newton steps per control step (`rti_cold_steps` without a plan to start from).
+    `solve_budget_s` bounds the wall time of a whole `act` call's solves (s; default the
+    control period less `controllers.mpcc_guard.DEFAULT_SOLVE_MARGIN` of it, ``inf``: no
+    budget): a late answer is replaced by the shifted plan, and drones whose turn comes after
+    the budget is spent fly their shifted plans unsolved (a drone without a usable shifted plan
+    always solves and applies its answer). One
     step is the real-time iteration proper; in the four-drone benchmark it flies with no
     collision and a lower closed-loop cost than two (a crash seen with one step came from the
     simulator's yaw mixing, since fixed).
@@ -124,10 +138,14 @@ class MPCCPolicy:
         params: QuadrotorParams = DEFAULT_PARAMS, rail_speed_m_s: tuple[float, float] | None = None,
         slack_tolerance: float = 0.3, alarm_slack: float = 0.6, alarm_after: int = 5,
         resync_distance_m: float = 1.0, max_shifted_steps: int = 5, rti_steps: int = 1,
-        rti_cold_steps: int = 10,
+        rti_cold_steps: int = 10, solve_budget_s: float | None = None,
         cache: SolverCache = SOLVER_CACHE,
     ) -> None:
         control_period = 1.0 / scenario.control_hz
+        if solve_budget_s is None:
+            solve_budget_s = default_solve_budget_s(control_period)
+        if not solve_budget_s > 0:
+            raise ValueError(f"solve_budget_s must be > 0 s (inf: none), got {solve_budget_s!r}")
         if dt_s < control_period - 1e-9:
             raise ValueError(f"dt_s = {dt_s} s is shorter than the control period {control_period}")
         if cooperation not in ("sequential", "priority"):
@@ -147,6 +165,7 @@ class MPCCPolicy:
         self.max_shifted_steps = max_shifted_steps
         self.rti_steps, self.rti_cold_steps = rti_steps, rti_cold_steps
         self.control_period_s = control_period
+        self.solve_budget_s = solve_budget_s
         self.shift_fraction = control_period / dt_s
         self._cache = cache
         self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
@@ -170,6 +189,11 @@ class MPCCPolicy:
         """Per agent: how many steps used each of "none", "shifted", "hover"."""
         return {agent_name(i): dict(m.counts) for i, m in enumerate(self._memory)}
 
+    @property
+    def fallback_reasons(self) -> dict[str, dict[str, int]]:
+        """Per agent: how many fallbacks each `FaultReason` caused."""
+        return {agent_name(i): dict(m.reasons) for i, m in enumerate(self._memory)}
+
     def plans(self) -> dict[str, np.ndarray]:
         """Each drone's latest planned positions (N+1, 3), world ENU, at t + k dt_s."""
         result = {}
@@ -190,18 +214,49 @@ class MPCCPolicy:
         self.last_stats = {}
 
     def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        fields = {agent_index(a): self.layout.split(obs) for a, obs in observations.items()}
+        """Every observed drone's action; a fault of any kind in a drone's step (solver or
+        policy code) is a counted fallback, never an exception or a non-finite action."""
+        deadline = time.perf_counter() + self.solve_budget_s
         for i, memory in enumerate(self._memory):
             if memory.plan is not None:
                 memory.plan = self._shift(i, memory.plan)
                 memory.plan_age += 1
         actions, stats = {}, {}
         weights = self.weights.vector()
-        for i in sorted(fields):
-            action, stats[agent_name(i)] = self._act_one(i, fields[i], weights)
-            actions[agent_name(i)] = action.astype(np.float32)
+        for agent in sorted(observations, key=agent_index):
+            i = agent_index(agent)
+            try:
+                fields = self.layout.split(np.asarray(observations[agent], dtype=float))
+                action, stats[agent] = self._act_one(i, fields, weights, deadline)
+            except Exception as error:  # the loop carries on: counted, reported, braking
+                action, stats[agent] = self._policy_fault(i, error)
+            action, replaced = finite_action(action)
+            if replaced:
+                action, stats[agent] = self._policy_fault(i, ValueError("non-finite action"))
+            actions[agent] = action.astype(np.float32)
         self.last_stats = stats
         return actions
+
+    def _policy_fault(self, drone: int, error: Exception) -> tuple[np.ndarray, PolicyStats]:
+        """The shifted plan's first input (where usable), else the level-hover command, after
+        the policy's own code failed for `drone` (counted as "policy_error")."""
+        memory = self._memory[drone]
+        memory.streak += 1
+        memory.reasons["policy_error"] += 1
+        action: np.ndarray | None = None
+        if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
+            first = memory.plan[self._solvers[drone].problem.input_index[0, :INPUT_DIM]]
+            action = first if np.isfinite(first).all() else None
+        fallback: Fallback = "shifted" if action is not None else "hover"
+        if action is None:
+            memory.plan = None
+            action = np.zeros(INPUT_DIM)
+        memory.counts[fallback] += 1
+        status = f"policy error {type(error).__name__}: {error_summary(error)}"
+        alarm = memory.streak >= self.alarm_after
+        return np.clip(action, -1.0, 1.0), PolicyStats(
+            0.0, status, float("nan"), fallback, 0, alarm, "policy_error"
+        )
 
     def _shift(self, drone: int, w: np.ndarray) -> np.ndarray:
         """A plan moved forward by one control period: stages interpolated at k + fraction,
@@ -253,7 +308,7 @@ class MPCCPolicy:
         return float(np.clip(theta, lo, hi))
 
     def _act_one(
-        self, drone: int, fields: dict[str, np.ndarray], weights: np.ndarray
+        self, drone: int, fields: dict[str, np.ndarray], weights: np.ndarray, deadline_s: float
     ) -> tuple[np.ndarray, PolicyStats]:
         memory = self._memory[drone]
         solver = self._solvers[drone]
@@ -279,14 +334,19 @@ class MPCCPolicy:
         guess = np.clip(guess, lbw, ubw)
         lam_w = np.zeros(problem.n_w) if cold or memory.lam_w is None else memory.lam_w
         lam_g = np.zeros(problem.g.shape[0]) if cold or memory.lam_g is None else memory.lam_g
-        start = time.perf_counter()
-        result = solver.solve(
-            guess, lam_w, lam_g, p, lbw, ubw, self.rti_cold_steps if cold else self.rti_steps
+        # The budget only ever trades a late plan for the shifted one: a drone without one
+        # to fall back to keeps its (late) answer, or it might never get a plan under load.
+        shifted_usable = memory.plan is not None and memory.plan_age <= self.max_shifted_steps
+        result, solve_time, fault = guarded_solve(
+            solver, guess, lam_w, lam_g, p, lbw, ubw,
+            self.rti_cold_steps if cold else self.rti_steps,
+            deadline_s if shifted_usable else float("inf"),
         )
-        solve_time = time.perf_counter() - start
-        slacks = problem.slack_values(result.w)
-        max_slack = float(np.max(slacks, initial=0.0)) if result.success else float("nan")
-        accepted = result.success and max_slack <= self.slack_tolerance
+        slacks = problem.slack_values(result.w) if fault is None else np.zeros(0)
+        max_slack = float(np.max(slacks, initial=0.0)) if fault is None else float("nan")
+        if fault is None and not max_slack <= self.slack_tolerance:
+            fault = "slack"
+        accepted = fault is None
         fallback: Fallback
         if accepted:
             memory.plan, memory.lam_w, memory.lam_g = result.w, result.lam_w, result.lam_g
@@ -295,6 +355,7 @@ class MPCCPolicy:
             fallback = "none"
         else:
             memory.streak += 1
+            memory.reasons[fault] += 1
             if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
                 action = memory.plan[problem.input_index[0, :INPUT_DIM]]
                 fallback = "shifted"
@@ -307,7 +368,8 @@ class MPCCPolicy:
             result.success and max_slack > self.alarm_slack
         )
         stats = PolicyStats(
-            solve_time, result.status, max_slack, fallback, result.iterations, bool(alarm)
+            solve_time, result.status, max_slack, fallback, result.iterations, bool(alarm),
+            fault or "",
         )
         return np.clip(action, -1.0, 1.0), stats
 

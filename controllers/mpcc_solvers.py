@@ -189,7 +189,7 @@ class NLPSolver:
                 lam_x0=lam_w, lam_g0=lam_g,
             )
         except RuntimeError as error:  # CasADi rejects ill-posed (e.g. NaN) problem data
-            return SolveResult(guess, lam_w, lam_g, False, _first_line(error), 0)
+            return SolveResult(guess, lam_w, lam_g, False, error_summary(error), 0)
         stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         success = bool(stats["success"]) and bool(np.all(np.isfinite(w)))
@@ -199,8 +199,11 @@ class NLPSolver:
         )
 
 
-def _first_line(error: Exception) -> str:
-    return str(error).strip().splitlines()[-1][:200]
+def error_summary(error: BaseException) -> str:
+    """An exception's message in one line of at most 200 characters: its last line (CasADi's
+    messages end with the cause)."""
+    lines = str(error).strip().splitlines()
+    return (lines[-1] if lines else type(error).__name__)[:200]
 
 
 def build_solver(problem: MPCCProblem, name: SolverName) -> Solver:

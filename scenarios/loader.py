@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.resources
 import math
 import os
+import stat
 import types
 from collections.abc import Sequence
 from importlib.resources.abc import Traversable
@@ -38,7 +39,9 @@ from cinema_env.scene import (
     WaypointMotion,
     primitive_obstacles,
 )
+from scenarios import limits
 from scenarios.schema import ScenarioFile
+from scenarios.yaml_reader import read_yaml, short_repr
 
 Problem = tuple[str, str]
 """(field path or "line N", what is wrong)."""
@@ -85,13 +88,10 @@ def load(name_or_path: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(
                 name_or_path, [("", f"no such library scenario; known: {', '.join(names())}")]
             )
-        return loads(entry.read_text(encoding="utf-8"), source=f"scenarios/library/{entry.name}")
+        source = f"scenarios/library/{entry.name}"
+        return loads(_decoded(entry.read_bytes(), source), source=source)
     path = Path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ScenarioError(str(path), [("", f"cannot read the file: {error.strerror}")]) from None
-    return loads(text, source=str(path))
+    return loads(_decoded(_read_bounded(path), str(path)), source=str(path))
 
 
 def loads(text: str, source: str = "<string>") -> Scenario:
@@ -108,6 +108,45 @@ def loads(text: str, source: str = "<string>") -> Scenario:
     return scenario
 
 
+def _read_bounded(path: Path) -> bytes:
+    """The bytes of the regular file `path`, refused unread where it is larger than
+    `limits.MAX_FILE_BYTES` or not a regular file (a device, a pipe or a folder could block
+    or never end)."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as error:
+        why = error.strerror or str(error)
+        raise ScenarioError(str(path), [("", f"cannot read the file: {why}")]) from None
+    with os.fdopen(descriptor, "rb") as stream:
+        status = os.fstat(descriptor)
+        if not stat.S_ISREG(status.st_mode):
+            raise ScenarioError(str(path), [("", "not a regular file")])
+        if status.st_size > limits.MAX_FILE_BYTES:
+            raise ScenarioError(str(path), [("", _too_large(status.st_size, "bytes"))])
+        data = stream.read(limits.MAX_FILE_BYTES + 1)
+    if len(data) > limits.MAX_FILE_BYTES:
+        raise ScenarioError(str(path), [("", _too_large(len(data), "bytes"))])
+    return data
+
+
+def _decoded(data: bytes, source: str) -> str:
+    """`data` as UTF-8 text (a byte-order mark dropped); a ScenarioError locating the first
+    byte that is not UTF-8."""
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise ScenarioError(source, [(
+            f"line {line}",
+            f"not UTF-8 text: byte 0x{data[error.start]:02x} at offset {error.start} "
+            f"({error.reason})",
+        )]) from None
+
+
+def _too_large(size: int, unit: str) -> str:
+    return f"the file has {size} {unit}, more than the limit of {limits.MAX_FILE_BYTES}"
+
+
 def _library() -> Traversable:
     return importlib.resources.files("scenarios") / "library"
 
@@ -117,37 +156,18 @@ def _looks_like_path(text: str) -> bool:
     return any(s in text for s in separators) or text.endswith((".yaml", ".yml"))
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe YAML loader that rejects a key repeated in one mapping (PyYAML keeps the last)."""
-
-
-def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    mapping = loader.construct_mapping(node)
-    seen: set[Any] = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                "while reading a mapping", node.start_mark, f"duplicate key {key!r}",
-                key_node.start_mark,
-            )
-        seen.add(key)
-    return mapping
-
-
-_UniqueKeyLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
-)
-
-
 def _parse_yaml(text: str, source: str) -> dict[str, Any]:
+    if len(text) > limits.MAX_FILE_BYTES:
+        raise ScenarioError(source, [("", _too_large(len(text), "characters"))])
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
+        data = read_yaml(text)
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = f"line {mark.line + 1}" if mark is not None else ""
         column = f" (column {mark.column + 1})" if mark is not None else ""
-        problem = f"YAML syntax error: {error.problem}{column}"
+        syntax = isinstance(error, yaml.scanner.ScannerError | yaml.parser.ParserError)
+        kind = "YAML syntax error" if syntax else "YAML error"
+        problem = f"{kind}: {error.problem}{column}"
         raise ScenarioError(source, [(where, problem)]) from None
     except yaml.YAMLError as error:
         raise ScenarioError(source, [("", f"YAML error: {error}")]) from None
@@ -173,9 +193,7 @@ def _describe(error: ErrorDetails) -> Problem:
         return path, error["msg"].removeprefix("Value error, ")
     if kind.startswith("union_tag"):
         return path, error["msg"]
-    shown = repr(error["input"])
-    shown = shown if len(shown) <= 60 else shown[:57] + "..."
-    return path, f"{error['msg']} (got {shown})"
+    return path, f"{error['msg']} (got {short_repr(error['input'])})"
 
 
 def _walk(loc: tuple[int | str, ...]) -> tuple[str, type[BaseModel] | None]:

@@ -23,7 +23,6 @@ from pydantic import (
     Field,
     Strict,
     StrictBool,
-    StrictStr,
     field_validator,
     model_validator,
 )
@@ -31,22 +30,27 @@ from pydantic import (
 from cinema_env import scene
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.model import DEFAULT_PARAMS
+from scenarios import limits
 
-Real = Annotated[float, Strict()]
-Positive = Annotated[float, Strict(), Field(gt=0)]
-NonNegative = Annotated[float, Strict(), Field(ge=0)]
+_BOUND = limits.MAX_MAGNITUDE
+Real = Annotated[float, Strict(), Field(ge=-_BOUND, le=_BOUND)]
+Positive = Annotated[float, Strict(), Field(gt=0, le=_BOUND)]
+NonNegative = Annotated[float, Strict(), Field(ge=0, le=_BOUND)]
 Unit = Annotated[float, Strict(), Field(ge=0, le=1)]
-Index = Annotated[int, Strict(), Field(ge=0)]
+Index = Annotated[int, Strict(), Field(ge=0, le=_BOUND)]
+Name = Annotated[str, Strict(), Field(max_length=limits.MAX_NAME_CHARS)]
 Vec2 = tuple[Real, Real]
 Vec3 = tuple[Real, Real, Real]
 PositiveVec2 = tuple[Positive, Positive]
 PositiveVec3 = tuple[Positive, Positive, Positive]
 Rgba = tuple[Unit, Unit, Unit, Unit]
-Rail = Annotated[list[Vec3], Field(min_length=2)]
+Rail = Annotated[list[Vec3], Field(min_length=2, max_length=limits.MAX_RAIL_POINTS)]
 """Virtual-rail points (world ENU, m); that >= 2 of them are distinct is checked by the loader
 through `cinema_env.rails.VirtualRail`."""
-PositiveList = Annotated[list[Positive], Field(min_length=1)]
-NonNegativeList = Annotated[list[NonNegative], Field(min_length=1)]
+PositiveList = Annotated[list[Positive], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)]
+NonNegativeList = Annotated[
+    list[NonNegative], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)
+]
 GroundOrBody = Annotated[list[Real], Field(min_length=2, max_length=3)]
 """A waypoint: (x, y) on the ground, or (x, y, z) of the body centre (world ENU, m)."""
 
@@ -62,7 +66,7 @@ class BoxModel(_Model):
     center: Vec3
     half_extents: PositiveVec3
     yaw_deg: Real = 0.0
-    name: StrictStr = scene.Box.name
+    name: Name = scene.Box.name
     color: Rgba = scene.Box.color
 
     def to_scene(self) -> scene.Box:
@@ -79,7 +83,7 @@ class CylinderModel(_Model):
     base_center: Vec3
     radius_m: Positive
     height_m: Positive
-    name: StrictStr = scene.Cylinder.name
+    name: Name = scene.Cylinder.name
     color: Rgba = scene.Cylinder.color
 
     def to_scene(self) -> scene.Cylinder:
@@ -100,7 +104,7 @@ class HouseModel(_Model):
     door_width_m: Positive = scene.House.door_width_m
     door_height_m: Positive = scene.House.door_height_m
     door_side: Literal["south", "north", "east", "west"] = scene.House.door_side
-    name: StrictStr = scene.House.name
+    name: Name = scene.House.name
 
     @model_validator(mode="after")
     def _door_fits(self) -> HouseModel:
@@ -135,7 +139,9 @@ class WaypointsModel(_Model):
     """`scene.WaypointMotion`: a scripted walk; 2-D waypoints get z = half the actor height."""
 
     type: Literal["waypoints"]
-    waypoints: Annotated[list[GroundOrBody], Field(min_length=1)]
+    waypoints: Annotated[
+        list[GroundOrBody], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)
+    ]
     speeds_m_s: PositiveList = list(scene.WaypointMotion.speeds_m_s)
     """Cruise speed per leg (m/s); one number (or a list of one) for every leg."""
     pauses_s: NonNegativeList = list(scene.WaypointMotion.pauses_s)
@@ -200,7 +206,7 @@ Motion = Annotated[WaypointsModel | RandomModel, Field(discriminator="type")]
 class ActorModel(_Model):
     """`scene.ActorSpec`: a subject's name, motion, body radius and height (m)."""
 
-    name: StrictStr
+    name: Name
     motion: Motion
     radius_m: Positive = scene.ActorSpec.radius_m
     height_m: Positive = scene.ActorSpec.height_m
@@ -242,11 +248,14 @@ class FramingModel(_Model):
         )
 
 
+Framing = Annotated[list[FramingModel], Field(max_length=limits.MAX_FRAMING_TARGETS)]
+
+
 class ShotModel(_Model):
     """`scene.Shot`: the virtual rail (world points, m), framing targets, progress weight."""
 
     rail: Rail
-    framing: list[FramingModel] = []
+    framing: Framing = []
     beta: NonNegative = scene.Shot.beta
 
     def to_scene(self) -> scene.Shot:
@@ -264,7 +273,7 @@ class DroneModel(_Model):
     """`scene.DroneSpec`: start position (m; default the rail's first point), yaw and gimbal
     pitch (degrees; pitch positive down, within the gimbal's range), and the shot."""
 
-    name: StrictStr
+    name: Name
     shot: ShotModel
     start_position: Vec3 | None = None
     yaw_deg: Real = 0.0
@@ -307,7 +316,7 @@ class FramingChangeModel(_Model):
     type: Literal["framing_change"]
     time_s: Real
     drone: Index
-    framing: list[FramingModel]
+    framing: Framing
 
     def to_scene(self) -> scene.FramingChange:
         return scene.FramingChange(
@@ -367,17 +376,25 @@ class SensorNoiseModel(_Model):
 class ScenarioFile(_Model):
     """A whole scenario file; `to_scene` gives the `scene.Scenario`."""
 
-    name: StrictStr
-    description: StrictStr = scene.Scenario.description
-    duration_s: Positive = scene.Scenario.duration_s
-    control_hz: Positive = scene.Scenario.control_hz
-    physics_hz: Positive = scene.Scenario.physics_hz
+    name: Name
+    description: Annotated[
+        str, Strict(), Field(max_length=limits.MAX_DESCRIPTION_CHARS)
+    ] = scene.Scenario.description
+    duration_s: Annotated[
+        float, Strict(), Field(gt=0, le=limits.MAX_DURATION_S)
+    ] = scene.Scenario.duration_s
+    control_hz: Annotated[
+        float, Strict(), Field(ge=limits.MIN_CONTROL_HZ, le=limits.MAX_CONTROL_HZ)
+    ] = scene.Scenario.control_hz
+    physics_hz: Annotated[
+        float, Strict(), Field(gt=0, le=limits.MAX_PHYSICS_HZ)
+    ] = scene.Scenario.physics_hz
     flight_volume: FlightVolumeModel = FlightVolumeModel()
     sensor_noise: SensorNoiseModel = SensorNoiseModel()
-    obstacles: list[Obstacle] = []
-    actors: list[ActorModel] = []
-    drones: Annotated[list[DroneModel], Field(min_length=1)]
-    events: list[Event] = []
+    obstacles: Annotated[list[Obstacle], Field(max_length=limits.MAX_OBSTACLES)] = []
+    actors: Annotated[list[ActorModel], Field(max_length=limits.MAX_ACTORS)] = []
+    drones: Annotated[list[DroneModel], Field(min_length=1, max_length=limits.MAX_DRONES)]
+    events: Annotated[list[Event], Field(max_length=limits.MAX_EVENTS)] = []
 
     def to_scene(self) -> scene.Scenario:
         return scene.Scenario(

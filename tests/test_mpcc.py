@@ -222,7 +222,8 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
 @pytest.mark.parametrize("solver", ["rti", "fatrop"])
 def test_tracks_the_rail_and_frames_a_walking_subject(solver: str) -> None:
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver=solver)
+    # The plans' quality, not timing: no solve-time budget (fatrop's solves run 5-30 ms).
+    policy = MPCCPolicy(loop.scenario, solver=solver, solve_budget_s=math.inf)
     framing, contour, clearance = [], [], []
     for step in range(120):
         loop.step(policy.act(loop.observations()))
@@ -339,7 +340,8 @@ def test_rti_and_full_nlp_solvers_reach_similar_closed_loop_costs() -> None:
     costs = {}
     for solver in ("rti", "ipopt"):
         loop = walking_subject_loop()
-        policy = MPCCPolicy(loop.scenario, solver=solver)
+        # Solution quality, not timing: no solve-time budget (ipopt's solves run 10-30 ms).
+        policy = MPCCPolicy(loop.scenario, solver=solver, solve_budget_s=math.inf)
         total = 0.0
         for _ in range(60):
             action = policy.act(loop.observations())
