@@ -34,6 +34,7 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from cinema_env.actions import checked_actions
 from cinema_env.actors import ActorMotion, RandomWalker, WaypointWalker
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import (
@@ -218,6 +219,8 @@ class CinemaParallelEnv(ParallelEnv):
         ]
         """Row i: the agent names of the drones other than i, in order."""
         self._kernel_setup = KernelSetup.for_scenario(self.scenario)
+        self._copied_note = ""
+        """Why `step` needs a reset besides a finished episode (a mid-episode copy)."""
 
     # -- spaces --------------------------------------------------------------------------------
 
@@ -287,6 +290,7 @@ class CinemaParallelEnv(ParallelEnv):
         world.reset(starts, self._subjects_true)
         self._step_count = 0
         self.agents = list(self.possible_agents)
+        self._copied_note = ""
         kernel.draw_noise()
         kernel.reset_filters()
         self._read_drones()
@@ -307,7 +311,9 @@ class CinemaParallelEnv(ParallelEnv):
     ]:
         """Advance one control step with every live agent's normalised action."""
         if not self.agents:
-            raise RuntimeError("step() called on a finished episode: call reset() first")
+            raise RuntimeError(
+                self._copied_note or "step() called on a finished episode: call reset() first"
+            )
         self._write_actions(actions)
         dt = self.control_dt_s
         for motion in self._motions:
@@ -385,7 +391,12 @@ class CinemaParallelEnv(ParallelEnv):
         self._world.close()
 
     def __getstate__(self) -> dict[str, Any]:
+        """Everything but the simulation's live state: a copy (pickle, deepcopy) is an env
+        with the same scenario, settings and random generator that needs a `reset()`."""
         state = self.__dict__.copy()
+        if self.agents:
+            state["agents"] = []
+            state["_copied_note"] = _COPIED_MID_EPISODE
         state["_renderer"] = None
         state["_team_evaluator"] = None
         state["_team_outputs"] = ()
@@ -464,8 +475,8 @@ class CinemaParallelEnv(ParallelEnv):
     def _index(self, agent: str) -> int:
         if agent not in self.possible_agents:
             raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
-        if not self._shots:
-            raise RuntimeError("live edits need a reset() first")
+        if not self._shots or self._kernel is None:
+            raise RuntimeError(self._copied_note or "live edits need a reset() first")
         return self.possible_agents.index(agent)
 
     def _write_actions(self, actions: dict[str, np.ndarray]) -> None:
@@ -479,11 +490,13 @@ class CinemaParallelEnv(ParallelEnv):
         """
         writer = self._action_writer
         assert writer is not None
-        if len(actions) == len(self.possible_agents) and self.agents == self.possible_agents:
+        if (type(actions) is dict and len(actions) == len(self.possible_agents)
+                and self.agents == self.possible_agents):
             try:
                 given = [actions[agent] for agent in self.possible_agents]
                 for action in given:
-                    if action.shape != (6,):  # (no broadcasting of other shapes into the row)
+                    # (no broadcasting of other shapes into the row; only real numbers)
+                    if action.shape != (6,) or action.dtype.kind not in "fiu":
                         break
                 else:
                     np.concatenate(given, out=self._raw_flat, casting="same_kind")
@@ -491,29 +504,8 @@ class CinemaParallelEnv(ParallelEnv):
                         return
             except (KeyError, AttributeError, ValueError, TypeError):
                 pass
-        self._raw_actions[:] = self._checked_actions(actions)
+        self._raw_actions[:] = checked_actions(actions, self.agents, self.possible_agents)
         writer.write()
-
-    def _checked_actions(self, actions: dict[str, np.ndarray]) -> np.ndarray:
-        """(M,6) the live agents' actions, zero for the others; ValueError naming the agent
-        whose action is missing, not (6,), not numbers or not finite, or an unknown agent."""
-        array = np.zeros((len(self.possible_agents), 6))
-        for agent in self.agents:
-            if agent not in actions:
-                raise ValueError(f"missing action for agent {agent!r}")
-            try:
-                a = np.asarray(actions[agent], dtype=float)
-            except (TypeError, ValueError) as error:
-                raise ValueError(f"action for {agent!r} is not numeric: {error}") from None
-            if a.shape != (6,):
-                raise ValueError(f"action for {agent!r} must have shape (6,), got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"action for {agent!r} is not finite: {a.tolist()}")
-            array[self.possible_agents.index(agent)] = a
-        unknown = set(actions) - set(self.possible_agents)
-        if unknown:
-            raise ValueError(f"actions for unknown agents {sorted(unknown)}")
-        return array
 
     def _bind_shots(self) -> None:
         """Give the step kernel every shot's rail, beta and framing (after an edit)."""
@@ -602,6 +594,12 @@ class CinemaParallelEnv(ParallelEnv):
         rows = kernel.step(remaining) if step else kernel.rows(remaining)
         # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
         return dict(zip(self.possible_agents, rows, strict=False))
+
+
+_COPIED_MID_EPISODE = (
+    "this env was copied (pickle or deepcopy) mid-episode; a copy keeps the scenario, the "
+    "settings and the random generator but not the simulation's state: call reset() first"
+)
 
 
 def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> CinemaParallelEnv:

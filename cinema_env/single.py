@@ -66,7 +66,7 @@ class SingleDroneEnv(gymnasium.Env):
         return observations[self.learner], infos[self.learner]
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        actions = {self.learner: np.asarray(action)}
+        actions = {self.learner: action}  # checked by the parallel env, by name
         if self._others:
             if self.other_policy is None:
                 actions.update({a: np.zeros(6) for a in self._others})

@@ -29,11 +29,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from cinema_env.native_cache import (
+    library_location,
+    make_private,
+    native_code_enabled,
+    warn_unavailable,
+)
+
 _LOG = logging.getLogger(__name__)
 
-NATIVE_CACHE_ENV = "CINEMA_ENV_NATIVE_CACHE"
-"""Environment variable naming the folder of compiled Functions (default: a per-user folder
-under the system's temporary directory); set it to "off" to keep CasADi's virtual machine."""
 SHARED_LIBRARY_FLAGS = ("-shared", "-fPIC", "-ffp-contract=off")
 """A position-independent shared library without fused multiply-adds: the compiled code rounds
 like CasADi's virtual machine and like the Python it restates (every native library here)."""
@@ -184,37 +188,43 @@ def compiled_library(
 ) -> Path | None:
     """A shared library built from source texts `files` (name -> text), compiling `main`
     with `arguments` and linking `libraries` (after it), by the compiler `$compiler_variable`
-    (default `default_compiler`); None when `NATIVE_CACHE_ENV` is "off", there is no compiler
-    or the build fails.
+    (default `default_compiler`); None when `native_cache.NATIVE_CACHE_ENV` is "off", there is
+    no compiler (a warning, once per process: `native_cache.warn_unavailable`) or the build
+    fails.
 
     The sources, arguments and compiler are hashed; the library is built once (by any process)
-    into the cache folder, under a temporary name renamed into place, and reused from there.
+    into the per-user cache folder (`cinema_env.native_cache`: only files this user owns are
+    loaded), under a temporary name renamed into place, and reused from there.
     """
-    setting = os.environ.get(NATIVE_CACHE_ENV, "")
-    compiler = shutil.which(os.environ.get(compiler_variable, default_compiler))
-    if setting == "off" or compiler is None:
+    if not native_code_enabled():
         return None
-    folder = Path(setting) if setting else Path(tempfile.gettempdir()) / f"cinema_env-{os.getuid()}"
+    wanted = os.environ.get(compiler_variable, default_compiler)
+    compiler = shutil.which(wanted)
+    if compiler is None:
+        warn_unavailable(f"no compiler {wanted!r} found (${compiler_variable})")
+        return None
     key = "\n".join(
         [compiler, *arguments, *libraries, *(f"{k}\n{v}" for k, v in sorted(files.items()))]
     )
-    library = folder / f"{name}_{hashlib.sha256(key.encode()).hexdigest()[:24]}.so"
-    if library.exists():
+    digest = hashlib.sha256(key.encode()).hexdigest()[:24]
+    library, built = library_location(f"{name}_{digest}.so")
+    if built:
         return library
-    _LOG.info("compiling %s to C once (cached in %s)", name, folder)
+    _LOG.info("compiling %s to C once (cached in %s)", name, library.parent)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as work:
+        with tempfile.TemporaryDirectory(dir=library.parent) as work:
             for file_name, text in files.items():
                 (Path(work) / file_name).write_text(text)
-            built = Path(work) / "built.so"
+            output = Path(work) / "built.so"
             subprocess.run(
-                [compiler, *arguments, "-o", str(built), str(Path(work) / main), *libraries],
+                [compiler, *arguments, "-o", str(output), str(Path(work) / main), *libraries],
                 check=True, capture_output=True,
             )
-            os.replace(built, library)
+            make_private(output)
+            os.replace(output, library)
     except (OSError, subprocess.CalledProcessError) as error:
-        _LOG.debug("could not build %s: %s", name, error)
+        # (Callers may try another variant; a missing compiler is what warn_unavailable flags.)
+        _LOG.info("could not build %s: %s", name, error)
         return None
     return library
 

@@ -230,9 +230,6 @@ class MPCCPolicy:
                 action, stats[agent] = self._act_one(i, fields, weights, deadline)
             except Exception as error:  # the loop carries on: counted, reported, braking
                 action, stats[agent] = self._policy_fault(i, error)
-            action, replaced = finite_action(action)
-            if replaced:
-                action, stats[agent] = self._policy_fault(i, ValueError("non-finite action"))
             actions[agent] = action.astype(np.float32)
         self.last_stats = stats
         return actions
@@ -361,7 +358,8 @@ class MPCCPolicy:
                 fallback = "shifted"
             else:
                 memory.plan = None
-                action = brake_action(x0[3:5], float(x0[YAW]), self.params)
+                # (The level hover where a non-finite observation makes the brake non-finite.)
+                action, _ = finite_action(brake_action(x0[3:5], float(x0[YAW]), self.params))
                 fallback = "hover"
         memory.counts[fallback] += 1
         alarm = memory.streak >= self.alarm_after or (

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from controllers.base import FAULT_REASONS
+
 COLLISION_KINDS = ("ground", "obstacle", "actor", "drone")
 
 
@@ -48,6 +50,7 @@ class _DroneTrace:
     rewards: list[float] = field(default_factory=list)
     collisions: Counter[str] = field(default_factory=Counter)
     fallbacks: int = 0
+    fallback_reasons: Counter[str] = field(default_factory=Counter)
     alarms: int = 0
     solve_times_s: list[float] = field(default_factory=list)
 
@@ -104,6 +107,7 @@ class EpisodeRecorder:
             agent_stats = (stats or {}).get(agent)
             if agent_stats is not None:
                 trace.fallbacks += agent_stats.fallback != "none"
+                trace.fallback_reasons[agent_stats.fallback_reason] += 1
                 trace.alarms += bool(agent_stats.alarm)
                 trace.solve_times_s.append(agent_stats.solve_time_s)
 
@@ -180,6 +184,8 @@ class EpisodeRecorder:
             self.steps * dt / self.wall_time_s if self.wall_time_s > 0 else float("nan")
         )
         out["fallbacks"] = float(trace.fallbacks)
+        for reason in FAULT_REASONS:
+            out[f"fallbacks_{reason}"] = float(trace.fallback_reasons[reason])
         out["alarms"] = float(trace.alarms)
         out["return"] = float(np.sum(trace.rewards))
         out["steps"] = float(self.steps)
@@ -194,6 +200,8 @@ class EpisodeRecorder:
 
 TIMING_METRICS = (
     "act_ms_median", "act_ms_p95", "act_ms_max", "solve_ms_median", "solve_ms_p95",
-    "real_time_factor",
+    "real_time_factor", "fallbacks_deadline",
 )
-"""Wall-clock metrics: they vary run to run; every other metric is a function of the seed."""
+"""Wall-clock metrics: they vary run to run; every other metric is a function of the seed
+while no solve overruns the MPCC's solve-time budget (a late solve is a "deadline" fallback,
+which changes the flight that follows)."""
