@@ -114,16 +114,18 @@ def _read_bounded(path: Path) -> bytes:
     or never end)."""
     try:
         descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        try:
+            status = os.fstat(descriptor)
+            if not stat.S_ISREG(status.st_mode):
+                raise ScenarioError(str(path), [("", "not a regular file")])
+            if status.st_size > limits.MAX_FILE_BYTES:
+                raise ScenarioError(str(path), [("", _too_large(status.st_size, "bytes"))])
+            data = os.read(descriptor, limits.MAX_FILE_BYTES + 1)
+        finally:
+            os.close(descriptor)
     except OSError as error:
         why = error.strerror or str(error)
         raise ScenarioError(str(path), [("", f"cannot read the file: {why}")]) from None
-    with os.fdopen(descriptor, "rb") as stream:
-        status = os.fstat(descriptor)
-        if not stat.S_ISREG(status.st_mode):
-            raise ScenarioError(str(path), [("", "not a regular file")])
-        if status.st_size > limits.MAX_FILE_BYTES:
-            raise ScenarioError(str(path), [("", _too_large(status.st_size, "bytes"))])
-        data = stream.read(limits.MAX_FILE_BYTES + 1)
     if len(data) > limits.MAX_FILE_BYTES:
         raise ScenarioError(str(path), [("", _too_large(len(data), "bytes"))])
     return data
