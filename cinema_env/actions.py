@@ -53,6 +53,10 @@ def checked_action(agent: str, value: Any) -> np.ndarray:
         raise TypeError(f"{label} is None, not {INPUT_DIM} numbers")
     if isinstance(value, str | bytes):
         raise TypeError(f"{label} is {_kind(value)}, not {INPUT_DIM} numbers")
+    if isinstance(value, list | tuple):  # (numpy would read True as 1)
+        for k, entry in enumerate(value[:INPUT_DIM]):
+            if isinstance(entry, bool | np.bool_):
+                raise TypeError(f"{label} entry {k} ({INPUT_NAMES[k]}) is a bool, not a number")
     try:
         array = np.asarray(value)
     except (ValueError, TypeError) as error:  # ragged nested lists and the like
