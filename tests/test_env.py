@@ -194,15 +194,15 @@ def test_timed_rail_event_applies_at_its_time() -> None:
 def test_bad_actions_are_named() -> None:
     env = CinemaParallelEnv(straight_shot())
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="drone_0.*not finite"):
+    with pytest.raises(ValueError, match="drone_0.*entry 0 \\(vz\\) is nan"):
         env.step({"drone_0": np.array([np.nan, 0, 0, 0, 0, 0])})
     with pytest.raises(ValueError, match="drone_0.*shape"):
         env.step({"drone_0": np.zeros(4)})
     with pytest.raises(ValueError, match="missing action"):
         env.step({})
-    with pytest.raises(ValueError, match="drone_0.*not numeric"):
+    with pytest.raises(TypeError, match="drone_0.*not real numbers"):
         env.step({"drone_0": ["up", 0, 0, 0, 0, 0]})
-    with pytest.raises(ValueError, match="drone_0.*shape"):
+    with pytest.raises(TypeError, match="drone_0.*is None"):
         env.step({"drone_0": None})
     with pytest.raises(ValueError, match="render_mode"):
         CinemaParallelEnv(straight_shot(), render_mode="video")
