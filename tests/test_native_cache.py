@@ -35,7 +35,6 @@ int cinema_probe(void) { return 666; }
 OTHER_UID = 65534
 """nobody"""
 needs_compiler = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
-needs_root = pytest.mark.skipif(os.getuid() != 0, reason="giving files to another user")
 
 
 def _build() -> Path | None:
@@ -91,72 +90,46 @@ def test_the_folder_setting_and_off_still_work(
     assert _build() is None
 
 
+ROOT_ONLY = pytest.mark.skipif(os.getuid() != 0, reason="giving files to another user")
+PLANTS = [
+    pytest.param("group_writable", "it is writable by group or others", id="group-writable"),
+    pytest.param("symlink", "it is a symbolic link", id="symlink"),
+    pytest.param("other_owner", f"owned by user id {OTHER_UID}", id="other-owner",
+                 marks=ROOT_ONLY),
+    # The old predictable /tmp/cinema_env-<uid> attack: another user made the folder first.
+    pytest.param("other_folder", "refusing the native-code cache folder", id="other-folder",
+                 marks=ROOT_ONLY),
+]
+
+
 @needs_compiler
-@pytest.mark.parametrize("how", ["group_writable", "symlink"])
+@pytest.mark.parametrize(("how", "warning"), PLANTS)
 def test_a_planted_library_is_refused_and_the_real_one_built_privately(
-    how: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, marker: Path,
+    how: str, warning: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, marker: Path,
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     folder = tmp_path / "cache"
     monkeypatch.setenv(NATIVE_CACHE_ENV, str(folder))
     cached = _build()
     assert cached is not None
-    if how == "group_writable":
-        _plant(cached, tmp_path)
-        cached.chmod(0o777)
-    else:
+    if how == "symlink":
         elsewhere = tmp_path / "elsewhere.so"
         _plant(elsewhere, tmp_path)
         cached.unlink()
         cached.symlink_to(elsewhere)
+    else:
+        _plant(cached, tmp_path)
+    if how == "group_writable":
+        cached.chmod(0o777)
+    for path in {"other_owner": [cached], "other_folder": [folder, cached]}.get(how, []):
+        os.chown(path, OTHER_UID, OTHER_UID)
     with caplog.at_level(logging.WARNING, logger="cinema_env.native_cache"):
         path = _build()
     assert path is not None and path.parent != folder
     assert stat.S_IMODE(path.parent.stat().st_mode) == 0o700
     assert _probe(path) == 42
     assert not marker.exists(), "the planted library was never loaded"
-    assert f"refusing to load {cached}" in caplog.text
-
-
-@needs_compiler
-@needs_root
-def test_a_library_owned_by_another_user_is_refused(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, marker: Path,
-    caplog: pytest.LogCaptureFixture,
-) -> None:
-    folder = tmp_path / "cache"
-    monkeypatch.setenv(NATIVE_CACHE_ENV, str(folder))
-    cached = _build()
-    assert cached is not None
-    _plant(cached, tmp_path)
-    os.chown(cached, OTHER_UID, OTHER_UID)
-    with caplog.at_level(logging.WARNING, logger="cinema_env.native_cache"):
-        path = _build()
-    assert path is not None and path != cached and _probe(path) == 42
-    assert not marker.exists()
-    assert f"owned by user id {OTHER_UID}" in caplog.text
-
-
-@needs_compiler
-@needs_root
-def test_a_folder_owned_by_another_user_is_refused(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, marker: Path,
-    caplog: pytest.LogCaptureFixture,
-) -> None:
-    """The old predictable /tmp/cinema_env-<uid> attack: another user made the folder first
-    and put a library in it."""
-    folder = tmp_path / "theirs"
-    monkeypatch.setenv(NATIVE_CACHE_ENV, str(folder))
-    planted = _build()
-    assert planted is not None
-    _plant(planted, tmp_path)
-    for path in (folder, planted):
-        os.chown(path, OTHER_UID, OTHER_UID)
-    with caplog.at_level(logging.WARNING, logger="cinema_env.native_cache"):
-        path = _build()
-    assert path is not None and path.parent != folder and _probe(path) == 42
-    assert not marker.exists()
-    assert f"refusing the native-code cache folder {folder}" in caplog.text
+    assert warning in caplog.text
 
 
 def test_without_a_compiler_one_warning_says_what_it_costs(tmp_path: Path) -> None:
