@@ -22,6 +22,8 @@ import numpy as np
 
 DEFAULT_ACTOR_HEIGHT_M = 0.9
 """Height of the body centre of a standing adult (m), used for 2-D waypoints and random walks."""
+RANDOM_WALK_CLEARANCE_M = 0.1
+"""A random walker keeps this far (m) beyond its body radius from every obstacle."""
 
 
 class ActorMotion(Protocol):

@@ -35,7 +35,12 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from cinema_env.actions import checked_actions
-from cinema_env.actors import ActorMotion, RandomWalker, WaypointWalker
+from cinema_env.actors import (
+    RANDOM_WALK_CLEARANCE_M,
+    ActorMotion,
+    RandomWalker,
+    WaypointWalker,
+)
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import (
     DEFAULT_WEIGHTS,
@@ -104,15 +109,18 @@ def make_actor_motion(spec: ActorSpec, scenario: Scenario, seed: int) -> ActorMo
     motion = spec.motion
     if isinstance(motion, RandomMotion):
         obstacles = primitive_obstacles(scenario.obstacles)
-        margin = spec.radius_m + 0.1
+        margin = spec.radius_m + RANDOM_WALK_CLEARANCE_M
 
         def blocked(xy: np.ndarray) -> bool:
             return any(o.contains_xy(xy, margin) for o in obstacles)
 
-        return RandomWalker(
-            motion.region_min_xy, motion.region_max_xy, motion.speed_m_s, seed=seed,
-            blocked=blocked, height_m=spec.height_m / 2, start_xy=motion.start_xy,
-        )
+        try:
+            return RandomWalker(
+                motion.region_min_xy, motion.region_max_xy, motion.speed_m_s, seed=seed,
+                blocked=blocked, height_m=spec.height_m / 2, start_xy=motion.start_xy,
+            )
+        except ValueError as error:
+            raise ValueError(f"actor {spec.name!r}: {error}") from None
     return WaypointWalker(
         np.asarray(motion.waypoints, dtype=float), motion.speeds_m_s, motion.pauses_s,
         loop=motion.loop, start_time_s=motion.start_time_s, height_m=spec.height_m / 2,

@@ -19,11 +19,16 @@ MAX_VALUES = 100_000
 an alias bomb ("billion laughs") is refused here, before it is expanded."""
 MAX_RAIL_POINTS = 1_000
 """Points of one virtual rail (a drone's or a rail change's)."""
+MAX_RAIL_LENGTH_M = 500.0
+"""Length of one rail's polyline (m): a rail is sampled every 5 cm when it is built."""
+MAX_TOTAL_RAIL_LENGTH_M = 5_000.0
+"""Summed polyline length of every rail of the file, the drones' and the rail changes' (m)."""
 MAX_WAYPOINTS = 1_000
 """Waypoints of one scripted walk."""
 MAX_DRONES = 16
 MAX_ACTORS = 32
-MAX_OBSTACLES = 1_000
+MAX_OBSTACLES = 100
+"""Obstacles (a house counts once; random walkers test every wall of every obstacle per step)."""
 MAX_EVENTS = 1_000
 MAX_FRAMING_TARGETS = MAX_ACTORS
 """Framing targets of one shot or framing change."""
@@ -33,6 +38,8 @@ MAX_CONTROL_HZ = 1_000.0
 MIN_CONTROL_HZ = 1.0
 MAX_PHYSICS_HZ = 10_000.0
 MAX_DURATION_S = 3_600.0
+MAX_ACTOR_SPEED_M_S = 50.0
+"""An actor's walking speed (m/s): a random walk moves in steps of 5 cm."""
 MAX_MAGNITUDE = 1e6
 """Largest absolute value of any number in a file (positions in m, speeds in m/s, weights,
 pixels, degrees, times in s); NaN and infinities are refused separately."""

@@ -25,6 +25,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
+from cinema_env.actors import RANDOM_WALK_CLEARANCE_M
 from cinema_env.model import DEFAULT_PARAMS
 from cinema_env.rails import RailError, VirtualRail
 from cinema_env.scene import (
@@ -48,6 +49,8 @@ Problem = tuple[str, str]
 
 _DRONE_MARGIN_M = DEFAULT_PARAMS.bounding_radius_m
 """A drone must start at least its bounding radius (m) away from every obstacle."""
+_FREE_GRID = 16
+"""Points per side of the grid on which a random walk's region must have a free point."""
 _EVENT_KEYS: dict[type, str] = {
     RailChange: "rail_change", FramingChange: "framing_change", BetaChange: "beta_change",
 }
@@ -252,7 +255,9 @@ def _strip_optional(annotation: Any) -> Any:
 
 def _cross_check(scenario: Scenario) -> list[Problem]:
     """Every problem that involves more than one value of a parsed scenario."""
-    problems: list[Problem] = []
+    problems = _rail_length_problems(scenario)
+    if problems:  # (building such rails is what the limits exist to avoid)
+        return problems
     ratio = scenario.physics_hz / scenario.control_hz
     if ratio < 1 or not math.isclose(ratio, round(ratio), abs_tol=1e-9):
         problems.append((
@@ -290,6 +295,13 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
             points = [(f"{where}.start_xy", (x, y, actor.height_m / 2))]
         else:
             points = []
+            if isinstance(motion, RandomMotion) and not _has_free_point(
+                motion, obstacles, actor.radius_m + RANDOM_WALK_CLEARANCE_M
+            ):
+                problems.append((where, (
+                    f"the walking region {motion.region_min_xy} .. {motion.region_max_xy} has "
+                    f"no point clear of the obstacles (on a {_FREE_GRID} x {_FREE_GRID} grid)"
+                )))
         for path, point in points:
             for obstacle in obstacles:
                 if obstacle.contains(np.asarray(point), actor.radius_m):
@@ -310,6 +322,25 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
             problems += _rail_problems(f"{where}.rail", event.rail_points, volume)
         elif isinstance(event, FramingChange):
             problems += _framing_problems(f"{where}.framing", event.framing, n_actors)
+    return problems
+
+
+def _rail_length_problems(scenario: Scenario) -> list[Problem]:
+    """Rails longer than `limits.MAX_RAIL_LENGTH_M`, or all of them where their summed length
+    passes `limits.MAX_TOTAL_RAIL_LENGTH_M` (polylines: no rail is built)."""
+    rails = [(f"drones[{i}].shot.rail", d.shot.rail_points) for i, d in enumerate(scenario.drones)]
+    rails += [(f"events[{k}].rail", e.rail_points) for k, e in enumerate(scenario.events)
+              if isinstance(e, RailChange)]
+    lengths = [(where, float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()))
+               for where, points in rails]
+    problems = [
+        (where, f"a rail {length:.6g} m long (at most {limits.MAX_RAIL_LENGTH_M:g} m)")
+        for where, length in lengths if length > limits.MAX_RAIL_LENGTH_M
+    ]
+    total = sum(length for _, length in lengths)
+    if not problems and total > limits.MAX_TOTAL_RAIL_LENGTH_M:
+        problems.append(("", f"the rails are {total:.6g} m long together (at most "
+                             f"{limits.MAX_TOTAL_RAIL_LENGTH_M:g} m)"))
     return problems
 
 
@@ -334,6 +365,19 @@ def _framing_problems(
         for j, target in enumerate(framing)
         if target.subject >= n_actors
     ]
+
+
+def _has_free_point(motion: RandomMotion, obstacles: Sequence[Any], margin_m: float) -> bool:
+    """Whether the region's centre or a point of a grid over it is clear of every obstacle
+    (grown by `margin_m`), where a random walk could start."""
+    (x0, y0), (x1, y1) = motion.region_min_xy, motion.region_max_xy
+    grid = [((x0 + x1) / 2, (y0 + y1) / 2)] + [
+        (x0 + (x1 - x0) * (i + 0.5) / _FREE_GRID, y0 + (y1 - y0) * (j + 0.5) / _FREE_GRID)
+        for i in range(_FREE_GRID) for j in range(_FREE_GRID)
+    ]
+    return any(
+        not any(o.contains_xy(np.array(xy), margin_m) for o in obstacles) for xy in grid
+    )
 
 
 def _waypoint_problems(where: str, motion: WaypointMotion) -> list[Problem]:

@@ -47,7 +47,8 @@ Rgba = tuple[Unit, Unit, Unit, Unit]
 Rail = Annotated[list[Vec3], Field(min_length=2, max_length=limits.MAX_RAIL_POINTS)]
 """Virtual-rail points (world ENU, m); that >= 2 of them are distinct is checked by the loader
 through `cinema_env.rails.VirtualRail`."""
-PositiveList = Annotated[list[Positive], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)]
+Speed = Annotated[float, Strict(), Field(gt=0, le=limits.MAX_ACTOR_SPEED_M_S)]
+SpeedList = Annotated[list[Speed], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)]
 NonNegativeList = Annotated[
     list[NonNegative], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)
 ]
@@ -142,7 +143,7 @@ class WaypointsModel(_Model):
     waypoints: Annotated[
         list[GroundOrBody], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)
     ]
-    speeds_m_s: PositiveList = list(scene.WaypointMotion.speeds_m_s)
+    speeds_m_s: SpeedList = list(scene.WaypointMotion.speeds_m_s)
     """Cruise speed per leg (m/s); one number (or a list of one) for every leg."""
     pauses_s: NonNegativeList = list(scene.WaypointMotion.pauses_s)
     """Wait at each waypoint (s); one number (or a list of one) for every waypoint."""
@@ -176,7 +177,7 @@ class RandomModel(_Model):
     type: Literal["random"]
     region_min_xy: Vec2
     region_max_xy: Vec2
-    speed_m_s: Positive = scene.RandomMotion.speed_m_s
+    speed_m_s: Speed = scene.RandomMotion.speed_m_s
     start_xy: Vec2 | None = None
 
     @model_validator(mode="after")

@@ -112,6 +112,36 @@ def test_rail_points_over_the_limit_name_the_rail() -> None:
     assert len(str(error)) < 300, "the message shows a bounded part of the value"
 
 
+def test_rail_lengths_are_bounded_before_any_rail_is_built() -> None:
+    far = limits.MAX_RAIL_LENGTH_M + 1
+    volume = {"min_corner": [-1e4, -1e4, 0], "max_corner": [1e4, 1e4, 10]}
+    data = copy.deepcopy(MINIMAL) | {"flight_volume": volume}
+    data["drones"][0]["shot"]["rail"] = [[0, 0, 2], [far, 0, 2]]
+    error = pytest.raises(ScenarioError, loads, _text(data)).value
+    assert error.problems == (("drones[0].shot.rail", f"a rail {far:g} m long (at most "
+                                                      f"{limits.MAX_RAIL_LENGTH_M:g} m)"),)
+    step = limits.MAX_RAIL_LENGTH_M - 1
+    data["drones"][0]["shot"]["rail"] = [[0, 0, 2], [step, 0, 2]]
+    data["events"] = [{"type": "rail_change", "time_s": 1.0, "drone": 0,
+                       "rail": [[0, 0, 2], [step, 0, 2]]}] * int(
+        limits.MAX_TOTAL_RAIL_LENGTH_M / step)
+    assert "long together" in _error(_text(data))
+
+
+def test_a_random_walk_region_covered_by_obstacles_is_named() -> None:
+    data = copy.deepcopy(MINIMAL)
+    data["obstacles"] = [{"type": "box", "center": [0, 10, 1], "half_extents": [3, 3, 1]}]
+    data["actors"] = [{"name": "walker", "motion": {
+        "type": "random", "region_min_xy": [-1, 9], "region_max_xy": [1, 11]}}]
+    for drone in data["drones"]:
+        drone["shot"].pop("framing", None)
+    error = pytest.raises(ScenarioError, loads, _text(data)).value
+    assert [p for p, _ in error.problems] == ["actors[0].motion"]
+    assert "no point clear of the obstacles" in str(error)
+    data["obstacles"][0]["center"] = [2.5, 10, 1]  # half the region is free now
+    assert len(loads(_text(data)).actors) == 1
+
+
 @pytest.mark.parametrize(("path", "value", "field"), [
     ("control_hz", 1e-6, "control_hz"),
     ("control_hz", 1e6, "control_hz"),
@@ -123,6 +153,9 @@ def test_rail_points_over_the_limit_name_the_rail() -> None:
     ("drones.0.name", "d" * (limits.MAX_NAME_CHARS + 1), "drones[0].name"),
     ("obstacles", [{"type": "box", "center": [0, 0, 0], "half_extents": [1, 1, 1]}]
      * (limits.MAX_OBSTACLES + 1), "obstacles"),
+    ("actors", [{"name": "a", "motion": {"type": "random", "region_min_xy": [0, 0],
+                                         "region_max_xy": [1, 1], "speed_m_s": 51.0}}],
+     "actors[0].motion.speed_m_s"),
 ])
 def test_rates_durations_magnitudes_and_counts_are_bounded(
     path: str, value: Any, field: str
