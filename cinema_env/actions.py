@@ -61,6 +61,8 @@ def checked_action(agent: str, value: Any) -> np.ndarray:
         array = np.asarray(value)
     except (ValueError, TypeError) as error:  # ragged nested lists and the like
         raise ValueError(f"{label} is not an array of numbers: {error}") from None
+    if array.shape == () and array.dtype.kind == "O":  # a generator, a dict, an object
+        raise TypeError(f"{label} is {_kind(value)}, not {INPUT_DIM} numbers")
     if array.shape != (INPUT_DIM,):
         raise ValueError(f"{label} must have shape ({INPUT_DIM},), got {array.shape}")
     if array.dtype.kind == "O":
@@ -100,5 +102,5 @@ def _kind(value: Any) -> str:
     if isinstance(value, np.ndarray):
         return f"a {value.dtype} array of shape {value.shape}"
     if isinstance(value, str | bytes):
-        return f"a {type(value).__name__} of length {len(value)}: {value[:20]!r}"
-    return f"a {type(value).__name__}"
+        return f"of type {type(value).__name__}, length {len(value)}: {value[:20]!r}"
+    return f"of type {type(value).__name__}"
