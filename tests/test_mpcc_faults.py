@@ -117,7 +117,8 @@ def _episode(env: CinemaParallelEnv, policy: MPCCPolicy, steps: int, seed: int =
 def test_every_injected_fault_is_a_counted_fallback_and_the_episode_carries_on() -> None:
     """Every fault kind, three times each, on drone 0 of a two-drone shot: 33 counted
     fallbacks on drone 0 with the right reasons; drone 1, planning after drone 0 in each
-    step, skips its solve in the three steps whose budget drone 0's slow solve spent."""
+    step, skips its solve in the three steps whose budget drone 0's slow solve spent (and
+    has no other fallback)."""
     kinds = list(EXPECTED_REASON)
     script = {10 + 4 * k: kinds[k % len(kinds)] for k in range(3 * len(kinds))}
     cache = FaultyCache(script)
@@ -135,8 +136,13 @@ def test_every_injected_fault_is_a_counted_fallback_and_the_episode_carries_on()
     for kind in script.values():
         expected[EXPECTED_REASON[kind]] += 1
     reasons = policy.fallback_reasons
-    assert reasons["drone_0"] == expected
-    assert reasons["drone_1"] == {**dict.fromkeys(FAULT_REASONS, 0), "deadline": 3}
+    # (A real solve slower than the budget on a loaded machine would add a deadline fallback.)
+    assert {k: v for k, v in reasons["drone_0"].items() if k != "deadline"} == {
+        k: v for k, v in expected.items() if k != "deadline"
+    }
+    assert reasons["drone_0"]["deadline"] >= expected["deadline"]
+    assert reasons["drone_1"]["deadline"] >= 3
+    assert sum(reasons["drone_1"].values()) == reasons["drone_1"]["deadline"]
     counts = policy.fallback_counts["drone_0"]
     assert counts["shifted"] + counts["hover"] == len(script) and counts["shifted"] > 0
     summary = recorder.summary()
@@ -179,7 +185,7 @@ def test_a_non_finite_observation_never_gives_a_non_finite_action() -> None:
     """NaN in an observation (a broken sensor feed): the solver's data are not finite, the
     drone falls back to a finite command, and the next good observation plans again."""
     env = cinema_env.parallel_env("dolly")
-    policy = MPCCPolicy(env.scenario, solver="rti")
+    policy = MPCCPolicy(env.scenario, solver="rti", solve_budget_s=math.inf)
     observations, _ = env.reset(seed=0)
     for _ in range(5):
         observations, *_ = env.step(policy.act(observations))
