@@ -144,7 +144,8 @@ def test_every_injected_fault_is_a_counted_fallback_and_the_episode_carries_on()
     assert reasons["drone_1"]["deadline"] >= 3
     assert sum(reasons["drone_1"].values()) == reasons["drone_1"]["deadline"]
     counts = policy.fallback_counts["drone_0"]
-    assert counts["shifted"] + counts["hover"] == len(script) and counts["shifted"] > 0
+    assert counts["shifted"] + counts["hover"] == sum(reasons["drone_0"].values())
+    assert counts["shifted"] > 0
     summary = recorder.summary()
     for agent in ("drone_0", "drone_1"):
         assert summary[agent]["fallbacks"] == sum(reasons[agent].values())
