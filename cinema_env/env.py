@@ -489,7 +489,8 @@ class CinemaParallelEnv(ParallelEnv):
 
     def _write_actions(self, actions: dict[str, np.ndarray]) -> None:
         """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs;
-        each must be there, (6,) and finite (the others' are zero).
+        each must be there, six finite real numbers (`cinema_env.actions`; the others' are
+        zero). A refused step writes nothing the episode reads.
 
         The common case (exactly the live agents, all of them, each an array of shape (6,) of
         numbers) is copied in one concatenation and checked for finiteness at once; anything

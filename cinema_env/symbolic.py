@@ -115,7 +115,7 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
     """`function` as compiled machine code with the same inputs and outputs, or `function`
-    itself when no C compiler is found, the cache folder is not writable or compilation fails.
+    itself when no C compiler is found or compilation fails.
 
     `optimization` is gcc's level: "-O1" builds large generated functions (the MPCC's
     preparation: 1.6 MB of C) in two thirds of -O2's time and runs them as fast. The library

@@ -5,7 +5,10 @@ file; `loads(text)` parses a string. Anything wrong raises one `ScenarioError` t
 problem found as ``<file>: <field path>: <what is wrong>``, with field paths written as in the
 file (``drones[1].shot.rail``, ``actors[0].motion.speed_m_s``) and YAML syntax errors located
 by line. The format is documented in ``docs/scenarios.md``; the per-value checks live in
-`scenarios.schema`, the checks across the file here.
+`scenarios.schema`, the checks across the file here. A file is read only where it is a regular
+file within `limits.MAX_FILE_BYTES`, decoded as UTF-8 and parsed by `scenarios.yaml_reader`
+(bounded depth and alias expansion, YAML 1.2 scalars); rail lengths are checked before any
+rail is built.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """The scenario file format: pydantic models of one YAML shot, and their conversion to scene.py.
 
 Each model mirrors one frozen dataclass of `cinema_env.scene` and rejects unknown keys and
-values of the wrong type (numbers are not read from strings, booleans are not numbers). What a
+values of the wrong type (numbers are not read from strings, booleans are not numbers), and
+bounds list lengths, rates, durations, speeds and magnitudes (`scenarios.limits`). What a
 single value or a single object can check (sizes > 0, a door that fits its wall, a pixel inside
 the image) is checked here; checks across the file (drone starts against obstacles, subject
 and drone indices, rates) are in `scenarios.loader`. Units: SI, except the angles a person
