@@ -135,7 +135,7 @@ def test_pixel_edit_mid_run_moves_the_framing_error_to_the_new_target() -> None:
     the NEW target, > 90 px right after the edit, is below 10 px from 1 s later on, and no
     solver was rebuilt."""
     env = CinemaParallelEnv("house")
-    policy = MPCCPolicy(env.scenario, solver="rti")
+    policy = MPCCPolicy(env.scenario, solver="rti", solve_budget_s=math.inf)  # lockstep
     director = Director(env, policy)
     builds = policy.solver_builds
     new_pixel = (628.0, 240.0)
@@ -185,7 +185,7 @@ def test_strong_override_never_collides_in_the_crossing_shot() -> None:
     constraint is slack-softened and the simulated drone is not the planner's model; 2 % of
     the 0.9 m semi-axis is under 1 cm) through the crossing (7 to 8.3 s)."""
     env = CinemaParallelEnv("crossing_rails")
-    policy = MPCCPolicy(env.scenario, solver="rti")
+    policy = MPCCPolicy(env.scenario, solver="rti", solve_budget_s=math.inf)  # lockstep
     limits = OverrideLimits(max_yaw_rate_rad_s=math.radians(90.0),
                             max_gimbal_pitch_rate_rad_s=math.radians(45.0))
     override = OperatorOverride(env.possible_agents, DT, limits, DEFAULT_PARAMS)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -47,6 +48,12 @@ from controllers.mpcc_problem import (
 from controllers.mpcc_solvers import RTISolver
 
 CONTROL_HZ = 30.0
+
+
+def lockstep_mpcc(scenario: Scenario, **options: Any) -> MPCCPolicy:
+    """The MPCC without a solve-time budget: these tests judge its plans, which then do not
+    depend on how fast a (loaded) machine solves them (fatrop and ipopt take 5-70 ms)."""
+    return MPCCPolicy(scenario, solve_budget_s=math.inf, **options)
 
 
 def make_scenario(rails: list[np.ndarray], framing: tuple[FramingTarget, ...], n_subjects: int,
@@ -222,8 +229,7 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
 @pytest.mark.parametrize("solver", ["rti", "fatrop"])
 def test_tracks_the_rail_and_frames_a_walking_subject(solver: str) -> None:
     loop = walking_subject_loop()
-    # The plans' quality, not timing: no solve-time budget (fatrop's solves run 5-30 ms).
-    policy = MPCCPolicy(loop.scenario, solver=solver, solve_budget_s=math.inf)
+    policy = lockstep_mpcc(loop.scenario, solver=solver)
     framing, contour, clearance = [], [], []
     for step in range(120):
         loop.step(policy.act(loop.observations()))
@@ -251,7 +257,7 @@ def crossing_rails_loop() -> ModelLoop:
 
 def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
     loop = crossing_rails_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     separation = []
     for _ in range(150):
         loop.step(policy.act(loop.observations()))
@@ -263,7 +269,7 @@ def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
 def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> None:
     """Paper Fig. 4: drone 0 plans as if alone, drone 1 avoids drone 0's published plan."""
     loop = crossing_rails_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti", cooperation="priority")
+    policy = lockstep_mpcc(loop.scenario, solver="rti", cooperation="priority")
     assert [s.problem.config.n_others for s in policy._solvers] == [0, 1]
     separation, contour = [], []
     for _ in range(150):
@@ -278,7 +284,7 @@ def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> Non
 
 def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti", alarm_after=3)
+    policy = lockstep_mpcc(loop.scenario, solver="rti", alarm_after=3)
     run(loop, policy, 10)
     policy.inject_failure("drone_0")
     loop.step(policy.act(loop.observations()))
@@ -304,7 +310,7 @@ def test_an_rti_solve_depends_only_on_its_inputs() -> None:
     """The RTI's buffers carry nothing from one solve to the next: a solve repeated after
     twenty others, and the same solve by a freshly built solver, agree exactly."""
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     solver = policy._solvers[0]
     calls = []
     original = solver.solve
@@ -323,7 +329,7 @@ def test_a_live_rail_change_takes_effect_without_a_rebuild() -> None:
     """The drone (framing a subject 4 m away) moves to a rail 1 m further and 0.5 m higher;
     the distance term pulls it back by about 1/6 m (10 c^2 + 2 (1 - c)^2 is least there)."""
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     run(loop, policy, 30)
     builds = policy.solver_builds
     old_rail = loop.rails[0]
@@ -340,8 +346,7 @@ def test_rti_and_full_nlp_solvers_reach_similar_closed_loop_costs() -> None:
     costs = {}
     for solver in ("rti", "ipopt"):
         loop = walking_subject_loop()
-        # Solution quality, not timing: no solve-time budget (ipopt's solves run 10-30 ms).
-        policy = MPCCPolicy(loop.scenario, solver=solver, solve_budget_s=math.inf)
+        policy = lockstep_mpcc(loop.scenario, solver=solver)
         total = 0.0
         for _ in range(60):
             action = policy.act(loop.observations())
