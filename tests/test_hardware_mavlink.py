@@ -348,7 +348,8 @@ def lockstep_flight(
 
 def test_mpcc_flies_the_dolly_shot_through_mavlink_like_in_process() -> None:
     scenario = short_dolly(5.0)
-    policy = MPCCPolicy(scenario, solver="rti")
+    # Lockstep: no solve-time budget either, or a solve slowed by load would change one run.
+    policy = MPCCPolicy(scenario, solver="rti", solve_budget_s=math.inf)
     ref_times, ref_states = reference_run(scenario, policy)
     reference = shot_metrics(scenario, ref_times, ref_states["drone_0"])
 
@@ -373,7 +374,7 @@ def test_mpcc_flies_the_dolly_shot_through_mavlink_like_in_process() -> None:
 
 def test_two_vehicles_fly_the_house_shot_at_once_through_the_runner() -> None:
     scenario = replace(scenarios.load("house"), duration_s=4.0)
-    policy = MPCCPolicy(scenario, solver="rti")
+    policy = MPCCPolicy(scenario, solver="rti", solve_budget_s=math.inf)  # lockstep
     ref_times, ref_states = reference_run(scenario, policy)
     starts = [start_pose(scenario, i) for i in range(2)]
     runner, log, summaries, links = lockstep_flight(scenario, policy, starts)
