@@ -115,17 +115,25 @@ def test_link_arms_in_offboard_and_the_vehicle_flies_the_commanded_input() -> No
         assert status.connected and not status.armed and not status.in_control
         link.take_control()
         assert link.status().in_control
+        before = link.telemetry()
+        start_ms = link.vehicle_time_ms()
+        assert before is not None and start_ms is not None
         # Forward pitch 0.1 rad, climb 0.5 m/s, yaw left 0.3 rad/s, gimbal down 0.1 rad/s.
         link.send_input(np.array([0.5, 0.0, 0.1, 0.3, 0.1, 0.0]))
-        time.sleep(1.5)
+        # 1.5 s on the vehicle's own clock (time_boot_ms), not the wall clock: on a loaded
+        # machine the simulated vehicle runs slower than real time.
+        assert wait_for(lambda: (link.vehicle_time_ms() or 0) - start_ms >= 1500, 60)
         after = link.telemetry()
-        assert after is not None
-        moved = after.position - telemetry.position
+        end_ms = link.vehicle_time_ms()
+        assert after is not None and end_ms is not None
+        elapsed_s = (end_ms - start_ms) / 1000.0
+        moved = after.position - before.position
         heading = np.array([math.cos(after.attitude[2]), math.sin(after.attitude[2])])
-        assert moved[2] == pytest.approx(0.6, abs=0.3)  # 0.5 m/s after a 0.25 s lag
+        # 0.5 m/s after a 0.25 s lag; 0.3 rad/s of yaw; 0.1 rad/s of gimbal pitch.
+        assert moved[2] == pytest.approx(0.5 * (elapsed_s - 0.25), abs=0.3)
         assert float(moved[:2] @ heading) > 0.1  # forward along the heading
-        assert after.attitude[2] - telemetry.attitude[2] == pytest.approx(0.45, abs=0.15)
-        assert after.gimbal[0] - telemetry.gimbal[0] == pytest.approx(0.15, abs=0.05)
+        assert after.attitude[2] - before.attitude[2] == pytest.approx(0.3 * elapsed_s, abs=0.15)
+        assert after.gimbal[0] - before.gimbal[0] == pytest.approx(0.1 * elapsed_s, abs=0.05)
         assert after.attitude[1] == pytest.approx(0.1, abs=0.02)
         link.stop()
         summary = sim.summary()
