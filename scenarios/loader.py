@@ -5,7 +5,10 @@ file; `loads(text)` parses a string. Anything wrong raises one `ScenarioError` t
 problem found as ``<file>: <field path>: <what is wrong>``, with field paths written as in the
 file (``drones[1].shot.rail``, ``actors[0].motion.speed_m_s``) and YAML syntax errors located
 by line. The format is documented in ``docs/scenarios.md``; the per-value checks live in
-`scenarios.schema`, the checks across the file here.
+`scenarios.schema`, the checks across the file here. A file is read only where it is a regular
+file within `limits.MAX_FILE_BYTES`, decoded as UTF-8 and parsed by `scenarios.yaml_reader`
+(bounded depth and alias expansion, YAML 1.2 scalars); rail lengths are checked before any
+rail is built.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import importlib.resources
 import math
 import os
+import stat
 import types
 from collections.abc import Sequence
 from importlib.resources.abc import Traversable
@@ -24,6 +28,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
+from cinema_env.actors import RANDOM_WALK_CLEARANCE_M
 from cinema_env.model import DEFAULT_PARAMS
 from cinema_env.rails import RailError, VirtualRail
 from cinema_env.scene import (
@@ -38,13 +43,17 @@ from cinema_env.scene import (
     WaypointMotion,
     primitive_obstacles,
 )
+from scenarios import limits
 from scenarios.schema import ScenarioFile
+from scenarios.yaml_reader import read_yaml, short_repr
 
 Problem = tuple[str, str]
 """(field path or "line N", what is wrong)."""
 
 _DRONE_MARGIN_M = DEFAULT_PARAMS.bounding_radius_m
 """A drone must start at least its bounding radius (m) away from every obstacle."""
+_FREE_GRID = 16
+"""Points per side of the grid on which a random walk's region must have a free point."""
 _EVENT_KEYS: dict[type, str] = {
     RailChange: "rail_change", FramingChange: "framing_change", BetaChange: "beta_change",
 }
@@ -85,13 +94,10 @@ def load(name_or_path: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(
                 name_or_path, [("", f"no such library scenario; known: {', '.join(names())}")]
             )
-        return loads(entry.read_text(encoding="utf-8"), source=f"scenarios/library/{entry.name}")
+        source = f"scenarios/library/{entry.name}"
+        return loads(_decoded(entry.read_bytes(), source), source=source)
     path = Path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ScenarioError(str(path), [("", f"cannot read the file: {error.strerror}")]) from None
-    return loads(text, source=str(path))
+    return loads(_decoded(_read_bounded(path), str(path)), source=str(path))
 
 
 def loads(text: str, source: str = "<string>") -> Scenario:
@@ -108,6 +114,47 @@ def loads(text: str, source: str = "<string>") -> Scenario:
     return scenario
 
 
+def _read_bounded(path: Path) -> bytes:
+    """The bytes of the regular file `path`, refused unread where it is larger than
+    `limits.MAX_FILE_BYTES` or not a regular file (a device, a pipe or a folder could block
+    or never end)."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        try:
+            status = os.fstat(descriptor)
+            if not stat.S_ISREG(status.st_mode):
+                raise ScenarioError(str(path), [("", "not a regular file")])
+            if status.st_size > limits.MAX_FILE_BYTES:
+                raise ScenarioError(str(path), [("", _too_large(status.st_size, "bytes"))])
+            data = os.read(descriptor, limits.MAX_FILE_BYTES + 1)
+        finally:
+            os.close(descriptor)
+    except OSError as error:
+        why = error.strerror or str(error)
+        raise ScenarioError(str(path), [("", f"cannot read the file: {why}")]) from None
+    if len(data) > limits.MAX_FILE_BYTES:
+        raise ScenarioError(str(path), [("", _too_large(len(data), "bytes"))])
+    return data
+
+
+def _decoded(data: bytes, source: str) -> str:
+    """`data` as UTF-8 text (a byte-order mark dropped); a ScenarioError locating the first
+    byte that is not UTF-8."""
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise ScenarioError(source, [(
+            f"line {line}",
+            f"not UTF-8 text: byte 0x{data[error.start]:02x} at offset {error.start} "
+            f"({error.reason})",
+        )]) from None
+
+
+def _too_large(size: int, unit: str) -> str:
+    return f"the file has {size} {unit}, more than the limit of {limits.MAX_FILE_BYTES}"
+
+
 def _library() -> Traversable:
     return importlib.resources.files("scenarios") / "library"
 
@@ -117,37 +164,18 @@ def _looks_like_path(text: str) -> bool:
     return any(s in text for s in separators) or text.endswith((".yaml", ".yml"))
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe YAML loader that rejects a key repeated in one mapping (PyYAML keeps the last)."""
-
-
-def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    mapping = loader.construct_mapping(node)
-    seen: set[Any] = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                "while reading a mapping", node.start_mark, f"duplicate key {key!r}",
-                key_node.start_mark,
-            )
-        seen.add(key)
-    return mapping
-
-
-_UniqueKeyLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
-)
-
-
 def _parse_yaml(text: str, source: str) -> dict[str, Any]:
+    if len(text) > limits.MAX_FILE_BYTES:
+        raise ScenarioError(source, [("", _too_large(len(text), "characters"))])
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
+        data = read_yaml(text)
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = f"line {mark.line + 1}" if mark is not None else ""
         column = f" (column {mark.column + 1})" if mark is not None else ""
-        problem = f"YAML syntax error: {error.problem}{column}"
+        syntax = isinstance(error, yaml.scanner.ScannerError | yaml.parser.ParserError)
+        kind = "YAML syntax error" if syntax else "YAML error"
+        problem = f"{kind}: {error.problem}{column}"
         raise ScenarioError(source, [(where, problem)]) from None
     except yaml.YAMLError as error:
         raise ScenarioError(source, [("", f"YAML error: {error}")]) from None
@@ -173,9 +201,7 @@ def _describe(error: ErrorDetails) -> Problem:
         return path, error["msg"].removeprefix("Value error, ")
     if kind.startswith("union_tag"):
         return path, error["msg"]
-    shown = repr(error["input"])
-    shown = shown if len(shown) <= 60 else shown[:57] + "..."
-    return path, f"{error['msg']} (got {shown})"
+    return path, f"{error['msg']} (got {short_repr(error['input'])})"
 
 
 def _walk(loc: tuple[int | str, ...]) -> tuple[str, type[BaseModel] | None]:
@@ -232,7 +258,9 @@ def _strip_optional(annotation: Any) -> Any:
 
 def _cross_check(scenario: Scenario) -> list[Problem]:
     """Every problem that involves more than one value of a parsed scenario."""
-    problems: list[Problem] = []
+    problems = _rail_length_problems(scenario)
+    if problems:  # (building such rails is what the limits exist to avoid)
+        return problems
     ratio = scenario.physics_hz / scenario.control_hz
     if ratio < 1 or not math.isclose(ratio, round(ratio), abs_tol=1e-9):
         problems.append((
@@ -270,6 +298,13 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
             points = [(f"{where}.start_xy", (x, y, actor.height_m / 2))]
         else:
             points = []
+            if isinstance(motion, RandomMotion) and not _has_free_point(
+                motion, obstacles, actor.radius_m + RANDOM_WALK_CLEARANCE_M
+            ):
+                problems.append((where, (
+                    f"the walking region {motion.region_min_xy} .. {motion.region_max_xy} has "
+                    f"no point clear of the obstacles (on a {_FREE_GRID} x {_FREE_GRID} grid)"
+                )))
         for path, point in points:
             for obstacle in obstacles:
                 if obstacle.contains(np.asarray(point), actor.radius_m):
@@ -290,6 +325,25 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
             problems += _rail_problems(f"{where}.rail", event.rail_points, volume)
         elif isinstance(event, FramingChange):
             problems += _framing_problems(f"{where}.framing", event.framing, n_actors)
+    return problems
+
+
+def _rail_length_problems(scenario: Scenario) -> list[Problem]:
+    """Rails longer than `limits.MAX_RAIL_LENGTH_M`, or all of them where their summed length
+    passes `limits.MAX_TOTAL_RAIL_LENGTH_M` (polylines: no rail is built)."""
+    rails = [(f"drones[{i}].shot.rail", d.shot.rail_points) for i, d in enumerate(scenario.drones)]
+    rails += [(f"events[{k}].rail", e.rail_points) for k, e in enumerate(scenario.events)
+              if isinstance(e, RailChange)]
+    lengths = [(where, float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()))
+               for where, points in rails]
+    problems = [
+        (where, f"a rail {length:.6g} m long (at most {limits.MAX_RAIL_LENGTH_M:g} m)")
+        for where, length in lengths if length > limits.MAX_RAIL_LENGTH_M
+    ]
+    total = sum(length for _, length in lengths)
+    if not problems and total > limits.MAX_TOTAL_RAIL_LENGTH_M:
+        problems.append(("", f"the rails are {total:.6g} m long together (at most "
+                             f"{limits.MAX_TOTAL_RAIL_LENGTH_M:g} m)"))
     return problems
 
 
@@ -314,6 +368,19 @@ def _framing_problems(
         for j, target in enumerate(framing)
         if target.subject >= n_actors
     ]
+
+
+def _has_free_point(motion: RandomMotion, obstacles: Sequence[Any], margin_m: float) -> bool:
+    """Whether the region's centre or a point of a grid over it is clear of every obstacle
+    (grown by `margin_m`), where a random walk could start."""
+    (x0, y0), (x1, y1) = motion.region_min_xy, motion.region_max_xy
+    grid = [((x0 + x1) / 2, (y0 + y1) / 2)] + [
+        (x0 + (x1 - x0) * (i + 0.5) / _FREE_GRID, y0 + (y1 - y0) * (j + 0.5) / _FREE_GRID)
+        for i in range(_FREE_GRID) for j in range(_FREE_GRID)
+    ]
+    return any(
+        not any(o.contains_xy(np.array(xy), margin_m) for o in obstacles) for xy in grid
+    )
 
 
 def _waypoint_problems(where: str, motion: WaypointMotion) -> list[Problem]:
