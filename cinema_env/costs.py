@@ -13,18 +13,40 @@ solver built once takes new values without a rebuild: weights travel as `CostWei
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Literal
 
 import casadi as ca
 import numpy as np
 
-from cinema_env.camera import Intrinsics, camera_rotation, cone_slope, viewing_direction
-from cinema_env.model import DEFAULT_PARAMS, PX, PZ, QuadrotorParams
+from cinema_env.camera import (
+    Intrinsics,
+    camera_rotation,
+    camera_rotation_from_angles,
+    cone_slope,
+    viewing_direction,
+)
+from cinema_env.model import (
+    DEFAULT_PARAMS,
+    GIMBAL_PITCH,
+    GIMBAL_YAW,
+    PX,
+    PZ,
+    YAW,
+    QuadrotorParams,
+)
 from cinema_env.rails import lag_contour_errors, lag_contour_vector
 from cinema_env.scene import FramingTarget
 from cinema_env.symbolic import dual
+from cinema_env.visibility import image_visibility_residual
 
 TARGET_SIZE = 5
 """A framing target as numbers: [u (px), v (px), distance (m), image weight, distance weight]."""
+OTHER_ROWS = 6
+"""Another drone as numbers: [position (3, world m), camera yaw (rad, body + gimbal yaw),
+camera pitch (rad, positive down), cooperative factor (0..1: how much this drone pays for
+standing in that drone's image)]."""
+VisibilityForm = Literal["image", "paper"]
+VISIBILITY_FORMS: tuple[VisibilityForm, ...] = ("image", "paper")
 
 
 @dataclass(frozen=True)
@@ -47,9 +69,14 @@ class CostWeights:
     lag_per_m2: float = 2.0
     contour_per_m2: float = 10.0
     visibility_per_m2: float = 2.0
-    """Q_v. d_surf grows with depth (the cone widens), so a drone far inside the view costs
-    Q_v (0.8 depth)^2: 2 keeps framing the primary goal (20 made far drones give up framing
-    entirely in the library's multi-drone shots)."""
+    """Q_v of the paper's eq. 10 (used when `visibility_paper` is 1). d_surf grows with depth
+    (the cone widens), so a drone far inside the view costs Q_v (0.8 depth)^2."""
+    visibility_image: float = 500.0
+    """Q on the squared image intrusion h of `cinema_env.visibility` (dimensionless, ~ rad):
+    another drone 0.1 rad inside the image costs 5, as much as a 0.22 rad framing error."""
+    visibility_paper: float = 0.0
+    """Which visibility cost: 0 the image-rectangle form, cooperative (the default), 1 the
+    paper's eq. 10 cone (viewer only); values between blend the two."""
     input_vz: float = 0.2
     input_roll: float = 0.2
     input_pitch: float = 0.2
@@ -68,6 +95,18 @@ class CostWeights:
     volume. Every stage cost is positive, so ending a take early saves the cost of the rest of
     it: the penalty must dwarf what a poor but complete take costs, or learners crash on
     purpose (they did at 100). 1e4 is 3-4 orders above a well-framed step's cost."""
+
+    def with_visibility(self, form: str | None) -> CostWeights:
+        """A copy that selects the visibility cost `form` ("image" or "paper"; None: self)."""
+        if form is None:
+            return self
+        if form not in VISIBILITY_FORMS:
+            raise ValueError(f"visibility must be one of {VISIBILITY_FORMS}, got {form!r}")
+        return self.replace(visibility_paper=float(form == "paper"))
+
+    def without_visibility(self) -> CostWeights:
+        """A copy with both visibility weights at 0 (the drones ignore each other's views)."""
+        return self.replace(visibility_per_m2=0.0, visibility_image=0.0)
 
     def vector(self) -> np.ndarray:
         """The weights as numbers in field order (WEIGHT_SIZE,), the solver's parameter."""
@@ -102,6 +141,13 @@ SUBJECT_ELLIPSOID = Ellipsoid(horizontal_m=1.0, vertical_m=1.4)
 """Keep-out around a walking person (centre at the body's mid-height)."""
 DRONE_ELLIPSOID = Ellipsoid(horizontal_m=0.9, vertical_m=0.6)
 """Keep-out between two drones (downwash makes the vertical axis count)."""
+
+
+def other_row(x: ca.SX, cooperative: ca.SX | float = 1.0) -> ca.SX:
+    """Another drone's column (OTHER_ROWS,) from its state x (10,) and cooperative factor."""
+    return ca.vertcat(
+        x[PX : PZ + 1], x[YAW] + x[GIMBAL_YAW], x[GIMBAL_PITCH], cooperative
+    )
 
 
 def targets_array(framing: tuple[FramingTarget, ...], n_subjects: int) -> np.ndarray:
@@ -200,6 +246,37 @@ def visibility_cost(
     return q_v * d_surf**2
 
 
+def visibility_residuals(
+    rotation: ca.SX, position: ca.SX, others: ca.SX, weights: ca.SX, intrinsics: Intrinsics,
+    params: QuadrotorParams = DEFAULT_PARAMS,
+) -> ca.SX:
+    """The visibility cost of one drone as weighted residuals (3 J,): its sum of squares is
+    the stage's visibility term.
+
+    `rotation` R_c (3,3) and `position` (3,) of this drone; `others` (OTHER_ROWS, J). Per
+    other drone j, with sel = `visibility_paper`:
+    sqrt(sel Q_v) d_surf (eq. 10, j inside this drone's cone),
+    sqrt((1 - sel) Q) h(this camera, j) (j in this drone's image) and
+    sqrt((1 - sel) Q c_j) h(j's camera, this drone) (this drone in j's image, c_j the
+    cooperative factor), with h from `cinema_env.visibility.image_visibility_residual`.
+    """
+    select = _w(weights, "visibility_paper")
+    paper = ca.sqrt(select * _w(weights, "visibility_per_m2"))
+    image = ca.sqrt((1 - select) * _w(weights, "visibility_image"))
+    radius = params.bounding_radius_m
+    residuals = []
+    for j in range(others.shape[1]):
+        other = others[0:3, j]
+        other_rotation = camera_rotation_from_angles(others[3, j], others[4, j])
+        residuals += [
+            paper * visibility_surface_distance(rotation, position, other, intrinsics, radius),
+            image * image_visibility_residual(rotation, position, other, intrinsics, radius),
+            image * ca.sqrt(others[5, j])
+            * image_visibility_residual(other_rotation, other, position, intrinsics, radius),
+        ]
+    return ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
+
+
 @dual
 def input_cost(action: ca.SX, r_diag: ca.SX) -> ca.SX:
     """u^T R u on the normalised action (6,) with R = diag(r_diag)."""
@@ -216,7 +293,7 @@ def stage_cost_terms(
 
     x (10,) drone state; action (6,) normalised; theta_dot (m/s) rail speed; subjects (3, K)
     predicted positions; targets (TARGET_SIZE, K) from `targets_array`; rail_point and
-    rail_tangent (3,) = s(theta), s'(theta); others (3, J) other drones' positions; weights
+    rail_tangent (3,) = s(theta), s'(theta); others (OTHER_ROWS, J) the other drones; weights
     (WEIGHT_SIZE,) from `CostWeights.vector()`; beta the progress weight.
     Returns (image, distance, rail, visibility, input, total) where image, distance and rail
     already carry a_i, a_d, a_p and total = their sum plus visibility and input.
@@ -240,12 +317,9 @@ def stage_cost_terms(
         rail_point, rail_tangent, position, theta_dot,
         _w(weights, "lag_per_m2"), _w(weights, "contour_per_m2"), beta,
     )
-    visibility = 0
-    for j in range(others.shape[1]):
-        visibility += visibility_cost(
-            rotation, position, others[:, j], _w(weights, "visibility_per_m2"), intrinsics,
-            params.bounding_radius_m,
-        )
+    visibility = ca.sumsqr(
+        visibility_residuals(rotation, position, others, weights, intrinsics, params)
+    )
     theta_dot_weight = _w(weights, "theta_dot_per_m2_s2")
     effort = input_cost(action, _input_weights(weights)) + theta_dot_weight * theta_dot**2
     total = image + distance + rail + visibility + effort
@@ -298,11 +372,9 @@ def stage_residuals(
     lag, contour_vector = lag_contour_vector(rail_point, rail_tangent, position)
     residuals.append(ca.sqrt(a_rail * _w(weights, "lag_per_m2")) * lag)
     residuals.append(ca.sqrt(a_rail * _w(weights, "contour_per_m2")) * contour_vector)
-    for j in range(others.shape[1]):
-        d_surf = visibility_surface_distance(
-            rotation, position, others[:, j], intrinsics, params.bounding_radius_m
-        )
-        residuals.append(ca.sqrt(_w(weights, "visibility_per_m2")) * d_surf)
+    residuals.append(
+        visibility_residuals(rotation, position, others, weights, intrinsics, params)
+    )
     residuals.append(ca.sqrt(_input_weights(weights)) * action)
     residuals.append(ca.sqrt(_w(weights, "theta_dot_per_m2_s2")) * theta_dot)
     return ca.vertcat(*residuals), -a_rail * beta * theta_dot

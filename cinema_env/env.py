@@ -257,7 +257,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._shots = [
             ShotState(
                 rail, d.shot.beta, d.shot.framing, targets_array(d.shot.framing, n_subjects),
-                self.weights,
+                self.weights.with_visibility(d.shot.visibility),
             )
             for d, rail in zip(scenario.drones, self._scenario_rails, strict=True)
         ]

@@ -1,8 +1,9 @@
 """Per-step framing geometry from ground truth: where each subject lands in each image.
 
 Written once over CasADi (`dual`) so one compiled call per drone gives every subject's pixel,
-depth and camera distance, and every other drone's pixel and depth. Frames as in
-`cinema_env.camera`; the camera centre is the drone's position, as in the cost terms.
+depth and camera distance, and whether any part of every other drone's bounding sphere is in
+the image (`cinema_env.visibility.sphere_in_image`). Frames as in `cinema_env.camera`; the
+camera centre is the drone's position, as in the cost terms.
 """
 
 from __future__ import annotations
@@ -10,18 +11,21 @@ from __future__ import annotations
 import casadi as ca
 
 from cinema_env.camera import Intrinsics, camera_rotation, project
-from cinema_env.model import PX, PZ
+from cinema_env.model import DEFAULT_PARAMS, PX, PZ
 from cinema_env.symbolic import dual
+from cinema_env.visibility import sphere_in_image
 
 
 @dual
 def framing_geometry(
-    x: ca.SX, subjects: ca.SX, others: ca.SX, intrinsics: Intrinsics
-) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Pixels and depths of subjects (3,K) and other drones (3,J) seen by drone state x (10,).
+    x: ca.SX, subjects: ca.SX, others: ca.SX, intrinsics: Intrinsics,
+    other_radius_m: float = DEFAULT_PARAMS.bounding_radius_m,
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """What drone state x (10,) sees of subjects (3,K) and other drones (3,J) (world, m).
 
     Returns subject pixels (2,K), subject depths (K,) along the optical axis, subject camera
-    distances (K,) in m, other-drone pixels (2,J) and depths (J,).
+    distances (K,) in m, and per other drone (J,) 1 when any part of its bounding sphere
+    (`other_radius_m`) is in the image, else 0.
     """
     rotation = camera_rotation(x)
     position = x[PX : PZ + 1]
@@ -31,15 +35,13 @@ def framing_geometry(
         subject_pixels.append(pixel)
         subject_depths.append(depth)
         subject_distances.append(ca.norm_2(subjects[:, k] - position))
-    other_pixels, other_depths = [], []
-    for j in range(others.shape[1]):
-        pixel, depth = project(rotation, position, others[:, j], intrinsics)
-        other_pixels.append(pixel)
-        other_depths.append(depth)
+    others_in_image = [
+        sphere_in_image(rotation, position, others[:, j], intrinsics, other_radius_m)
+        for j in range(others.shape[1])
+    ]
     return (
         ca.horzcat(*subject_pixels) if subject_pixels else ca.SX(2, 0),
         ca.vertcat(*subject_depths) if subject_depths else ca.SX(0, 1),
         ca.vertcat(*subject_distances) if subject_distances else ca.SX(0, 1),
-        ca.horzcat(*other_pixels) if other_pixels else ca.SX(2, 0),
-        ca.vertcat(*other_depths) if other_depths else ca.SX(0, 1),
+        ca.vertcat(*others_in_image) if others_in_image else ca.SX(0, 1),
     )

@@ -13,7 +13,7 @@ import math
 import casadi as ca
 
 from cinema_env.camera import Intrinsics
-from cinema_env.costs import TARGET_SIZE, stage_cost_terms
+from cinema_env.costs import OTHER_ROWS, TARGET_SIZE, other_row, stage_cost_terms
 from cinema_env.metrics import framing_geometry
 from cinema_env.model import DEFAULT_PARAMS, PX, PZ, QuadrotorParams
 from cinema_env.rails import lag_contour_errors
@@ -34,24 +34,24 @@ def team_step_terms(
     betas (M,).
     Returns terms (6, M) in COST_TERM_NAMES order; subject metrics (3K, M): the framing
     errors (K) in px (NaN behind the camera), the distance errors (K) (distance minus target,
-    m) and the distances (K) in m; subjects in frame (K, M) as 0/1; other drones in view
-    (M-1, M) as 0/1; rail errors (2, M) as [lag, contour].
+    m) and the distances (K) in m; subjects in frame (K, M) as 0/1; other drones in the
+    image (M-1, M) as 0/1 (any part of the bounding sphere); rail errors (2, M) as [lag, contour].
     """
     n_drones = states.shape[1]
     n_subjects = subjects.shape[1]
     columns: list[list[ca.SX]] = [[] for _ in range(5)]
     for i in range(n_drones):
         x = states[:, i]
-        others = ca.horzcat(*[states[PX : PZ + 1, j] for j in range(n_drones) if j != i])
+        others = ca.horzcat(*[other_row(states[:, j]) for j in range(n_drones) if j != i])
         if n_drones == 1:
-            others = ca.SX(3, 0)
+            others = ca.SX(OTHER_ROWS, 0)
         target = ca.reshape(targets[:, i], TARGET_SIZE, n_subjects)
         terms = stage_cost_terms(
             x, actions[:, i], theta_dots[i], subjects, target, rail_points[:, i],
             rail_tangents[:, i], others, weights[:, i], betas[i], intrinsics, params,
         )
-        pixels, depths, distances, other_pixels, other_depths = framing_geometry(
-            x, subjects, others, intrinsics
+        pixels, depths, distances, in_view = framing_geometry(
+            x, subjects, others[0:3, :], intrinsics, params.bounding_radius_m
         )
         lag, contour = lag_contour_errors(rail_points[:, i], rail_tangents[:, i], x[PX : PZ + 1])
         errors = [
@@ -59,14 +59,10 @@ def team_step_terms(
             for k in range(n_subjects)
         ]
         in_frame = [_in_image(pixels[:, k], depths[k], intrinsics) for k in range(n_subjects)]
-        in_view = [
-            _in_image(other_pixels[:, j], other_depths[j], intrinsics)
-            for j in range(n_drones - 1)
-        ]
         columns[0].append(ca.vertcat(*terms))
         columns[1].append(ca.vertcat(*errors, distances - target[2, :].T, distances))
         columns[2].append(ca.vertcat(*in_frame) if in_frame else ca.SX(0, 1))
-        columns[3].append(ca.vertcat(*in_view) if in_view else ca.SX(0, 1))
+        columns[3].append(in_view)
         columns[4].append(ca.vertcat(lag, contour))
     return tuple(ca.horzcat(*column) for column in columns)
 

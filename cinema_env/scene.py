@@ -183,11 +183,13 @@ class FramingTarget:
 
 @dataclass(frozen=True)
 class Shot:
-    """One drone's shot: the virtual rail's points (world, m), progress weight beta, framing."""
+    """One drone's shot: the virtual rail's points (world, m), progress weight beta, framing,
+    and the visibility cost it plans with ("image", "paper" for eq. 10, None: the weights')."""
 
     rail_points: tuple[Vec3, ...]
     framing: tuple[FramingTarget, ...]
     beta: float = 0.0
+    visibility: str | None = None
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,11 @@ vector no longer describes the old curve at theta) or theta drifted more than
 Several drones (Algorithm 2): in ``"sequential"`` mode drones plan one after another each step;
 drone i puts an ellipsoid constraint and the mutual-visibility cost on every other drone, at
 their latest plans (re-planned this step, else last step's plan shifted, else the constant
-position from the observation's ``others`` field). In ``"priority"`` mode drone i only knows
-drones of higher priority (lower index).
+position from the observation's ``others`` field). The visibility cost is cooperative: drone i
+pays both for other drones in its own image and for standing in their planned images, so
+either side of a pair can resolve a conflict. In ``"priority"`` mode every cost term stays and
+only who yields changes: drone i avoids (ellipsoids) and keeps out of the images of only the
+drones of higher priority (lower index); it still pays for any drone in its own image.
 
 Never dies in the loop: a failed solve or a slack above ``slack_tolerance`` falls back to the
 shifted previous plan, or, without one, to `brake_action`. `last_stats` reports each step;
@@ -38,6 +41,8 @@ from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
 from cinema_env.model import (
     DEFAULT_PARAMS,
+    GIMBAL_PITCH,
+    GIMBAL_YAW,
     INPUT_DIM,
     PX,
     PZ,
@@ -151,13 +156,17 @@ class MPCCPolicy:
         self._cache = cache
         self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
         self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        self._weights = [
+            weights.with_visibility(d.shot.visibility).vector() for d in scenario.drones
+        ]
+        """Each drone's weight vector: `weights` with its shot's visibility form."""
         self.last_stats: dict[str, PolicyStats] = {}
 
     def _config(self, drone: int) -> ProblemConfig:
-        others = self.n_drones - 1 if self.cooperation == "sequential" else drone
+        avoided = None if self.cooperation == "sequential" else drone
         return ProblemConfig(
-            self.n_subjects, others, self.horizon, self.dt_s, self.control_period_s,
-            self.intrinsics, self.params,
+            self.n_subjects, self.n_drones - 1, self.horizon, self.dt_s, self.control_period_s,
+            self.intrinsics, self.params, avoided,
         )
 
     @property
@@ -196,9 +205,8 @@ class MPCCPolicy:
                 memory.plan = self._shift(i, memory.plan)
                 memory.plan_age += 1
         actions, stats = {}, {}
-        weights = self.weights.vector()
         for i in sorted(fields):
-            action, stats[agent_name(i)] = self._act_one(i, fields[i], weights)
+            action, stats[agent_name(i)] = self._act_one(i, fields[i], self._weights[i])
             actions[agent_name(i)] = action.astype(np.float32)
         self.last_stats = stats
         return actions
@@ -216,24 +224,30 @@ class MPCCPolicy:
         shifted[problem.input_index] = (1 - s) * v_ext[:-1] + s * v_ext[1:]
         return shifted
 
-    def _others(self, drone: int, fields: dict[str, np.ndarray]) -> np.ndarray:
-        """(N+1, J, 3) other drones' positions per stage, in the observation's order."""
-        n = self.horizon
+    def _others(self, drone: int, fields: dict[str, np.ndarray]
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Every other drone per stage, in the observation's order: positions (N+1, J, 3)
+        and views (N+1, J, 3) = [camera yaw, camera pitch, cooperative factor].
+
+        From a drone's latest plan, else its observed position held constant (camera
+        unknown: factor 0). The factor is 1 towards every planned drone in sequential mode
+        and towards the higher-priority ones (lower index) in priority mode.
+        """
+        n, j_other = self.horizon, self.n_drones - 1
         own = fields["position"]
-        known = range(self.n_drones) if self.cooperation == "sequential" else range(drone)
-        columns = []
+        positions = np.zeros((n + 1, j_other, 3))
+        views = np.zeros((n + 1, j_other, 3))
         for row, j in enumerate(k for k in range(self.n_drones) if k != drone):
-            if j not in known:
-                continue
             memory = self._memory[j]
-            if memory.plan is not None:
-                problem = self._solvers[j].problem
-                columns.append(memory.plan[problem.state_index[:, PX : PZ + 1]])
-            else:
-                columns.append(np.tile(own + fields["others"][row], (n + 1, 1)))
-        if not columns:
-            return np.zeros((n + 1, 0, 3))
-        return np.stack(columns, axis=1)
+            if memory.plan is None:
+                positions[:, row] = own + fields["others"][row]
+                continue
+            states = memory.plan[self._solvers[j].problem.state_index]
+            positions[:, row] = states[:, PX : PZ + 1]
+            views[:, row, 0] = states[:, YAW] + states[:, GIMBAL_YAW]
+            views[:, row, 1] = states[:, GIMBAL_PITCH]
+            views[:, row, 2] = float(self.cooperation == "sequential" or j < drone)
+        return positions, views
 
     def _theta0(self, memory: _DroneMemory, problem: MPCCProblem, rail: np.ndarray,
                 theta_star: float) -> float:
@@ -268,7 +282,7 @@ class MPCCPolicy:
         subjects[:, 0:3] += fields["position"]
         p = problem.layout.pack(
             x0, theta0, subjects, rail, fields["framing"], weights,
-            float(fields["beta"][0]), self._others(drone, fields),
+            float(fields["beta"][0]), *self._others(drone, fields),
         )
         if memory.fail_next > 0:
             memory.fail_next -= 1

@@ -45,6 +45,7 @@ from cinema_env.camera import (
 )
 from cinema_env.costs import (
     DRONE_ELLIPSOID,
+    OTHER_ROWS,
     SUBJECT_ELLIPSOID,
     TARGET_SIZE,
     WEIGHT_NAMES,
@@ -90,11 +91,20 @@ class ProblemConfig:
     executed path cut the ellipsoid between planning stages. None: equal to dt_s."""
     intrinsics: Intrinsics = BEBOP2_INTRINSICS
     params: QuadrotorParams = DEFAULT_PARAMS
+    n_avoided: int | None = None
+    """How many of the other drones (the first ones) get ellipsoid constraints: None all of
+    them (Algorithm 2); priority planning gives drone i only the i drones it yields to. The
+    cost terms cover every other drone either way."""
+
+    @property
+    def n_avoided_others(self) -> int:
+        """Other drones with ellipsoid constraints."""
+        return self.n_others if self.n_avoided is None else min(self.n_avoided, self.n_others)
 
     @property
     def n_ellipsoids(self) -> int:
-        """Ellipsoid rows per protected state: every subject, then every other drone."""
-        return self.n_subjects + self.n_others
+        """Ellipsoid rows per protected state: every subject, then every avoided drone."""
+        return self.n_subjects + self.n_avoided_others
 
     @property
     def n_slacks(self) -> int:
@@ -114,7 +124,9 @@ class ParameterLayout:
     x0 (10,) drone state; theta0 (m); subjects (6, K) columns [position, velocity] (constant
     velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
     vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
-    drones' planned positions, column k J + j = drone j at stage k. Matrices are column-major.
+    drones' planned positions, column k J + j = drone j at stage k; other_views (3, (N+1) J)
+    in the same columns: their planned camera yaw and pitch (rad) and the cooperative factor
+    (rows 3..5 of `cinema_env.costs.OTHER_ROWS`). Matrices are column-major.
     """
 
     n_subjects: int
@@ -133,6 +145,7 @@ class ParameterLayout:
             ("weights", (WEIGHT_SIZE, 1)),
             ("beta", (1, 1)),
             ("others", (3, (n + 1) * j)),
+            ("other_views", (OTHER_ROWS - 3, (n + 1) * j)),
         )
 
     @cached_property
@@ -150,12 +163,14 @@ class ParameterLayout:
     def pack(
         self, x0: np.ndarray, theta0: float, subjects: np.ndarray, rail: np.ndarray,
         targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
-        out: np.ndarray | None = None,
+        other_views: np.ndarray | None = None, out: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector (size,).
 
         subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
-        observation's framing layout); others (N+1, J, 3) world positions per stage.
+        observation's framing layout); others (N+1, J, 3) world positions per stage;
+        other_views (N+1, J, 3) [camera yaw, camera pitch, cooperative factor] per stage
+        (None: zeros, no cooperative term).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
@@ -167,6 +182,7 @@ class ParameterLayout:
         p[s["weights"]] = weights
         p[s["beta"]] = beta
         p[s["others"]] = np.ravel(others)
+        p[s["other_views"]] = 0.0 if other_views is None else np.ravel(other_views)
         return p
 
     def unpack_symbols(self, p: ca.SX) -> dict[str, ca.SX]:
@@ -219,7 +235,8 @@ class MPCCProblem:
 
         def stage_args(k: int, zk: ca.SX, action: ca.SX, theta_dot: ca.SX) -> tuple:
             rail_point, rail_tangent = local_rail(par["rail"], zk[THETA])
-            others = par["others"][:, k * j_other : (k + 1) * j_other]
+            columns = slice(k * j_other, (k + 1) * j_other)
+            others = ca.vertcat(par["others"][:, columns], par["other_views"][:, columns])
             return (
                 zk[:STATE_DIM], action, theta_dot, position + k * config.dt_s * velocity,
                 targets, rail_point, rail_tangent, others, weights, beta,
@@ -274,7 +291,7 @@ class MPCCProblem:
         self, z: ca.SX, stage: float, subjects: ca.SX, velocities: ca.SX, others: ca.SX,
         slack: ca.SX,
     ) -> ca.SX:
-        """value - 1 + zeta >= 0 rows for every subject and other drone at a (fractional)
+        """value - 1 + zeta >= 0 rows for every subject and avoided drone at a (fractional)
         stage, all with the stage's one slack zeta: subjects predicted at stage dt, other
         drones' plans interpolated linearly."""
         config = self.config
@@ -286,7 +303,7 @@ class MPCCProblem:
         ]
         lower = int(np.floor(stage))
         frac = stage - lower
-        for j in range(j_other):
+        for j in range(config.n_avoided_others):
             center = others[:, lower * j_other + j]
             if frac > 0:
                 center = (1 - frac) * center + frac * others[:, (lower + 1) * j_other + j]

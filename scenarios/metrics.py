@@ -6,9 +6,10 @@ stats, and `summary()` reduces it to one flat dict of numbers per drone. Nothing
 the policy's belief: framing errors come from the true subject positions projected through
 the true camera pose, separations from true positions. Units: px, m, s, ms.
 
-Mutual visibility is "another drone is in view": from geometry (projection inside the image,
-in front of the camera) unless segmentation masks were recorded (`record_masks`), in which
-case a drone counts as seen when any pixel of its body shows in the onboard image.
+`other_drone_in_image_fraction` is the fraction of steps in which any part of another drone's
+bounding sphere is inside the image rectangle (`cinema_env.visibility.sphere_in_image`, from
+the true poses) unless segmentation masks were recorded (``--masks``), in which case a drone
+counts as seen when any pixel of its body shows in the onboard image.
 """
 
 from __future__ import annotations
@@ -161,7 +162,7 @@ class EpisodeRecorder:
         )
         distances = np.array(trace.subject_distances, float)
         out["min_actor_separation_m"] = float(np.min(distances)) if distances.size else np.nan
-        out["mutual_visibility_fraction"] = (
+        out["other_drone_in_image_fraction"] = (
             float(np.mean(trace.others_in_view)) if others and trace.others_in_view else 0.0
         )
         actions = np.array(trace.actions)

@@ -2,6 +2,7 @@
 
 ``mpcc`` (the default solver mode, RTI), ``mpcc-fatrop`` and ``mpcc-ipopt`` (full NLP solves),
 ``mpcc-priority`` (priority planning instead of Algorithm 2's sequential consensus),
+``mpcc-novis`` (the MPCC with both visibility weights at 0: what visibility planning buys),
 ``heuristic`` (look at the subjects, follow the rail), ``hover``, ``random``, and
 ``rl:PATH`` (a stable-baselines3 checkpoint; paths outside the repository's ``checkpoints/``
 need ``trusted=True``, since SB3 zips carry pickles).
@@ -11,11 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from cinema_env.costs import DEFAULT_WEIGHTS
 from cinema_env.scene import Scenario
 from controllers.base import HoverPolicy, Policy, RandomPolicy
 
 POLICY_NAMES = (
-    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "heuristic", "hover", "random",
+    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "heuristic", "hover",
+    "random",
 )
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
@@ -40,6 +43,7 @@ _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
     "mpcc-fatrop": _mpcc(solver="fatrop"),
     "mpcc-ipopt": _mpcc(solver="ipopt"),
     "mpcc-priority": _mpcc(solver="rti", cooperation="priority"),
+    "mpcc-novis": _mpcc(solver="rti", weights=DEFAULT_WEIGHTS.without_visibility()),
     "heuristic": _heuristic,
     "hover": lambda scenario, seed: HoverPolicy(len(scenario.actors), len(scenario.drones)),
     "random": lambda scenario, seed: RandomPolicy(seed),

@@ -24,7 +24,7 @@ TABLE_METRICS = (
     ("progress_fraction", "progress %", 100.0),
     ("collisions", "collisions", 1.0),
     ("min_drone_separation_m", "min drone sep. m", 1.0),
-    ("mutual_visibility_fraction", "drone in view %", 100.0),
+    ("other_drone_in_image_fraction", "drone in image %", 100.0),
     ("act_ms_median", "act ms (median)", 1.0),
     ("real_time_factor", "real-time factor", 1.0),
     ("fallbacks", "fallbacks", 1.0),
@@ -32,7 +32,7 @@ TABLE_METRICS = (
 )
 PLOT_METRICS = (
     "framing_error_px_median", "contour_error_m_rms", "min_drone_separation_m",
-    "mutual_visibility_fraction", "act_ms_median", "return",
+    "other_drone_in_image_fraction", "act_ms_median", "return",
 )
 
 

@@ -243,17 +243,22 @@ class FramingModel(_Model):
 
 
 class ShotModel(_Model):
-    """`scene.Shot`: the virtual rail (world points, m), framing targets, progress weight."""
+    """`scene.Shot`: the virtual rail (world points, m), framing targets, progress weight,
+    visibility cost form."""
 
     rail: Rail
     framing: list[FramingModel] = []
     beta: NonNegative = scene.Shot.beta
+    visibility: Literal["image", "paper"] | None = None
+    """The mutual-visibility cost: "image" (the image rectangle, cooperative) or "paper"
+    (eq. 10's view cone); unset: the weights' choice (the image form by default)."""
 
     def to_scene(self) -> scene.Shot:
         return scene.Shot(
             rail_points=tuple(self.rail),
             framing=tuple(f.to_scene() for f in self.framing),
             beta=self.beta,
+            visibility=self.visibility,
         )
 
 

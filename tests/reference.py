@@ -43,3 +43,27 @@ def visibility_cost(rc, pc, pj, qv, slope, radius) -> float:
     depth = rij @ view
     d = np.linalg.norm(rij - depth * view) - depth * slope - radius
     return float(qv * d**2) if (d < 0 and depth > 0) else 0.0
+
+
+def image_intrusions(rc, pc, pj, radius, width, height, fx, fy, cx, cy) -> np.ndarray:
+    """(rho - d_e) / |r| for the left, right, top and bottom edges, each plane built from the
+    rays through two image corners."""
+    corners = [np.array([(u - cx) / fx, (v - cy) / fy, 1.0])
+               for u, v in ((0, 0), (width, 0), (width, height), (0, height))]
+    centre = np.array([(width / 2 - cx) / fx, (height / 2 - cy) / fy, 1.0])
+    ray = rc @ (pj - pc)
+    values = []
+    for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+        normal = np.cross(a, b)
+        normal /= np.linalg.norm(normal)
+        if normal @ centre > 0:
+            normal = -normal
+        values.append((radius - normal @ ray) / np.linalg.norm(ray))
+    top, right, bottom, left = values
+    return np.array([left, right, top, bottom])
+
+
+def image_visibility(rc, pc, pj, radius, width, height, fx, fy, cx, cy, k, margin) -> float:
+    """max(0, -log(sum exp(-k s)) / k + margin) over the edge intrusions s."""
+    s = image_intrusions(rc, pc, pj, radius, width, height, fx, fy, cx, cy)
+    return max(0.0, float(-np.log(np.sum(np.exp(-k * s))) / k + margin))

@@ -144,8 +144,9 @@ def test_stage_cost_is_the_weighted_sum(rng: np.random.Generator) -> None:
     framing = (FramingTarget(0, (300.0, 200.0), 4.0, 1.0, 0.5), FramingTarget(1, (500, 260), 3))
     targets = costs.targets_array(framing, 2)
     s, ds = np.array([0.0, 0, 2]), np.array([0.0, 1, 0])
-    others = (x[:3] + rng.normal(size=(1, 3))).T
-    weights = W.replace(a_image=2.0, visibility_per_m2=7.0)
+    other = x[:3] + rng.normal(size=3)
+    others = np.array([[*other, 0.3, 0.2, 1.0]]).T
+    weights = W.replace(a_image=2.0, visibility_per_m2=7.0, visibility_paper=1.0)
     terms = costs.stage_cost_terms(x, a, 0.7, subjects, targets, s, ds, others,
                                    weights.vector(), 0.4, K)
     rc = camera_rotation(x)
@@ -155,7 +156,7 @@ def test_stage_cost_is_the_weighted_sum(rng: np.random.Generator) -> None:
     distance = sum(t.distance_weight * weights.distance_per_m2 * (
         np.linalg.norm(subjects[:, t.subject] - x[:3]) - t.distance_m) ** 2 for t in framing)
     rail = costs.rail_cost(s, ds, x[:3], 0.7, weights.lag_per_m2, weights.contour_per_m2, 0.4)
-    visibility = reference.visibility_cost(rc, x[:3], others[:, 0], 7.0, cone_slope(K),
+    visibility = reference.visibility_cost(rc, x[:3], other, 7.0, cone_slope(K),
                                            DEFAULT_PARAMS.bounding_radius_m)
     r_diag = np.array([weights.input_vz, weights.input_roll, weights.input_pitch,
                        weights.input_yaw_rate, weights.input_gimbal_pitch_rate,

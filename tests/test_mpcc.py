@@ -170,16 +170,19 @@ def test_residual_form_equals_the_shared_stage_cost(rng: np.random.Generator) ->
     x[3:7] = rng.normal(scale=0.3, size=4)
     subjects = np.array([[4.0, 1.0, 0.9], [3.0, 3.0, 1.0]]).T
     targets = np.array([[300.0, 200.0, 4.0, 1.0, 0.5], [500.0, 260.0, 3.0, 0.7, 1.0]]).T
-    # The second other drone sits on the optical axis, inside the view cone.
+    # The second other drone sits on the optical axis, in the image and inside the view cone,
+    # looking back at this drone (both sides of the cooperative term are exercised).
     ahead = x[:3] + 3.0 * camera_rotation(x)[2, :]
-    others = np.array([[3.0, -0.5, 2.1], ahead]).T
-    args = (x, rng.uniform(-1, 1, 6), 0.7, subjects, targets, point, tangent, others,
-            DEFAULT_WEIGHTS.vector(), 1.5, BEBOP2_INTRINSICS, DEFAULT_PARAMS)
-    terms = stage_cost_terms(*args)
-    assert terms[3] > 0, "the visibility term must be exercised"
-    residuals, linear = stage_residuals(*[_as_sx(a) for a in args])
-    value = float(ca.evalf(ca.sumsqr(residuals) + linear))
-    assert value == pytest.approx(terms[-1], rel=1e-10)
+    others = np.array([[3.0, -0.5, 2.1, 0.2, 0.1, 1.0], [*ahead, 0.4 + math.pi, 0.0, 0.7]]).T
+    for weights in (DEFAULT_WEIGHTS, DEFAULT_WEIGHTS.with_visibility("paper"),
+                    DEFAULT_WEIGHTS.replace(visibility_paper=0.3)):
+        args = (x, rng.uniform(-1, 1, 6), 0.7, subjects, targets, point, tangent, others,
+                weights.vector(), 1.5, BEBOP2_INTRINSICS, DEFAULT_PARAMS)
+        terms = stage_cost_terms(*args)
+        assert terms[3] > 0, "the visibility term must be exercised"
+        residuals, linear = stage_residuals(*[_as_sx(a) for a in args])
+        value = float(ca.evalf(ca.sumsqr(residuals) + linear))
+        assert value == pytest.approx(terms[-1], rel=1e-10)
 
 
 def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Generator) -> None:
@@ -190,6 +193,9 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
     subjects = np.array([[2.0, 2.0, 0.9, 0.5, 0.1, 0.0], [3.0, 2.5, 0.9, -0.2, 0.3, 0.0]])
     targets = np.array([[300.0, 200.0, 4.0, 1.0, 0.5], [500.0, 260.0, 3.0, 0.7, 1.0]])
     others = rng.normal(size=(config.horizon + 1, 1, 3)) + np.array([1.0, -3.0, 2.0])
+    views = np.stack([rng.uniform(-3, 3, (config.horizon + 1, 1)),
+                      rng.uniform(0, 0.5, (config.horizon + 1, 1)),
+                      np.full((config.horizon + 1, 1), 0.8)], axis=2)
     weights, beta = DEFAULT_WEIGHTS.vector(), 0.8
     w = rng.normal(scale=0.2, size=problem.n_w)
     w[problem.state_index[:, 0:3]] += np.array([1.0, -2.0, 2.0])
@@ -197,7 +203,7 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
     slack_index = problem.input_index[:, N_CONTROLS:]
     w[slack_index] = np.abs(w[slack_index])
     p = problem.layout.pack(w[problem.state_index[0, :10]], 1.0, subjects, rail_params, targets,
-                            weights, beta, others)
+                            weights, beta, others, views)
     solver_cost = float(ca.Function("f", [problem.w, problem.p], [problem.f])(w, p))
     expected = 0.0
     for k in range(config.horizon + 1):
@@ -213,8 +219,8 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
         else:
             action, theta_dot, scale = np.zeros(6), 0.0, DEFAULT_WEIGHTS.terminal
         expected += scale * stage_cost_terms(
-            z[:10], action, theta_dot, predicted, targets.T, point, tangent, others[k].T,
-            weights, beta, BEBOP2_INTRINSICS,
+            z[:10], action, theta_dot, predicted, targets.T, point, tangent,
+            np.hstack([others[k], views[k]]).T, weights, beta, BEBOP2_INTRINSICS,
         )[-1]
     assert solver_cost == pytest.approx(expected, rel=1e-10)
 
@@ -249,8 +255,11 @@ def crossing_rails_loop() -> ModelLoop:
 
 
 def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
+    """The collision constraints alone (no visibility cost): past the crossing the drones face
+    each other across the subject, a view conflict by geometry this test is not about."""
     loop = crossing_rails_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = MPCCPolicy(loop.scenario, solver="rti",
+                        weights=DEFAULT_WEIGHTS.without_visibility())
     separation = []
     for _ in range(150):
         loop.step(policy.act(loop.observations()))
@@ -260,10 +269,12 @@ def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
 
 
 def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> None:
-    """Paper Fig. 4: drone 0 plans as if alone, drone 1 avoids drone 0's published plan."""
+    """Paper Fig. 4: drone 0 does not avoid drone 1, drone 1 avoids drone 0's published plan;
+    both keep every cost term (drone 0 still pays for drone 1 in its image)."""
     loop = crossing_rails_loop()
     policy = MPCCPolicy(loop.scenario, solver="rti", cooperation="priority")
-    assert [s.problem.config.n_others for s in policy._solvers] == [0, 1]
+    assert [s.problem.config.n_others for s in policy._solvers] == [1, 1]
+    assert [s.problem.config.n_avoided_others for s in policy._solvers] == [0, 1]
     separation, contour = [], []
     for _ in range(150):
         loop.step(policy.act(loop.observations()))

@@ -142,8 +142,8 @@ def test_mutual_visibility_from_segmentation_masks_matches_geometry_when_in_plai
     geometric = run_episode(EpisodeSpec("two_drone_visibility", "hover", 0, max_steps=3))
     masked = run_episode(EpisodeSpec("two_drone_visibility", "hover", 0, max_steps=3, masks=True))
     for record in (geometric, masked):
-        assert record["drones"]["drone_1"]["mutual_visibility_fraction"] == 1.0
-        assert record["drones"]["drone_0"]["mutual_visibility_fraction"] == 0.0
+        assert record["drones"]["drone_1"]["other_drone_in_image_fraction"] == 1.0
+        assert record["drones"]["drone_0"]["other_drone_in_image_fraction"] == 0.0
 
 
 def test_bench_cli_names_a_bad_scenario_or_policy_before_running(tmp_path, capsys) -> None:
