@@ -22,6 +22,7 @@ SUBCOMMANDS: dict[str, str] = {
     "train": "scenarios.train",
     "bench": "scenarios.bench",
     "run": "scenarios.run",
+    "check": "scenarios.check",
 }
 
 

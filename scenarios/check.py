@@ -1,0 +1,122 @@
+"""Check that shots can be filmed: each drone's best framing with every other drone out of view.
+
+``cinema check SCENARIO[,SCENARIO...] [--json] [--plot PATH]`` runs
+`scenarios.feasibility.check_feasibility` on each named library shot or YAML file and prints,
+per drone, the best achievable framing error (median and worst over the take, px) with every
+other drone outside its image, and every conflict: which drone blocks which drone's subjects,
+when, and how (in its image, or it stands in the blocker's image). Exit status: 0 when every
+shot is feasible, 1 when conflicts are found, 2 on bad input (a file that does not load, a bad
+option).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from scenarios.feasibility import FeasibilityReport, check_feasibility
+from scenarios.loader import ScenarioError, load
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``cinema check``."""
+    parser.add_argument("scenarios", metavar="SCENARIO",
+                        help="comma-separated library names or YAML paths")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.add_argument("--plot", type=Path,
+                        help="write a PNG of each drone's best clear framing error over time "
+                             "(one file per shot: PATH, or PATH with the shot's name added)")
+    parser.add_argument("--tolerance-px", type=float, default=10.0,
+                        help="framing error above which a sample is a conflict (px)")
+    parser.add_argument("--step-s", type=float, default=0.5, help="time between samples (s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of random-walking actors")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check every shot; 0 all feasible, 1 conflicts, 2 bad input."""
+    names = [n for n in args.scenarios.split(",") if n]
+    if not names:
+        print("cinema check: no scenario given", file=sys.stderr)
+        return 2
+    if args.tolerance_px <= 0 or args.step_s <= 0:
+        print("cinema check: --tolerance-px and --step-s must be > 0", file=sys.stderr)
+        return 2
+    try:
+        scenarios = [load(name) for name in names]
+    except (ScenarioError, FileNotFoundError) as error:
+        print(f"cinema check: {error}", file=sys.stderr)
+        return 2
+    reports = []
+    for scenario in tqdm(scenarios, desc="check", unit="shot", disable=args.no_progress):
+        reports.append(check_feasibility(
+            scenario, step_s=args.step_s, tolerance_px=args.tolerance_px, seed=args.seed
+        ))
+    if args.plot is not None:
+        for report in reports:
+            plot_report(report, _plot_path(args.plot, report.scenario, len(reports)))
+    if args.json:
+        print(json.dumps({"reports": [r.as_dict() for r in reports]}, indent=1))
+    else:
+        print("\n".join(format_report(r) for r in reports))
+    return 0 if all(r.feasible for r in reports) else 1
+
+
+def _plot_path(path: Path, scenario: str, count: int) -> Path:
+    return path if count == 1 else path.with_name(f"{path.stem}_{scenario}{path.suffix}")
+
+
+def format_report(report: FeasibilityReport) -> str:
+    """The report as text: a verdict, one line per drone, one per conflict."""
+    verdict = "feasible" if report.feasible else f"{len(report.conflicts)} conflict(s)"
+    lines = [f"{report.scenario}: {verdict} (tolerance {report.tolerance_px:g} px)"]
+    for drone in report.drones:
+        s = drone.summary()
+        lines.append(
+            f"  {drone.name}: best framing with the others out of view "
+            f"{_px(s['clear_error_px_median'])} median, {_px(s['clear_error_px_max'])} worst "
+            f"(unconstrained {_px(s['free_error_px_median'])} median)"
+        )
+    for c in report.conflicts:
+        how = ("is in its image" if c.kind == "in_image" else "has it in view")
+        lines.append(
+            f"  conflict {c.start_s:g}-{c.end_s:g} s: {c.drone} cannot frame "
+            f"{', '.join(c.subjects)} within tolerance ({_px(c.best_error_px)}): "
+            f"{c.blocker} {how}"
+        )
+    return "\n".join(lines)
+
+
+def _px(value: float) -> str:
+    return "no clear pose" if math.isinf(value) else f"{value:.1f} px"
+
+
+def plot_report(report: FeasibilityReport, path: Path) -> None:
+    """Each drone's best clear framing error over the take, conflicts shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    figure, axis = plt.subplots(figsize=(9, 3.5), constrained_layout=True)
+    for drone in report.drones:
+        values = np.array(drone.clear_error_px, float)
+        axis.plot(report.times_s, np.where(np.isfinite(values), values, np.nan), label=drone.name)
+    for conflict in report.conflicts:
+        axis.axvspan(conflict.start_s - 0.25, conflict.end_s + 0.25, color="red", alpha=0.08)
+    axis.axhline(report.tolerance_px, color="grey", linestyle="--", linewidth=1)
+    axis.set_yscale("symlog", linthresh=10.0)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("best clear framing error (px)")
+    axis.set_title(f"{report.scenario}: {'feasible' if report.feasible else 'conflicts'}")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
