@@ -38,11 +38,12 @@ from cinema_env.camera import (
     camera_rotation_from_angles,
     project,
 )
-from cinema_env.costs import targets_array
+from cinema_env.costs import TARGET_SIZE, targets_array
 from cinema_env.env import make_actor_motion
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingChange, FramingTarget, RailChange, Scenario
+from cinema_env.symbolic import array_buffer, native
 from cinema_env.visibility import image_visibility_residual
 
 BEHIND_PX = 1.0e4
@@ -129,17 +130,47 @@ def _finite_or_none(value: object) -> object:
     return value
 
 
-@lru_cache(maxsize=32)
-def _pose_scorer(n_subjects: int, n_others: int, intrinsics: Intrinsics,
-                 radius_m: float) -> ca.Function:
-    """CasADi Function of one pose: (yaw, pitch, position (3), subjects (3K), targets
-    (TARGET_SIZE K), others (5J: position, camera yaw, camera pitch)) -> (framing error px,
-    distance error m, h of each other drone in this image (J), h of this drone in theirs (J))."""
+class _Batched:
+    """A CasADi Function of one pose evaluated on many, in chunks of `chunk` columns through
+    the buffer API (no per-call conversions); inputs and outputs as (rows, n) arrays."""
+
+    def __init__(self, function: ca.Function, chunk: int = 1024) -> None:
+        self.chunk = chunk
+        self.rows_in = [function.nnz_in(i) for i in range(function.n_in())]
+        self.rows_out = [function.nnz_out(i) for i in range(function.n_out())]
+        self.inputs, self.outputs, self._buffer, self._trigger = array_buffer(
+            native(function).map(chunk)
+        )
+
+    def __call__(self, *columns: np.ndarray) -> list[np.ndarray]:
+        columns = tuple(np.atleast_1d(np.asarray(c, float)) for c in columns)
+        n = max(c.shape[-1] for c in columns)
+        results = [np.empty((rows, n)) for rows in self.rows_out]
+        for start in range(0, n, self.chunk):
+            stop = min(n, start + self.chunk)
+            for array, rows, values in zip(self.inputs, self.rows_in, columns, strict=True):
+                block = np.zeros((rows, self.chunk))
+                block[:, : stop - start] = np.broadcast_to(
+                    np.reshape(values, (rows, -1)), (rows, n)
+                )[:, start:stop]
+                array[:] = block.ravel(order="F")
+            self._trigger()
+            for result, array, rows in zip(results, self.outputs, self.rows_out, strict=True):
+                result[:, start:stop] = array.reshape((rows, self.chunk), order="F")[
+                    :, : stop - start
+                ]
+        return results
+
+
+@lru_cache(maxsize=16)
+def _framing_scorer(n_subjects: int, intrinsics: Intrinsics) -> _Batched:
+    """Per pose (yaw, pitch, position (3), subjects (3K), targets (TARGET_SIZE K)): the
+    framing error (px, image-weighted mean over the framed subjects; `BEHIND_PX` for one
+    behind the camera) and the distance error (m, distance-weighted sum)."""
     yaw, pitch = ca.SX.sym("yaw"), ca.SX.sym("pitch")
     position = ca.SX.sym("position", 3)
     subjects = ca.SX.sym("subjects", 3, n_subjects)
-    targets = ca.SX.sym("targets", 5, n_subjects)
-    others = ca.SX.sym("others", 5, n_others)
+    targets = ca.SX.sym("targets", TARGET_SIZE, n_subjects)
     rotation = camera_rotation_from_angles(yaw, pitch)
     weighted, weights, distance = 0, 0, 0
     for k in range(n_subjects):
@@ -150,20 +181,23 @@ def _pose_scorer(n_subjects: int, n_others: int, intrinsics: Intrinsics,
         distance += targets[4, k] * ca.fabs(
             ca.norm_2(subjects[:, k] - position) - targets[2, k]
         )
-    mine = [image_visibility_residual(rotation, position, others[0:3, j], intrinsics, radius_m)
-            for j in range(n_others)]
-    theirs = [
-        image_visibility_residual(
-            camera_rotation_from_angles(others[3, j], others[4, j]), others[0:3, j], position,
-            intrinsics, radius_m,
-        )
-        for j in range(n_others)
-    ]
-    return ca.Function(
-        "pose_scores", [yaw, pitch, position, ca.vec(subjects), ca.vec(targets), ca.vec(others)],
-        [weighted / ca.fmax(weights, 1e-12), distance, ca.vertcat(*mine, ca.SX(0, 1)),
-         ca.vertcat(*theirs, ca.SX(0, 1))],
+    return _Batched(ca.Function(
+        f"framing_scores_{n_subjects}",
+        [yaw, pitch, position, ca.vec(subjects), ca.vec(targets)],
+        [weighted / ca.fmax(weights, 1e-12), distance],
+    ))
+
+
+@lru_cache(maxsize=16)
+def _visibility_scorer(intrinsics: Intrinsics, radius_m: float) -> _Batched:
+    """Per (camera yaw, camera pitch, camera position (3), other position (3)): the visibility
+    residual h of the other drone in that camera's image (`image_visibility_residual`)."""
+    yaw, pitch = ca.SX.sym("yaw"), ca.SX.sym("pitch")
+    camera, other = ca.SX.sym("camera", 3), ca.SX.sym("other", 3)
+    h = image_visibility_residual(
+        camera_rotation_from_angles(yaw, pitch), camera, other, intrinsics, radius_m
     )
+    return _Batched(ca.Function("visibility_scores", [yaw, pitch, camera, other], [h]))
 
 
 def aim(position: np.ndarray, subject: np.ndarray, pixel: tuple[float, float],
@@ -184,14 +218,22 @@ def aim(position: np.ndarray, subject: np.ndarray, pixel: tuple[float, float],
 
 @dataclass
 class _Candidates:
-    """Every pose drone i may take at one sample, with its scores."""
+    """Every pose a drone may take at one sample: rail positions (P, 3) and, per pose, its
+    theta (m), row into the positions, camera yaw and pitch (rad), framing error (px) and
+    distance error (m)."""
 
     theta: np.ndarray
+    rows: np.ndarray
     positions: np.ndarray
     yaw: np.ndarray
     pitch: np.ndarray
     framing_px: np.ndarray
     distance_m: np.ndarray
+
+    @property
+    def score(self) -> np.ndarray:
+        """What the search minimises among allowed poses: framing plus the distance tie-break."""
+        return self.framing_px + _DISTANCE_TIE_PX_PER_M * self.distance_m
 
 
 class _ShotTimeline:
@@ -221,7 +263,7 @@ def check_feasibility(
     params: QuadrotorParams = DEFAULT_PARAMS,
 ) -> FeasibilityReport:
     """The feasibility report of `scenario` (random actors drawn with `seed`, as the env's
-    reset does for that seed's first actor draw)."""
+    reset does for that seed)."""
     if step_s <= 0 or tolerance_px <= 0 or rail_step_m <= 0:
         raise ValueError("step_s, tolerance_px and rail_step_m must be > 0")
     names = [d.name for d in scenario.drones]
@@ -233,10 +275,11 @@ def check_feasibility(
     timeline = _ShotTimeline(scenario)
     thetas = [rail.closest_theta(np.asarray(d.start_position))
               for rail, d in zip(timeline.rails, scenario.drones, strict=True)]
-    scorer = _pose_scorer(n_subjects, n_drones - 1, intrinsics, params.bounding_radius_m)
+    framing_scorer = _framing_scorer(n_subjects, intrinsics)
+    search = _Search(_visibility_scorer(intrinsics, params.bounding_radius_m), tolerance_px)
     reach = params.max_horizontal_speed_m_s * step_s
     results = [DroneFeasibility(name) for name in names]
-    raw: list[tuple[float, int, int, str, float]] = []
+    raw: list[tuple[float, str, str, str, tuple[str, ...], float]] = []
     times = []
     time_s = 0.0
     while time_s + step_s <= scenario.duration_s + 1e-9:
@@ -247,144 +290,125 @@ def check_feasibility(
         times.append(round(time_s, 6))
         subjects = np.array([m.position for m in motions]).reshape(-1, 3).T
         candidates = [
-            _candidates(scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
-                        rail_step_m, subjects, n_drones - 1, intrinsics, params)
+            _candidates(framing_scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
+                        rail_step_m, subjects, intrinsics, params)
             for i in range(n_drones)
         ]
-        desired = [int(np.argmin(c.framing_px + _DISTANCE_TIE_PX_PER_M * c.distance_m))
-                   for c in candidates]
-        choice = list(desired)
-        targets = [targets_array(timeline.framing[i], n_subjects) for i in range(n_drones)]
-        for _ in range(rounds):
-            for i in range(n_drones):
-                choice[i] = _choose(scorer, candidates, choice, desired, i, subjects,
-                                    targets[i], tolerance_px)
-        clear_error = []
-        for i in range(n_drones):
-            mine, theirs = _visibility(scorer, candidates, choice, i, subjects, targets[i])
+        choice = search.solve(candidates, rounds)
+        for i, c in enumerate(candidates):
             k = choice[i]
+            mine, theirs = search.visibility(candidates, choice, i)
             clear = not (np.any(mine[:, k] > 0) or np.any(theirs[:, k] > 0))
-            clear_error.append(float(candidates[i].framing_px[k]) if clear else math.inf)
-        for i in range(n_drones):
-            c = candidates[i]
-            thetas[i] = float(c.theta[choice[i]])
-            result = results[i]
-            result.clear_error_px.append(clear_error[i])
-            result.free_error_px.append(float(np.min(c.framing_px)))
-            result.theta_m.append(thetas[i])
-            if clear_error[i] > tolerance_px and _framed(timeline.framing[i]):
-                blocker, kind = _blocker(scorer, candidates, choice, i, subjects,
-                                         targets_array(timeline.framing[i], n_subjects))
-                framed = tuple(scenario.actors[t.subject].name for t in timeline.framing[i]
-                               if t.image_weight > 0)
-                raw.append((time_s, names[i], names[blocker], kind, framed, clear_error[i]))
-    conflicts = _merge(raw, step_s)
-    return FeasibilityReport(scenario.name, tolerance_px, times, results, conflicts)
-
-
-def _choose(scorer: ca.Function, candidates: list[_Candidates], choice: list[int],
-            desired: list[int], drone: int, subjects: np.ndarray, targets: np.ndarray,
-            tolerance_px: float) -> int:
-    """The drone's pose given the others': the best one clear of the others' current poses
-    that also keeps out of their best-framing images, if it frames within tolerance; else the
-    best clear one; else the one that intrudes least (framing as the tie-break)."""
-    c = candidates[drone]
-    score = c.framing_px + _DISTANCE_TIE_PX_PER_M * c.distance_m
-    mine, theirs = _visibility(scorer, candidates, choice, drone, subjects, targets)
-    clear = ~np.any(mine > 0, axis=0) & ~np.any(theirs > 0, axis=0)
-    _, theirs_desired = _visibility(scorer, candidates, desired, drone, subjects, targets)
-    polite = clear & ~np.any(theirs_desired > 0, axis=0) & (c.framing_px <= tolerance_px)
-    for allowed in (polite, clear):
-        if np.any(allowed):
-            return int(np.flatnonzero(allowed)[np.argmin(score[allowed])])
-    return int(np.argmin(score + _INTRUSION_PX * (mine.sum(axis=0) + theirs.sum(axis=0))))
-
-
-def _framed(framing: tuple[FramingTarget, ...]) -> bool:
-    return any(t.image_weight > 0 for t in framing)
+            error = float(c.framing_px[k]) if clear else math.inf
+            thetas[i] = float(c.theta[k])
+            results[i].clear_error_px.append(error)
+            results[i].free_error_px.append(float(np.min(c.framing_px)))
+            results[i].theta_m.append(thetas[i])
+            framed = tuple(scenario.actors[t.subject].name for t in timeline.framing[i]
+                           if t.image_weight > 0)
+            if error > tolerance_px and framed:
+                blocker, kind = search.blocker(candidates, choice, i)
+                raw.append((time_s, names[i], names[blocker], kind, framed, error))
+    return FeasibilityReport(scenario.name, tolerance_px, times, results, _merge(raw, step_s))
 
 
 def _candidates(
-    scorer: ca.Function, rail: VirtualRail, framing: tuple[FramingTarget, ...], theta: float,
-    reach_m: float, rail_step_m: float, subjects: np.ndarray, n_others: int,
-    intrinsics: Intrinsics, params: QuadrotorParams,
+    scorer: _Batched, rail: VirtualRail, framing: tuple[FramingTarget, ...], theta: float,
+    reach_m: float, rail_step_m: float, subjects: np.ndarray, intrinsics: Intrinsics,
+    params: QuadrotorParams,
 ) -> _Candidates:
     """The poses a drone can take: rail positions within reach, each with its aimed camera and
     the grid of offsets around it."""
     lo, hi = max(0.0, theta - reach_m), min(rail.length, theta + reach_m)
     grid = np.unique(np.clip(np.append(np.arange(lo, hi + 1e-9, rail_step_m), theta), lo, hi))
     positions = np.array([rail.point(t) for t in grid]).reshape(-1, 3)
-    n_subjects = subjects.shape[1]
-    targets = targets_array(framing, n_subjects)
+    targets = targets_array(framing, subjects.shape[1])
     framed = [t for t in framing if t.image_weight > 0]
     pitch_lo, pitch_hi = params.gimbal_pitch_range_rad
-    rows = []
-    for index, position in enumerate(positions):
+    offsets_yaw, offsets_pitch = np.meshgrid(_YAW_OFFSETS, _PITCH_OFFSETS)
+    index, yaw, pitch = [], [], []
+    for row, position in enumerate(positions):
         aims = [aim(position, subjects[:, t.subject], t.pixel, intrinsics) for t in framed]
         if len(framed) > 1:
             centroid = np.mean([subjects[:, t.subject] for t in framed], axis=0)
             pixel = tuple(np.mean([t.pixel for t in framed], axis=0))
             aims.append(aim(position, centroid, pixel, intrinsics))
-        if not aims:
-            aims = [(0.0, 0.0)]
-        for yaw0, pitch0 in aims:
-            for d_yaw in _YAW_OFFSETS:
-                for d_pitch in _PITCH_OFFSETS:
-                    pitch = float(np.clip(pitch0 + d_pitch, pitch_lo, pitch_hi))
-                    rows.append((index, yaw0 + d_yaw, pitch))
-    index, yaw, pitch = (np.array(column) for column in zip(*rows, strict=True))
-    n = len(index)
-    framing_px, distance_m, _, _ = (
-        np.array(v) for v in scorer.map(n)(
-            yaw, pitch, positions[index].T, np.tile(subjects.T.reshape(-1, 1), n),
-            np.tile(targets.T.reshape(-1, 1), n), np.zeros((5 * n_others, n)),
-        )
+        for yaw0, pitch0 in aims or [(0.0, 0.0)]:
+            index.append(np.full(offsets_yaw.size, row))
+            yaw.append(yaw0 + offsets_yaw.ravel())
+            pitch.append(np.clip(pitch0 + offsets_pitch.ravel(), pitch_lo, pitch_hi))
+    rows = np.concatenate(index)
+    yaws, pitches = np.concatenate(yaw), np.concatenate(pitch)
+    framing_px, distance_m = scorer(
+        yaws, pitches, positions[rows].T, subjects.T.reshape(-1, 1), targets.T.reshape(-1, 1)
     )
     if not framed:
-        framing_px = np.zeros(n)
-    return _Candidates(grid[index], positions[index], yaw, pitch, framing_px.ravel(),
+        framing_px = np.zeros_like(framing_px)
+    return _Candidates(grid[rows], rows, positions, yaws, pitches, framing_px.ravel(),
                        distance_m.ravel())
 
 
-def _others_rows(candidates: list[_Candidates], choice: list[int], drone: int) -> np.ndarray:
-    """(5 (M-1),) the other drones' chosen poses: position, camera yaw, camera pitch."""
-    rows = []
-    for j, c in enumerate(candidates):
-        if j != drone:
-            k = choice[j]
-            rows += [*c.positions[k], c.yaw[k], c.pitch[k]]
-    return np.array(rows, float)
+class _Search:
+    """The per-sample search of the module docstring over every drone's candidates."""
 
+    def __init__(self, scorer: _Batched, tolerance_px: float) -> None:
+        self.scorer = scorer
+        self.tolerance_px = tolerance_px
 
-def _visibility(scorer: ca.Function, candidates: list[_Candidates], choice: list[int],
-                drone: int, subjects: np.ndarray, targets: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """h of each other drone in each candidate's image, and of each candidate in theirs:
-    two (M-1, n) arrays."""
-    c = candidates[drone]
-    n = len(c.yaw)
-    others = np.tile(_others_rows(candidates, choice, drone).reshape(-1, 1), n)
-    _, _, mine, theirs = scorer.map(n)(
-        c.yaw, c.pitch, c.positions.T, np.tile(subjects.T.reshape(-1, 1), n),
-        np.tile(targets.T.reshape(-1, 1), n), others,
-    )
-    return np.array(mine).reshape(-1, n), np.array(theirs).reshape(-1, n)
+    def solve(self, candidates: list[_Candidates], rounds: int) -> list[int]:
+        """Each drone's chosen candidate after `rounds` rounds."""
+        desired = [int(np.argmin(c.score)) for c in candidates]
+        choice = list(desired)
+        for _ in range(rounds):
+            for i in range(len(candidates)):
+                choice[i] = self._choose(candidates, choice, desired, i)
+        return choice
 
+    def visibility(self, candidates: list[_Candidates], choice: list[int], drone: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """h of each other drone (at its chosen pose) in each candidate's image, and of each
+        candidate in theirs: two (M-1, n) arrays."""
+        c = candidates[drone]
+        others = [(candidates[j], choice[j]) for j in range(len(candidates)) if j != drone]
+        n = len(c.yaw)
+        mine, theirs = np.zeros((len(others), n)), np.zeros((len(others), n))
+        for row, (other, k) in enumerate(others):
+            position = other.positions[other.rows[k]].reshape(3, 1)
+            (mine[row],) = self.scorer(c.yaw, c.pitch, c.positions[c.rows].T, position)
+            (per_place,) = self.scorer(other.yaw[k], other.pitch[k], position, c.positions.T)
+            theirs[row] = per_place.ravel()[c.rows]
+        return mine, theirs
 
-def _blocker(scorer: ca.Function, candidates: list[_Candidates], choice: list[int],
-             drone: int, subjects: np.ndarray, targets: np.ndarray) -> tuple[int, str]:
-    """The other drone (index) most in the way of `drone`'s best-framing pose, and how."""
-    c = candidates[drone]
-    best = int(np.argmin(c.framing_px))
-    mine, theirs = _visibility(scorer, candidates, choice, drone, subjects, targets)
-    others = [j for j in range(len(candidates)) if j != drone]
-    row_mine, row_theirs = mine[:, best], theirs[:, best]
-    if row_mine.size and max(row_mine.max(), row_theirs.max()) > 0:
-        if row_mine.max() >= row_theirs.max():
-            return others[int(np.argmax(row_mine))], "in_image"
-        return others[int(np.argmax(row_theirs))], "in_their_image"
-    clear_counts = np.sum(mine > 0, axis=1) + np.sum(theirs > 0, axis=1)
-    return (others[int(np.argmax(clear_counts))] if others else drone), "in_image"
+    def _choose(self, candidates: list[_Candidates], choice: list[int], desired: list[int],
+                drone: int) -> int:
+        """The best pose clear of the others' current poses that also keeps out of their
+        best-framing images, if it frames within tolerance; else the best clear one; else the
+        one that intrudes least (framing as the tie-break)."""
+        c = candidates[drone]
+        mine, theirs = self.visibility(candidates, choice, drone)
+        clear = ~np.any(mine > 0, axis=0) & ~np.any(theirs > 0, axis=0)
+        _, theirs_desired = self.visibility(candidates, desired, drone)
+        polite = (clear & ~np.any(theirs_desired > 0, axis=0)
+                  & (c.framing_px <= self.tolerance_px))
+        for allowed in (polite, clear):
+            if np.any(allowed):
+                return int(np.flatnonzero(allowed)[np.argmin(c.score[allowed])])
+        intrusion = mine.sum(axis=0) + theirs.sum(axis=0)
+        return int(np.argmin(c.score + _INTRUSION_PX * intrusion))
+
+    def blocker(self, candidates: list[_Candidates], choice: list[int], drone: int
+                ) -> tuple[int, str]:
+        """The other drone (index) most in the way of `drone`'s best-framing pose, and how
+        ("in_image": in its image; "in_their_image": it stands in the other's image)."""
+        c = candidates[drone]
+        best = int(np.argmin(c.framing_px))
+        mine, theirs = self.visibility(candidates, choice, drone)
+        others = [j for j in range(len(candidates)) if j != drone]
+        if not others:
+            return drone, "in_image"
+        if mine[:, best].max() >= theirs[:, best].max():
+            return others[int(np.argmax(mine[:, best]))], "in_image"
+        return others[int(np.argmax(theirs[:, best]))], "in_their_image"
 
 
 def _merge(raw: list[tuple[float, str, str, str, tuple[str, ...], float]], step_s: float
