@@ -1,11 +1,13 @@
 # Paper Fig. 4: two drones whose rails cross. Both film the same walker and progress with
-# it, so they reach the crossing point (5, -4.5, 2) at about the same time and at the same
+# it, so they reach the crossing point (5, -4.5, 2.5) at about the same time and at the same
 # height: only the collision constraints (eq. 9), shared between the drones' plans, keep
-# them apart.
+# them apart. Each rail climbs while it comes near and descends while it goes far, so the
+# far drone always looks up past the near one, which stays above its image.
 name: crossing_rails
 description: >-
   Two drones on straight 11 m rails that cross at the same height beside an actor walking
-  10 m at 1 m/s; they reach the crossing together and must avoid each other.
+  10 m at 1 m/s; they reach the crossing together and must avoid each other, the near one
+  always higher than the far one.
 duration_s: 16.0
 control_hz: 30.0
 physics_hz: 240.0
@@ -23,7 +25,7 @@ drones:
     yaw_deg: 90.0
     gimbal_pitch_deg: 20.0
     shot:
-      rail: [[0.0, -3.0, 2.0], [10.0, -6.0, 2.0]]
+      rail: [[0.0, -3.0, 3.4], [10.0, -6.0, 1.6]]
       beta: 0.1
       framing:
         - {subject: 0, pixel: [285.0, 200.0], distance_m: 4.0}
@@ -31,7 +33,7 @@ drones:
     yaw_deg: 90.0
     gimbal_pitch_deg: 10.0
     shot:
-      rail: [[0.0, -6.0, 2.0], [10.0, -3.0, 2.0]]
+      rail: [[0.0, -6.0, 1.6], [10.0, -3.0, 3.4]]
       beta: 0.1
       framing:
         - {subject: 0, pixel: [571.0, 200.0], distance_m: 5.0}
