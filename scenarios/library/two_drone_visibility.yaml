@@ -29,7 +29,7 @@ drones:
       rail: [[-6.0, -3.0, 1.8], [12.0, -3.0, 1.8]]
       beta: 0.0
       framing:
-        - {subject: 0, pixel: [428.0, 240.0], distance_m: 3.0}
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 3.0, distance_weight: 0.1}
   - name: wide
     start_position: [0.0, -6.5, 2.4]
     yaw_deg: 90.0
