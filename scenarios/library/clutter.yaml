@@ -1,0 +1,57 @@
+# Unpredictable subjects in clutter: two actors random-walk (seeded by the env's reset)
+# among eight 4 m pillars, which occlude the cameras' views; two drones on rails south and
+# west of the pillar field follow them (beta = 0), their rails >= 3 m from every pillar.
+# The south drone flies high and looks down, the west drone low, a quarter turn apart, so
+# neither is in the other's image wherever the actors wander.
+name: clutter
+description: >-
+  Two random-walking actors in a 10 x 9 m area among eight pillars, filmed by a high drone
+  south and a low drone west of the pillar field; the constant-velocity Kalman filter cannot
+  predict them.
+duration_s: 25.0
+control_hz: 30.0
+physics_hz: 240.0
+flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 6.0]}
+sensor_noise: {actor_position_std_m: 0.02}
+obstacles:
+  - {type: cylinder, name: pillar_sw, base_center: [-3.0, -3.0, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_s, base_center: [0.0, -3.5, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_se, base_center: [3.0, -3.0, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_w, base_center: [-1.5, 0.0, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_e, base_center: [1.5, 0.0, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_nw, base_center: [-3.0, 3.0, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_n, base_center: [0.0, 3.5, 0.0], radius_m: 0.3, height_m: 4.0}
+  - {type: cylinder, name: pillar_ne, base_center: [3.0, 3.0, 0.0], radius_m: 0.3, height_m: 4.0}
+actors:
+  - name: wanderer_a
+    motion:
+      type: random
+      region_min_xy: [-5.0, -4.5]
+      region_max_xy: [5.0, 4.5]
+      speed_m_s: 1.0
+      start_xy: [-2.0, -1.5]
+  - name: wanderer_b
+    color: [0.25, 0.45, 0.85, 1.0]
+    motion:
+      type: random
+      region_min_xy: [-5.0, -4.5]
+      region_max_xy: [5.0, 4.5]
+      speed_m_s: 1.2
+      start_xy: [2.0, 1.5]
+drones:
+  - name: south
+    yaw_deg: 56.0
+    gimbal_pitch_deg: 35.0
+    shot:
+      rail: [[-6.0, -7.5, 5.0], [0.0, -8.0, 5.0], [6.0, -7.5, 5.0]]
+      beta: 0.0
+      framing:
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
+  - name: west
+    yaw_deg: 35.0
+    gimbal_pitch_deg: 8.0
+    shot:
+      rail: [[-8.5, -6.0, 1.8], [-9.0, 0.0, 1.8], [-8.5, 6.0, 1.8]]
+      beta: 0.0
+      framing:
+        - {subject: 1, pixel: [428.0, 240.0], distance_m: 6.0}
