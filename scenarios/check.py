@@ -83,11 +83,14 @@ def format_report(report: FeasibilityReport) -> str:
             f"(unconstrained {_px(s['free_error_px_median'])} median)"
         )
     for c in report.conflicts:
-        how = ("is in its image" if c.kind == "in_image" else "has it in view")
+        why = {
+            "in_image": f"{c.blocker} is in its image",
+            "in_their_image": f"{c.blocker} has it in view",
+            "unreachable": "no pose on its rail frames them so, even alone",
+        }[c.kind]
         lines.append(
             f"  conflict {c.start_s:g}-{c.end_s:g} s: {c.drone} cannot frame "
-            f"{', '.join(c.subjects)} within tolerance ({_px(c.best_error_px)}): "
-            f"{c.blocker} {how}"
+            f"{', '.join(c.subjects)} within tolerance ({_px(c.best_error_px)}): {why}"
         )
     return "\n".join(lines)
 

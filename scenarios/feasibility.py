@@ -17,7 +17,8 @@ following samples. Candidate poses per rail position: the yaw and pitch that put
 the subjects on their target pixels (closed form, pitch clipped to the gimbal's range) and a
 grid of yaw and pitch offsets around it. A feasible report is a certificate (a joint clear
 assignment was found at every sample); a conflict means this search found none, and names the
-drone that blocks: one in the drone's best-framing image, or one whose image it stands in.
+drone that blocks (one in the drone's best-framing image, or one whose image it stands in), or
+says that the framing request cannot be met from the rail even with no other drone.
 
 Units: s, m, rad, px; world ENU; rails as `cinema_env.rails.VirtualRail`.
 """
@@ -59,8 +60,9 @@ _INTRUSION_PX = 2000.0
 @dataclass(frozen=True)
 class Conflict:
     """Drone `drone` cannot frame its subjects within tolerance between `start_s` and `end_s`
-    (s) because `blocker` is in its image ("in_image") or it stands in `blocker`'s image
-    ("in_their_image"); `best_error_px` the worst best-clear framing error in that span."""
+    (s) because `blocker` is in its image ("in_image"), it stands in `blocker`'s image
+    ("in_their_image"), or no pose frames them so even alone ("unreachable", no blocker);
+    `best_error_px` the worst best-clear framing error in that span."""
 
     drone: str
     blocker: str
@@ -307,8 +309,12 @@ def check_feasibility(
             framed = tuple(scenario.actors[t.subject].name for t in timeline.framing[i]
                            if t.image_weight > 0)
             if error > tolerance_px and framed:
-                blocker, kind = search.blocker(candidates, choice, i)
-                raw.append((time_s, names[i], names[blocker], kind, framed, error))
+                if results[i].free_error_px[-1] > tolerance_px:
+                    blocker, kind = "", "unreachable"
+                else:
+                    index, kind = search.blocker(candidates, choice, i)
+                    blocker = names[index]
+                raw.append((time_s, names[i], blocker, kind, framed, error))
     return FeasibilityReport(scenario.name, tolerance_px, times, results, _merge(raw, step_s))
 
 

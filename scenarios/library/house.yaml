@@ -7,7 +7,7 @@ name: house
 description: >-
   Two drones, two actors walking into and out of a 6 x 5 m house through its door; the door
   drone refocuses from the first to the second actor at 12 s and the wide drone switches to
-  a two-shot of the pair walking out in single file at 16 s.
+  a two-shot of the pair standing outside at 24.5 s.
 duration_s: 30.0
 control_hz: 30.0
 physics_hz: 240.0
@@ -27,7 +27,7 @@ actors:
       type: waypoints
       # approach, through the door, wait inside, back out through the door, leave
       waypoints: [[-5.0, -8.0], [0.0, -5.0], [0.0, -1.0], [1.2, 0.5],
-                  [0.0, -1.0], [0.0, -5.0], [3.0, -9.0]]
+                  [0.0, -1.0], [0.0, -5.0], [0.0, -8.8]]
       speeds_m_s: 1.0
       pauses_s: [0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0]
   - name: second
@@ -35,13 +35,14 @@ actors:
     motion:
       type: waypoints
       waypoints: [[-6.0, -7.0], [0.0, -5.0], [0.0, -1.0], [-1.2, 0.5],
-                  [0.0, -1.0], [0.0, -5.0], [-4.0, -8.0]]
+                  [0.0, -1.0], [0.0, -5.0], [0.0, -7.3]]
       speeds_m_s: 1.0
       pauses_s: [0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]
       start_time_s: 2.5
 drones:
   - name: wide
-    yaw_deg: 53.0
+    start_position: [-1.0, -12.5, 2.8]   # mid-rail: out of the door drone's first image
+    yaw_deg: 104.0
     gimbal_pitch_deg: 21.0
     shot:
       rail: [[-8.0, -12.0, 2.8], [-1.0, -12.5, 2.8], [6.0, -12.0, 2.8]]
@@ -50,9 +51,9 @@ drones:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 9.0}
   - name: door
     yaw_deg: -158.0
-    gimbal_pitch_deg: 10.0
+    gimbal_pitch_deg: 20.0
     shot:
-      rail: [[6.2, -4.0, 2.8], [6.5, -6.0, 2.5], [7.0, -9.0, 2.2]]
+      rail: [[6.2, -4.0, 5.0], [6.5, -6.0, 4.8], [7.0, -9.0, 4.6]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [285.0, 200.0], distance_m: 6.5}
@@ -62,9 +63,9 @@ events:
     drone: 1
     framing:
       - {subject: 1, pixel: [571.0, 200.0], distance_m: 6.5}
-  - type: framing_change      # the wide drone frames both actors as they come out
-    time_s: 16.0              # in single file towards it: both near the image centre
+  - type: framing_change      # the wide drone frames both actors once they stand outside
+    time_s: 24.5              # nearly in single file: side by side near the centre
     drone: 0
     framing:
-      - {subject: 0, pixel: [428.0, 250.0], distance_m: 7.0}
-      - {subject: 1, pixel: [428.0, 230.0], distance_m: 8.5}
+      - {subject: 0, pixel: [381.0, 249.0], distance_m: 6.6}
+      - {subject: 1, pixel: [469.0, 232.0], distance_m: 7.5}
