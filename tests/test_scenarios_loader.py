@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from cinema_env.scene import (
     WaypointMotion,
     primitive_obstacles,
 )
-from scenarios import ScenarioError, load, loads, names
+from scenarios import ScenarioError, cli, load, loads, names
 
 EXPECTED_COUNTS = {  # name: (drones, actors)
     "dolly": (1, 1),
@@ -37,8 +38,11 @@ EXPECTED_COUNTS = {  # name: (drones, actors)
     "house": (2, 2),
     "four_drones": (4, 2),
     "clutter": (2, 2),
+    "six_drones": (6, 2),
+    "eight_drones": (8, 4),
 }
 RAIL_CLEARANCE_M = 1.5
+LIBRARY_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "library"
 LIBRARY = sorted(EXPECTED_COUNTS)
 
 
@@ -80,7 +84,7 @@ def test_library_rails_build_and_starts_are_free_and_on_the_rail(name: str) -> N
         assert not any(o.contains(start, DEFAULT_PARAMS.bounding_radius_m) for o in obstacles)
         rail = VirtualRail(np.asarray(drone.shot.rail_points))
         assert np.linalg.norm(rail.point(rail.closest_theta(start)) - start) < 0.1
-        assert 1.5 <= start[2] <= 3.0
+        assert 1.5 <= start[2] <= 6.5, "from eye level to a high-angle crane"
 
 
 @pytest.mark.parametrize("name", LIBRARY)
@@ -128,19 +132,25 @@ def test_rail_warp_replaces_the_rail_mid_shot() -> None:
     assert np.max(np.min(np.linalg.norm(new[:, None] - old[None], axis=2), axis=1)) > 1.5
 
 
-def test_two_drone_visibility_wide_drone_sees_the_close_up_drone() -> None:
-    """Fig. 6 A: at the start the close-up drone is inside the wide drone's image."""
+def test_two_drone_visibility_close_up_rail_runs_through_the_wide_image() -> None:
+    """Fig. 6 A: the close-up drone's rail crosses the wide drone's image (it starts beside
+    it), so only the visibility cost keeps it out of the wide shot."""
     close_up, wide = load("two_drone_visibility").drones
     x = hover_state(np.asarray(wide.start_position), wide.start_yaw_rad,
                     wide.start_gimbal_pitch_rad)
-    pixel, depth = project(camera_rotation(x), np.asarray(wide.start_position),
-                           np.asarray(close_up.start_position), BEBOP2_INTRINSICS)
-    assert in_image(np.asarray(pixel), depth, BEBOP2_INTRINSICS)
+    seen = []
+    for point in _rail_samples(close_up.shot.rail_points, 60):
+        pixel, depth = project(camera_rotation(x), np.asarray(wide.start_position), point,
+                               BEBOP2_INTRINSICS)
+        seen.append(in_image(np.asarray(pixel), depth, BEBOP2_INTRINSICS))
+    assert any(seen) and not all(seen)
 
 
 @pytest.mark.parametrize(("name", "pairs"), [
     ("crossing_rails", [(0, 1)]),
     ("four_drones", [(0, 1), (2, 3)]),
+    ("six_drones", [(0, 1), (2, 3)]),
+    ("eight_drones", [(0, 1), (2, 3), (4, 5), (6, 7)]),
 ])
 def test_rails_cross(name: str, pairs: list[tuple[int, int]]) -> None:
     drones = load(name).drones
@@ -171,6 +181,20 @@ def test_clutter_has_random_walkers_among_pillars() -> None:
     scenario = load("clutter")
     assert all(isinstance(a.motion, RandomMotion) for a in scenario.actors)
     assert sum(isinstance(o, Cylinder) for o in scenario.obstacles) >= 4
+
+
+@pytest.mark.parametrize("path", sorted((LIBRARY_DIR).glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_library_shot_passes_cinema_check(
+    path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`cinema check` on each file of the library directory: exit 0, every drone framing
+    within tolerance with the others out of view at every sample."""
+    assert cli.main(["check", path.stem, "--json", "--no-progress", "--step-s", "1.0"]) == 0
+    (report,) = json.loads(capsys.readouterr().out)["reports"]
+    assert report["feasible"] and not report["conflicts"]
+    for drone in report["drones"].values():
+        assert drone["clear_fraction"] == 1.0
+        assert drone["clear_error_px_max"] <= 10.0
 
 
 # --- the format ---------------------------------------------------------------------------
