@@ -15,7 +15,7 @@ from pathlib import Path
 
 from scenarios.loader import ScenarioError, load, names
 from scenarios.policies import DEFAULT_POLICIES, POLICY_NAMES
-from scenarios.report import markdown_table, write_report
+from scenarios.report import markdown_table, worst_drone_table, write_report
 from scenarios.suite import episode_specs, run_suite
 
 
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, help="parallel episodes (default: CPU count)")
     parser.add_argument("--max-steps", type=int, help="cut every episode after this many steps")
     parser.add_argument("--masks", action="store_true",
-                        help="measure mutual visibility from rendered segmentation masks")
+                        help="measure other drones in the image from rendered segmentation masks")
     parser.add_argument("--trusted", action="store_true",
                         help="allow rl:PATH checkpoints from outside checkpoints/")
 
@@ -69,5 +69,6 @@ def run(args: argparse.Namespace) -> int:
     }
     write_report(records, args.out, config)
     print(markdown_table(records))
+    print(worst_drone_table(records))
     print(f"{len(records)} episodes in {config['wall_time_s']:.0f} s; report in {args.out}/")
     return 0

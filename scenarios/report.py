@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from cinema_env.rails import VirtualRail
+
 TABLE_METRICS = (
     ("framing_error_px_median", "framing px (median)", 1.0),
     ("in_frame_fraction", "in frame %", 100.0),
@@ -108,6 +110,62 @@ def markdown_table(records: list[dict[str, Any]]) -> str:
     return "\n".join(rows) + "\n"
 
 
+WORST_METRICS = (
+    ("framing_error_px_median", "framing px (median)", 1.0),
+    ("in_frame_fraction", "in frame %", 100.0),
+    ("other_drone_in_image_fraction", "drone in image %", 100.0),
+)
+"""Per-drone metrics whose worst drone `worst_drone_table` names (the highest framing error
+and drone-in-image fraction, the lowest in-frame fraction)."""
+
+
+def per_drone_means(records: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, dict]]:
+    """(scenario, policy) -> drone -> metric -> mean over seeds."""
+    values: dict[tuple[str, str], dict[str, dict[str, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    for record in records:
+        for drone, metrics in record["drones"].items():
+            for name, value in metrics.items():
+                values[(record["scenario"], record["policy"])][drone][name].append(value)
+    return {
+        key: {drone: {name: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+                      for name, v in metrics.items()} for drone, metrics in drones.items()}
+        for key, drones in values.items()
+    }
+
+
+def worst_drone_table(records: list[dict[str, Any]]) -> str:
+    """Per scenario and policy: each of `WORST_METRICS` for the team's worst drone (its
+    mean over seeds, and which drone), the steps flown (mean over seeds) and the early ends
+    (episodes that stopped before the shot's end: a collision or leaving the volume)."""
+    drones = per_drone_means(records)
+    episodes: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for record in records:
+        episodes[(record["scenario"], record["policy"])].append(record)
+    header = ("| scenario | policy | " + " | ".join(f"worst {t}" for _, t, _ in WORST_METRICS)
+              + " | steps flown | early ends |")
+    rows = [header, "|" + "---|" * (4 + len(WORST_METRICS))]
+    for key in sorted(drones):
+        cells = []
+        for name, _, scale in WORST_METRICS:
+            pick = min if name == "in_frame_fraction" else max
+            finite = {
+                d: m[name] for d, m in drones[key].items() if np.isfinite(m.get(name, np.nan))
+            }
+            if not finite:
+                cells.append("–")
+                continue
+            drone = pick(finite, key=finite.__getitem__)
+            cells.append(f"{finite[drone] * scale:.1f} ({drone})")
+        group = episodes[key]
+        steps = np.mean([r["team"]["steps"] for r in group])
+        early = sum(bool(r["team"].get("terminated", 0.0)) for r in group)
+        rows.append(f"| {key[0]} | {key[1]} | " + " | ".join(cells)
+                    + f" | {steps:.0f} | {early} of {len(group)} |")
+    return "\n".join(rows) + "\n"
+
+
 def _format(mean: float, half: float) -> str:
     digits = 0 if abs(mean) >= 100 else 1 if abs(mean) >= 10 else 2
     return f"{mean:.{digits}f} ± {half:.{digits}f}"
@@ -118,7 +176,10 @@ def write_markdown(records: list[dict[str, Any]], path: Path, plots: list[str]) 
     lines = ["# Benchmark results", "",
              "Means over seeds with 95 % Student-t intervals; team values (minima for "
              "separations, sums for counts, means over drones otherwise).", "",
-             markdown_table(records), ""]
+             markdown_table(records), "",
+             "Worst drone per scenario and policy (per-drone means over seeds), steps flown "
+             "and episodes that ended early (a collision or leaving the flight volume):", "",
+             worst_drone_table(records), ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})" for p in plots]
     path.write_text("\n".join(lines) + "\n")
 
@@ -151,8 +212,8 @@ def plot_metrics(records: list[dict[str, Any]], path: Path) -> None:
 
 
 def plot_top_views(records: list[dict[str, Any]], path: Path) -> None:
-    """Top views (x east, y north) per scenario: obstacles, rails and each policy's paths for
-    the lowest seed."""
+    """Top views (x east, y north) per scenario: obstacles, rails (the spline curves the drones
+    fly, `cinema_env.rails.VirtualRail`) and each policy's paths for the lowest seed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,9 +241,10 @@ def plot_top_views(records: list[dict[str, Any]], path: Path) -> None:
             else:
                 cx, cy, r = shape["cylinder"]
                 ax.add_patch(Circle((cx, cy), r, color="0.6"))
-        for rail in first["rails"]:
-            rail = np.array(rail)
-            ax.plot(rail[:, 0], rail[:, 1], "k--", lw=1)
+        for points in first["rails"]:
+            rail = VirtualRail(np.array(points, float))
+            curve = np.array([rail.point(t) for t in np.linspace(0.0, rail.length, 200)])
+            ax.plot(curve[:, 0], curve[:, 1], "k--", lw=1)
         policies = sorted({r["policy"] for r in group})
         for j, policy in enumerate(policies):
             record = min((r for r in group if r["policy"] == policy), key=lambda r: r["seed"])

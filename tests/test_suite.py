@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,8 +22,13 @@ from cinema_env.scene import (
 from scenarios import names
 from scenarios.metrics import TIMING_METRICS, EpisodeRecorder
 from scenarios.policies import make_policy
-from scenarios.report import markdown_table, mean_interval, write_report
+from scenarios.report import markdown_table, mean_interval, worst_drone_table, write_report
 from scenarios.suite import EpisodeSpec, episode_specs, run_episode, run_suite
+
+
+CONE_STUDY = str(
+    Path(__file__).resolve().parents[1] / "scenarios" / "studies" / "two_drone_visibility_cone.yaml"
+)
 
 
 @pytest.mark.parametrize("name", names())
@@ -137,10 +143,10 @@ def test_local_and_ray_executors_give_identical_results(tmp_path) -> None:
 
 
 def test_mutual_visibility_from_segmentation_masks_matches_geometry_when_in_plain_view() -> None:
-    """two_drone_visibility starts with the close-up drone in the middle of the wide drone's
-    image: the rendered mask sees it, as the geometric test does."""
-    geometric = run_episode(EpisodeSpec("two_drone_visibility", "hover", 0, max_steps=3))
-    masked = run_episode(EpisodeSpec("two_drone_visibility", "hover", 0, max_steps=3, masks=True))
+    """The cone study starts with the close-up drone in the middle of the wide drone's image:
+    the rendered mask sees it, as the geometric test does."""
+    geometric = run_episode(EpisodeSpec(CONE_STUDY, "hover", 0, max_steps=3))
+    masked = run_episode(EpisodeSpec(CONE_STUDY, "hover", 0, max_steps=3, masks=True))
     for record in (geometric, masked):
         assert record["drones"]["drone_1"]["other_drone_in_image_fraction"] == 1.0
         assert record["drones"]["drone_0"]["other_drone_in_image_fraction"] == 0.0
@@ -153,3 +159,48 @@ def test_bench_cli_names_a_bad_scenario_or_policy_before_running(tmp_path, capsy
     assert "nope" in capsys.readouterr().err
     assert main(["bench", "--scenarios", "dolly", "--policies", "mpc", "--out", str(tmp_path)]) == 2
     assert "unknown policy 'mpc'" in capsys.readouterr().err
+
+
+def test_a_drone_just_outside_the_image_edge_counts_while_its_sphere_reaches_in() -> None:
+    """Drone 1 stands beyond the right image edge of drone 0 (looking +x): with its centre
+    0.1 m past the edge plane it still counts (bounding sphere 0.25 m), 0.6 m past it does
+    not; the point projection alone would count neither."""
+    half = math.atan((K.width_px - K.cx) / K.fx)
+    fractions = []
+    for beyond_m in (0.1, 0.6):
+        depth = 6.0
+        lateral = depth * math.tan(half) + beyond_m / math.cos(half)
+        drones = (
+            DroneSpec("cam", (0.0, 0.0, 2.0), Shot(((-3.0, 0.0, 2.0), (3.0, 0.0, 2.0)), (), 0.0)),
+            DroneSpec("other", (depth, -lateral, 2.0),
+                      Shot(((depth, -lateral - 3, 2.0), (depth, -lateral + 3, 2.0)), (), 0.0)),
+        )
+        actor = ActorSpec("stand", WaypointMotion(((-5.0, 5.0, 0.9),)))
+        scenario = Scenario("edge", drones, (actor,), duration_s=0.2)
+        env = CinemaParallelEnv(scenario)
+        observations, _ = env.reset(seed=0)
+        policy = make_policy("hover", scenario)
+        recorder = EpisodeRecorder(env.possible_agents, env.control_dt_s)
+        for _ in range(3):
+            actions = policy.act(observations)
+            observations, rewards, _, _, infos = env.step(actions)
+            recorder.record(actions, rewards, infos, 0.0, 0.0)
+        env.close()
+        fractions.append(recorder.summary()["drone_0"]["other_drone_in_image_fraction"])
+    assert fractions == [1.0, 0.0]
+
+
+def test_worst_drone_table_names_the_worst_drone_and_early_ends() -> None:
+    def record(seed: int, a: float, b: float, terminated: float) -> dict:
+        drones = {
+            "drone_0": {"framing_error_px_median": a, "in_frame_fraction": 1.0,
+                        "other_drone_in_image_fraction": 0.0, "steps": 100.0},
+            "drone_1": {"framing_error_px_median": b, "in_frame_fraction": 0.5,
+                        "other_drone_in_image_fraction": 0.25, "steps": 100.0},
+        }
+        return {"scenario": "s", "policy": "p", "seed": seed, "drones": drones,
+                "team": {"steps": 100.0 - 50 * terminated, "terminated": terminated}}
+
+    table = worst_drone_table([record(0, 4.0, 2.0, 0.0), record(1, 6.0, 2.0, 1.0)])
+    row = table.strip().splitlines()[-1]
+    assert row == ("| s | p | 5.0 (drone_0) | 50.0 (drone_1) | 25.0 (drone_1) | 75 | 1 of 2 |")
