@@ -25,7 +25,6 @@ from scenarios.policies import make_policy
 from scenarios.report import markdown_table, mean_interval, worst_drone_table, write_report
 from scenarios.suite import EpisodeSpec, episode_specs, run_episode, run_suite
 
-
 CONE_STUDY = str(
     Path(__file__).resolve().parents[1] / "scenarios" / "studies" / "two_drone_visibility_cone.yaml"
 )
