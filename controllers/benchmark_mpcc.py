@@ -1,7 +1,8 @@
 """Closed-loop MPCC benchmark in the PyBullet env: solve times, safety and shot quality.
 
-For each number of drones (the first d drones of the library shot ``four_drones``: two actors
-walking side by side, pairs of rails that cross and force avoidance, N = 20) and each solver,
+For each number of drones d (the first d drones of the smallest of the library shots
+``four_drones``, ``six_drones`` and ``eight_drones`` that has d: actors walking side by side,
+pairs of rails that cross and force avoidance, cranes above; N = 20) and each solver,
 the env runs `steps` control steps under `MPCCPolicy`. Reported per run:
 solve_ms_* over every drone solve (median, p95, max), step_ms_median for one whole control
 step of Algorithm 2 (all drones planning in sequence), collisions (steps with a physical
@@ -10,7 +11,8 @@ subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of th
 total) and fallbacks (drone steps that did not apply a fresh plan).
 
 ``--cooperation priority`` replaces Algorithm 2's sequential consensus by priority planning
-(drone i avoids and looks around only drones 0..i-1; paper Fig. 4), for comparison.
+(drone i avoids and keeps out of the images of only drones 0..i-1, with every cost term kept;
+paper Fig. 4), for comparison.
 ``cinema bench-mpcc --json`` prints ``{"results": [...]}``.
 """
 
@@ -33,16 +35,17 @@ from controllers.mpcc import Cooperation, MPCCPolicy
 from controllers.mpcc_solvers import SOLVER_NAMES, SolverName
 from scenarios.loader import load
 
-BENCHMARK_SCENARIO = "four_drones"
+BENCHMARK_SCENARIOS = ("four_drones", "six_drones", "eight_drones")
 
 
 def benchmark_scenario(n_drones: int) -> Scenario:
-    """The first `n_drones` drones of the benchmark shot (2 subjects)."""
-    scenario = load(BENCHMARK_SCENARIO)
-    if not 1 <= n_drones <= len(scenario.drones):
-        raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
-    events = tuple(e for e in scenario.events if e.drone < n_drones)
-    return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
+    """The first `n_drones` drones of the smallest benchmark shot that has that many."""
+    for name in BENCHMARK_SCENARIOS:
+        scenario = load(name)
+        if 1 <= n_drones <= len(scenario.drones):
+            events = tuple(e for e in scenario.events if e.drone < n_drones)
+            return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
+    raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
 
 
 def run_one(
@@ -101,7 +104,7 @@ def run_one(
 
 
 def run_benchmark(
-    drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
+    drones: Sequence[int] = (1, 2, 3, 4, 6, 8), solvers: Sequence[SolverName] = SOLVER_NAMES,
     steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
     progress: bool = False,
 ) -> dict[str, list[dict[str, Any]]]:
@@ -153,7 +156,7 @@ def plot_timings(results: list[dict[str, Any]], path: Path) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema bench-mpcc``."""
-    parser.add_argument("--drones", type=int, nargs="+", default=[1, 2, 3, 4])
+    parser.add_argument("--drones", type=int, nargs="+", default=[1, 2, 3, 4, 6, 8])
     parser.add_argument("--solvers", nargs="+", choices=SOLVER_NAMES, default=list(SOLVER_NAMES))
     parser.add_argument("--steps", type=int, default=300, help="control steps per run")
     parser.add_argument("--rti-steps", type=int, default=1, help="Gauss-Newton steps per RTI")

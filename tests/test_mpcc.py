@@ -7,6 +7,7 @@ constant velocity and their estimates are exact.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -19,8 +20,10 @@ from cinema_env.camera import BEBOP2_INTRINSICS, camera_rotation, project
 from cinema_env.costs import (
     DEFAULT_WEIGHTS,
     DRONE_ELLIPSOID,
+    OTHER_ROWS,
     SUBJECT_ELLIPSOID,
     ellipsoid_value,
+    other_row,
     stage_cost_terms,
     stage_residuals,
     targets_array,
@@ -36,6 +39,7 @@ from cinema_env.scene import (
     Shot,
     WaypointMotion,
 )
+from cinema_env.visibility import sphere_in_image
 from controllers.mpcc import MPCCPolicy
 from controllers.mpcc_problem import (
     N_CONTROLS,
@@ -126,16 +130,30 @@ class ModelLoop:
     def drone_ellipsoid(self, i: int, j: int) -> float:
         return ellipsoid_value(self.x[i][:3], self.x[j][:3], DRONE_ELLIPSOID)
 
+    def others(self, drone: int) -> np.ndarray:
+        """(OTHER_ROWS, M-1) the other drones' columns as the env's reward builds them."""
+        columns = [np.array(other_row(self.x[j])).ravel()
+                   for j in range(self.n_drones) if j != drone]
+        return np.array(columns).reshape(-1, OTHER_ROWS).T
+
+    def in_image(self, viewer: int, other: int) -> bool:
+        """Any part of drone `other`'s bounding sphere in drone `viewer`'s image."""
+        x = self.x[viewer]
+        return float(sphere_in_image(
+            ca.DM(camera_rotation(x)), ca.DM(x[:3]), ca.DM(self.x[other][:3]),
+            BEBOP2_INTRINSICS, DEFAULT_PARAMS.bounding_radius_m,
+        )) == 1.0
+
     def stage_cost(self, drone: int, action: np.ndarray, theta_dot: float = 0.0) -> float:
         """What the env rewards: the total of `stage_cost_terms` on the plant state."""
         x = self.x[drone]
         point, tangent = self.rails[drone].point(self.theta[drone]), self.rails[drone].tangent(
             self.theta[drone]
         )
-        others = np.array([self.x[j][:3] for j in range(self.n_drones) if j != drone])
+        others = self.others(drone)
         return stage_cost_terms(
             x, np.asarray(action, dtype=float), theta_dot, self.subjects.T, self.targets[drone],
-            point, tangent, others.reshape(-1, 3).T, DEFAULT_WEIGHTS.vector(),
+            point, tangent, others, DEFAULT_WEIGHTS.vector(),
             self.scenario.drones[drone].shot.beta, BEBOP2_INTRINSICS,
         )[-1]
 
@@ -377,3 +395,79 @@ def test_bench_mpcc_prints_only_json_on_stdout_and_writes_its_plot(
         assert 0 < row["solve_ms_median"] <= row["solve_ms_p95"] <= row["solve_ms_max"]
         assert row["collisions"] == 0 and row["cooperation"] == "sequential"
     assert plot.stat().st_size > 10_000
+
+
+def test_a_subject_driven_rail_follows_the_walker_without_progress_reward() -> None:
+    """beta = 0: nothing rewards rail progress, so the drone advances along its rail only as
+    far as framing the walker (0.8 m/s along +x) demands, and keeps pace with it."""
+    scenario = make_scenario([STRAIGHT_RAIL], ONE_SUBJECT, n_subjects=1, beta=0.0)
+    loop = ModelLoop(scenario, [[2.0, 2.0, 0.9]], [[0.8, 0.0, 0.0]])
+    policy = MPCCPolicy(loop.scenario, solver="rti")
+    framing = []
+    for step in range(150):
+        loop.step(policy.act(loop.observations()))
+        if step >= 60:
+            framing.append(loop.framing_error_px(0, 0))
+    walked = 0.8 * 150 / CONTROL_HZ
+    assert np.median(framing) < 15.0
+    assert abs(loop.x[0][0] - (2.0 + walked)) < 1.5, "level with the walker, 4 m away"
+    assert policy.fallback_counts["drone_0"]["none"] == 150
+
+
+def test_one_drone_frames_two_subjects_on_their_pixels() -> None:
+    """Targets taken from a pose on the rail (so both can be met at once); the drone starts
+    1.5 m along the rail and 0.3 rad off that yaw and must bring both subjects to them."""
+    subjects = np.array([[3.0, 2.5, 0.9], [5.0, 1.0, 0.9]])
+    pose = hover_state(np.array([4.0, -2.0, 2.0]), yaw=1.45, gimbal_pitch=0.2)
+    rotation = camera_rotation(pose)
+    pixels = [project(rotation, pose[:3], s, BEBOP2_INTRINSICS)[0] for s in subjects]
+    distances = [float(np.linalg.norm(s - pose[:3])) for s in subjects]
+    framing = tuple(FramingTarget(k, tuple(map(float, pixels[k])), distances[k])
+                    for k in range(2))
+    scenario = make_scenario([STRAIGHT_RAIL], framing, n_subjects=2, beta=0.0, yaw=1.15)
+    scenario = dataclasses.replace(scenario, drones=(dataclasses.replace(
+        scenario.drones[0], start_position=(2.5, -2.0, 2.0)),))
+    loop = ModelLoop(scenario, subjects, np.zeros((2, 3)))
+    policy = MPCCPolicy(loop.scenario, solver="rti")
+    run(loop, policy, 120)
+    assert loop.framing_error_px(0, 0) < 12.0 and loop.framing_error_px(0, 1) < 12.0
+    assert abs(loop.x[0][0] - 4.0) < 0.8, "back at the pose the targets came from"
+
+
+def fig6_loop() -> ModelLoop:
+    """Paper Fig. 6 on the model: a close-up drone 3 m from a standing subject (1 m to its
+    side), inside the image of a wide drone 6.5 m away on the same side, on a rail long enough
+    to step aside (its framing distance weighted lightly)."""
+    close_up = (FramingTarget(0, (428.0, 240.0), 3.0, 1.0, 0.1),)
+    wide = (FramingTarget(0, (428.0, 240.0), 6.5),)
+    rails = [np.array([[-6.0, -3.0, 1.8], [6.0, -3.0, 1.8]]),
+             np.array([[-2.0, -6.5, 2.4], [2.0, -6.5, 2.4]])]
+    drones = tuple(
+        DroneSpec(f"drone_{i}", start, Shot(tuple(map(tuple, rail)), framing, 0.0),
+                  start_yaw_rad=math.pi / 2)
+        for i, (rail, framing, start) in enumerate(
+            zip(rails, (close_up, wide), ((1.0, -3.0, 1.8), (0.0, -6.5, 2.4)), strict=True)
+        )
+    )
+    actors = (ActorSpec("subject", WaypointMotion(((0.0, 0.0, 0.9),))),)
+    scenario = Scenario("fig6", drones, actors, control_hz=CONTROL_HZ)
+    return ModelLoop(scenario, [[0.0, 0.0, 0.9]], [[0.0, 0.0, 0.0]], gimbal_pitch=0.25)
+
+
+def test_fig6_visibility_planning_clears_the_wide_shot() -> None:
+    """Without the visibility cost the close-up drone stays in the wide drone's image; with
+    it, the close-up drone steps aside and the wide drone keeps its framing."""
+    seen = {}
+    for name, weights in (("novis", DEFAULT_WEIGHTS.without_visibility()),
+                          ("mpcc", DEFAULT_WEIGHTS)):
+        loop = fig6_loop()
+        policy = MPCCPolicy(loop.scenario, solver="rti", weights=weights)
+        in_view, framing = [], []
+        for step in range(150):
+            loop.step(policy.act(loop.observations()))
+            if step >= 90:
+                in_view.append(loop.in_image(1, 0))
+                framing.append(loop.framing_error_px(1, 0))
+        seen[name] = (np.mean(in_view), np.median(framing), loop.x[0][0])
+    assert seen["novis"][0] == 1.0, seen
+    assert seen["mpcc"][0] == 0.0 and seen["mpcc"][1] < 15.0, seen
