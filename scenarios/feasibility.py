@@ -206,7 +206,8 @@ def aim(position: np.ndarray, subject: np.ndarray, pixel: tuple[float, float],
         intrinsics: Intrinsics) -> tuple[float, float]:
     """Camera yaw and pitch (rad, pitch positive down, unclipped) that put `subject` (world,
     m) on `pixel` from `position`: the pixel's ray has elevation -(sin p + m_y cos p)/|m| and
-    azimuth atan2(-m_x, cos p - m_y sin p) in the level camera frame."""
+    azimuth atan2(-m_x, cos p - m_y sin p) in the level camera frame. Exact while the pitch
+    stays within +-90 degrees (the gimbal's range lies inside)."""
     m_x = (pixel[0] - intrinsics.cx) / intrinsics.fx
     m_y = (pixel[1] - intrinsics.cy) / intrinsics.fy
     norm = math.sqrt(1 + m_x**2 + m_y**2)

@@ -1,0 +1,90 @@
+"""`cinema check`: the aiming formula, conflicts named in the studies, bad input, a shot whose
+requests cannot be met still loading and running."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cinema_env.camera import BEBOP2_INTRINSICS as K
+from cinema_env.camera import back_project, camera_rotation_from_angles, project
+from cinema_env.model import DEFAULT_PARAMS
+from scenarios import cli, load
+from scenarios.feasibility import aim, check_feasibility
+from scenarios.suite import EpisodeSpec, run_episode
+
+STUDIES = Path(__file__).resolve().parents[1] / "scenarios" / "studies"
+
+
+def test_aim_puts_the_subject_on_its_pixel(rng: np.random.Generator) -> None:
+    """Subjects placed by back-projecting a pixel from a random pose with the gimbal pitch in
+    its range (so the request can be met): aiming from the camera finds a pose that puts each
+    one back on its pixel."""
+    lo, hi = DEFAULT_PARAMS.gimbal_pitch_range_rad
+    for _ in range(200):
+        camera = rng.normal(size=3) * 3 + [0, 0, 3]
+        rotation = np.array(camera_rotation_from_angles(rng.uniform(-np.pi, np.pi),
+                                                        rng.uniform(lo, hi)))
+        pixel = (float(rng.uniform(50, 800)), float(rng.uniform(50, 430)))
+        subject = back_project(rotation, camera, np.array(pixel), rng.uniform(2, 10), K)
+        yaw, pitch = aim(camera, subject, pixel, K)
+        projected, depth = project(np.array(camera_rotation_from_angles(yaw, pitch)), camera,
+                                   subject, K)
+        assert depth > 0
+        np.testing.assert_allclose(projected, pixel, atol=1e-6)
+
+
+def test_the_cone_study_names_the_close_up_drone_blocking_the_wide_shot(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    path = str(STUDIES / "two_drone_visibility_cone.yaml")
+    assert cli.main(["check", path, "--json", "--no-progress", "--step-s", "1.0"]) == 1
+    (report,) = json.loads(capsys.readouterr().out)["reports"]
+    assert not report["feasible"]
+    kinds = {(c["drone"], c["blocker"], c["kind"]) for c in report["conflicts"]}
+    assert ("wide", "close_up", "in_image") in kinds
+    assert report["drones"]["close_up"]["clear_error_px_max"] <= 10.0
+    assert report["drones"]["wide"]["clear_error_px_max"] > 100.0
+
+
+def test_a_request_no_pose_can_meet_is_unreachable_and_the_shot_still_runs(
+    tmp_path: Path,
+) -> None:
+    """Two subjects 10 m apart asked at the same pixel: no camera frames them so; the report
+    says so without blaming a drone, and the shot loads and flies all the same."""
+    text = """
+name: impossible
+duration_s: 3.0
+actors:
+  - {name: a, motion: {type: waypoints, waypoints: [[0.0, 0.0]]}}
+  - {name: b, motion: {type: waypoints, waypoints: [[10.0, 0.0]]}}
+drones:
+  - name: cam
+    yaw_deg: 90.0
+    shot:
+      rail: [[0.0, -5.0, 2.0], [10.0, -5.0, 2.0]]
+      framing:
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 5.0}
+        - {subject: 1, pixel: [428.0, 240.0], distance_m: 5.0}
+"""
+    path = tmp_path / "impossible.yaml"
+    path.write_text(text)
+    report = check_feasibility(load(path), step_s=1.0)
+    assert not report.feasible
+    assert {c.kind for c in report.conflicts} == {"unreachable"}
+    assert all(c.blocker == "" and c.subjects == ("a", "b") for c in report.conflicts)
+    record = run_episode(EpisodeSpec(str(path), "mpcc", 0, max_steps=5))
+    assert record["team"]["steps"] == 5
+
+
+def test_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["check", "nope", "--no-progress"]) == 2
+    assert "nope" in capsys.readouterr().err
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("name: broken\ndrones: []\n")
+    assert cli.main(["check", str(broken), "--no-progress"]) == 2
+    assert "drones" in capsys.readouterr().err
+    assert cli.main(["check", "dolly", "--tolerance-px", "0", "--no-progress"]) == 2
