@@ -103,14 +103,23 @@ def run_one(
     }
 
 
+def benchmark_runs(drones: Sequence[int], solvers: Sequence[SolverName], nlp_max_drones: int
+                   ) -> list[tuple[int, SolverName]]:
+    """The (drones, solver) runs in order: every RTI run, the full-NLP solvers up to
+    `nlp_max_drones` drones."""
+    return [(d, s) for d in drones for s in solvers if s == "rti" or d <= nlp_max_drones]
+
+
 def run_benchmark(
     drones: Sequence[int] = (1, 2, 3, 4, 6, 8), solvers: Sequence[SolverName] = SOLVER_NAMES,
     steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
-    progress: bool = False,
+    progress: bool = False, nlp_max_drones: int = 4,
 ) -> dict[str, list[dict[str, Any]]]:
-    """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s).
-    `progress` draws a bar on stderr, one tick per run."""
-    runs = [(d, s) for d in drones for s in solvers]
+    """Every (drones, solver) combination, the full-NLP solvers (fatrop, ipopt: the reference,
+    0.1-0.5 s per control step beyond four drones) only up to `nlp_max_drones`; `steps`
+    control steps each (30 Hz: 300 = 10 s). `progress` draws a bar on stderr, one tick per
+    run."""
+    runs = benchmark_runs(drones, solvers, nlp_max_drones)
     results = []
     for d, s in tqdm(runs, desc="bench-mpcc", unit="run", disable=not progress):
         results.append(run_one(d, s, steps, 0, rti_steps, cooperation))
@@ -164,6 +173,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--cooperation", choices=("sequential", "priority"), default="sequential",
         help="Algorithm 2 (every drone avoids all others) or priority planning (paper Fig. 4)",
     )
+    parser.add_argument("--nlp-max-drones", type=int, default=4,
+                        help="run fatrop and ipopt only up to this many drones")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--plot", type=Path, help="also write a timing plot (PNG) here")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -173,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; 0 on success."""
     report = run_benchmark(
         args.drones, args.solvers, args.steps, args.rti_steps, args.cooperation,
-        progress=not args.no_progress,
+        progress=not args.no_progress, nlp_max_drones=args.nlp_max_drones,
     )
     if args.plot is not None:
         plot_timings(report["results"], args.plot)

@@ -397,6 +397,17 @@ def test_bench_mpcc_prints_only_json_on_stdout_and_writes_its_plot(
     assert plot.stat().st_size > 10_000
 
 
+def test_bench_mpcc_runs_the_nlp_reference_only_up_to_its_drone_limit() -> None:
+    from controllers.benchmark_mpcc import benchmark_runs, benchmark_scenario
+
+    assert benchmark_runs((1, 4, 6), ("rti", "ipopt"), 4) == [
+        (1, "rti"), (1, "ipopt"), (4, "rti"), (4, "ipopt"), (6, "rti")]
+    assert [len(benchmark_scenario(d).drones) for d in (1, 4, 5, 6, 8)] == [1, 4, 5, 6, 8]
+    assert benchmark_scenario(6).name == "six_drones"
+    with pytest.raises(ValueError, match="drones"):
+        benchmark_scenario(9)
+
+
 def test_a_subject_driven_rail_follows_the_walker_without_progress_reward() -> None:
     """beta = 0: nothing rewards rail progress, so the drone advances along its rail only as
     far as framing the walker (0.8 m/s along +x) demands, and keeps pace with it."""
