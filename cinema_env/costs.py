@@ -246,35 +246,34 @@ def visibility_cost(
     return q_v * d_surf**2
 
 
-def visibility_residuals(
+def visibility_terms(
     rotation: ca.SX, position: ca.SX, others: ca.SX, weights: ca.SX, intrinsics: Intrinsics,
     params: QuadrotorParams = DEFAULT_PARAMS,
-) -> ca.SX:
-    """The visibility cost of one drone as weighted residuals (3 J,): its sum of squares is
-    the stage's visibility term.
+) -> list[tuple[ca.SX, ca.SX]]:
+    """The visibility cost of one drone as (weight, residual) pairs: the stage's visibility
+    term is the sum of weight * residual^2 (Gauss-Newton's residuals sqrt(weight) residual).
 
     `rotation` R_c (3,3) and `position` (3,) of this drone; `others` (OTHER_ROWS, J). Per
-    other drone j, with sel = `visibility_paper`:
-    sqrt(sel Q_v) d_surf (eq. 10, j inside this drone's cone),
-    sqrt((1 - sel) Q) h(this camera, j) (j in this drone's image) and
-    sqrt((1 - sel) Q c_j) h(j's camera, this drone) (this drone in j's image, c_j the
-    cooperative factor), with h from `cinema_env.visibility.image_visibility_residual`.
+    other drone j, with sel = `visibility_paper`: (sel Q_v, d_surf) of eq. 10 (j inside this
+    drone's cone); ((1 - sel) Q, h(this camera, j)) (j in this drone's image);
+    ((1 - sel) Q c_j, h(j's camera, this drone)) (this drone in j's image, c_j the cooperative
+    factor), with h from `cinema_env.visibility.image_visibility_residual`.
     """
     select = _w(weights, "visibility_paper")
-    paper = ca.sqrt(select * _w(weights, "visibility_per_m2"))
-    image = ca.sqrt((1 - select) * _w(weights, "visibility_image"))
+    paper = select * _w(weights, "visibility_per_m2")
+    image = (1 - select) * _w(weights, "visibility_image")
     radius = params.bounding_radius_m
-    residuals = []
+    terms = []
     for j in range(others.shape[1]):
         other = others[0:3, j]
         other_rotation = camera_rotation_from_angles(others[3, j], others[4, j])
-        residuals += [
-            paper * visibility_surface_distance(rotation, position, other, intrinsics, radius),
-            image * image_visibility_residual(rotation, position, other, intrinsics, radius),
-            image * ca.sqrt(others[5, j])
-            * image_visibility_residual(other_rotation, other, position, intrinsics, radius),
+        terms += [
+            (paper, visibility_surface_distance(rotation, position, other, intrinsics, radius)),
+            (image, image_visibility_residual(rotation, position, other, intrinsics, radius)),
+            (image * others[5, j],
+             image_visibility_residual(other_rotation, other, position, intrinsics, radius)),
         ]
-    return ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
+    return terms
 
 
 @dual
@@ -317,9 +316,11 @@ def stage_cost_terms(
         rail_point, rail_tangent, position, theta_dot,
         _w(weights, "lag_per_m2"), _w(weights, "contour_per_m2"), beta,
     )
-    visibility = ca.sumsqr(
-        visibility_residuals(rotation, position, others, weights, intrinsics, params)
-    )
+    visibility = 0
+    for weight, residual in visibility_terms(
+        rotation, position, others, weights, intrinsics, params
+    ):
+        visibility += weight * residual**2
     theta_dot_weight = _w(weights, "theta_dot_per_m2_s2")
     effort = input_cost(action, _input_weights(weights)) + theta_dot_weight * theta_dot**2
     total = image + distance + rail + visibility + effort
@@ -372,9 +373,11 @@ def stage_residuals(
     lag, contour_vector = lag_contour_vector(rail_point, rail_tangent, position)
     residuals.append(ca.sqrt(a_rail * _w(weights, "lag_per_m2")) * lag)
     residuals.append(ca.sqrt(a_rail * _w(weights, "contour_per_m2")) * contour_vector)
-    residuals.append(
-        visibility_residuals(rotation, position, others, weights, intrinsics, params)
-    )
+    residuals += [
+        ca.sqrt(weight) * residual
+        for weight, residual in visibility_terms(
+            rotation, position, others, weights, intrinsics, params)
+    ]
     residuals.append(ca.sqrt(_input_weights(weights)) * action)
     residuals.append(ca.sqrt(_w(weights, "theta_dot_per_m2_s2")) * theta_dot)
     return ca.vertcat(*residuals), -a_rail * beta * theta_dot

@@ -11,7 +11,7 @@ description: >-
 duration_s: 25.0
 control_hz: 30.0
 physics_hz: 240.0
-flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 6.0]}
+flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 7.0]}
 sensor_noise: {actor_position_std_m: 0.02}
 obstacles:
   - {type: cylinder, name: pillar_sw, base_center: [-3.0, -3.0, 0.0], radius_m: 0.3, height_m: 4.0}
@@ -43,7 +43,7 @@ drones:
     yaw_deg: 56.0
     gimbal_pitch_deg: 35.0
     shot:
-      rail: [[-6.0, -7.5, 5.0], [0.0, -8.0, 5.0], [6.0, -7.5, 5.0]]
+      rail: [[-6.0, -7.5, 5.5], [0.0, -8.0, 5.5], [6.0, -7.5, 5.5]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
@@ -51,7 +51,7 @@ drones:
     yaw_deg: 35.0
     gimbal_pitch_deg: 8.0
     shot:
-      rail: [[-8.5, -6.0, 1.8], [-9.0, 0.0, 1.8], [-8.5, 6.0, 1.8]]
+      rail: [[-8.5, -6.0, 1.5], [-9.0, 0.0, 1.5], [-8.5, 6.0, 1.5]]
       beta: 0.0
       framing:
         - {subject: 1, pixel: [428.0, 240.0], distance_m: 6.0}
