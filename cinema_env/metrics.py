@@ -3,12 +3,17 @@
 Written once over CasADi (`dual`) so one compiled call per drone gives every subject's pixel,
 depth and camera distance, and whether any part of every other drone's bounding sphere is in
 the image (`cinema_env.visibility.sphere_in_image`). Frames as in `cinema_env.camera`; the
-camera centre is the drone's position, as in the cost terms.
+camera centre is the drone's position, as in the cost terms. `framed_values` reads a
+per-subject error of the env's infos for analysis.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import casadi as ca
+import numpy as np
 
 from cinema_env.camera import Intrinsics, camera_rotation, project
 from cinema_env.model import DEFAULT_PARAMS, PX, PZ
@@ -45,3 +50,10 @@ def framing_geometry(
         ca.vertcat(*subject_distances) if subject_distances else ca.SX(0, 1),
         ca.vertcat(*others_in_image) if others_in_image else ca.SX(0, 1),
     )
+
+
+def framed_values(metrics: Mapping[str, Any], key: str) -> np.ndarray:
+    """A per-subject metric of ``infos[agent]["metrics"]`` (``framing_error_px`` or
+    ``distance_error_m``, (K,)) as floats with NaN for the subjects the shot does not frame
+    (the infos hold 0.0 there, so that equal infos compare equal)."""
+    return np.where(metrics["framed"], np.asarray(metrics[key], dtype=float), np.nan)

@@ -14,46 +14,59 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from tqdm import tqdm
+from scenarios.cli_options import (
+    CommandError,
+    add_progress,
+    comma_list,
+    progress_enabled,
+    require,
+)
 
-from scenarios.feasibility import FeasibilityReport, check_feasibility
-from scenarios.loader import ScenarioError, load
+if TYPE_CHECKING:
+    from scenarios.feasibility import FeasibilityReport
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema check``."""
-    parser.add_argument("scenarios", metavar="SCENARIO",
+    parser.add_argument("scenarios", metavar="SCENARIO", type=comma_list(str),
                         help="comma-separated library names or YAML paths")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.add_argument("--plot", type=Path,
                         help="write a PNG of each drone's best clear framing error over time "
                              "(one file per shot: PATH, or PATH with the shot's name added)")
-    parser.add_argument("--tolerance-px", type=float, default=10.0,
+    parser.add_argument("--tolerance-px", type=_positive, default=10.0,
                         help="framing error above which a sample is a conflict (px)")
-    parser.add_argument("--step-s", type=float, default=0.5, help="time between samples (s)")
+    parser.add_argument("--step-s", type=_positive, default=0.5,
+                        help="time between samples (s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of random-walking actors")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Check every shot; 0 all feasible, 1 conflicts, 2 bad input."""
-    names = [n for n in args.scenarios.split(",") if n]
-    if not names:
-        print("cinema check: no scenario given", file=sys.stderr)
-        return 2
-    if args.tolerance_px <= 0 or args.step_s <= 0:
-        print("cinema check: --tolerance-px and --step-s must be > 0", file=sys.stderr)
-        return 2
+    """Check every shot; 0 all feasible, 1 conflicts (bad input: CommandError, exit 2)."""
+    if args.plot is not None:
+        require(("matplotlib",), "--plot")
+    from tqdm import tqdm
+
+    from scenarios.feasibility import check_feasibility
+    from scenarios.loader import ScenarioError, load
+
     try:
-        scenarios = [load(name) for name in names]
+        scenarios = [load(name) for name in args.scenarios]
     except (ScenarioError, FileNotFoundError) as error:
-        print(f"cinema check: {error}", file=sys.stderr)
-        return 2
+        raise CommandError(str(error)) from None
     reports = []
-    for scenario in tqdm(scenarios, desc="check", unit="shot", disable=args.no_progress):
+    for scenario in tqdm(scenarios, desc="check", unit="shot", disable=not progress_enabled(args)):
         reports.append(check_feasibility(
             scenario, step_s=args.step_s, tolerance_px=args.tolerance_px, seed=args.seed
         ))

@@ -4,17 +4,20 @@
 ``mpcc-priority`` (priority planning instead of Algorithm 2's sequential consensus),
 ``mpcc-novis`` (the MPCC with both visibility weights at 0: what visibility planning buys),
 ``heuristic`` (look at the subjects, follow the rail), ``hover``, ``random``, and
-``rl:PATH`` (a stable-baselines3 checkpoint; paths outside the repository's ``checkpoints/``
-need ``trusted=True``, since SB3 zips carry pickles).
+``rl:PATH`` (a stable-baselines3 checkpoint, found from the working directory first, then the
+repository's ``checkpoints/``; paths outside it need ``trusted=True``, since SB3 zips carry
+pickles: `controllers.checkpoints`). Importing this module is cheap (no numpy): the CLI's
+options read its names.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from cinema_env.costs import DEFAULT_WEIGHTS
-from cinema_env.scene import Scenario
-from controllers.base import HoverPolicy, Policy, RandomPolicy
+if TYPE_CHECKING:
+    from cinema_env.scene import Scenario
+    from controllers.base import Policy
 
 POLICY_NAMES = (
     "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "heuristic", "hover",
@@ -23,11 +26,13 @@ POLICY_NAMES = (
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
 
-def _mpcc(**options: object) -> Callable[[Scenario, int], Policy]:
+def _mpcc(visibility: bool = True, **options: object) -> Callable[[Scenario, int], Policy]:
     def build(scenario: Scenario, seed: int) -> Policy:
+        from cinema_env.costs import DEFAULT_WEIGHTS
         from controllers.mpcc import MPCCPolicy
 
-        return MPCCPolicy(scenario, **options)  # type: ignore[arg-type]
+        weights = DEFAULT_WEIGHTS if visibility else DEFAULT_WEIGHTS.without_visibility()
+        return MPCCPolicy(scenario, weights=weights, **options)  # type: ignore[arg-type]
 
     return build
 
@@ -38,15 +43,27 @@ def _heuristic(scenario: Scenario, seed: int) -> Policy:
     return HeuristicPolicy(scenario)
 
 
+def _hover(scenario: Scenario, seed: int) -> Policy:
+    from controllers.base import HoverPolicy
+
+    return HoverPolicy(len(scenario.actors), len(scenario.drones))
+
+
+def _random(scenario: Scenario, seed: int) -> Policy:
+    from controllers.base import RandomPolicy
+
+    return RandomPolicy(seed)
+
+
 _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
     "mpcc": _mpcc(solver="rti"),
     "mpcc-fatrop": _mpcc(solver="fatrop"),
     "mpcc-ipopt": _mpcc(solver="ipopt"),
     "mpcc-priority": _mpcc(solver="rti", cooperation="priority"),
-    "mpcc-novis": _mpcc(solver="rti", weights=DEFAULT_WEIGHTS.without_visibility()),
+    "mpcc-novis": _mpcc(visibility=False, solver="rti"),
     "heuristic": _heuristic,
-    "hover": lambda scenario, seed: HoverPolicy(len(scenario.actors), len(scenario.drones)),
-    "random": lambda scenario, seed: RandomPolicy(seed),
+    "hover": _hover,
+    "random": _random,
 }
 
 
