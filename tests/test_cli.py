@@ -67,7 +67,7 @@ def test_version(capfd: pytest.CaptureFixture[str]) -> None:
 def test_defaults_are_shown_in_help(capfd: pytest.CaptureFixture[str]) -> None:
     _, out, _ = run_cli(["bench-mpcc", "--help"], capfd)
     flat = " ".join(out.split())
-    assert "(default: 1,2,3,4)" in flat and "(default: rti,fatrop,ipopt)" in flat
+    assert "(default: 1,2,3,4,6,8)" in flat and "(default: rti,fatrop,ipopt)" in flat
     assert "(default: 300)" in flat and "(default: sequential)" in flat
 
 

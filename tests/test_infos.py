@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cinema_env.costs import stage_cost_terms, targets_array
+from cinema_env.costs import OTHER_ROWS, other_row, stage_cost_terms, targets_array
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.metrics import framed_values
 
@@ -33,11 +33,12 @@ def test_the_reward_is_recomputed_from_the_truth_entry(name: str) -> None:
             truth["targets"], targets_array(shot.framing, len(env.scenario.actors))
         )
         assert truth["weights"] == shot.weights and truth["beta"] == shot.beta
-        others = np.array([infos[a]["true_state"][:3] for a in env.possible_agents if a != agent])
+        others = np.array([np.array(other_row(np.asarray(infos[a]["true_state"]))).ravel()
+                           for a in env.possible_agents if a != agent])
         terms = stage_cost_terms(
             infos[agent]["true_state"], truth["action"], truth["theta_dot_m_s"],
             truth["subjects_m"].T, truth["targets"], truth["rail_point_m"],
-            truth["rail_tangent"], others.T.reshape(3, -1), truth["weights"].vector(),
+            truth["rail_tangent"], others.T.reshape(OTHER_ROWS, -1), truth["weights"].vector(),
             truth["beta"], env.intrinsics, env.params,
         )
         total = float(np.asarray(terms[-1]).squeeze())
