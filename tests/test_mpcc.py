@@ -11,6 +11,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -51,6 +52,12 @@ from controllers.mpcc_problem import (
 from controllers.mpcc_solvers import RTISolver
 
 CONTROL_HZ = 30.0
+
+
+def lockstep_mpcc(scenario: Scenario, **options: Any) -> MPCCPolicy:
+    """The MPCC without a solve-time budget: these tests judge its plans, which then do not
+    depend on how fast a (loaded) machine solves them (fatrop and ipopt take 5-70 ms)."""
+    return MPCCPolicy(scenario, solve_budget_s=math.inf, **options)
 
 
 def make_scenario(rails: list[np.ndarray], framing: tuple[FramingTarget, ...], n_subjects: int,
@@ -246,7 +253,7 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
 @pytest.mark.parametrize("solver", ["rti", "fatrop"])
 def test_tracks_the_rail_and_frames_a_walking_subject(solver: str) -> None:
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver=solver)
+    policy = lockstep_mpcc(loop.scenario, solver=solver)
     framing, contour, clearance = [], [], []
     for step in range(120):
         loop.step(policy.act(loop.observations()))
@@ -276,8 +283,8 @@ def test_two_drones_on_crossing_rails_keep_their_separation() -> None:
     """The collision constraints alone (no visibility cost): past the crossing the drones face
     each other across the subject, a view conflict by geometry this test is not about."""
     loop = crossing_rails_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti",
-                        weights=DEFAULT_WEIGHTS.without_visibility())
+    policy = lockstep_mpcc(loop.scenario, solver="rti",
+                           weights=DEFAULT_WEIGHTS.without_visibility())
     separation = []
     for _ in range(150):
         loop.step(policy.act(loop.observations()))
@@ -290,7 +297,7 @@ def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> Non
     """Paper Fig. 4: drone 0 does not avoid drone 1, drone 1 avoids drone 0's published plan;
     both keep every cost term (drone 0 still pays for drone 1 in its image)."""
     loop = crossing_rails_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti", cooperation="priority")
+    policy = lockstep_mpcc(loop.scenario, solver="rti", cooperation="priority")
     assert [s.problem.config.n_others for s in policy._solvers] == [1, 1]
     assert [s.problem.config.n_avoided_others for s in policy._solvers] == [0, 1]
     separation, contour = [], []
@@ -306,7 +313,7 @@ def test_priority_planning_leaves_avoidance_to_the_lower_priority_drone() -> Non
 
 def test_an_injected_solver_failure_falls_back_without_an_exception() -> None:
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti", alarm_after=3)
+    policy = lockstep_mpcc(loop.scenario, solver="rti", alarm_after=3)
     run(loop, policy, 10)
     policy.inject_failure("drone_0")
     loop.step(policy.act(loop.observations()))
@@ -332,7 +339,7 @@ def test_an_rti_solve_depends_only_on_its_inputs() -> None:
     """The RTI's buffers carry nothing from one solve to the next: a solve repeated after
     twenty others, and the same solve by a freshly built solver, agree exactly."""
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     solver = policy._solvers[0]
     calls = []
     original = solver.solve
@@ -351,7 +358,7 @@ def test_a_live_rail_change_takes_effect_without_a_rebuild() -> None:
     """The drone (framing a subject 4 m away) moves to a rail 1 m further and 0.5 m higher;
     the distance term pulls it back by about 1/6 m (10 c^2 + 2 (1 - c)^2 is least there)."""
     loop = walking_subject_loop()
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     run(loop, policy, 30)
     builds = policy.solver_builds
     old_rail = loop.rails[0]
@@ -368,7 +375,7 @@ def test_rti_and_full_nlp_solvers_reach_similar_closed_loop_costs() -> None:
     costs = {}
     for solver in ("rti", "ipopt"):
         loop = walking_subject_loop()
-        policy = MPCCPolicy(loop.scenario, solver=solver)
+        policy = lockstep_mpcc(loop.scenario, solver=solver)
         total = 0.0
         for _ in range(60):
             action = policy.act(loop.observations())
@@ -413,7 +420,7 @@ def test_a_subject_driven_rail_follows_the_walker_without_progress_reward() -> N
     far as framing the walker (0.8 m/s along +x) demands, and keeps pace with it."""
     scenario = make_scenario([STRAIGHT_RAIL], ONE_SUBJECT, n_subjects=1, beta=0.0)
     loop = ModelLoop(scenario, [[2.0, 2.0, 0.9]], [[0.8, 0.0, 0.0]])
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     framing = []
     for step in range(150):
         loop.step(policy.act(loop.observations()))
@@ -439,7 +446,7 @@ def test_one_drone_frames_two_subjects_on_their_pixels() -> None:
     scenario = dataclasses.replace(scenario, drones=(dataclasses.replace(
         scenario.drones[0], start_position=(2.5, -2.0, 2.0)),))
     loop = ModelLoop(scenario, subjects, np.zeros((2, 3)))
-    policy = MPCCPolicy(loop.scenario, solver="rti")
+    policy = lockstep_mpcc(loop.scenario, solver="rti")
     run(loop, policy, 120)
     assert loop.framing_error_px(0, 0) < 12.0 and loop.framing_error_px(0, 1) < 12.0
     assert abs(loop.x[0][0] - 4.0) < 0.8, "back at the pose the targets came from"
@@ -472,7 +479,7 @@ def test_fig6_visibility_planning_clears_the_wide_shot() -> None:
     for name, weights in (("novis", DEFAULT_WEIGHTS.without_visibility()),
                           ("mpcc", DEFAULT_WEIGHTS)):
         loop = fig6_loop()
-        policy = MPCCPolicy(loop.scenario, solver="rti", weights=weights)
+        policy = lockstep_mpcc(loop.scenario, solver="rti", weights=weights)
         in_view, framing = [], []
         for step in range(150):
             loop.step(policy.act(loop.observations()))
