@@ -1,7 +1,8 @@
 """Closed-loop MPCC benchmark in the PyBullet env: solve times, safety and shot quality.
 
-For each number of drones (the first d drones of the library shot ``four_drones``: two actors
-walking side by side, pairs of rails that cross and force avoidance, N = 20) and each solver,
+For each number of drones d (the first d drones of the smallest of the library shots
+``four_drones``, ``six_drones`` and ``eight_drones`` that has d: actors walking side by side,
+pairs of rails that cross and force avoidance, cranes above; N = 20) and each solver,
 the env runs `steps` control steps under `MPCCPolicy`. Reported per run:
 solve_ms_* over every drone solve (median, p95, max), step_ms_median for one whole control
 step of Algorithm 2 (all drones planning in sequence), collisions (steps with a physical
@@ -14,7 +15,8 @@ total) and fallbacks (drone steps that did not apply a fresh plan).
 solve_ms_median_per_drone gives each drone's median.
 
 ``--cooperation priority`` replaces Algorithm 2's sequential consensus by priority planning
-(drone i avoids and looks around only drones 0..i-1; paper Fig. 4), for comparison.
+(drone i avoids and keeps out of the images of only drones 0..i-1, with every cost term kept;
+paper Fig. 4), for comparison.
 The command line is ``cinema bench-mpcc`` (`scenarios.bench_mpcc`); with ``--json`` it prints
 ``{"results": [...]}``.
 """
@@ -36,21 +38,24 @@ from controllers.mpcc import MPCCPolicy
 from controllers.names import SOLVER_NAMES, Cooperation, SolverName
 from scenarios.loader import load
 
-BENCHMARK_SCENARIO = "four_drones"
+BENCHMARK_SCENARIOS = ("four_drones", "six_drones", "eight_drones")
 
 
-def benchmark_scenario(n_drones: int, name: str = BENCHMARK_SCENARIO) -> Scenario:
-    """The first `n_drones` drones of the benchmark shot (by default `four_drones`)."""
-    scenario = load(name)
-    if not 1 <= n_drones <= len(scenario.drones):
-        raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
-    events = tuple(e for e in scenario.events if e.drone < n_drones)
-    return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
+def benchmark_scenario(n_drones: int, name: str | None = None) -> Scenario:
+    """The first `n_drones` drones of the library shot or YAML path `name`; None: of the
+    smallest of `BENCHMARK_SCENARIOS` that has that many."""
+    candidates = BENCHMARK_SCENARIOS if name is None else (name,)
+    for candidate in candidates:
+        scenario = load(candidate)
+        if 1 <= n_drones <= len(scenario.drones):
+            events = tuple(e for e in scenario.events if e.drone < n_drones)
+            return dataclasses.replace(scenario, drones=scenario.drones[:n_drones], events=events)
+    raise ValueError(f"drones must be in [1, {len(scenario.drones)}], got {n_drones}")
 
 
 def run_one(
     n_drones: int, solver: SolverName, steps: int, seed: int = 0, rti_steps: int = 1,
-    cooperation: Cooperation = "sequential", scenario_name: str = BENCHMARK_SCENARIO,
+    cooperation: Cooperation = "sequential", scenario_name: str | None = None,
 ) -> dict[str, Any]:
     """One closed-loop run; the solver is built (or taken from the cache) before timing."""
     scenario = benchmark_scenario(n_drones, scenario_name)
@@ -107,14 +112,23 @@ def run_one(
     }
 
 
+def benchmark_runs(drones: Sequence[int], solvers: Sequence[SolverName], nlp_max_drones: int
+                   ) -> list[tuple[int, SolverName]]:
+    """The (drones, solver) runs in order: every RTI run, the full-NLP solvers up to
+    `nlp_max_drones` drones."""
+    return [(d, s) for d in drones for s in solvers if s == "rti" or d <= nlp_max_drones]
+
+
 def run_benchmark(
-    drones: Sequence[int] = (1, 2, 3, 4), solvers: Sequence[SolverName] = SOLVER_NAMES,
+    drones: Sequence[int] = (1, 2, 3, 4, 6, 8), solvers: Sequence[SolverName] = SOLVER_NAMES,
     steps: int = 300, rti_steps: int = 1, cooperation: Cooperation = "sequential",
-    progress: bool = False, scenario_name: str = BENCHMARK_SCENARIO,
+    progress: bool = False, nlp_max_drones: int = 4, scenario_name: str | None = None,
 ) -> dict[str, list[dict[str, Any]]]:
-    """Every (drones, solver) combination; `steps` control steps each (30 Hz: 300 = 10 s).
-    `progress` draws a bar on stderr, one tick per run."""
-    runs = [(d, s) for d in drones for s in solvers]
+    """Every (drones, solver) combination, the full-NLP solvers (fatrop, ipopt: the reference,
+    0.1-0.5 s per control step beyond four drones) only up to `nlp_max_drones`; `steps`
+    control steps each (30 Hz: 300 = 10 s). `progress` draws a bar on stderr, one tick per
+    run."""
+    runs = benchmark_runs(drones, solvers, nlp_max_drones)
     results = []
     for d, s in tqdm(runs, desc="bench-mpcc", unit="run", disable=not progress):
         results.append(run_one(d, s, steps, 0, rti_steps, cooperation, scenario_name))

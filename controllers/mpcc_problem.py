@@ -45,6 +45,7 @@ from cinema_env.camera import (
 )
 from cinema_env.costs import (
     DRONE_ELLIPSOID,
+    OTHER_ROWS,
     SUBJECT_ELLIPSOID,
     TARGET_SIZE,
     WEIGHT_NAMES,
@@ -97,11 +98,20 @@ class ProblemConfig:
     """Static obstacle slots: keep-out rows per protected state (`controllers.mpcc_obstacles`)."""
     n_occluders: int = 0
     """Obstacle slots of the occlusion cost (`cinema_env.occlusion`)."""
+    n_avoided: int | None = None
+    """How many of the other drones (the first ones) get ellipsoid constraints: None all of
+    them (Algorithm 2); priority planning gives drone i only the i drones it yields to. The
+    cost terms cover every other drone either way."""
+
+    @property
+    def n_avoided_others(self) -> int:
+        """Other drones with ellipsoid constraints."""
+        return self.n_others if self.n_avoided is None else min(self.n_avoided, self.n_others)
 
     @property
     def n_ellipsoids(self) -> int:
-        """Ellipsoid rows per protected state: every subject, then every other drone."""
-        return self.n_subjects + self.n_others
+        """Ellipsoid rows per protected state: every subject, then every avoided drone."""
+        return self.n_subjects + self.n_avoided_others
 
     @property
     def n_keep_out(self) -> int:
@@ -126,7 +136,9 @@ class ParameterLayout:
     x0 (10,) drone state; theta0 (m); subjects (6, K) columns [position, velocity] (constant
     velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
     vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
-    drones' planned positions, column k J + j = drone j at stage k; obstacles and occluders
+    drones' planned positions, column k J + j = drone j at stage k; other_views (3, (N+1) J)
+    in the same columns: their planned camera yaw and pitch (rad) and the cooperative factor
+    (rows 3..5 of `cinema_env.costs.OTHER_ROWS`); obstacles and occluders
     (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`); sight (occluders, (N+1) K)
     the sight fractions (`cinema_env.occlusion.sight_fraction`), column k K + s = subject s at
     stage k. Matrices are column-major.
@@ -150,6 +162,7 @@ class ParameterLayout:
             ("weights", (WEIGHT_SIZE, 1)),
             ("beta", (1, 1)),
             ("others", (3, (n + 1) * j)),
+            ("other_views", (OTHER_ROWS - 3, (n + 1) * j)),
             ("obstacles", (OBSTACLE_SIZE, self.n_obstacles)),
             ("occluders", (OBSTACLE_SIZE, self.n_occluders)),
             ("sight", (self.n_occluders, (n + 1) * k)),
@@ -170,15 +183,17 @@ class ParameterLayout:
     def pack(
         self, x0: np.ndarray, theta0: float, subjects: np.ndarray, rail: np.ndarray,
         targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
-        out: np.ndarray | None = None, obstacles: np.ndarray | None = None,
-        occluders: np.ndarray | None = None, sight: np.ndarray | None = None,
+        other_views: np.ndarray | None = None, out: np.ndarray | None = None,
+        obstacles: np.ndarray | None = None, occluders: np.ndarray | None = None,
+        sight: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector (size,).
 
         subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
         observation's framing layout); others (N+1, J, 3) world positions per stage;
-        obstacles and occluders (slots, OBSTACLE_SIZE) rows and sight (N+1, occluders, K)
-        fractions (required when there are slots).
+        other_views (N+1, J, 3) [camera yaw, camera pitch, cooperative factor] per stage
+        (None: zeros, no cooperative term); obstacles and occluders (slots, OBSTACLE_SIZE) rows
+        and sight (N+1, occluders, K) fractions (required when there are slots).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
@@ -190,6 +205,7 @@ class ParameterLayout:
         p[s["weights"]] = weights
         p[s["beta"]] = beta
         p[s["others"]] = np.ravel(others)
+        p[s["other_views"]] = 0.0 if other_views is None else np.ravel(other_views)
         ordered = None if sight is None else np.transpose(sight, (0, 2, 1))
         for name, rows in (("obstacles", obstacles), ("occluders", occluders),
                            ("sight", ordered)):
@@ -252,7 +268,8 @@ class MPCCProblem:
 
         def stage_args(k: int, zk: ca.SX, action: ca.SX, theta_dot: ca.SX) -> tuple:
             rail_point, rail_tangent = local_rail(par["rail"], zk[THETA])
-            others = par["others"][:, k * j_other : (k + 1) * j_other]
+            columns = slice(k * j_other, (k + 1) * j_other)
+            others = ca.vertcat(par["others"][:, columns], par["other_views"][:, columns])
             return (
                 zk[:STATE_DIM], action, theta_dot, position + k * config.dt_s * velocity,
                 targets, rail_point, rail_tangent, others, weights, beta,
@@ -322,7 +339,7 @@ class MPCCProblem:
         self, z: ca.SX, stage: float, subjects: ca.SX, velocities: ca.SX, others: ca.SX,
         slack: ca.SX,
     ) -> ca.SX:
-        """value - 1 + zeta >= 0 rows for every subject and other drone at a (fractional)
+        """value - 1 + zeta >= 0 rows for every subject and avoided drone at a (fractional)
         stage, all with the stage's one slack zeta: subjects predicted at stage dt, other
         drones' plans interpolated linearly."""
         config = self.config
@@ -334,7 +351,7 @@ class MPCCProblem:
         ]
         lower = int(np.floor(stage))
         frac = stage - lower
-        for j in range(j_other):
+        for j in range(config.n_avoided_others):
             center = others[:, lower * j_other + j]
             if frac > 0:
                 center = (1 - frac) * center + frac * others[:, (lower + 1) * j_other + j]

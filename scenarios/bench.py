@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int_at_least(1),
                         help="cut every episode after this many steps")
     parser.add_argument("--masks", action="store_true",
-                        help="measure mutual visibility from rendered segmentation masks")
+                        help="measure other drones in the image from rendered segmentation masks")
     add_trusted(parser)
     add_progress(parser)
 
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.executor == "ray":
         require(("ray",), "--executor ray")
     from scenarios.loader import names
-    from scenarios.report import markdown_table, write_report
+    from scenarios.report import markdown_table, worst_drone_table, write_report
     from scenarios.suite import episode_specs, run_suite
 
     scenario_names = args.scenarios or names()
@@ -83,5 +83,6 @@ def run(args: argparse.Namespace) -> int:
     }
     write_report(records, args.out, config)
     print(markdown_table(records))
+    print(worst_drone_table(records))
     print(f"{len(records)} episodes in {config['wall_time_s']:.0f} s; report in {args.out}/")
     return 0

@@ -34,6 +34,7 @@ SUBCOMMANDS: dict[str, str] = {
     "bench-mpcc": "scenarios.bench_mpcc",
     "train": "scenarios.train",
     "fly": "scenarios.fly",
+    "check": "scenarios.check",
 }
 
 

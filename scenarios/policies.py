@@ -2,6 +2,7 @@
 
 ``mpcc`` (the default solver mode, RTI), ``mpcc-fatrop`` and ``mpcc-ipopt`` (full NLP solves),
 ``mpcc-priority`` (priority planning instead of Algorithm 2's sequential consensus),
+``mpcc-novis`` (the MPCC with both visibility weights at 0: what visibility planning buys),
 ``heuristic`` (look at the subjects, follow the rail), ``hover``, ``random``, and
 ``rl:PATH`` (a stable-baselines3 checkpoint, found from the working directory first, then the
 repository's ``checkpoints/``; paths outside it need ``trusted=True``, since SB3 zips carry
@@ -19,16 +20,19 @@ if TYPE_CHECKING:
     from controllers.base import Policy
 
 POLICY_NAMES = (
-    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "heuristic", "hover", "random",
+    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "heuristic", "hover",
+    "random",
 )
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
 
-def _mpcc(**options: object) -> Callable[[Scenario, int], Policy]:
+def _mpcc(visibility: bool = True, **options: object) -> Callable[[Scenario, int], Policy]:
     def build(scenario: Scenario, seed: int) -> Policy:
+        from cinema_env.costs import DEFAULT_WEIGHTS
         from controllers.mpcc import MPCCPolicy
 
-        return MPCCPolicy(scenario, **options)  # type: ignore[arg-type]
+        weights = DEFAULT_WEIGHTS if visibility else DEFAULT_WEIGHTS.without_visibility()
+        return MPCCPolicy(scenario, weights=weights, **options)  # type: ignore[arg-type]
 
     return build
 
@@ -56,6 +60,7 @@ _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
     "mpcc-fatrop": _mpcc(solver="fatrop"),
     "mpcc-ipopt": _mpcc(solver="ipopt"),
     "mpcc-priority": _mpcc(solver="rti", cooperation="priority"),
+    "mpcc-novis": _mpcc(visibility=False, solver="rti"),
     "heuristic": _heuristic,
     "hover": _hover,
     "random": _random,

@@ -1,7 +1,8 @@
 # Two drones start 0.46 m apart, well inside each other's keep-out ellipsoid (value 0.26):
 # no plan from there has zero slack. The slack monitor (controllers/slack_recovery.py)
 # accepts the plans that lead out, so the drones separate within about a second and then
-# fly their rails beside a walking actor.
+# fly their rails beside a walking actor. Each frames the walker on the side of its image
+# away from the other drone, so neither needs the other in view (`cinema check` passes).
 name: close_start
 description: >-
   Two drones started 0.46 m apart (inside each other's keep-out ellipsoids) on diverging
@@ -26,7 +27,7 @@ drones:
       rail: [[0.0, -4.0, 2.0], [10.0, -4.0, 2.0]]
       beta: 0.1
       framing:
-        - {subject: 0, pixel: [285.0, 200.0], distance_m: 4.0}
+        - {subject: 0, pixel: [571.0, 200.0], distance_m: 4.0}
   - name: right
     yaw_deg: 90.0
     gimbal_pitch_deg: 15.0
@@ -34,4 +35,4 @@ drones:
       rail: [[0.46, -4.0, 2.0], [10.0, -6.5, 2.0]]
       beta: 0.1
       framing:
-        - {subject: 0, pixel: [571.0, 200.0], distance_m: 5.0}
+        - {subject: 0, pixel: [285.0, 200.0], distance_m: 5.0}

@@ -1,14 +1,17 @@
 # Unpredictable subjects in clutter: two actors random-walk (seeded by the env's reset)
-# among eight 4 m pillars, which occlude the cameras' views; two drones on rails north and
-# south of the pillar field follow them (beta = 0), their rails >= 3 m from every pillar.
+# among eight 4 m pillars, which occlude the cameras' views; two drones on rails south and
+# west of the pillar field follow them (beta = 0), their rails >= 3 m from every pillar.
+# The south drone flies high and looks down, the west drone low, a quarter turn apart, so
+# neither is in the other's image wherever the actors wander.
 name: clutter
 description: >-
-  Two random-walking actors in a 10 x 9 m area among eight pillars, filmed by two drones on
-  rails outside the pillar field; the constant-velocity Kalman filter cannot predict them.
+  Two random-walking actors in a 10 x 9 m area among eight pillars, filmed by a high drone
+  south and a low drone west of the pillar field; the constant-velocity Kalman filter cannot
+  predict them.
 duration_s: 25.0
 control_hz: 30.0
 physics_hz: 240.0
-flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 6.0]}
+flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 7.0]}
 sensor_noise: {actor_position_std_m: 0.02}
 obstacles:
   - {type: cylinder, name: pillar_sw, base_center: [-3.0, -3.0, 0.0], radius_m: 0.3, height_m: 4.0}
@@ -38,17 +41,17 @@ actors:
 drones:
   - name: south
     yaw_deg: 56.0
-    gimbal_pitch_deg: 13.0
+    gimbal_pitch_deg: 35.0
     shot:
-      rail: [[-6.0, -7.5, 2.5], [0.0, -8.0, 2.5], [6.0, -7.5, 2.5]]
+      rail: [[-6.0, -7.5, 5.5], [0.0, -8.0, 5.5], [6.0, -7.5, 5.5]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
-  - name: north
-    yaw_deg: -124.0
-    gimbal_pitch_deg: 13.0
+  - name: west
+    yaw_deg: 35.0
+    gimbal_pitch_deg: 8.0
     shot:
-      rail: [[6.0, 7.5, 2.5], [0.0, 8.0, 2.5], [-6.0, 7.5, 2.5]]
+      rail: [[-8.5, -6.0, 1.5], [-9.0, 0.0, 1.5], [-8.5, 6.0, 1.5]]
       beta: 0.0
       framing:
         - {subject: 1, pixel: [428.0, 240.0], distance_m: 6.0}
