@@ -175,6 +175,7 @@ class MPCCPolicy:
         self.n_drones, self.n_subjects = len(scenario.drones), len(scenario.actors)
         self.layout = ObservationLayout(self.n_subjects, self.n_drones)
         self.horizon, self.dt_s, self.solver_name = horizon, dt_s, solver
+        self._visibility_forms = tuple(d.shot.visibility for d in scenario.drones)
         self.weights = weights
         self.cooperation = cooperation
         self.intrinsics, self.params = intrinsics, params
@@ -198,11 +199,18 @@ class MPCCPolicy:
         self._monitors = [
             SlackMonitor(self.slack_rules, dt_s, control_period) for _ in range(self.n_drones)
         ]
-        self._weights = [
-            weights.with_visibility(d.shot.visibility).vector() for d in scenario.drones
-        ]
-        """Each drone's weight vector: `weights` with its shot's visibility form."""
         self.last_stats: dict[str, PolicyStats] = {}
+
+    @property
+    def weights(self) -> CostWeights:
+        """The cost weights every drone plans with (a live edit applies from the next step)."""
+        return self._weights_set
+
+    @weights.setter
+    def weights(self, weights: CostWeights) -> None:
+        self._weights_set = weights
+        self._weights = [weights.with_visibility(form).vector() for form in self._visibility_forms]
+        """Each drone's weight vector: `weights` with its shot's visibility form."""
 
     def _config(self, drone: int) -> ProblemConfig:
         avoided = None if self.cooperation == "sequential" else drone

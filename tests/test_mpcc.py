@@ -29,6 +29,7 @@ from cinema_env.costs import (
     stage_residuals,
     targets_array,
 )
+from cinema_env.env import CinemaParallelEnv
 from cinema_env.model import DEFAULT_PARAMS, action_to_input, discrete_step, hover_state
 from cinema_env.observation import DroneView, ObservationLayout, build_observation
 from cinema_env.rails import VirtualRail, local_rail
@@ -50,6 +51,7 @@ from controllers.mpcc_problem import (
     ProblemConfig,
 )
 from controllers.mpcc_solvers import RTISolver
+from scenarios.loader import load
 
 CONTROL_HZ = 30.0
 
@@ -489,3 +491,20 @@ def test_fig6_visibility_planning_clears_the_wide_shot() -> None:
         seen[name] = (np.mean(in_view), np.median(framing), loop.x[0][0])
     assert seen["novis"][0] == 1.0, seen
     assert seen["mpcc"][0] == 0.0 and seen["mpcc"][1] < 15.0, seen
+
+
+def test_a_live_weights_edit_plans_as_a_policy_built_with_those_weights() -> None:
+    """`policy.weights = w` (the Director's live edit) reaches every drone's problem: the next
+    actions equal those of a policy constructed with `w`, and differ from the old weights'."""
+    scenario = load("two_drone_visibility")
+    heavier = DEFAULT_WEIGHTS.replace(image_x=400.0, image_y=400.0)
+    env = CinemaParallelEnv(scenario)
+    observations, _ = env.reset(seed=0)
+    env.close()
+    edited, built, unchanged = MPCCPolicy(scenario), MPCCPolicy(scenario, weights=heavier), \
+        MPCCPolicy(scenario)
+    edited.weights = heavier
+    actions = [policy.act(observations) for policy in (edited, built, unchanged)]
+    for agent in observations:
+        np.testing.assert_array_equal(actions[0][agent], actions[1][agent])
+    assert any(not np.array_equal(actions[0][a], actions[2][a]) for a in observations)
