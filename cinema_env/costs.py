@@ -335,8 +335,7 @@ def stage_cost_terms(
 def cost_terms_dict(
     image: float, distance: float, rail: float, visibility: float, effort: float, total: float
 ) -> dict[str, float]:
-    """The terms `stage_cost_terms` returns, keyed by name (a literal: about three times
-    faster than dict(zip(...)) per drone and step)."""
+    """The terms `stage_cost_terms` returns, keyed by name."""
     return {"image": image, "distance": distance, "rail": rail, "visibility": visibility,
             "input": effort, "total": total}
 

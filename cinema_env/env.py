@@ -109,7 +109,7 @@ def resolve_scenario(scenario: str | Path | Scenario | None) -> Scenario:
     """A Scenario from a library name, a YAML path, a Scenario, or None (the default shot)."""
     if isinstance(scenario, Scenario):
         return scenario
-    from scenarios.loader import load  # data loader only: no controller is imported
+    from cinema_env.shotfile import load  # pydantic and the YAML reader load on first use
 
     return load(DEFAULT_SCENARIO if scenario is None else scenario)
 

@@ -1,9 +1,9 @@
 """The public shot description: obstacles, actors, drones, rails, framing targets, timed events.
 
-These frozen dataclasses are what a scenario file becomes after validation (`scenarios.load`),
-what the PyBullet world builds, and what a policy may read besides its observation. Units: SI
-(metres, seconds, radians); positions in world ENU; pixels in the camera image (u right, v
-down, origin top-left).
+These frozen dataclasses are what a scenario file becomes after validation
+(`cinema_env.shotfile.load`), what the PyBullet world builds, and what a policy may read besides
+its observation. Units: SI (metres, seconds, radians); positions in world ENU; pixels in the
+camera image (u right, v down, origin top-left).
 """
 
 from __future__ import annotations

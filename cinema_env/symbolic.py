@@ -8,7 +8,7 @@ later calls evaluate it. Arguments that are not numbers (frozen dataclasses such
 key. Outputs come back as Python floats (1x1), 1-D arrays (column vectors) or 2-D arrays.
 
 `native` compiles a Function that runs in a hot loop to machine code (CasADi's C code
-generation and the system's C compiler, cached on disk), about ten times faster than CasADi's
+generation and the system's C compiler, cached on disk) instead of evaluating it in CasADi's
 virtual machine.
 """
 

@@ -3,7 +3,7 @@
 A policy maps the per-agent observations of `cinema_env.observation` (agents ``drone_0`` ..
 ``drone_{M-1}``) to normalised actions a in [-1, 1]^6, float32 (6,), which
 `cinema_env.model.action_to_input` maps to physical inputs. Policies see only observations and
-the public `Scenario` they were given (ARCHITECTURE.md).
+the public `Scenario` they were given: never the simulator's state.
 """
 
 from __future__ import annotations

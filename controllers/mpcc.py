@@ -7,12 +7,13 @@ drones' latest plans. The solver is built once per configuration (subjects, othe
 horizon, step, solver; `SOLVER_CACHE` counts builds): rails, framing, beta and weights are
 parameters, so live changes never rebuild it.
 
-Warm start: the previous solution shifted by one control period (``1/control_hz``; the
-planning step ``dt_s`` is at least that long and stages are interpolated), with its
-multipliers. Theta is the drone's own state: it starts at the observation's theta* and then
-follows the shifted plan; it is re-synchronised to theta* when the rail changed (the rail
-vector no longer describes the old curve at theta) or theta drifted more than
-``resync_distance_m`` from theta*, and it is always kept inside the observation's rail window.
+Warm start (`controllers.mpcc_warm_start`): the previous solution shifted by one control
+period (``1/control_hz``; the planning step ``dt_s`` is at least that long and stages are
+interpolated), with its multipliers. Theta is the drone's own state: it starts at the
+observation's theta* and then follows the shifted plan; it is re-synchronised to theta* when the
+rail changed (the rail vector no longer describes the old curve at theta) or theta drifted more
+than ``resync_distance_m`` from theta*, and it is always kept inside the observation's rail
+window.
 
 Several drones (Algorithm 2): in ``"sequential"`` mode drones plan one after another each step;
 drone i puts an ellipsoid constraint and the mutual-visibility cost on every other drone, at
@@ -40,7 +41,6 @@ when the monitor finds the trouble persistent.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -59,9 +59,8 @@ from cinema_env.model import (
 from cinema_env.observation import ObservationLayout, agent_index, agent_name, model_state
 from cinema_env.obstacles import OBSTACLE_SIZE
 from cinema_env.occlusion import sight_fraction_values
-from cinema_env.rails import local_rail
 from cinema_env.scene import Scenario
-from controllers.base import FAULT_REASONS, Fallback, PolicyStats, brake_action
+from controllers.base import Fallback, PolicyStats, brake_action
 from controllers.mpcc_guard import (
     default_solve_budget_s,
     finite_action,
@@ -72,23 +71,18 @@ from controllers.mpcc_obstacles import (
     DEFAULT_OCCLUDER_SLOTS,
     ObstacleSlots,
 )
-from controllers.mpcc_problem import (
-    N_CONTROLS,
-    THETA,
-    MPCCProblem,
-    ProblemConfig,
-    augmented_step,
-)
+from controllers.mpcc_problem import MPCCProblem, ProblemConfig
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, error_summary, gap_sign
+from controllers.mpcc_warm_start import (
+    NLP_SLACK_FLOOR,
+    DroneMemory,
+    resynced_theta,
+    shifted_plan,
+    warm_start_guess,
+)
 from controllers.names import Cooperation
 from controllers.slack_recovery import SlackMonitor, SlackRules
 
-_NLP_SLACK_FLOOR = 0.1
-"""Interior-point NLP solvers (fatrop especially) fail often from slacks exactly at their
-bound: their warm-start slacks are raised to at least this."""
-_RAIL_CHANGE_M = 0.05
-"""A rail vector whose curve moved more than this at the drone's theta is a new rail (m);
-re-fits of the same rail in a shifted window agree far better."""
 
 class SolverCache:
     """Built problems and solvers by (configuration, solver name); counts builds."""
@@ -109,25 +103,6 @@ class SolverCache:
 SOLVER_CACHE = SolverCache()
 """Shared by all policies of the process: a configuration is built once."""
 
-@dataclass
-class _DroneMemory:
-    """What one drone carries from step to step."""
-
-    plan: np.ndarray | None = None
-    """Latest plan w, shifted to the current step (None: no usable plan)."""
-    lam_w: np.ndarray | None = None
-    lam_g: np.ndarray | None = None
-    plan_age: int = 0
-    """Control steps since the plan was solved."""
-    rail: np.ndarray | None = None
-    fail_next: int = 0
-    """Injected failures still to come."""
-    counts: dict[str, int] = field(
-        default_factory=lambda: {"none": 0, "shifted": 0, "hover": 0}
-    )
-    reasons: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FAULT_REASONS, 0))
-    """Fallbacks by `FaultReason`."""
-
 class MPCCPolicy:
     """Model predictive contouring control of every drone of a scenario (Algorithm 2).
 
@@ -141,10 +116,7 @@ class MPCCPolicy:
     control period less `controllers.mpcc_guard.DEFAULT_SOLVE_MARGIN` of it, ``inf``: no
     budget): a late answer is replaced by the shifted plan, and drones whose turn comes after
     the budget is spent fly their shifted plans unsolved (a drone without a usable shifted plan
-    always solves and applies its answer). One
-    step is the real-time iteration proper; in the four-drone benchmark it flies with no
-    collision and a lower closed-loop cost than two (a crash seen with one step came from the
-    simulator's yaw mixing, since fixed). `slack_tolerance`, `alarm_slack` and `alarm_after`
+    always solves and applies its answer). `slack_tolerance`, `alarm_slack` and `alarm_after`
     are the `SlackRules` fields of the same names (`slack_rules` gives all of them);
     `obstacle_slots` and `occluder_slots` bound the static obstacles each drone's problem
     carries (at most the scenario's primitive count). An obstacle the planner cannot model
@@ -195,7 +167,7 @@ class MPCCPolicy:
         self.shift_fraction = control_period / dt_s
         self._cache = cache
         self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
-        self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        self._memory = [DroneMemory() for _ in range(self.n_drones)]
         self._monitors = [
             SlackMonitor(self.slack_rules, dt_s, control_period) for _ in range(self.n_drones)
         ]
@@ -251,7 +223,7 @@ class MPCCPolicy:
 
     def reset(self, seed: int | None = None) -> None:
         """Forget plans, theta and statistics (the built solvers stay)."""
-        self._memory = [_DroneMemory() for _ in range(self.n_drones)]
+        self._memory = [DroneMemory() for _ in range(self.n_drones)]
         for monitor in self._monitors:
             monitor.reset()
         self.last_stats = {}
@@ -262,7 +234,10 @@ class MPCCPolicy:
         deadline = time.perf_counter() + self.solve_budget_s
         for i, memory in enumerate(self._memory):
             if memory.plan is not None:
-                memory.plan = self._shift(i, memory.plan)
+                memory.plan = shifted_plan(
+                    self._solvers[i].problem, memory.plan, self.shift_fraction, self.dt_s,
+                    self.params,
+                )
                 memory.plan_age += 1
         actions, stats = {}, {}
         for agent in sorted(observations, key=agent_index):
@@ -296,19 +271,6 @@ class MPCCPolicy:
             0.0, status, float("nan"), fallback, 0, alarm, "policy_error"
         )
 
-    def _shift(self, drone: int, w: np.ndarray) -> np.ndarray:
-        """A plan moved forward by one control period: stages interpolated at k + fraction,
-        the stage after the last one simulated with the last input held."""
-        problem = self._solvers[drone].problem
-        z, v = w[problem.state_index], w[problem.input_index]
-        z_ext = np.vstack([z, augmented_step(z[-1], v[-1], self.dt_s, self.params)])
-        v_ext = np.vstack([v, v[-1]])
-        s = self.shift_fraction
-        shifted = np.empty_like(w)
-        shifted[problem.state_index] = (1 - s) * z_ext[:-1] + s * z_ext[1:]
-        shifted[problem.input_index] = (1 - s) * v_ext[:-1] + s * v_ext[1:]
-        return shifted
-
     def _others(self, drone: int, fields: dict[str, np.ndarray]
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Every other drone per stage, in the observation's order: positions (N+1, J, 3)
@@ -334,23 +296,6 @@ class MPCCPolicy:
             views[:, row, 2] = float(self.cooperation == "sequential" or j < drone)
         return positions, views
 
-    def _theta0(self, memory: _DroneMemory, problem: MPCCProblem, rail: np.ndarray,
-                theta_star: float) -> float:
-        """The drone's own theta at this step, re-synchronised to theta* when needed."""
-        theta = theta_star
-        if memory.plan is not None and memory.rail is not None:
-            planned = float(memory.plan[problem.state_index[0, THETA]])
-            old_point, _ = local_rail(memory.rail, planned)
-            new_point, _ = local_rail(rail, planned)
-            same_rail = (
-                abs(rail[2] - memory.rail[2]) < 1e-6
-                and np.linalg.norm(old_point - new_point) < _RAIL_CHANGE_M
-            )
-            if same_rail and abs(planned - theta_star) <= self.resync_distance_m:
-                theta = planned
-        lo, hi = max(0.0, rail[0] - rail[1]), min(rail[2], rail[0] + rail[1])
-        return float(np.clip(theta, lo, hi))
-
     def _act_one(
         self, drone: int, fields: dict[str, np.ndarray], weights: np.ndarray, deadline_s: float
     ) -> tuple[np.ndarray, PolicyStats]:
@@ -362,7 +307,9 @@ class MPCCPolicy:
             planned_yaw = memory.plan[problem.state_index[0, YAW]]
             x0[YAW] = planned_yaw + (x0[YAW] - planned_yaw + np.pi) % (2 * np.pi) - np.pi
         rail = fields["rail_params"].copy()
-        theta0 = self._theta0(memory, problem, rail, float(fields["rail_progress"][0]))
+        theta0 = resynced_theta(
+            memory, problem, rail, float(fields["rail_progress"][0]), self.resync_distance_m
+        )
         subjects = fields["subjects"].copy()
         subjects[:, 0:3] += fields["position"]
         obstacles, occluders, sight = self._obstacle_rows(memory, problem, x0, subjects, fields)
@@ -376,7 +323,8 @@ class MPCCPolicy:
             p[problem.layout.slices["x0"]] = np.nan
         lbw, ubw = problem.bounds(x0, rail, self.rail_speed_m_s)
         cold = memory.plan is None
-        guess = self._guess(memory, problem, x0, theta0)
+        slack_floor = 0.0 if self.solver_name == "rti" else NLP_SLACK_FLOOR
+        guess = warm_start_guess(memory, problem, x0, theta0, slack_floor)
         guess = np.clip(guess, lbw, ubw)
         lam_w = np.zeros(problem.n_w) if cold or memory.lam_w is None else memory.lam_w
         lam_g = np.zeros(problem.g.shape[0]) if cold or memory.lam_g is None else memory.lam_g
@@ -419,7 +367,7 @@ class MPCCPolicy:
         return np.clip(action, -1.0, 1.0), stats
 
     def _obstacle_rows(
-        self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
+        self, memory: DroneMemory, problem: MPCCProblem, x0: np.ndarray,
         subjects: np.ndarray, fields: dict[str, np.ndarray],
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """This step's keep-out and occluder slot rows and sight fractions (N+1, S, K): the
@@ -443,21 +391,3 @@ class MPCCPolicy:
         )
         sight = sight_fraction_values(positions, predicted, occluders)
         return slots.keep_out(positions), occluders, sight
-
-    def _guess(self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
-               theta0: float) -> np.ndarray:
-        """Shifted plan with its first state replaced by the measurement (theta trajectory
-        moved by the re-synchronisation), or a cold hover guess."""
-        z0 = np.append(x0, theta0)
-        slack_floor = 0.0 if self.solver_name == "rti" else _NLP_SLACK_FLOOR
-        if memory.plan is None:
-            guess = np.zeros(problem.n_w)
-            guess[problem.state_index] = z0
-        else:
-            guess = memory.plan.copy()
-            thetas = problem.state_index[:, THETA]
-            guess[thetas] += theta0 - guess[thetas[0]]
-            guess[problem.state_index[0]] = z0
-        slack_index = problem.input_index[:, N_CONTROLS:]
-        guess[slack_index] = np.maximum(guess[slack_index], slack_floor)
-        return guess

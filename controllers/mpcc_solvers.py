@@ -36,10 +36,9 @@ HPIPM_OPTIONS: Mapping[str, str | int | float] = MappingProxyType({
     "mode": "speed", "iter_max": 50, "mu0": 0.1, "res_g_max": 1e-4, "res_b_max": 1e-6,
     "res_d_max": 1e-6, "res_m_max": 1e-5,
 })
-"""hpipm's interior point in the RTI. `speed` mode removes rare 17 ms QPs. The initial barrier
-mu0 = 0.1 (speed mode's default is 10) suits these warm-started QPs, whose step is small:
-in the two-drone benchmark run the median solve fell from 2.6 ms (mu0 = 10) and 2.9 ms
-(mu0 = 1) to 2.0 ms with the same closed-loop cost; 1e-3 was slower again (2.4 ms)."""
+"""hpipm's interior point in the RTI: `speed` mode, and an initial barrier mu0 = 0.1 (speed
+mode's default is 10) for these warm-started QPs, whose step is small (docs/design/history.md
+gives the measurements behind both)."""
 
 
 @dataclass
@@ -70,16 +69,14 @@ class RTISolver:
     """Gauss-Newton SQP steps with a structured QP solved by hpipm.
 
     One SQP step is one CasADi Function (`mpcc_rti_step`, an MX graph of two calls): an SX
-    function evaluates, at the iterate w, everything the QP needs in the step dw (the
-    Gauss-Newton Hessian, the cost gradient, the constraint Jacobian and the bounds shifted by
-    w and g(w)), and hpipm solves that QP. The SX function is compiled to machine code once
-    per configuration (`cinema_env.symbolic.native` at -O1, cached on disk; about 12 s the
-    first time): 0.05 ms per evaluation instead of 0.45 ms in CasADi's virtual machine. The
-    step runs through CasADi's buffer API over preallocated numpy arrays: SWIG's conversion of
-    each argument to a CasADi matrix and back costs about 0.7 ms per step with this problem's
-    sizes. The buffer's statistics are the QP's (success, return status, iterations). (A
-    buffer of the bare QP Function gives wrong steps from its second call on: the hpipm
-    interface adds into its outputs; the MX wrapper's buffer does not.)
+    function evaluates, at the iterate w, everything the QP needs in the step dw (the Gauss-Newton
+    Hessian, the cost gradient, the constraint Jacobian and the bounds shifted by w and g(w)), and
+    hpipm solves that QP. The SX function is compiled to machine code once per configuration
+    (`cinema_env.symbolic.native` at -O1, cached on disk). The step runs through CasADi's buffer API
+    over preallocated numpy arrays, without SWIG's conversion of each argument to a CasADi matrix
+    and back. The buffer's statistics are the QP's (success, return status, iterations). (A buffer
+    of the bare QP Function gives wrong steps from its second call on: the hpipm interface adds into
+    its outputs; the MX wrapper's buffer does not.)
     """
 
     def __init__(self, problem: MPCCProblem, hessian_regularization: float = 1e-8) -> None:

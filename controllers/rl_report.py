@@ -4,7 +4,8 @@
 callback log (``evaluations.npz``: mean ± std of the per-drone return over the held-out seeds
 at each evaluation). ``python -m controllers.rl_report table --scenario dolly --seeds N
 RUN_DIR...`` evaluates every run, the heuristic and the hover baselines with
-`controllers.rl.evaluate_policy_on` on the first N held-out seeds and prints a Markdown table.
+`controllers.evaluation.evaluate_policy_on` on the first N held-out seeds and prints a Markdown
+table.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ import numpy as np
 
 from cinema_env.env import resolve_scenario
 from controllers.base import HoverPolicy, Policy
+from controllers.evaluation import evaluate_policy_on, summarize
 from controllers.heuristic import HeuristicPolicy
-from controllers.rl import RLPolicy, evaluate_policy_on, summarize
+from controllers.rl import RLPolicy
 from controllers.vec_adapter import held_out_seeds
 
 

@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _check(scenario_names: list[str], policies: list[str], trusted: bool) -> None:
     """CommandError for the first problem with the requested scenarios or policies, before any
     worker starts."""
-    from scenarios.loader import ScenarioError, load
+    from cinema_env.shotfile import ScenarioError, load
 
     for name in scenario_names:
         try:
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     require(("matplotlib",), "the report's plots")
     if args.executor == "ray":
         require(("ray",), "--executor ray")
-    from scenarios.loader import names
+    from cinema_env.shotfile import names
     from scenarios.report import markdown_table, worst_drone_table, write_report
     from scenarios.suite import episode_specs, run_suite
 

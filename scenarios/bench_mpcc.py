@@ -1,6 +1,6 @@
 """Benchmark the MPCC in closed loop: solve times, safety and shot quality per solver and team size.
 
-The runs are `controllers.benchmark_mpcc.run_benchmark`'s: the first 1-8 drones of the library
+The runs are `scenarios.bench_mpcc_runs.run_benchmark`'s: the first 1-8 drones of the library
 shots ``four_drones``, ``six_drones`` and ``eight_drones`` (or of ``--scenario``, e.g.
 ``house``, ``clutter`` or ``four_drones_pillars`` with their static obstacles), each solver
 (fatrop and ipopt up to ``--nlp-max-drones``), ``--steps`` control steps each. Prints a table, or
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; 0 on success."""
     if args.plot is not None:
         require(("matplotlib",), "--plot")
-    from controllers.benchmark_mpcc import benchmark_scenario, plot_timings, run_benchmark
+    from scenarios.bench_mpcc_runs import benchmark_scenario, plot_timings, run_benchmark
 
     for n in args.drones:
         try:

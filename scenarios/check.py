@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
         require(("matplotlib",), "--plot")
     from tqdm import tqdm
 
+    from cinema_env.shotfile import ScenarioError, load
     from scenarios.feasibility import check_feasibility
-    from scenarios.loader import ScenarioError, load
 
     try:
         scenarios = [load(name) for name in args.scenarios]

@@ -134,8 +134,8 @@ def run(args: argparse.Namespace) -> int:
     from cinema_env.director_gui import GuiControls
     from cinema_env.env import CinemaParallelEnv
     from cinema_env.overlays import ShotFrames, actor_positions
+    from cinema_env.shotfile import load
     from scenarios.episode_report import EpisodeLog, plot_episode
-    from scenarios.loader import load
     from scenarios.metrics import EpisodeRecorder
     from scenarios.policies import make_policy
 

@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Box, Cylinder, Scenario, primitive_obstacles
-from scenarios.loader import load
+from cinema_env.shotfile import load
 from scenarios.metrics import EpisodeRecorder
 from scenarios.policies import make_policy
 

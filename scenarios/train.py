@@ -2,7 +2,7 @@
 
 ``cinema train {ppo,sac} [--scenario NAME] [--steps N] [--seed S] [--n-envs N] [--resume]
 --out PATH``. A one-drone shot trains on `cinema_env/SingleDrone-v0`; a multi-drone shot trains
-one shared policy for every drone (timesteps count drone-steps). See `controllers.rl` for the
+one shared policy for every drone (timesteps count drone-steps). See `controllers.rl_train` for the
 run directory's contents and docs/rl.md for the committed runs.
 """
 
@@ -59,13 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Train, print the final held-out evaluation; 0 on success."""
     require(("torch", "stable_baselines3", "tensorboard"), "cinema train")
-    from scenarios.loader import ScenarioError, load
+    from cinema_env.shotfile import ScenarioError, load
 
     try:
         load(args.scenario)
     except (ScenarioError, FileNotFoundError) as error:
         raise CommandError(str(error)) from None
-    from controllers.rl import TrainConfig, train
+    from controllers.rl_train import TrainConfig, train
     config = TrainConfig(
         algo=args.algo, out=args.out, scenario=args.scenario, steps=args.steps, seed=args.seed,
         n_envs=args.n_envs, dummy=args.dummy, resume=args.resume, eval_freq=args.eval_freq,

@@ -27,7 +27,7 @@ from pettingzoo.test import (
 import cinema_env
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Scenario
-from scenarios.loader import load, names
+from cinema_env.shotfile import load, names
 
 DURATION_S = 0.5
 """15 control steps at 30 Hz: the checkers' cycles below span two or more episodes."""

@@ -137,7 +137,8 @@ def test_rl_checkpoints_resolve_from_outside_the_repository(
 
 def short_shot(tmp_path: Path, name: str, duration_s: float) -> Path:
     """A library shot cut to `duration_s`, as a YAML file."""
-    data = yaml.safe_load((ROOT / "scenarios" / "library" / f"{name}.yaml").read_text())
+    library = ROOT / "cinema_env" / "shotfile" / "library"
+    data = yaml.safe_load((library / f"{name}.yaml").read_text())
     data["duration_s"] = duration_s
     data.pop("events", None)
     path = tmp_path / f"{name}_short.yaml"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.loader import ScenarioError, loads
+from cinema_env.shotfile import ScenarioError, loads
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted([ROOT / "README.md", *(ROOT / "docs").rglob("*.md")])

@@ -153,7 +153,7 @@ def test_record_video_writes_the_episode(tmp_path: Path) -> None:
 
     from gymnasium.wrappers import RecordVideo
 
-    from scenarios.loader import load
+    from cinema_env.shotfile import load
 
     scenario = dataclasses.replace(load("dolly"), duration_s=0.5)
     env = gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=scenario,

@@ -12,7 +12,8 @@ import pytest
 from cinema_env.camera import BEBOP2_INTRINSICS as K
 from cinema_env.camera import back_project, camera_rotation_from_angles, project
 from cinema_env.model import DEFAULT_PARAMS
-from scenarios import cli, load
+from cinema_env.shotfile import load
+from scenarios import cli
 from scenarios.feasibility import aim, check_feasibility
 from scenarios.suite import EpisodeSpec, run_episode
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-import scenarios
+from cinema_env import shotfile
 from cinema_env.actors import WaypointWalker
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.hardware.autopilot import ARDUPILOT, PX4
@@ -237,7 +237,7 @@ def test_cinema_fly_dry_run_flies_the_policy_but_sends_nothing(
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:  # a free port for the CLI
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    start = start_pose(scenarios.load("dolly"))
+    start = start_pose(shotfile.load("dolly"))
     with vehicle_on_port(port, start) as sim:
         code = cli.main([
             "fly", "dolly", "--mavlink-port", str(port), "--policy", "heuristic",
@@ -254,7 +254,7 @@ def test_cinema_fly_dry_run_flies_the_policy_but_sends_nothing(
 
 
 def short_dolly(duration_s: float) -> Scenario:
-    scenario = scenarios.load("dolly")
+    scenario = shotfile.load("dolly")
     return replace(scenario, duration_s=duration_s)
 
 
@@ -381,7 +381,7 @@ def test_mpcc_flies_the_dolly_shot_through_mavlink_like_in_process() -> None:
 
 
 def test_two_vehicles_fly_the_house_shot_at_once_through_the_runner() -> None:
-    scenario = replace(scenarios.load("house"), duration_s=4.0)
+    scenario = replace(shotfile.load("house"), duration_s=4.0)
     policy = MPCCPolicy(scenario, solver="rti", solve_budget_s=math.inf)  # lockstep
     ref_times, ref_states = reference_run(scenario, policy)
     starts = [start_pose(scenario, i) for i in range(2)]

@@ -28,7 +28,7 @@ from olympe.messages import gimbal  # noqa: E402
 from olympe.messages.ardrone3 import Piloting, PilotingSettings, SpeedSettings  # noqa: E402
 from olympe.messages.ardrone3.PilotingState import AttitudeChanged, SpeedChanged  # noqa: E402
 
-import scenarios  # noqa: E402
+from cinema_env import shotfile  # noqa: E402
 from cinema_env.hardware.link import Drop  # noqa: E402
 from cinema_env.hardware.parrot import ParrotLink  # noqa: E402
 from cinema_env.hardware.runner import HardwareRunner  # noqa: E402
@@ -131,7 +131,7 @@ def test_telemetry_comes_from_olympes_state_of_the_drones_events(link: ParrotLin
 
 
 def test_runner_flies_a_parrot_link_in_dry_run_with_encodable_commands(link: ParrotLink) -> None:
-    scenario = scenarios.load("dolly")
+    scenario = shotfile.load("dolly")
     drone = link._drone
     start = scenario.drones[0]
     link.push_position(np.array(start.start_position))

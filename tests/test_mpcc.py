@@ -41,6 +41,7 @@ from cinema_env.scene import (
     Shot,
     WaypointMotion,
 )
+from cinema_env.shotfile import load
 from cinema_env.visibility import sphere_in_image
 from controllers.mpcc import MPCCPolicy
 from controllers.mpcc_problem import (
@@ -51,7 +52,6 @@ from controllers.mpcc_problem import (
     ProblemConfig,
 )
 from controllers.mpcc_solvers import RTISolver
-from scenarios.loader import load
 
 CONTROL_HZ = 30.0
 
@@ -407,7 +407,7 @@ def test_bench_mpcc_prints_only_json_on_stdout_and_writes_its_plot(
 
 
 def test_bench_mpcc_runs_the_nlp_reference_only_up_to_its_drone_limit() -> None:
-    from controllers.benchmark_mpcc import benchmark_runs, benchmark_scenario
+    from scenarios.bench_mpcc_runs import benchmark_runs, benchmark_scenario
 
     assert benchmark_runs((1, 4, 6), ("rti", "ipopt"), 4) == [
         (1, "rti"), (1, "ipopt"), (4, "rti"), (4, "ipopt"), (6, "rti")]

@@ -31,8 +31,8 @@ from cinema_env.occlusion import (
     sight_blocked,
 )
 from cinema_env.scene import Box, Cylinder, House
+from cinema_env.shotfile import load
 from controllers.mpcc_obstacles import ObstacleSlots
-from scenarios.loader import load
 
 PRIMITIVES = (
     Box((1.0, -2.0, 1.0), (1.2, 0.3, 1.0), yaw_rad=0.7, name="yawed_box"),

@@ -20,21 +20,17 @@ from stable_baselines3.common.vec_env import VecCheckNan
 import cinema_env
 from cinema_env.observation import ObservationLayout
 from cinema_env.scene import Scenario
+from cinema_env.shotfile import load
 from controllers.base import HoverPolicy
 from controllers.checkpoints import (
     CHECKPOINTS_DIR,
     CheckpointNotFoundError,
     UntrustedCheckpointError,
 )
-from controllers.rl import (
-    RLPolicy,
-    TerminationPenalty,
-    TrainConfig,
-    evaluate_policy_on,
-    train,
-)
+from controllers.evaluation import evaluate_policy_on
+from controllers.rl import RLPolicy
+from controllers.rl_train import TerminationPenalty, TrainConfig, train
 from controllers.vec_adapter import HELD_OUT_SEED_BASE, ParallelVecEnv, SeedStream
-from scenarios import load
 from scenarios.cli import main
 
 COMMITTED = [

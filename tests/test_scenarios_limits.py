@@ -19,8 +19,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from scenarios import ScenarioError, limits, load, loads
-from scenarios.yaml_reader import read_yaml, short_repr
+from cinema_env.shotfile import ScenarioError, limits, load, loads
+from cinema_env.shotfile.yaml_reader import read_yaml, short_repr
 from tests.test_scenarios_loader import MINIMAL, _error, _text, _with
 
 DOCS = Path(__file__).parents[1] / "docs" / "scenarios.md"

@@ -27,7 +27,8 @@ from cinema_env.scene import (
     WaypointMotion,
     primitive_obstacles,
 )
-from scenarios import ScenarioError, cli, load, loads, names
+from cinema_env.shotfile import ScenarioError, load, loads, names
+from scenarios import cli
 
 EXPECTED_COUNTS = {  # name: (drones, actors)
     "dolly": (1, 1),
@@ -42,7 +43,7 @@ EXPECTED_COUNTS = {  # name: (drones, actors)
     "eight_drones": (8, 4),
 }
 RAIL_CLEARANCE_M = 1.5
-LIBRARY_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "library"
+LIBRARY_DIR = Path(__file__).resolve().parents[1] / "cinema_env" / "shotfile" / "library"
 LIBRARY = sorted(EXPECTED_COUNTS)
 
 
@@ -62,6 +63,7 @@ def _rails(scenario: Scenario) -> list[tuple[tuple[float, float, float], ...]]:
 def test_library_names_are_sorted_and_complete() -> None:
     assert names() == sorted(names())
     assert set(EXPECTED_COUNTS) <= set(names())
+    assert names() == sorted(path.stem for path in LIBRARY_DIR.glob("*.yaml"))
 
 
 @pytest.mark.parametrize("name", LIBRARY)
@@ -379,7 +381,7 @@ def test_unknown_library_name_lists_the_known_ones() -> None:
 
 def test_a_path_loads_like_its_library_name(tmp_path: Path) -> None:
     path = tmp_path / "dolly.yaml"
-    path.write_text(Path(__file__).parents[1].joinpath("scenarios/library/dolly.yaml").read_text())
+    path.write_text(Path(__file__).parents[1].joinpath("cinema_env/shotfile/library/dolly.yaml").read_text())
     assert load(path) == load("dolly") == load(str(path))
 
 

@@ -11,11 +11,11 @@ import cinema_env
 from cinema_env.costs import DRONE_ELLIPSOID, ellipsoid_value
 from cinema_env.model import DEFAULT_PARAMS
 from cinema_env.obstacles import obstacle_rows, signed_distance, signed_distances
+from cinema_env.shotfile import load
 from controllers.mpcc import MPCCPolicy
 from controllers.mpcc_obstacles import OBSTACLE_SLACK_SCALE_M, clearance_m
 from controllers.mpcc_problem import NZ, MPCCProblem, ProblemConfig, augmented_step
 from controllers.slack_recovery import SlackMonitor, SlackRules
-from scenarios.loader import load
 
 RULES = SlackRules()
 

@@ -19,7 +19,7 @@ from cinema_env.scene import (
     Shot,
     WaypointMotion,
 )
-from scenarios import names
+from cinema_env.shotfile import names
 from scenarios.metrics import TIMING_METRICS, EpisodeRecorder
 from scenarios.policies import make_policy
 from scenarios.report import markdown_table, mean_interval, worst_drone_table, write_report

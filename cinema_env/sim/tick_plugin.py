@@ -1,11 +1,11 @@
 """The World's physics-step loop run inside PyBullet's tick by a small C++ plugin.
 
 Per physics step the World must pose the kinematic actors, run the drones' inner loops, apply
-their wrenches, step, read every drone's pose and velocity and collect the contacts. Made
-from Python, those PyBullet calls alone cap the env at about 37 % of a bare PyBullet loop
-(`cinema bench-env`'s floor loop). `tick_plugin.cpp` makes the same calls through PyBullet's
-C API from its pre- and post-tick callbacks, with the inner loops' CasADi-generated C code
-compiled in; Python then makes one call per control step, which also does World.step's work
+their wrenches, step, read every drone's pose and velocity and collect the contacts. Made from
+Python, those PyBullet calls alone bound the env's speed (`cinema bench-env`'s floor loop;
+docs/design/pybullet_plugin.md has the figures). `tick_plugin.cpp` makes the same calls through
+PyBullet's C API from its pre- and post-tick callbacks, with the inner loops' CasADi-generated C
+code compiled in; Python then makes one call per control step, which also does World.step's work
 around the physics steps (input clipping, gimbals, the actors' velocities and linear path, the
 drones' model-layout states) and submits the physics steps from C, and the numbers are
 bit-identical (same doubles read, same compiled arithmetic with ``-ffp-contract=off``, same

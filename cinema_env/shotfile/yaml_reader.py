@@ -28,7 +28,7 @@ from yaml.reader import Reader
 from yaml.resolver import BaseResolver
 from yaml.scanner import Scanner
 
-from scenarios import limits
+from cinema_env.shotfile import limits
 
 _TAG = "tag:yaml.org,2002:"
 
@@ -124,7 +124,8 @@ try:
     from yaml.cyaml import CParser as _CParser
 except ImportError:
     _CParser = None
-"""libyaml's scanner and parser (about 20 times faster), where PyYAML was built with it."""
+"""libyaml's scanner and parser (C), where PyYAML was built with it; else PyYAML's Python
+ones."""
 
 if _CParser is not None:
 

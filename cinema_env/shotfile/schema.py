@@ -2,15 +2,16 @@
 
 Each model mirrors one frozen dataclass of `cinema_env.scene` and rejects unknown keys and
 values of the wrong type (numbers are not read from strings, booleans are not numbers), and
-bounds list lengths, rates, durations, speeds and magnitudes (`scenarios.limits`). What a
-single value or a single object can check (sizes > 0, a door that fits its wall, a pixel inside
-the image) is checked here; checks across the file (drone starts against obstacles, subject
-and drone indices, rates) are in `scenarios.loader`. Units: SI, except the angles a person
-types (``yaw_deg``, ``gimbal_pitch_deg``), which are degrees in the file and radians in the
-scene. Positions are world ENU (m); pixels are in the Bebop 2 image (u right, v down, px).
+bounds list lengths, rates, durations, speeds and magnitudes (`cinema_env.shotfile.limits`).
+What a single value or a single object can check (sizes > 0, a door that fits its wall, a pixel
+inside the image) is checked here; checks across the file (drone starts against obstacles,
+subject and drone indices, rates) are in `cinema_env.shotfile.loader`. Units: SI, except the
+angles a person types (``yaw_deg``, ``gimbal_pitch_deg``), which are degrees in the file and
+radians in the scene. Positions are world ENU (m); pixels are in the Bebop 2 image (u right, v
+down, px).
 
-Polymorphic entries (obstacles, actor motions, events) carry a ``type`` key; error paths
-leave it out (``obstacles[0].radius_m``, not ``obstacles[0].cylinder.radius_m``).
+Polymorphic entries (obstacles, actor motions, events) carry a ``type`` key; error paths leave
+it out (``obstacles[0].radius_m``, not ``obstacles[0].cylinder.radius_m``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from pydantic import (
 from cinema_env import scene
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.model import DEFAULT_PARAMS
-from scenarios import limits
+from cinema_env.shotfile import limits
 
 _BOUND = limits.MAX_MAGNITUDE
 Real = Annotated[float, Strict(), Field(ge=-_BOUND, le=_BOUND)]

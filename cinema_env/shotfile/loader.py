@@ -1,14 +1,14 @@
 """Load and validate scenario files (YAML) into `cinema_env.scene.Scenario`.
 
-`load("dolly")` reads the library file ``scenarios/library/dolly.yaml``; `load(path)` reads any
-file; `loads(text)` parses a string. Anything wrong raises one `ScenarioError` that lists every
-problem found as ``<file>: <field path>: <what is wrong>``, with field paths written as in the
-file (``drones[1].shot.rail``, ``actors[0].motion.speed_m_s``) and YAML syntax errors located
-by line. The format is documented in ``docs/scenarios.md``; the per-value checks live in
-`scenarios.schema`, the checks across the file here. A file is read only where it is a regular
-file within `limits.MAX_FILE_BYTES`, decoded as UTF-8 and parsed by `scenarios.yaml_reader`
-(bounded depth and alias expansion, YAML 1.2 scalars); rail lengths are checked before any
-rail is built.
+`load("dolly")` reads the library file ``cinema_env/shotfile/library/dolly.yaml``; `load(path)`
+reads any file; `loads(text)` parses a string. Anything wrong raises one `ScenarioError` that
+lists every problem found as ``<file>: <field path>: <what is wrong>``, with field paths written
+as in the file (``drones[1].shot.rail``, ``actors[0].motion.speed_m_s``) and YAML syntax errors
+located by line. The format is documented in ``docs/scenarios.md``; the per-value checks live in
+`cinema_env.shotfile.schema`, the checks across the file here. A file is read only where it is a
+regular file within `limits.MAX_FILE_BYTES`, decoded as UTF-8 and parsed by
+`cinema_env.shotfile.yaml_reader` (bounded depth and alias expansion, YAML 1.2 scalars); rail
+lengths are checked before any rail is built.
 """
 
 from __future__ import annotations
@@ -43,9 +43,9 @@ from cinema_env.scene import (
     WaypointMotion,
     primitive_obstacles,
 )
-from scenarios import limits
-from scenarios.schema import ScenarioFile
-from scenarios.yaml_reader import read_yaml, short_repr
+from cinema_env.shotfile import limits
+from cinema_env.shotfile.schema import ScenarioFile
+from cinema_env.shotfile.yaml_reader import read_yaml, short_repr
 
 Problem = tuple[str, str]
 """(field path or "line N", what is wrong)."""
@@ -74,7 +74,8 @@ class ScenarioError(ValueError):
 
 
 def names() -> list[str]:
-    """The library's scenario names, sorted (the stems of ``scenarios/library/*.yaml``)."""
+    """The library's scenario names, sorted (the stems of
+    ``cinema_env/shotfile/library/*.yaml``)."""
     return sorted(
         entry.name.removesuffix(".yaml")
         for entry in _library().iterdir()
@@ -94,7 +95,7 @@ def load(name_or_path: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(
                 name_or_path, [("", f"no such library scenario; known: {', '.join(names())}")]
             )
-        source = f"scenarios/library/{entry.name}"
+        source = f"cinema_env/shotfile/library/{entry.name}"
         return loads(_decoded(entry.read_bytes(), source), source=source)
     path = Path(name_or_path)
     return loads(_decoded(_read_bounded(path), str(path)), source=str(path))
@@ -156,7 +157,7 @@ def _too_large(size: int, unit: str) -> str:
 
 
 def _library() -> Traversable:
-    return importlib.resources.files("scenarios") / "library"
+    return importlib.resources.files("cinema_env.shotfile") / "library"
 
 
 def _looks_like_path(text: str) -> bool:

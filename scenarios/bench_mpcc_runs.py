@@ -34,9 +34,9 @@ from tqdm import tqdm
 
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Scenario
+from cinema_env.shotfile import load
 from controllers.mpcc import MPCCPolicy
 from controllers.names import SOLVER_NAMES, Cooperation, SolverName
-from scenarios.loader import load
 
 BENCHMARK_SCENARIOS = ("four_drones", "six_drones", "eight_drones")
 

@@ -1,11 +1,11 @@
 """Size and range limits of scenario files, enforced before any expensive work.
 
-The loader (`scenarios.loader`) checks the file's size, its YAML nesting depth and the number of
-values it expands to (aliases counted at every use) before building anything; the schema
-(`scenarios.schema`) bounds list lengths, rates, durations and magnitudes. Every limit is far
-above what a shot needs (the library's largest file is a few kB, its longest rail a dozen
-points) and low enough that a file within them loads in well under a second and the env it
-makes allocates at most a few MB. docs/scenarios.md lists them for users.
+The loader (`cinema_env.shotfile.loader`) checks the file's size, its YAML nesting depth and the
+number of values it expands to (aliases counted at every use) before building anything; the
+schema (`cinema_env.shotfile.schema`) bounds list lengths, rates, durations and magnitudes.
+Every limit is far above what a shot needs (the library's largest file is a few kB, its longest
+rail a dozen points) and low enough that a file within them loads in well under a second and the
+env it makes allocates at most a few MB. docs/scenarios.md lists them for users.
 """
 
 from __future__ import annotations

@@ -1,0 +1,16 @@
+"""Shot files: the YAML format of a shot, its validation, and the library of shots.
+
+`load("dolly")` reads the library shot ``cinema_env/shotfile/library/dolly.yaml`` (package
+data, so that `cinema_env.parallel_env("dolly")` resolves a name with nothing above this
+package installed); `load(path)` reads any file; `loads(text)` parses a string; `names()` lists
+the library. Anything wrong raises one `ScenarioError` naming every bad field by its path in the
+file. The modules: `loader` (reading, cross-field checks, error paths), `schema` (the per-value
+checks, pydantic), `yaml_reader` (a bounded YAML 1.2 reader), `limits` (size and range limits).
+The format is documented in ``docs/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+from cinema_env.shotfile.loader import ScenarioError, load, loads, names
+
+__all__ = ["ScenarioError", "load", "loads", "names"]

@@ -1,0 +1,366 @@
+"""Train stable-baselines3 PPO or SAC on the env's own reward (the ``cinema train`` command).
+
+Observation (and return-scale) normalisation by `VecNormalize`, TensorBoard logs, periodic
+checkpoints, an evaluation callback on held-out seeds and resumable runs. A one-drone scenario
+trains on the registered Gymnasium env `cinema_env/SingleDrone-v0`; a multi-drone scenario
+trains one shared policy for every drone through `controllers.vec_adapter.ParallelVecEnv`
+(each drone a slot; timesteps count drone-steps). By default no reward shaping is applied:
+VecNormalize's reward scaling only divides the reward by a running return std for the
+learner's benefit. One documented shaping option, off by default: `TerminationPenalty`
+(``--termination-penalty P``) subtracts P from the learner's reward on a terminating step
+(crash or leaving the flight volume, not the time limit). Every number reported (evaluation
+callback, `controllers.evaluation.evaluate_policy_on`, the Monitor's episode returns) is the
+env's true reward.
+
+A run directory (``--out``) holds::
+
+    model.zip, vecnormalize.pkl   the final model and its observation statistics
+    run.json                      configuration, exact command, wall time, final evaluation
+    evaluations.npz               the evaluation callback's log (the learning curve)
+    periodic/                     CheckpointCallback snapshots (+ replay buffer for SAC)
+    tb/                           TensorBoard logs
+
+`controllers.rl.RLPolicy` loads such a directory.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import shlex
+import subprocess as sp
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    CheckpointCallback,
+    EvalCallback,
+)
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecEnvWrapper,
+    VecMonitor,
+    VecNormalize,
+)
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+from tqdm import tqdm
+
+import cinema_env
+from cinema_env.env import resolve_scenario
+from controllers.checkpoints import (
+    CHECKPOINTS_DIR,
+    MODEL_FILE,
+    NORMALIZE_FILE,
+    PERIODIC_DIR,
+    RUN_FILE,
+    SNAPSHOT_PATTERN,
+    SNAPSHOT_PREFIX,
+    snapshot_files,
+)
+from controllers.evaluation import evaluate_policy_on, summarize
+from controllers.rl import ALGORITHMS, Algorithm, RLPolicy
+from controllers.vec_adapter import (
+    HELD_OUT_SEED_BASE,
+    ParallelVecEnv,
+    SeededEpisodes,
+    SeedStream,
+    held_out_seeds,
+)
+
+
+def hyperparameters(algo: Algorithm, steps: int) -> dict[str, Any]:
+    """The SB3 constructor arguments of each algorithm (CPU-sized networks, < 2 MB zips).
+
+    PPO: SB3's defaults except 1024-step rollouts per slot, minibatches of 256 and an initial
+    action std of e^-1 (0.37 of the action range: std 1 crashes most early episodes). SAC:
+    128x128 networks, a replay buffer holding the whole run (at most 100k transitions).
+    """
+    if algo == "ppo":
+        return {
+            "n_steps": 1024, "batch_size": 256, "n_epochs": 10, "learning_rate": 3e-4,
+            "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
+        }
+    return {
+        "learning_rate": 3e-4, "buffer_size": min(100_000, steps), "learning_starts": 1000,
+        "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
+        "policy_kwargs": {"net_arch": [128, 128]},
+    }
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run (the options of ``cinema train``).
+
+    steps: total timesteps (drone-steps: a two-drone env step counts 2). n_envs: env copies
+    (each multi-drone copy gives one slot per drone); they run in subprocesses unless `dummy`
+    or n_envs == 1. eval_freq / checkpoint_freq: in timesteps. eval_episodes: held-out seeds
+    per evaluation (`held_out_seeds`).
+    """
+
+    algo: Algorithm
+    out: Path
+    scenario: str = "dolly"
+    steps: int = 100_000
+    seed: int = 0
+    n_envs: int = 2
+    dummy: bool = False
+    resume: bool = False
+    eval_freq: int = 10_000
+    eval_episodes: int = 5
+    checkpoint_freq: int = 25_000
+    progress_bar: bool = True
+    torch_threads: int = 1
+    termination_penalty: float = 0.0
+    """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
+
+    def command(self) -> str:
+        """The ``cinema train`` command line that reproduces this run."""
+        parts = [
+            "cinema", "train", self.algo, "--scenario", self.scenario, "--steps", str(self.steps),
+            "--seed", str(self.seed), "--n-envs", str(self.n_envs),
+            "--eval-freq", str(self.eval_freq), "--eval-episodes", str(self.eval_episodes),
+            "--checkpoint-freq", str(self.checkpoint_freq), "--out", str(self.out),
+        ]
+        if self.dummy:
+            parts.append("--dummy")
+        if self.termination_penalty:
+            parts += ["--termination-penalty", str(self.termination_penalty)]
+        return shlex.join(parts)
+
+
+
+def code_version() -> dict[str, Any]:
+    """The git commit of this checkout and its uncommitted changes under the code directories
+    (the env is developed concurrently: a run is reproducible only on the same code)."""
+    root = CHECKPOINTS_DIR.parent
+
+    def git(*args: str) -> str:
+        return sp.run(["git", *args], cwd=root, capture_output=True, text=True).stdout.strip()
+
+    try:
+        dirty = git("status", "--porcelain", "--", "cinema_env", "controllers", "scenarios")
+        return {"commit": git("rev-parse", "HEAD"), "dirty": dirty.splitlines()}
+    except OSError:
+        return {"commit": None, "dirty": []}
+
+
+# -- environments ------------------------------------------------------------------------------
+
+
+def _single_env(scenario: str, stream: SeedStream) -> gymnasium.Env:
+    return SeededEpisodes(gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=scenario), stream)
+
+
+def make_vec_env(
+    scenario: str, n_envs: int, *, subprocess: bool, held_out: int = 0
+) -> VecEnv:
+    """The (VecMonitor-wrapped) VecEnv of `n_envs` copies of `scenario`.
+
+    One drone: copies of `cinema_env/SingleDrone-v0` in a Dummy/SubprocVecEnv; several drones:
+    a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes cycle over the n
+    held-out seeds (evaluation); 0: training seed streams (restarted by ``VecEnv.seed``).
+    """
+    n_drones = len(resolve_scenario(scenario).drones)
+    first = HELD_OUT_SEED_BASE if held_out else 0
+    if n_drones == 1:
+        factories = [
+            functools.partial(_single_env, scenario, SeedStream(first + j, held_out))
+            for j in range(n_envs)
+        ]
+        venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
+    else:
+        factories = [functools.partial(cinema_env.parallel_env, scenario)] * n_envs
+        venv = ParallelVecEnv(factories, subprocess=subprocess, seed=first, stream_cycle=held_out)
+    return VecMonitor(venv)
+
+
+# -- training ----------------------------------------------------------------------------------
+
+
+class ProgressBar(BaseCallback):
+    """A plain tqdm progress bar in timesteps (SB3's own bar needs `rich`)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._bar: Any = None
+
+    def _on_training_start(self) -> None:
+        total = self.locals["total_timesteps"] - self.model.num_timesteps
+        self._bar = tqdm(total=total, unit="step", dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        self._bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        self._bar.close()
+
+
+class TerminationPenalty(VecEnvWrapper):
+    """Training-reward shaping: subtract `penalty` on a step that terminates the episode.
+
+    The env's collision penalty (100) is less than what a weak policy pays in framing cost in a
+    few seconds, and leaving the flight volume costs nothing extra, so early learners find that
+    ending the take early pays. This penalty (applied below VecNormalize, above VecMonitor, so
+    monitored returns stay the env's) makes a crash cost more than flying on. Time-limit
+    truncations are not penalised.
+    """
+
+    def __init__(self, venv: VecEnv, penalty: float) -> None:
+        super().__init__(venv)
+        self.penalty = penalty
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        terminated = dones & ~np.array([i.get("TimeLimit.truncated", False) for i in infos])
+        return observations, rewards - self.penalty * terminated, dones, infos
+
+
+def _shaped(venv: VecEnv, config: TrainConfig) -> VecEnv:
+    """`venv` under the configured shaping (training and evaluation stacks must match for
+    VecNormalize's synchronisation; evaluation returns are read below it, from VecMonitor)."""
+    if config.termination_penalty:
+        return TerminationPenalty(venv, config.termination_penalty)
+    return venv
+
+
+def latest_snapshot(out: Path) -> tuple[int, Path] | None:
+    """(timesteps, zip) of the newest CheckpointCallback snapshot under ``out/periodic``."""
+    found = [
+        (int(m.group(1)), p)
+        for p in (out / PERIODIC_DIR).glob(f"{SNAPSHOT_PREFIX}_*_steps.zip")
+        if (m := SNAPSHOT_PATTERN.match(p.name))
+    ]
+    return max(found) if found else None
+
+
+def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
+    """The final state as a snapshot too (so --resume can extend a finished run)."""
+    zip_path = out / PERIODIC_DIR / f"{SNAPSHOT_PREFIX}_{model.num_timesteps}_steps.zip"
+    zip_path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(zip_path)
+    normalize_path, buffer_path = snapshot_files(zip_path)
+    venv = model.get_vec_normalize_env()
+    if venv is not None:
+        venv.save(normalize_path)
+    if isinstance(model, OffPolicyAlgorithm):
+        model.save_replay_buffer(buffer_path)
+
+
+def _eval_callback(
+    config: TrainConfig, training_slots: int, evaluation_env: VecEnv
+) -> EvalCallback:
+    """Every `config.eval_freq` timesteps, one episode per held-out seed (for every slot)."""
+    callback = EvalCallback(
+        evaluation_env, n_eval_episodes=config.eval_episodes * evaluation_env.num_envs,
+        eval_freq=max(1, config.eval_freq // training_slots), log_path=str(config.out),
+        deterministic=True, verbose=0,
+    )
+    if config.resume and (config.out / "evaluations.npz").exists():
+        with np.load(config.out / "evaluations.npz") as log:
+            callback.evaluations_timesteps = log["timesteps"].tolist()
+            callback.evaluations_results = log["results"].tolist()
+            callback.evaluations_length = log["ep_lengths"].tolist()
+    return callback
+
+
+def train(config: TrainConfig) -> dict[str, Any]:
+    """Train (or, with `config.resume`, continue) a run; returns the record saved as run.json.
+
+    The final model is evaluated with `evaluate_policy_on` on the held-out seeds (the env's
+    true reward) and that summary is recorded under "final_eval".
+    """
+    torch.set_num_threads(config.torch_threads)
+    out = config.out
+    out.mkdir(parents=True, exist_ok=True)
+    subprocess = config.n_envs > 1 and not config.dummy
+    training_env = _shaped(
+        make_vec_env(config.scenario, config.n_envs, subprocess=subprocess), config
+    )
+    slots = training_env.num_envs // config.n_envs
+    evaluation_env = VecNormalize(
+        _shaped(
+            make_vec_env(config.scenario, 1, subprocess=False, held_out=config.eval_episodes),
+            config,
+        ),
+        training=False, norm_reward=False,
+    )
+    snapshot = latest_snapshot(out) if config.resume else None
+    previous = json.loads((out / RUN_FILE).read_text()) if snapshot else {}
+    algorithm = ALGORITHMS[config.algo]
+    params = hyperparameters(config.algo, config.steps)
+    if snapshot is None:
+        if config.resume:
+            print(f"--resume: no snapshot in {out / PERIODIC_DIR}; starting afresh")
+        venv = VecNormalize(training_env, gamma=params["gamma"])
+        model = algorithm(
+            "MlpPolicy", venv, seed=config.seed, device="cpu",
+            tensorboard_log=str(out / "tb"), verbose=0, **params,
+        )
+    else:
+        done_steps, zip_path = snapshot
+        normalize_path, buffer_path = snapshot_files(zip_path)
+        venv = VecNormalize.load(str(normalize_path), training_env)
+        model = algorithm.load(zip_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        if isinstance(model, OffPolicyAlgorithm) and buffer_path.exists():
+            model.load_replay_buffer(buffer_path)
+        model.set_random_seed(config.seed + done_steps)
+        print(f"resuming {zip_path.name} at {done_steps} timesteps")
+    record: dict[str, Any] = {
+        "algo": config.algo, "scenario": config.scenario, "steps": config.steps,
+        "seed": config.seed, "n_envs": config.n_envs, "slots_per_env": slots,
+        "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
+        "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
+        "termination_penalty": config.termination_penalty, "code": code_version(),
+        "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
+            "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
+    }
+    (out / RUN_FILE).write_text(json.dumps(record, indent=2))
+    callbacks: list[BaseCallback] = [
+        CheckpointCallback(
+            save_freq=max(1, config.checkpoint_freq // training_env.num_envs),
+            save_path=str(out / PERIODIC_DIR), name_prefix=SNAPSHOT_PREFIX,
+            save_replay_buffer=True, save_vecnormalize=True,
+        ),
+        _eval_callback(config, training_env.num_envs, evaluation_env),
+    ]
+    if config.progress_bar:
+        callbacks.append(ProgressBar())
+    start = time.perf_counter()
+    try:
+        model.learn(
+            total_timesteps=max(0, config.steps - model.num_timesteps),
+            callback=CallbackList(callbacks), tb_log_name=config.algo,
+            reset_num_timesteps=snapshot is None,
+        )
+    finally:
+        record["wall_time_s"] += time.perf_counter() - start
+        record["num_timesteps"] = model.num_timesteps
+        model.save(out / MODEL_FILE)
+        venv.save(str(out / NORMALIZE_FILE))
+        _save_snapshot(model, out)
+        (out / RUN_FILE).write_text(json.dumps(record, indent=2))
+        venv.close()
+        evaluation_env.close()
+    results = evaluate_policy_on(
+        config.scenario, RLPolicy(out, trusted=True), held_out_seeds(config.eval_episodes)
+    )
+    record["final_eval"] = summarize(results)
+    record["final_eval_episodes"] = [asdict(r) for r in results]
+    (out / RUN_FILE).write_text(json.dumps(record, indent=2))
+    return record
