@@ -3,7 +3,8 @@
 
     python3 quickstart.py demo [ARGS...]   install the package with the `viz` extra, run
                                            `cinema demo ARGS...`
-    python3 quickstart.py test [ARGS...]   install every extra, run `ruff check .`, then
+    python3 quickstart.py test [ARGS...]   install every extra, run `ruff check .`, `mypy`
+                                           (the packages, configured in pyproject.toml), then
                                            `pytest -n 2 ARGS...`
     python3 quickstart.py test-parrot [ARGS...]
                                            in `.venv-parrot`, install the `parrot` extra
@@ -67,7 +68,7 @@ COMMANDS: dict[str, Command] = {
     "test": Command(
         extras=ALL_EXTRAS,
         needs_torch=True,
-        steps=(("ruff", "check", "."), ("pytest", "-n", "2")),
+        steps=(("ruff", "check", "."), ("mypy",), ("pytest", "-n", "2")),
     ),
     "test-parrot": Command(
         extras=("dev", "parrot"),

@@ -13,7 +13,7 @@ solver built once takes new values without a rebuild: weights travel as `CostWei
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Literal
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -305,8 +305,8 @@ def stage_cost_terms(
     rotation = camera_rotation(x)
     position = x[PX : PZ + 1]
     q_m = ca.vertcat(_w(weights, "image_x"), _w(weights, "image_y"), _w(weights, "image_z"))
-    image = 0
-    distance = 0
+    image: Any = 0  # (then an SX or MX expression, as the arguments)
+    distance: Any = 0
     for k in range(subjects.shape[1]):
         subject = subjects[:, k]
         image += targets[3, k] * image_position_cost(
@@ -321,7 +321,7 @@ def stage_cost_terms(
         rail_point, rail_tangent, position, theta_dot,
         _w(weights, "lag_per_m2"), _w(weights, "contour_per_m2"), beta,
     )
-    visibility = 0
+    visibility: Any = 0
     for weight, residual in visibility_terms(
         rotation, position, others, weights, intrinsics, params
     ):

@@ -175,7 +175,9 @@ class CinemaParallelEnv(ParallelEnv):
     width of each onboard view in rendered frames.
     """
 
-    metadata = {"name": "cinema_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30}
+    metadata: dict[str, Any] = {
+        "name": "cinema_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30,
+    }
 
     def __init__(
         self,
@@ -382,6 +384,7 @@ class CinemaParallelEnv(ParallelEnv):
         # Fresh arrays every step (0.0 where a subject is not framed, the evaluator's numbers
         # elsewhere); their rows, and those of the states and velocities (fresh copies), are
         # the infos' arrays; the truth entry's lists are made here too.
+        assert self._team_constants is not None  # (set by _evaluate_team)
         metrics = np.where(self._team_constants, subject_metrics, 0.0)
         framing_errors, distance_errors, subject_distances = (
             metrics[:, 0], metrics[:, 1], metrics[:, 2]

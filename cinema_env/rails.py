@@ -13,6 +13,8 @@ already built solver.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -258,7 +260,7 @@ class VirtualRail:
 def _chord_spline(points: np.ndarray) -> CubicSpline:
     chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
     params = np.concatenate([[0.0], np.cumsum(chords)])
-    bc = "natural" if len(points) > 2 else "not-a-knot"
+    bc: Literal["natural", "not-a-knot"] = "natural" if len(points) > 2 else "not-a-knot"
     return CubicSpline(params, points, bc_type=bc)
 
 

@@ -10,14 +10,18 @@ from __future__ import annotations
 import ctypes
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cinema_env.symbolic import SHARED_LIBRARY_FLAGS, compiled_library, open_library
+
+if TYPE_CHECKING:
+    from _ctypes import CFuncPtr
 
 _SOURCE = Path(__file__).with_name("rails_native.c")
 
 
 @functools.cache
-def native_closest_theta() -> ctypes._CFuncPtr | None:
+def native_closest_theta() -> CFuncPtr | None:
     """The C function ``cinema_closest_theta`` (see `rails_native.c` for its arguments), or
     None where it does not build or load."""
     arguments = [

@@ -95,7 +95,7 @@ class EpisodeRecording:
             s.log(f"world/drones/{agent}/body", rr.Boxes3D(
                 half_sizes=[half], colors=[color], labels=[agent]), static=True)
             s.log(f"world/cameras/{agent}/image", rr.Pinhole(
-                image_from_camera=[[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]],
+                image_from_camera=[[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]],
                 resolution=[k.width_px, k.height_px], camera_xyz=rr.ViewCoordinates.RDF,
                 image_plane_distance=1.0,
             ), static=True)

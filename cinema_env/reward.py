@@ -64,7 +64,8 @@ def team_step_terms(
         columns[2].append(ca.vertcat(*in_frame) if in_frame else ca.SX(0, 1))
         columns[3].append(in_view)
         columns[4].append(ca.vertcat(lag, contour))
-    return tuple(ca.horzcat(*column) for column in columns)
+    stacked = [ca.horzcat(*column) for column in columns]
+    return stacked[0], stacked[1], stacked[2], stacked[3], stacked[4]
 
 
 def _in_image(pixel: ca.SX, depth: ca.SX, intrinsics: Intrinsics) -> ca.SX:

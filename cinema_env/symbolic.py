@@ -24,7 +24,7 @@ import subprocess
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, cast
 
 import casadi as ca
 import numpy as np
@@ -79,7 +79,18 @@ def _shape_of(value: Any) -> tuple[int, int]:
     raise ValueError(f"expected a scalar, vector or matrix, got an array of shape {array.shape}")
 
 
-def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
+class DualFunction(Protocol):
+    """What `dual` makes of a formula: called with symbols it runs as written (symbolic
+    results); called with numbers it evaluates the formula's compiled Function (floats and
+    arrays). `evaluator` gives that Function bound to buffers for a hot loop."""
+
+    symbolic_cache: dict[tuple[Any, ...], _NumericEvaluator]
+    evaluator: Callable[..., _NumericEvaluator]
+
+    def __call__(self, *args: Any) -> Any: ...
+
+
+def dual(fn: Callable[..., Any]) -> DualFunction:
     """Make a CasADi-written formula callable with numpy arrays as well as with symbols."""
     cache: dict[tuple[Any, ...], _NumericEvaluator] = {}
     # Constants are looked up by identity first (hashing a dataclass per call is slow); the
@@ -108,9 +119,10 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
         `evaluate()`, skipping the per-call look-up and conversions of the plain call."""
         return _NumericEvaluator(fn, args, compile_native=True)
 
-    wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
-    wrapper.evaluator = evaluator  # type: ignore[attr-defined]
-    return wrapper
+    typed = cast(DualFunction, wrapper)
+    typed.symbolic_cache = cache
+    typed.evaluator = evaluator
+    return typed
 
 
 def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
@@ -239,10 +251,12 @@ def array_buffer(
     inputs = tuple(np.zeros(function.nnz_in(i)) for i in range(function.n_in()))
     outputs = tuple(np.zeros(function.nnz_out(i)) for i in range(function.n_out()))
     buffer, trigger = function.buffer()
+    # (casadi's stub lists set_arg's and set_res's C++ size argument, which SWIG takes from the
+    # memoryview itself.)
     for k, array in enumerate(inputs):
-        buffer.set_arg(k, memoryview(array))
+        buffer.set_arg(k, array.data)  # type: ignore[call-arg]
     for k, array in enumerate(outputs):
-        buffer.set_res(k, memoryview(array))
+        buffer.set_res(k, array.data)  # type: ignore[call-arg]
     return inputs, outputs, buffer, trigger
 
 
@@ -287,7 +301,7 @@ class _NumericEvaluator:
                 f"{array.dtype} of shape {array.shape}"
             )
         flat = array.reshape(-1)
-        self._buffer.set_arg(index, memoryview(flat))
+        self._buffer.set_arg(index, flat.data)
         self.inputs = (*self.inputs[:index], flat, *self.inputs[index + 1 :])
 
     def __call__(self, args: tuple[Any, ...]) -> Any:

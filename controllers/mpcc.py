@@ -343,7 +343,7 @@ class MPCCPolicy:
             fault = "slack"
         accepted = fault is None
         fallback: Fallback
-        if accepted:
+        if fault is None:
             memory.plan, memory.lam_w, memory.lam_g = result.w, result.lam_w, result.lam_g
             memory.plan_age, memory.rail = 0, rail
             action = result.w[problem.input_index[0, :INPUT_DIM]]

@@ -284,7 +284,8 @@ class MPCCProblem:
                 _weight(weights, "occlusion_per_m2"),
             )
 
-        cost, residuals, linear, constraints, equality = 0, [], 0, [], []
+        cost, linear = ca.SX(0), ca.SX(0)
+        residuals, constraints, equality = [], [], []
         for k in range(n):
             action, theta_dot, slacks = v[k][:INPUT_DIM], v[k][THETA_DOT], v[k][N_CONTROLS:]
             args = stage_args(k, z[k], action, theta_dot)

@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import casadi as ca
 import numpy as np
@@ -96,7 +96,7 @@ class RTISolver:
         )
         prepare = native(prepare, optimization="-O1")
         n = problem.config.horizon
-        options = {
+        options: dict[str, Any] = {
             "N": n,
             "nx": [problem.state_index.shape[1]] * (n + 1),
             "nu": problem.nu_per_stage,

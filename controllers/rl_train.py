@@ -30,6 +30,7 @@ import json
 import shlex
 import subprocess as sp
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -175,14 +176,14 @@ def make_vec_env(
     n_drones = len(resolve_scenario(scenario).drones)
     first = HELD_OUT_SEED_BASE if held_out else 0
     if n_drones == 1:
-        factories = [
+        factories: list[Callable[[], gymnasium.Env]] = [
             functools.partial(_single_env, scenario, SeedStream(first + j, held_out))
             for j in range(n_envs)
         ]
         venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
     else:
-        factories = [functools.partial(cinema_env.parallel_env, scenario)] * n_envs
-        venv = ParallelVecEnv(factories, subprocess=subprocess, seed=first, stream_cycle=held_out)
+        team = [functools.partial(cinema_env.parallel_env, scenario)] * n_envs
+        venv = ParallelVecEnv(team, subprocess=subprocess, seed=first, stream_cycle=held_out)
     return VecMonitor(venv)
 
 
@@ -257,7 +258,7 @@ def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
     normalize_path, buffer_path = snapshot_files(zip_path)
     venv = model.get_vec_normalize_env()
     if venv is not None:
-        venv.save(normalize_path)
+        venv.save(str(normalize_path))
     if isinstance(model, OffPolicyAlgorithm):
         model.save_replay_buffer(buffer_path)
 

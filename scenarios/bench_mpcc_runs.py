@@ -81,7 +81,9 @@ def run_one(
         positions = np.array([info["true_state"][:3] for info in infos.values()])
         for i in range(len(positions)):
             for j in range(i + 1, len(positions)):
-                min_separation = min(min_separation, np.linalg.norm(positions[i] - positions[j]))
+                min_separation = min(
+                    min_separation, float(np.linalg.norm(positions[i] - positions[j]))
+                )
         collisions += any(info["collisions"] for info in infos.values())
         for info in infos.values():
             cost += info["costs"]["total"]

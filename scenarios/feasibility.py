@@ -111,7 +111,7 @@ class FeasibilityReport:
 
     def as_dict(self) -> dict[str, object]:
         """Plain JSON values; no clear pose (inf) becomes None."""
-        return _finite_or_none({
+        return _finite_dict({
             "scenario": self.scenario,
             "feasible": self.feasible,
             "tolerance_px": self.tolerance_px,
@@ -120,6 +120,10 @@ class FeasibilityReport:
                                 "theta_m": d.theta_m} for d in self.drones},
             "conflicts": [dataclasses.asdict(c) for c in self.conflicts],
         })
+
+
+def _finite_dict(values: dict[str, object]) -> dict[str, object]:
+    return {key: _finite_or_none(value) for key, value in values.items()}
 
 
 def _finite_or_none(value: object) -> object:
@@ -174,7 +178,7 @@ def _framing_scorer(n_subjects: int, intrinsics: Intrinsics) -> _Batched:
     subjects = ca.SX.sym("subjects", 3, n_subjects)
     targets = ca.SX.sym("targets", TARGET_SIZE, n_subjects)
     rotation = camera_rotation_from_angles(yaw, pitch)
-    weighted, weights, distance = 0, 0, 0
+    weighted, weights, distance = ca.SX(0), ca.SX(0), ca.SX(0)
     for k in range(n_subjects):
         pixel, depth = project(rotation, position, subjects[:, k], intrinsics)
         error = ca.if_else(depth > 0, ca.norm_2(pixel - targets[0:2, k]), BEHIND_PX)

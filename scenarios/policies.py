@@ -13,7 +13,7 @@ options read its names.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from cinema_env.scene import Scenario
@@ -26,13 +26,13 @@ POLICY_NAMES = (
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
 
-def _mpcc(visibility: bool = True, **options: object) -> Callable[[Scenario, int], Policy]:
+def _mpcc(visibility: bool = True, **options: Any) -> Callable[[Scenario, int], Policy]:
     def build(scenario: Scenario, seed: int) -> Policy:
         from cinema_env.costs import DEFAULT_WEIGHTS
         from controllers.mpcc import MPCCPolicy
 
         weights = DEFAULT_WEIGHTS if visibility else DEFAULT_WEIGHTS.without_visibility()
-        return MPCCPolicy(scenario, weights=weights, **options)  # type: ignore[arg-type]
+        return MPCCPolicy(scenario, weights=weights, **options)
 
     return build
 

@@ -68,7 +68,7 @@ def aggregate(records: list[dict[str, Any]]) -> Summary:
 
 def environment_info() -> dict[str, Any]:
     """Software versions and the machine, recorded with every result file."""
-    versions = {}
+    versions: dict[str, str | None] = {}
     for package in ("cinema-env", "numpy", "casadi", "pybullet", "gymnasium", "pettingzoo",
                     "stable-baselines3", "torch", "ray"):
         try:

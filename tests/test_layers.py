@@ -10,6 +10,8 @@ resolved against the module's package, and ``importlib.import_module("...")`` /
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -120,3 +122,43 @@ def test_relative_imports_resolve_against_the_package() -> None:
     assert imported_names("from .loader import load", "cinema_env.shotfile.schema") == [
         (1, "cinema_env.shotfile.loader")
     ]
+
+
+_WITHOUT_UPPER_LAYERS = """
+import importlib.abc
+import sys
+
+
+class Refuse(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {"controllers", "scenarios"}:
+            raise ImportError(f"layer test: {name} must not be imported")
+        return None
+
+
+sys.meta_path.insert(0, Refuse())
+import gymnasium
+
+import cinema_env
+from cinema_env.shotfile import names
+
+env = cinema_env.parallel_env("dolly")
+observations, _ = env.reset(seed=0)
+env.step({agent: env.action_space(agent).sample() * 0 for agent in env.agents})
+env.close()
+single = gymnasium.make(cinema_env.SINGLE_DRONE_ID)
+single.reset(seed=0)
+single.close()
+print(len(names()), sorted(observations))
+"""
+
+
+def test_the_env_runs_library_shots_with_the_upper_layers_unimportable() -> None:
+    """At run time too (not only in the source): a library shot by name, the default shot of
+    the Gymnasium env and one step, with any import of `controllers` or `scenarios` refused."""
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_UPPER_LAYERS], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr
+    count, agents = done.stdout.split(" ", 1)
+    assert int(count) == len(list((ROOT / "cinema_env" / "shotfile" / "library").glob("*.yaml")))
+    assert agents.strip() == "['drone_0']"

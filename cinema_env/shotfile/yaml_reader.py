@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import re
 import reprlib
+from collections.abc import Callable
 from typing import Any
 
 import yaml
 from yaml.composer import Composer, ComposerError
 from yaml.constructor import ConstructorError, SafeConstructor
-from yaml.events import MappingStartEvent, SequenceStartEvent
+from yaml.events import Event, MappingStartEvent, SequenceStartEvent
 from yaml.nodes import CollectionNode, MappingNode, Node, SequenceNode
 from yaml.parser import Parser
 from yaml.reader import Reader
@@ -84,24 +85,34 @@ class _CoreConstructor(SafeConstructor):
         return mapping
 
 
-_CoreConstructor.add_constructor(_TAG + "int", _CoreConstructor.construct_yaml_int)
-_CoreConstructor.add_constructor(_TAG + "map", _CoreConstructor.construct_yaml_map)
+# types-PyYAML bounds add_constructor's class to PyYAML's own loaders; any constructor works.
+_CoreConstructor.add_constructor(  # type: ignore[type-var]
+    _TAG + "int", _CoreConstructor.construct_yaml_int
+)
+_CoreConstructor.add_constructor(  # type: ignore[type-var]
+    _TAG + "map", _CoreConstructor.construct_yaml_map
+)
 
 
 class _DepthLimit(Composer):
     """PyYAML's composer with a nesting limit (its recursion would otherwise overflow)."""
 
     _depth = 0
+    check_event: Callable[..., bool]
+    peek_event: Callable[[], Event]
+    """(The parser's, from the loader class this composer is mixed into.)"""
 
-    def compose_node(self, parent: Node | None, index: Any) -> Node:
+    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
         if not self.check_event(SequenceStartEvent, MappingStartEvent):
             return super().compose_node(parent, index)
         self._depth += 1
         try:
             if self._depth > limits.MAX_DEPTH:
+                # (types-PyYAML gives libyaml's marks a type of their own, which PyYAML's
+                # errors take alike.)
                 raise ComposerError(
                     None, None, f"nested deeper than {limits.MAX_DEPTH} levels",
-                    self.peek_event().start_mark,
+                    self.peek_event().start_mark,  # type: ignore[arg-type]
                 )
             return super().compose_node(parent, index)
         finally:
@@ -121,19 +132,21 @@ class _PythonLoader(Reader, Scanner, Parser, _DepthLimit, _CoreConstructor, _Cor
 
 
 try:
-    from yaml.cyaml import CParser as _CParser
+    from yaml._yaml import CParser
 except ImportError:
-    _CParser = None
-"""libyaml's scanner and parser (C), where PyYAML was built with it; else PyYAML's Python
-ones."""
+    _LIBYAML = False
+else:
+    _LIBYAML = True
+"""Whether PyYAML was built with libyaml, whose scanner and parser (C) are then used; else
+PyYAML's Python ones."""
 
-if _CParser is not None:
+if _LIBYAML:
 
-    class _CLoader(_DepthLimit, _CParser, _CoreConstructor, _CoreResolver):  # type: ignore[misc]
+    class _CLoader(_DepthLimit, CParser, _CoreConstructor, _CoreResolver):
         """libyaml's scanner and parser (their events) under the bounded Python composer."""
 
         def __init__(self, text: str) -> None:
-            _CParser.__init__(self, text)
+            CParser.__init__(self, text)
             _DepthLimit.__init__(self)
             _CoreConstructor.__init__(self)
             _CoreResolver.__init__(self)
@@ -141,7 +154,7 @@ if _CParser is not None:
 
 def read_yaml(text: str) -> Any:
     """The data of the single YAML document `text` (see the module docstring)."""
-    loader = _PythonLoader(text) if _CParser is None else _CLoader(text)
+    loader = _CLoader(text) if _LIBYAML else _PythonLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:

@@ -214,10 +214,12 @@ class InnerLoops:
         for source, target in ((0, 1), (1, 0)):
             buffer, trigger = function.buffer()
             arguments = (self.measurements, self.commands, self._states[source])
+            # (casadi's stub lists set_arg's and set_res's C++ size argument, which SWIG takes
+            # from the memoryview itself.)
             for k, array in enumerate(arguments):
-                buffer.set_arg(k, memoryview(array))
+                buffer.set_arg(k, array.data)  # type: ignore[call-arg]
             for k, array in enumerate((self.wrenches, self._states[target])):
-                buffer.set_res(k, memoryview(array))
+                buffer.set_res(k, array.data)  # type: ignore[call-arg]
             buffers.append(buffer)
             triggers.append(trigger)
         self._buffers = tuple(buffers)

@@ -189,8 +189,8 @@ class World:
                 "tick_plugin": self.tick_plugin}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(  # type: ignore[misc]
-            state["scenario"], state["params"], state["gui"], state["tick_plugin"]
+        World.__init__(
+            self, state["scenario"], state["params"], state["gui"], state["tick_plugin"]
         )
 
     def close(self) -> None:
@@ -284,7 +284,8 @@ class World:
             pb.resetBaseVelocity(uid, velocity, _ZERO3, physicsClientId=cid)
             self._positions.append(position)
             _MEASUREMENT.pack_into(
-                loops.measurements, 8 * MEASUREMENT_SIZE * j, *orientation, *velocity, *_ZERO3
+                loops.measurements.data, 8 * MEASUREMENT_SIZE * j,
+                *orientation, *velocity, *_ZERO3,
             )
             loops.reset(j, x[ROLL], x[PITCH])
             self._gimbals.reset(j, x[GIMBAL_PITCH], x[GIMBAL_YAW])
@@ -352,8 +353,8 @@ class World:
             reset_velocity(uid, v, _ZERO3, cid)
         actor_path = path.tolist()
 
-        # Hot loop: pybullet functions with positional arguments (keyword parsing costs about
-        # 0.4 microseconds per call); the last argument is always the physicsClientId. The
+        # Hot loop: pybullet functions with positional arguments (no keyword parsing); the
+        # last argument is always the physicsClientId. The
         # read-out of every drone is packed at once into the inner loops' measurement buffer
         # for the next step.
         uids = self._drone_ids
@@ -361,7 +362,7 @@ class World:
         positions = self._positions
         advance = loops.advance
         wrenches = loops.wrenches
-        measurements = loops.measurements
+        measurements = loops.measurements.data
         pack = self._pack_measurements
         collector = self._collector
         get_pose = pb.getBasePositionAndOrientation
