@@ -1,7 +1,7 @@
 """Check that shots can be filmed: each drone's best framing with every other drone out of view.
 
 ``cinema check SCENARIO[,SCENARIO...] [--json] [--plot PATH]`` runs
-`scenarios.feasibility.check_feasibility` on each named library shot or YAML file and prints,
+`cinema_env.feasibility.check_feasibility` on each named library shot or YAML file and prints,
 per drone, the best achievable framing error (median and worst over the take, px) with every
 other drone outside its image, and every conflict: which drone blocks which drone's subjects,
 when, and how (in its image, or it stands in the blocker's image). Exit status: 0 when every
@@ -26,7 +26,7 @@ from scenarios.cli_options import (
 )
 
 if TYPE_CHECKING:
-    from scenarios.feasibility import FeasibilityReport
+    from cinema_env.feasibility import FeasibilityReport
 
 
 def _positive(text: str) -> float:
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         require(("matplotlib",), "--plot")
     from tqdm import tqdm
 
-    from scenarios.feasibility import check_feasibility
+    from cinema_env.feasibility import check_feasibility
     from scenarios.loader import ScenarioError, load
 
     try:

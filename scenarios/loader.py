@@ -30,6 +30,7 @@ from pydantic_core import ErrorDetails
 
 from cinema_env.actors import RANDOM_WALK_CLEARANCE_M
 from cinema_env.model import DEFAULT_PARAMS
+from cinema_env.procedural import GENERATED_PREFIX, generated_scenario, parse_generated_name
 from cinema_env.rails import RailError, VirtualRail
 from cinema_env.scene import (
     BetaChange,
@@ -88,6 +89,8 @@ def load(name_or_path: str | os.PathLike[str]) -> Scenario:
     A string without a directory separator or a ``.yaml``/``.yml`` suffix is a library name;
     anything else (including every `os.PathLike`) is a path.
     """
+    if isinstance(name_or_path, str) and name_or_path.startswith(GENERATED_PREFIX):
+        return _generated(name_or_path)
     if isinstance(name_or_path, str) and not _looks_like_path(name_or_path):
         entry = _library() / f"{name_or_path}.yaml"
         if not entry.is_file():
@@ -100,9 +103,24 @@ def load(name_or_path: str | os.PathLike[str]) -> Scenario:
     return loads(_decoded(_read_bounded(path), str(path)), source=str(path))
 
 
+def _generated(name: str) -> Scenario:
+    """The procedural shot ``generated:SEED[:DRONES]`` (`cinema_env.procedural`)."""
+    try:
+        parsed = parse_generated_name(name)
+        assert parsed is not None
+        return generated_scenario(*parsed)
+    except ValueError as error:
+        raise ScenarioError(name, [("", str(error))]) from None
+
+
 def loads(text: str, source: str = "<string>") -> Scenario:
     """The scenario described by YAML `text`; `source` names it in error messages."""
-    data = _parse_yaml(text, source)
+    return from_document(_parse_yaml(text, source), source)
+
+
+def from_document(data: object, source: str = "<document>") -> Scenario:
+    """The scenario described by already-parsed shot data (what a YAML file holds), validated
+    and cross-checked like a file; `source` names it in error messages."""
     try:
         parsed = ScenarioFile.model_validate(data)
     except ValidationError as error:

@@ -11,9 +11,9 @@ import pytest
 
 from cinema_env.camera import BEBOP2_INTRINSICS as K
 from cinema_env.camera import back_project, camera_rotation_from_angles, project
+from cinema_env.feasibility import aim, check_feasibility
 from cinema_env.model import DEFAULT_PARAMS
 from scenarios import cli, load
-from scenarios.feasibility import aim, check_feasibility
 from scenarios.suite import EpisodeSpec, run_episode
 
 STUDIES = Path(__file__).resolve().parents[1] / "scenarios" / "studies"
