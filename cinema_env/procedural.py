@@ -21,6 +21,7 @@ Units: m, s, m/s, px, degrees in the document as in the shot files; world ENU.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -94,6 +95,26 @@ def parse_generated_name(name: str) -> tuple[int, int | None] | None:
         raise ValueError(f"generated shot name {name!r}: DRONES must be in "
                          f"{DEFAULT_RANGES.drones[0]}..{DEFAULT_RANGES.drones[1]}, got {drones}")
     return int(parts[0]), drones
+
+
+def expand_names(names: str) -> tuple[str, ...]:
+    """Comma-separated shot names with ``generated:A-B[:DRONES]`` expanded to the seeds A..B
+    (inclusive); other names pass unchanged. ValueError names a malformed range."""
+    result: list[str] = []
+    for name in (n.strip() for n in names.split(",")):
+        if not name:
+            continue
+        head, _, rest = name.partition(GENERATED_PREFIX)
+        first, dash, tail = rest.partition("-")
+        if head or not dash:
+            result.append(name)
+            continue
+        last, _, drones = tail.partition(":")
+        if not (first.isdigit() and last.isdigit() and int(first) <= int(last)):
+            raise ValueError(f"seed range {name!r}: expected generated:A-B with integers A <= B")
+        suffix = f":{drones}" if drones else ""
+        result += [f"{GENERATED_PREFIX}{seed}{suffix}" for seed in range(int(first), int(last) + 1)]
+    return tuple(result)
 
 
 def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
@@ -313,11 +334,13 @@ def attempt_seed(seed: int, attempt: int) -> int:
     return int(np.random.SeedSequence([seed, attempt]).generate_state(1)[0])
 
 
+@functools.lru_cache(maxsize=256)
 def generated_scenario(seed: int, drones: int | None = None,
                        ranges: GeneratorRanges = DEFAULT_RANGES, *, attempts: int = 25,
                        tolerance_px: float = 10.0) -> Scenario:
     """The first of the seed's documents (`attempt_seed`) that loads and that the feasibility
-    check accepts at `tolerance_px`; ValueError when none of `attempts` does."""
+    check accepts at `tolerance_px`; ValueError when none of `attempts` does. Cached: a name
+    resolved again (the env, the policy, the layout check) costs no second search."""
     from cinema_env.feasibility import check_feasibility
     from scenarios.loader import from_document
 

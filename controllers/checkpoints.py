@@ -11,6 +11,7 @@ caller trusts it. Both checks run before any episode (`checked_checkpoint`).
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -94,3 +95,36 @@ def checked_checkpoint(path: str | Path, trusted: bool = False) -> tuple[Path, P
         if not required.is_file():
             raise CheckpointNotFoundError(f"checkpoint {resolved} is incomplete: no {required}")
     return files
+
+
+class LayoutMismatchError(ValueError):
+    """A checkpoint trained on another observation layout than the env's."""
+
+
+def check_layout(
+    run: dict[str, object], source: str, fields: tuple[tuple[str, tuple[int, ...]], ...],
+    observation_size: int,
+) -> None:
+    """Raise LayoutMismatchError, naming the first differing field, when the checkpoint's
+    observation layout (run.json's ``observation_layout``: [name, shape] pairs) is not the
+    env's `fields`; for a run.json without one, compare the network's input size
+    `observation_size` with the env's."""
+    size = sum(int(math.prod(shape)) for _, shape in fields)
+    recorded = run.get("observation_layout")
+    if not isinstance(recorded, list):
+        if observation_size != size:
+            raise LayoutMismatchError(
+                f"checkpoint {source}: its network takes {observation_size} observation values, "
+                f"the env gives {size} (fields {', '.join(n for n, _ in fields)})")
+        return
+    theirs = [(str(name), tuple(int(v) for v in shape)) for name, shape in recorded]
+    for index, (mine, other) in enumerate(zip(fields, theirs, strict=False)):
+        if tuple(mine) != other:
+            raise LayoutMismatchError(
+                f"checkpoint {source}: observation field {index} is {other[0]!r} of shape "
+                f"{other[1]}, the env's is {mine[0]!r} of shape {mine[1]}")
+    if len(theirs) != len(fields):
+        extra = theirs[len(fields):] or fields[len(theirs):]
+        raise LayoutMismatchError(
+            f"checkpoint {source}: {len(theirs)} observation fields, the env has {len(fields)} "
+            f"(first unmatched: {extra[0][0]!r})")

@@ -63,6 +63,7 @@ from tqdm import tqdm
 
 import cinema_env
 from cinema_env.env import CinemaParallelEnv, resolve_scenario
+from cinema_env.observation import ObservationLayout
 from cinema_env.scene import Scenario
 from controllers.base import Policy
 from controllers.checkpoints import (
@@ -73,6 +74,7 @@ from controllers.checkpoints import (
     RUN_FILE,
     SNAPSHOT_PATTERN,
     SNAPSHOT_PREFIX,
+    check_layout,
     checked_checkpoint,
     snapshot_files,
 )
@@ -249,6 +251,12 @@ def code_version() -> dict[str, Any]:
         return {"commit": None, "dirty": []}
 
 
+def _layout(scenario: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """The observation fields (name, shape) the env gives for `scenario`."""
+    spec = resolve_scenario(scenario)
+    return ObservationLayout(len(spec.actors), len(spec.drones)).fields
+
+
 def _mean(values: Sequence[float] | np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else math.nan
 
@@ -423,6 +431,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "seed": config.seed, "n_envs": config.n_envs, "slots_per_env": slots,
         "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
+        "observation_layout": [[name, list(shape)] for name, shape in _layout(config.scenario)],
         "termination_penalty": config.termination_penalty, "code": code_version(),
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
@@ -475,15 +484,21 @@ class RLPolicy:
     repository's ``checkpoints/``; a path outside it is refused unless ``trusted=True``, since
     SB3 files carry pickles). Observations are normalised with the saved
     statistics, which are never updated. deterministic: the mean action (else sampled; then
-    `reset(seed)` seeds torch's global generator).
+    `reset(seed)` seeds torch's global generator). layout: the env's observation layout; a
+    checkpoint trained on another raises `controllers.checkpoints.LayoutMismatchError` naming
+    the field.
     """
 
     def __init__(
-        self, checkpoint_path: str | Path, *, trusted: bool = False, deterministic: bool = True
+        self, checkpoint_path: str | Path, *, trusted: bool = False, deterministic: bool = True,
+        layout: ObservationLayout | None = None,
     ) -> None:
         model_path, normalize_path, run_path = checked_checkpoint(checkpoint_path, trusted)
         self.run = json.loads(run_path.read_text())
         self.model = ALGORITHMS[self.run["algo"]].load(model_path, device="cpu")
+        if layout is not None:
+            observation_size = int(np.prod(self.model.observation_space.shape))
+            check_layout(self.run, str(checkpoint_path), layout.fields, observation_size)
         with normalize_path.open("rb") as f:
             self.normalizer: VecNormalize = pickle.load(f)
         self.normalizer.training = False

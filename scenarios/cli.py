@@ -33,6 +33,7 @@ SUBCOMMANDS: dict[str, str] = {
     "bench-env": "scenarios.bench_env",
     "bench-mpcc": "scenarios.bench_mpcc",
     "train": "scenarios.train",
+    "imitate": "scenarios.imitate",
     "fly": "scenarios.fly",
     "check": "scenarios.check",
 }

@@ -70,9 +70,11 @@ _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
 def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = False) -> Policy:
     """The policy called `name` for `scenario`; raises ValueError naming the unknown policy."""
     if name.startswith("rl:"):
+        from cinema_env.observation import ObservationLayout
         from controllers.rl import RLPolicy
 
-        return RLPolicy(name[3:], trusted=trusted)
+        layout = ObservationLayout(len(scenario.actors), len(scenario.drones))
+        return RLPolicy(name[3:], trusted=trusted, layout=layout)
     builder = _BUILDERS.get(name)
     if builder is None:
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(POLICY_NAMES)} or rl:PATH")
