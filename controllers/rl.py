@@ -136,6 +136,23 @@ class TrainConfig:
     torch_threads: int = 1
     termination_penalty: float = 0.0
     """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
+    overrides: tuple[tuple[str, float], ...] = ()
+    """(name, value) pairs replacing `hyperparameters` entries (a hyperparameter search)."""
+
+    def __post_init__(self) -> None:
+        known = set(hyperparameters(self.algo, self.steps)) - {"policy_kwargs"}
+        for name, _ in self.overrides:
+            if name not in known:
+                raise ValueError(f"unknown {self.algo} hyperparameter {name!r}; known: "
+                                 f"{', '.join(sorted(known))}")
+
+    def parameters(self) -> dict[str, Any]:
+        """The SB3 constructor arguments of this run: `hyperparameters` with the overrides
+        (integer-valued ones as int)."""
+        params = hyperparameters(self.algo, self.steps)
+        for name, value in self.overrides:
+            params[name] = type(params[name])(value)
+        return params
 
     def command(self) -> str:
         """The ``cinema train`` command line that reproduces this run."""
@@ -149,6 +166,8 @@ class TrainConfig:
             parts.append("--dummy")
         if self.termination_penalty:
             parts += ["--termination-penalty", str(self.termination_penalty)]
+        for name, value in self.overrides:
+            parts += ["--set", f"{name}={value}"]
         return shlex.join(parts)
 
 
@@ -408,7 +427,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     snapshot = latest_snapshot(out) if config.resume else None
     previous = json.loads((out / RUN_FILE).read_text()) if snapshot else {}
     algorithm = ALGORITHMS[config.algo]
-    params = hyperparameters(config.algo, config.steps)
+    params = config.parameters()
     if snapshot is None:
         if config.resume:
             print(f"--resume: no snapshot in {out / PERIODIC_DIR}; starting afresh")

@@ -1,9 +1,12 @@
 """Train a PPO or SAC baseline (stable-baselines3) on a shot and save it to a run directory.
 
 ``cinema train {ppo,sac} [--scenario NAME] [--steps N] [--seed S] [--n-envs N] [--resume]
---out PATH``. A one-drone shot trains on `cinema_env/SingleDrone-v0`; a multi-drone shot trains
-one shared policy for every drone (timesteps count drone-steps). See `controllers.rl` for the
-run directory's contents and docs/rl.md for the committed runs.
+[--set NAME=V[,V...]] [--seeds S,S,...] [--executor {local,ray}] [--workers N] --out PATH``.
+A one-drone shot trains on `cinema_env/SingleDrone-v0`; a multi-drone shot trains one shared
+policy for every drone (timesteps count drone-steps). With ``--seeds`` or a ``--set`` of
+several values the command is a sweep (`controllers.sweep`): one run per seed and grid point
+under PATH, run locally or as Ray tasks, summarised in PATH/sweep.json. See `controllers.rl`
+for the run directory's contents and docs/rl.md for the committed runs.
 """
 
 from __future__ import annotations
@@ -33,6 +36,29 @@ def _penalty(text: str) -> float:
     return value
 
 
+def _setting(text: str) -> tuple[str, list[float]]:
+    """An argparse type: NAME=V[,V...] with finite numbers."""
+    name, equals, values = text.partition("=")
+    try:
+        numbers = [float(v) for v in values.split(",")]
+    except ValueError:
+        numbers = []
+    if not (equals and name and numbers and all(math.isfinite(v) for v in numbers)):
+        raise argparse.ArgumentTypeError(f"expected NAME=V[,V...] with numbers, got {text!r}")
+    return name, numbers
+
+
+def _seeds(text: str) -> list[int]:
+    """An argparse type: comma-separated integers >= 0."""
+    try:
+        seeds = [int(v) for v in text.split(",")]
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected distinct integers >= 0, got {text!r}")
+    return seeds
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema train``."""
     positive = int_at_least(1)
@@ -52,6 +78,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="timesteps per periodic snapshot")
     parser.add_argument("--termination-penalty", type=_penalty, default=0.0,
                         help="shaping, off by default: training reward -P on a crash step")
+    parser.add_argument("--set", type=_setting, action="append", default=[], dest="settings",
+                        metavar="NAME=V[,V...]",
+                        help="hyperparameter override; several values make a grid search")
+    parser.add_argument("--seeds", type=_seeds, default=None,
+                        help="a sweep over these seeds (replaces --seed)")
+    parser.add_argument("--executor", choices=["local", "ray"], default="local",
+                        help="where a sweep's runs go: this machine's processes or Ray tasks")
+    parser.add_argument("--workers", type=positive, default=1, help="a sweep's runs at once")
     add_progress(parser)
     parser.add_argument("--out", type=Path, required=True, help="run directory")
 
@@ -66,12 +100,34 @@ def run(args: argparse.Namespace) -> int:
     except (ScenarioError, FileNotFoundError) as error:
         raise CommandError(str(error)) from None
     from controllers.rl import TrainConfig, train
-    config = TrainConfig(
-        algo=args.algo, out=args.out, scenario=args.scenario, steps=args.steps, seed=args.seed,
-        n_envs=args.n_envs, dummy=args.dummy, resume=args.resume, eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
-        progress_bar=progress_enabled(args), termination_penalty=args.termination_penalty,
-    )
+
+    grid = dict(args.settings)
+    if len(grid) != len(args.settings):
+        raise CommandError("--set names a hyperparameter twice")
+    single = {name: values[0] for name, values in grid.items() if len(values) == 1}
+    try:
+        config = TrainConfig(
+            algo=args.algo, out=args.out, scenario=args.scenario, steps=args.steps,
+            seed=args.seed, n_envs=args.n_envs, dummy=args.dummy, resume=args.resume,
+            eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+            checkpoint_freq=args.checkpoint_freq, progress_bar=progress_enabled(args),
+            termination_penalty=args.termination_penalty,
+            overrides=tuple(sorted(single.items())),
+        )
+        TrainConfig(algo=args.algo, out=args.out, overrides=tuple(
+            (name, values[0]) for name, values in grid.items()))
+    except ValueError as error:
+        raise CommandError(f"--set: {error}") from None
+    if args.seeds is not None or len(single) < len(grid) or args.executor == "ray":
+        if args.resume:
+            raise CommandError("--resume continues one run; it cannot be combined with a sweep")
+        from controllers.sweep import sweep
+
+        if args.executor == "ray":
+            require(("ray",), "cinema train --executor ray")
+        summary = sweep(config, args.seeds or [args.seed], grid, args.executor, args.workers)
+        print(json.dumps(summary, indent=2))
+        return 0
     record = train(config)
     summary = record["final_eval"]
     print(json.dumps({"command": record["command"], "wall_time_s": round(record["wall_time_s"], 1),
