@@ -386,11 +386,35 @@ def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
         model.save_replay_buffer(buffer_path)
 
 
+class TimedEvalCallback(EvalCallback):
+    """SB3's EvalCallback that also logs, at each evaluation, the wall time since training
+    started and the evaluation's own duration (s), for curves against wall time and for the
+    training throughput without evaluation time."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.wall_times_s: list[float] = []
+        self.eval_durations_s: list[float] = []
+        self._start = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        before, started = len(self.evaluations_timesteps), time.perf_counter()
+        keep_going = super()._on_step()
+        if len(self.evaluations_timesteps) > before:
+            self.eval_durations_s.append(time.perf_counter() - started)
+            self.wall_times_s.append(time.perf_counter() - self._start)
+        return keep_going
+
+
 def _eval_callback(
     config: TrainConfig, training_slots: int, evaluation_env: VecEnv
-) -> EvalCallback:
+) -> TimedEvalCallback:
     """Every `config.eval_freq` timesteps, one episode per held-out seed (for every slot)."""
-    callback = EvalCallback(
+    callback = TimedEvalCallback(
         evaluation_env, n_eval_episodes=config.eval_episodes * evaluation_env.num_envs,
         eval_freq=max(1, config.eval_freq // training_slots), log_path=str(config.out),
         deterministic=True, verbose=0,
@@ -462,8 +486,9 @@ def train(config: TrainConfig) -> dict[str, Any]:
             save_path=str(out / PERIODIC_DIR), name_prefix=SNAPSHOT_PREFIX,
             save_replay_buffer=True, save_vecnormalize=True,
         ),
-        _eval_callback(config, training_env.num_envs, evaluation_env),
     ]
+    evaluations = _eval_callback(config, training_env.num_envs, evaluation_env)
+    callbacks.append(evaluations)
     if config.progress_bar:
         callbacks.append(ProgressBar())
     start = time.perf_counter()
@@ -474,8 +499,17 @@ def train(config: TrainConfig) -> dict[str, Any]:
             reset_num_timesteps=snapshot is None,
         )
     finally:
-        record["wall_time_s"] += time.perf_counter() - start
+        learn_s = time.perf_counter() - start
+        record["wall_time_s"] += learn_s
         record["num_timesteps"] = model.num_timesteps
+        done = model.num_timesteps - (snapshot[0] if snapshot else 0)
+        evaluating_s = sum(evaluations.eval_durations_s)
+        record["throughput"] = {
+            "timesteps": done, "learn_wall_time_s": learn_s, "evaluation_wall_time_s": evaluating_s,
+            "steps_per_s": done / max(learn_s - evaluating_s, 1e-9),
+        }
+        record["curve_wall_time_s"] = previous.get("curve_wall_time_s", []) + [
+            previous.get("wall_time_s", 0.0) + t for t in evaluations.wall_times_s]
         model.save(out / MODEL_FILE)
         venv.save(str(out / NORMALIZE_FILE))
         _save_snapshot(model, out)

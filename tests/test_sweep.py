@@ -66,7 +66,7 @@ def test_a_ray_sweep_gives_the_same_runs_as_a_local_one(tmp_path: Path) -> None:
     for executor in ("local", "ray"):
         base = TrainConfig(
             algo="ppo", out=tmp_path / executor, scenario=str(shot), steps=128, n_envs=1,
-            dummy=True, eval_freq=10**6, eval_episodes=1, checkpoint_freq=10**6,
+            dummy=True, eval_freq=64, eval_episodes=1, checkpoint_freq=10**6,
             progress_bar=False, overrides=(("batch_size", 32),),
         )
         summaries[executor] = sweep(base, [0, 1], {"n_steps": [64]}, executor, workers=2)
@@ -85,3 +85,17 @@ def test_a_ray_sweep_gives_the_same_runs_as_a_local_one(tmp_path: Path) -> None:
     run = json.loads((tmp_path / "ray" / "n_steps=64" / "seed_1" / "run.json").read_text())
     assert run["hyperparameters"]["n_steps"] == 64 and run["seed"] == 1
     assert "--set batch_size=32" in run["command"] and "--set n_steps=64" in run["command"]
+
+    assert run["throughput"]["timesteps"] == 128 and run["throughput"]["steps_per_s"] > 0
+    assert len(run["curve_wall_time_s"]) == 2  # evaluations at 64 and 128 steps
+    from controllers.rl_report import main as report
+    from controllers.rl_report import seed_curves
+
+    steps, walls, returns = seed_curves(
+        [tmp_path / "ray" / "n_steps=64" / f"seed_{s}" for s in (0, 1)])
+    assert steps.tolist() == [64, 128] and returns.shape == (2, 2)
+    assert np.all(np.diff(walls, axis=1) > 0)
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "curves.png"
+    assert report(["sweep", str(tmp_path / "ray"), "--png", str(png)]) == 0
+    assert png.stat().st_size > 10_000
