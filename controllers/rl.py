@@ -64,7 +64,9 @@ from tqdm import tqdm
 import cinema_env
 from cinema_env.env import CinemaParallelEnv, resolve_scenario
 from cinema_env.observation import ObservationLayout
+from cinema_env.procedural import expand_names
 from cinema_env.scene import Scenario
+from cinema_env.shot_mixture import ShotMixture
 from controllers.base import Policy
 from controllers.checkpoints import (
     CHECKPOINTS_DIR,
@@ -136,6 +138,8 @@ class TrainConfig:
     torch_threads: int = 1
     termination_penalty: float = 0.0
     """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
+    eval_scenario: str | None = None
+    """The held-out evaluation's shot(s) (default: `scenario`), e.g. held-out generator seeds."""
     overrides: tuple[tuple[str, float], ...] = ()
     """(name, value) pairs replacing `hyperparameters` entries (a hyperparameter search)."""
 
@@ -145,6 +149,11 @@ class TrainConfig:
             if name not in known:
                 raise ValueError(f"unknown {self.algo} hyperparameter {name!r}; known: "
                                  f"{', '.join(sorted(known))}")
+
+    @property
+    def evaluated(self) -> str:
+        """The shot(s) the held-out evaluations fly."""
+        return self.eval_scenario or self.scenario
 
     def parameters(self) -> dict[str, Any]:
         """The SB3 constructor arguments of this run: `hyperparameters` with the overrides
@@ -166,6 +175,8 @@ class TrainConfig:
             parts.append("--dummy")
         if self.termination_penalty:
             parts += ["--termination-penalty", str(self.termination_penalty)]
+        if self.eval_scenario:
+            parts += ["--eval-scenario", self.eval_scenario]
         for name, value in self.overrides:
             parts += ["--set", f"{name}={value}"]
         return shlex.join(parts)
@@ -240,6 +251,16 @@ def evaluate_policy_on(
     return results
 
 
+def evaluate_on_shots(scenario: str, policy: Policy, episodes: int) -> list[EpisodeResult]:
+    """`evaluate_policy_on` on the first `episodes` held-out seeds of `scenario`, or, where it
+    names several shots (`cinema_env.procedural.expand_names`), the first held-out seed of
+    each of them (`episodes` caps none: one episode per shot)."""
+    shots = expand_names(scenario)
+    if len(shots) == 1:
+        return evaluate_policy_on(shots[0], policy, held_out_seeds(episodes))
+    return [r for shot in shots for r in evaluate_policy_on(shot, policy, held_out_seeds(1))]
+
+
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
     """Mean and std (over episodes) of the team return, and the mean metrics."""
     returns = np.array([r.team_return for r in results])
@@ -271,8 +292,8 @@ def code_version() -> dict[str, Any]:
 
 
 def _layout(scenario: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
-    """The observation fields (name, shape) the env gives for `scenario`."""
-    spec = resolve_scenario(scenario)
+    """The observation fields (name, shape) the env gives for `scenario` (its first shot)."""
+    spec = resolve_scenario(expand_names(scenario)[0])
     return ObservationLayout(len(spec.actors), len(spec.drones)).fields
 
 
@@ -283,8 +304,10 @@ def _mean(values: Sequence[float] | np.ndarray) -> float:
 # -- environments ------------------------------------------------------------------------------
 
 
-def _single_env(scenario: str, stream: SeedStream) -> gymnasium.Env:
-    return SeededEpisodes(gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=scenario), stream)
+def _single_env(shots: tuple[str, ...], stream: SeedStream) -> gymnasium.Env:
+    if len(shots) > 1:
+        return SeededEpisodes(ShotMixture(shots), stream)
+    return SeededEpisodes(gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=shots[0]), stream)
 
 
 def make_vec_env(
@@ -292,15 +315,21 @@ def make_vec_env(
 ) -> VecEnv:
     """The (VecMonitor-wrapped) VecEnv of `n_envs` copies of `scenario`.
 
-    One drone: copies of `cinema_env/SingleDrone-v0` in a Dummy/SubprocVecEnv; several drones:
-    a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes cycle over the n
-    held-out seeds (evaluation); 0: training seed streams (restarted by ``VecEnv.seed``).
+    One drone: copies of `cinema_env/SingleDrone-v0` in a Dummy/SubprocVecEnv, or of a
+    `cinema_env.shot_mixture.ShotMixture` where `scenario` names several one-drone shots
+    (comma-separated, ``generated:A-B:1`` ranges: `cinema_env.procedural.expand_names`);
+    several drones: a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes
+    cycle over the n held-out seeds (evaluation); 0: training seed streams (restarted by
+    ``VecEnv.seed``).
     """
-    n_drones = len(resolve_scenario(scenario).drones)
+    shots = expand_names(scenario)
+    n_drones = len(resolve_scenario(shots[0]).drones)
     first = HELD_OUT_SEED_BASE if held_out else 0
+    if n_drones > 1 and len(shots) > 1:
+        raise ValueError(f"scenario {scenario!r}: a team trains on one shot, not a mixture")
     if n_drones == 1:
         factories = [
-            functools.partial(_single_env, scenario, SeedStream(first + j, held_out))
+            functools.partial(_single_env, shots, SeedStream(first + j, held_out))
             for j in range(n_envs)
         ]
         venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
@@ -443,7 +472,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     slots = training_env.num_envs // config.n_envs
     evaluation_env = VecNormalize(
         _shaped(
-            make_vec_env(config.scenario, 1, subprocess=False, held_out=config.eval_episodes),
+            make_vec_env(config.evaluated, 1, subprocess=False, held_out=config.eval_episodes),
             config,
         ),
         training=False, norm_reward=False,
@@ -516,8 +545,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
         (out / RUN_FILE).write_text(json.dumps(record, indent=2))
         venv.close()
         evaluation_env.close()
-    results = evaluate_policy_on(
-        config.scenario, RLPolicy(out, trusted=True), held_out_seeds(config.eval_episodes)
+    results = evaluate_on_shots(
+        config.evaluated, RLPolicy(out, trusted=True), config.eval_episodes
     )
     record["final_eval"] = summarize(results)
     record["final_eval_episodes"] = [asdict(r) for r in results]

@@ -63,7 +63,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema train``."""
     positive = int_at_least(1)
     parser.add_argument("algo", choices=["ppo", "sac"], help="the learning algorithm")
-    parser.add_argument("--scenario", default="dolly", help="library shot name or YAML path")
+    parser.add_argument("--scenario", default="dolly",
+                        help="library shot name or YAML path; several one-drone shots, "
+                             "comma-separated (generated:A-B:1 ranges), train as a mixture")
+    parser.add_argument("--eval-scenario", default=None,
+                        help="held-out evaluation shot(s) (default: --scenario)")
     parser.add_argument("--steps", type=positive, default=100_000, help="total timesteps")
     parser.add_argument("--seed", type=int, default=0, help="seed of networks and episodes")
     parser.add_argument("--n-envs", type=positive, default=2, help="env copies (subprocesses)")
@@ -93,11 +97,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Train, print the final held-out evaluation; 0 on success."""
     require(("torch", "stable_baselines3", "tensorboard"), "cinema train")
+    from cinema_env.procedural import expand_names
     from scenarios.loader import ScenarioError, load
 
     try:
-        load(args.scenario)
-    except (ScenarioError, FileNotFoundError) as error:
+        for name in dict.fromkeys(expand_names(args.scenario)
+                                  + expand_names(args.eval_scenario or "")):
+            load(name)
+    except (ScenarioError, FileNotFoundError, ValueError) as error:
         raise CommandError(str(error)) from None
     from controllers.rl import TrainConfig, train
 
@@ -111,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed, n_envs=args.n_envs, dummy=args.dummy, resume=args.resume,
             eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
             checkpoint_freq=args.checkpoint_freq, progress_bar=progress_enabled(args),
-            termination_penalty=args.termination_penalty,
+            termination_penalty=args.termination_penalty, eval_scenario=args.eval_scenario,
             overrides=tuple(sorted(single.items())),
         )
         TrainConfig(algo=args.algo, out=args.out, overrides=tuple(

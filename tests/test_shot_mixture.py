@@ -1,0 +1,70 @@
+"""ShotMixture: one drone, a different shot per episode, chosen by the seed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from cinema_env.procedural import expand_names
+from cinema_env.shot_mixture import ShotMixture
+
+SHOTS = expand_names("generated:0-2:1")
+
+
+def test_expand_names() -> None:
+    assert SHOTS == ("generated:0:1", "generated:1:1", "generated:2:1")
+    assert expand_names("dolly, generated:4-5") == ("dolly", "generated:4", "generated:5")
+    with pytest.raises(ValueError, match="generated:5-4"):
+        expand_names("generated:5-4")
+
+
+def test_the_mixture_passes_gymnasiums_checker() -> None:
+    env = ShotMixture(SHOTS)
+    try:
+        check_env(env, skip_render_check=True)
+    finally:
+        env.close()
+
+
+def test_a_seed_always_flies_the_same_shot_and_episode() -> None:
+    env = ShotMixture(SHOTS, cache_size=1)
+    try:
+        flown = {}
+        for seed in (0, 1, 2, 3, 0):
+            observation, info = env.reset(seed=seed)
+            assert info["scenario"] == SHOTS[env.shot_of(seed)]
+            step = env.step(np.zeros(env.action_space.shape, dtype=np.float32))[0]
+            flown.setdefault(seed, (info["scenario"], observation, step))
+            name, first, second = flown[seed]
+            assert info["scenario"] == name
+            assert np.array_equal(observation, first) and np.array_equal(step, second)
+        assert {flown[s][0] for s in (0, 1, 2)} == set(SHOTS)
+        assert len(env._envs) == 1  # the least recently used envs were closed
+    finally:
+        env.close()
+
+
+def test_shots_of_another_layout_are_refused_by_name() -> None:
+    env = ShotMixture(["dolly", "house"])
+    try:
+        with pytest.raises(ValueError, match="'house'.*one layout"):
+            for seed in range(4):
+                env.reset(seed=seed)
+    finally:
+        env.close()
+
+
+def test_rl_trains_on_a_mixture_and_evaluates_on_held_out_shots(tmp_path) -> None:  # noqa: ANN001
+    pytest.importorskip("stable_baselines3")
+    from controllers.rl import TrainConfig, train
+
+    record = train(TrainConfig(
+        algo="ppo", out=tmp_path / "run", scenario="generated:0-1:1",
+        eval_scenario="generated:7-8:1", steps=64, n_envs=1, dummy=True, eval_freq=10**6,
+        eval_episodes=1, checkpoint_freq=10**6, progress_bar=False,
+        overrides=(("batch_size", 32), ("n_steps", 64)),
+    ))
+    assert record["final_eval"]["episodes"] == 2  # one held-out seed on each held-out shot
+    assert record["observation_layout"][4] == ["subjects", [1, 6]]
+    assert "--eval-scenario generated:7-8:1" in record["command"]
