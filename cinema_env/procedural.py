@@ -342,7 +342,7 @@ def generated_scenario(seed: int, drones: int | None = None,
     check accepts at `tolerance_px`; ValueError when none of `attempts` does. Cached: a name
     resolved again (the env, the policy, the layout check) costs no second search."""
     from cinema_env.feasibility import check_feasibility
-    from scenarios.loader import from_document
+    from cinema_env.shotfile.loader import from_document
 
     if seed < 0:
         raise ValueError(f"generated shot seed must be >= 0, got {seed}")

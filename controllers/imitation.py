@@ -157,7 +157,8 @@ class _Learner:
     """The SB3 model whose policy network is fitted, with fixed observation statistics."""
 
     def __init__(self, config: ImitationConfig) -> None:
-        from controllers.rl import ALGORITHMS, hyperparameters, make_vec_env
+        from controllers.rl import ALGORITHMS
+        from controllers.rl_train import hyperparameters, make_vec_env
 
         self.venv = VecNormalize(make_vec_env(config.scenarios[0], 1, subprocess=False),
                                  training=False, norm_reward=False)
@@ -236,7 +237,7 @@ class _Shot:
 
 def imitate(config: ImitationConfig) -> dict[str, Any]:
     """Run behaviour cloning and `config.rounds` DAgger rounds; returns the run.json record."""
-    from controllers.rl import code_version
+    from controllers.rl_train import code_version
 
     torch.set_num_threads(config.torch_threads)
     common_layout(config.scenarios)

@@ -7,7 +7,8 @@ sweep's grid points (`controllers.sweep`): the mean over training seeds of each 
 held-out return with its 95 % interval (Student t over seeds), against timesteps and against
 wall time. ``python -m controllers.rl_report table --scenario dolly --seeds N
 RUN_DIR...`` evaluates every run, the heuristic and the hover baselines with
-`controllers.rl.evaluate_policy_on` on the first N held-out seeds and prints a Markdown table.
+`controllers.evaluation.evaluate_policy_on` on the first N held-out seeds and prints a Markdown
+table.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ import numpy as np
 
 from cinema_env.env import resolve_scenario
 from controllers.base import HoverPolicy, Policy
+from controllers.evaluation import evaluate_policy_on, summarize
 from controllers.heuristic import HeuristicPolicy
-from controllers.rl import RLPolicy, evaluate_policy_on, summarize
+from controllers.rl import RLPolicy
 from controllers.vec_adapter import held_out_seeds
 
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from controllers.executors import Executor, run_all
-from controllers.rl import TrainConfig, train
+from controllers.rl_train import TrainConfig, train
 
 SUMMARY_FILE = "sweep.json"
 

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from cinema_env.feasibility import check_feasibility
-    from scenarios.loader import ScenarioError, load
+    from cinema_env.shotfile import ScenarioError, load
 
     try:
         scenarios = [load(name) for name in args.scenarios]

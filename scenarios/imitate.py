@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     """Imitate, print the rounds' record; 0 on success."""
     require(("torch", "stable_baselines3"), "cinema imitate")
     from cinema_env.procedural import expand_names
-    from scenarios.loader import ScenarioError, load
+    from cinema_env.shotfile import ScenarioError, load
 
     try:
         names = expand_names(args.scenarios)

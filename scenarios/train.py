@@ -5,7 +5,7 @@
 A one-drone shot trains on `cinema_env/SingleDrone-v0`; a multi-drone shot trains one shared
 policy for every drone (timesteps count drone-steps). With ``--seeds`` or a ``--set`` of
 several values the command is a sweep (`controllers.sweep`): one run per seed and grid point
-under PATH, run locally or as Ray tasks, summarised in PATH/sweep.json. See `controllers.rl`
+under PATH, run locally or as Ray tasks, summarised in PATH/sweep.json. See `controllers.rl_train`
 for the run directory's contents and docs/rl.md for the committed runs.
 """
 
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     """Train, print the final held-out evaluation; 0 on success."""
     require(("torch", "stable_baselines3", "tensorboard"), "cinema train")
     from cinema_env.procedural import expand_names
-    from scenarios.loader import ScenarioError, load
+    from cinema_env.shotfile import ScenarioError, load
 
     try:
         for name in dict.fromkeys(expand_names(args.scenario)
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
             load(name)
     except (ScenarioError, FileNotFoundError, ValueError) as error:
         raise CommandError(str(error)) from None
-    from controllers.rl import TrainConfig, train
+    from controllers.rl_train import TrainConfig, train
 
     grid = dict(args.settings)
     if len(grid) != len(args.settings):

@@ -11,6 +11,7 @@ pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 from cinema_env.env import CinemaParallelEnv  # noqa: E402
+from cinema_env.shotfile import load  # noqa: E402
 from controllers.imitation import (  # noqa: E402
     Dataset,
     ImitationConfig,
@@ -20,9 +21,8 @@ from controllers.imitation import (  # noqa: E402
 )
 from controllers.mpcc import MPCCPolicy  # noqa: E402
 from controllers.rl import RLPolicy  # noqa: E402
-from scenarios.loader import load  # noqa: E402
 
-LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "library"
+LIBRARY = Path(__file__).resolve().parents[1] / "cinema_env" / "shotfile" / "library"
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from cinema_env.procedural import (
 )
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import Box, Cylinder, primitive_obstacles
-from scenarios.loader import ScenarioError, from_document, load
+from cinema_env.shotfile.loader import ScenarioError, from_document, load
 
 
 def test_a_seed_gives_the_same_shot_and_seeds_differ() -> None:

@@ -57,7 +57,7 @@ def test_shots_of_another_layout_are_refused_by_name() -> None:
 
 def test_rl_trains_on_a_mixture_and_evaluates_on_held_out_shots(tmp_path) -> None:  # noqa: ANN001
     pytest.importorskip("stable_baselines3")
-    from controllers.rl import TrainConfig, train
+    from controllers.rl_train import TrainConfig, train
 
     record = train(TrainConfig(
         algo="ppo", out=tmp_path / "run", scenario="generated:0-1:1",

@@ -12,7 +12,7 @@ pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 from controllers.executors import run_all  # noqa: E402
-from controllers.rl import TrainConfig  # noqa: E402
+from controllers.rl_train import TrainConfig  # noqa: E402
 from controllers.sweep import (  # noqa: E402
     SUMMARY_FILE,
     grid_points,
@@ -22,7 +22,7 @@ from controllers.sweep import (  # noqa: E402
     t_interval_95,
 )
 
-LIBRARY = Path(__file__).resolve().parents[1] / "scenarios" / "library"
+LIBRARY = Path(__file__).resolve().parents[1] / "cinema_env" / "shotfile" / "library"
 
 
 def _square(x: int) -> int:
