@@ -75,6 +75,7 @@ from controllers.evaluation import evaluate_on_shots, summarize
 from controllers.rl import ALGORITHMS, Algorithm, RLPolicy
 from controllers.vec_adapter import (
     HELD_OUT_SEED_BASE,
+    LeanInfos,
     ParallelVecEnv,
     SeededEpisodes,
     SeedStream,
@@ -190,14 +191,16 @@ def code_version() -> dict[str, Any]:
 # -- environments ------------------------------------------------------------------------------
 
 
-def _single_env(shots: tuple[str, ...], stream: SeedStream) -> gymnasium.Env:
+def _single_env(shots: tuple[str, ...], stream: SeedStream, lean: bool) -> gymnasium.Env:
     if len(shots) > 1:
-        return SeededEpisodes(ShotMixture(shots), stream)
-    return SeededEpisodes(gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=shots[0]), stream)
+        env: gymnasium.Env = ShotMixture(shots)
+    else:
+        env = gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=shots[0])
+    return SeededEpisodes(LeanInfos(env) if lean else env, stream)
 
 
 def make_vec_env(
-    scenario: str, n_envs: int, *, subprocess: bool, held_out: int = 0
+    scenario: str, n_envs: int, *, subprocess: bool, held_out: int = 0, lean_infos: bool = True
 ) -> VecEnv:
     """The (VecMonitor-wrapped) VecEnv of `n_envs` copies of `scenario`.
 
@@ -206,7 +209,8 @@ def make_vec_env(
     (comma-separated, ``generated:A-B:1`` ranges: `cinema_env.procedural.expand_names`);
     several drones: a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes
     cycle over the n held-out seeds (evaluation); 0: training seed streams (restarted by
-    ``VecEnv.seed``).
+    ``VecEnv.seed``). lean_infos: one-drone infos trimmed to
+    `controllers.vec_adapter.TRAINING_INFO_KEYS` (a team's always are).
     """
     shots = expand_names(scenario)
     n_drones = len(resolve_scenario(shots[0]).drones)
@@ -215,7 +219,7 @@ def make_vec_env(
         raise ValueError(f"scenario {scenario!r}: a team trains on one shot, not a mixture")
     if n_drones == 1:
         factories = [
-            functools.partial(_single_env, shots, SeedStream(first + j, held_out))
+            functools.partial(_single_env, shots, SeedStream(first + j, held_out), lean_infos)
             for j in range(n_envs)
         ]
         venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)

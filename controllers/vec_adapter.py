@@ -20,7 +20,7 @@ from __future__ import annotations
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium
 import numpy as np
@@ -89,6 +89,32 @@ class SeededEpisodes(gymnasium.Wrapper):
         return self.env.reset(seed=self.stream.next(), options=options)
 
 
+TRAINING_INFO_KEYS = ("TimeLimit.truncated", "progress_m", "collisions", "left_volume")
+"""The info entries a learner's VecEnv passes on: the truncation flag SB3 needs (the VecEnv
+adds ``terminal_observation``, VecMonitor ``episode``), progress and why an episode ended; the
+env's metrics, costs and ground truth, which SB3's DummyVecEnv would deep-copy every step,
+stay out of training."""
+
+
+def lean_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The `TRAINING_INFO_KEYS` entries of an env info dict."""
+    return {key: info[key] for key in TRAINING_INFO_KEYS if key in info}
+
+
+class LeanInfos(gymnasium.Wrapper):
+    """A Gymnasium env whose infos keep only `TRAINING_INFO_KEYS` (for training VecEnvs)."""
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(seed=seed, options=options)
+        return observation, lean_info(info)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, lean_info(info)
+
+
 def _is_wrapped(env: Any, wrapper_class: type) -> bool:
     """Whether `env` or an env it wraps (through ``.env``) is a `wrapper_class`."""
     while env is not None:
@@ -110,7 +136,7 @@ class _Shard:
         if seed is not None:
             self.stream.restart(seed)
         observations, infos = self.env.reset(seed=self.stream.next())
-        return self._stack(observations), [dict(infos.get(a, {})) for a in self.agents]
+        return self._stack(observations), [lean_info(infos.get(a, {})) for a in self.agents]
 
     def step(
         self, actions: np.ndarray
@@ -127,7 +153,7 @@ class _Shard:
         done = not live
         out_infos = []
         for agent in self.agents:
-            info = dict(infos[agent])
+            info = lean_info(infos[agent])
             info["TimeLimit.truncated"] = bool(truncations[agent] and not terminations[agent])
             if done:
                 info["terminal_observation"] = observations[agent]

@@ -32,6 +32,7 @@ SUBCOMMANDS: dict[str, str] = {
     "bench": "scenarios.bench",
     "bench-env": "scenarios.bench_env",
     "bench-mpcc": "scenarios.bench_mpcc",
+    "bench-train": "scenarios.bench_train",
     "train": "scenarios.train",
     "imitate": "scenarios.imitate",
     "fly": "scenarios.fly",

@@ -68,3 +68,16 @@ def test_rl_trains_on_a_mixture_and_evaluates_on_held_out_shots(tmp_path) -> Non
     assert record["final_eval"]["episodes"] == 2  # one held-out seed on each held-out shot
     assert record["observation_layout"][4] == ["subjects", [1, 6]]
     assert "--eval-scenario generated:7-8:1" in record["command"]
+
+
+def test_learner_infos_keep_only_what_training_reads() -> None:
+    from controllers.vec_adapter import TRAINING_INFO_KEYS, LeanInfos
+
+    env = LeanInfos(ShotMixture(SHOTS[:1]))
+    try:
+        _, info = env.reset(seed=0)
+        _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        assert set(info) == set(TRAINING_INFO_KEYS)
+        assert info["TimeLimit.truncated"] is False
+    finally:
+        env.close()
