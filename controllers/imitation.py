@@ -6,9 +6,9 @@ the expert alone and records (observation, expert action) for every drone and st
 that applies, independently at every step and drone, the expert's action with probability
 ``beta_decay ** r`` and the learner's otherwise, while the expert labels every visited
 observation; the data of all rounds are aggregated and the learner is refitted on them. The
-learner is the policy network of an SB3 PPO or SAC model (`controllers.rl.hyperparameters`'
+learner is the policy network of an SB3 PPO or SAC model (`controllers.rl_train.hyperparameters`'
 architecture), so `cinema train --init-from` can fine-tune it with RL, and the run directory
-is the same as a `controllers.rl.train` run's (``model.zip``, ``vecnormalize.pkl``,
+is the same as a `controllers.rl_train.train` run's (``model.zip``, ``vecnormalize.pkl``,
 ``run.json``): `controllers.rl.RLPolicy` loads it. The fit minimises the mean squared error
 between the learner's deterministic action (PPO: the Gaussian mean; SAC: the tanh-squashed
 mean) and the expert's normalised action in [-1, 1]^6, on observations normalised by the

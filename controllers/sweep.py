@@ -1,6 +1,6 @@
 """Training sweeps: seeds x hyperparameter grid, run locally or as Ray tasks, ranked.
 
-`sweep` expands one `controllers.rl.TrainConfig` into a run per (grid point, seed), each in
+`sweep` expands one `controllers.rl_train.TrainConfig` into a run per (grid point, seed), each in
 its own run directory ``OUT/<point>/seed_<s>`` (``<point>`` is ``default`` or the overrides,
 e.g. ``learning_rate=0.0001,n_steps=512``), runs them with the chosen executor and writes
 ``OUT/sweep.json``: per run the final held-out evaluation (the env's true return) and wall
