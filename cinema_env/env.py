@@ -47,8 +47,6 @@ import logging
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from itertools import compress, starmap
 from pathlib import Path
 from typing import Any
 
@@ -57,47 +55,19 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from cinema_env.actions import checked_actions
-from cinema_env.actors import (
-    RANDOM_WALK_CLEARANCE_M,
-    ActorMotion,
-    RandomWalker,
-    WaypointWalker,
-)
+from cinema_env.actors import ActorMotion, make_actor_motion
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
-from cinema_env.costs import (
-    DEFAULT_WEIGHTS,
-    TARGET_SIZE,
-    WEIGHT_SIZE,
-    CostWeights,
-    cost_terms_dict,
-    targets_array,
-)
+from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
 from cinema_env.observation import ObservationLayout, agent_names
 from cinema_env.obstacles import obstacle_rows
 from cinema_env.occlusion import TeamOcclusion
-from cinema_env.rails import VirtualRail
-from cinema_env.reward import team_step_terms
-from cinema_env.scene import (
-    ActorSpec,
-    BetaChange,
-    FramingChange,
-    FramingTarget,
-    RailChange,
-    RandomMotion,
-    Scenario,
-    primitive_obstacles,
-)
+from cinema_env.scene import FramingTarget, Scenario
+from cinema_env.shot_tracker import ShotState, ShotTracker
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
-from cinema_env.step_kernel import (
-    ActionWriter,
-    ActorReader,
-    KernelInputs,
-    KernelSetup,
-    StepKernel,
-    make_step_kernel,
-)
+from cinema_env.step_kernel import ActionWriter, ActorReader, KernelInputs
+from cinema_env.team_reward import TeamReward, add_occlusion, step_infos
 
 _LOG = logging.getLogger(__name__)
 
@@ -128,44 +98,6 @@ def _has_display() -> bool:
     return True
 
 
-def make_actor_motion(spec: ActorSpec, scenario: Scenario, seed: int) -> ActorMotion:
-    """The seeded motion generator of an actor (random walks avoid the scenario's obstacles)."""
-    motion = spec.motion
-    if isinstance(motion, RandomMotion):
-        obstacles = primitive_obstacles(scenario.obstacles)
-        margin = spec.radius_m + RANDOM_WALK_CLEARANCE_M
-
-        def blocked(xy: np.ndarray) -> bool:
-            return any(o.contains_xy(xy, margin) for o in obstacles)
-
-        try:
-            return RandomWalker(
-                motion.region_min_xy, motion.region_max_xy, motion.speed_m_s, seed=seed,
-                blocked=blocked, height_m=spec.height_m / 2, start_xy=motion.start_xy,
-            )
-        except ValueError as error:
-            raise ValueError(f"actor {spec.name!r}: {error}") from None
-    return WaypointWalker(
-        np.asarray(motion.waypoints, dtype=float), motion.speeds_m_s, motion.pauses_s,
-        loop=motion.loop, start_time_s=motion.start_time_s, height_m=spec.height_m / 2,
-    )
-
-
-@dataclass
-class ShotState:
-    """A drone's live shot: rail, beta, framing targets and weights (editable mid-episode)."""
-
-    rail: VirtualRail
-    beta: float
-    framing: tuple[FramingTarget, ...]
-    targets: np.ndarray
-    weights: CostWeights
-    weights_vector: np.ndarray = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.weights_vector = self.weights.vector()
-
-
 class CinemaParallelEnv(ParallelEnv):
     """Multi-drone cinematography in PyBullet, one PettingZoo agent per camera drone.
 
@@ -173,6 +105,14 @@ class CinemaParallelEnv(ParallelEnv):
     render_mode: None, "rgb_array" (an overview tiled with every onboard view) or "human"
     (PyBullet's GUI). weights: the cost weights of reward and planner. render_width_px: the
     width of each onboard view in rendered frames.
+
+    One control step runs these stages in order, each on named arrays: `_write_actions`
+    (the actions, clipped and scaled, into the World's inputs), `_move_actors` (the actors'
+    true positions into the World's actor targets), the World's physics (`World.advance`),
+    the shot tracker's due events, `_observe` (the step kernel: sensor noise, the subjects'
+    filters, theta*, the flight-volume test, the observation rows) and `_reward` (the compiled
+    reward on the World's and the kernel's arrays, then the infos). docs/design/architecture.md
+    draws the data path.
     """
 
     metadata = {"name": "cinema_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30}
@@ -198,10 +138,10 @@ class CinemaParallelEnv(ParallelEnv):
         self.params = params
         self.render_width_px = render_width_px
         self.metadata = {**self.metadata, "render_fps": self.scenario.control_hz}
-        n_drones, n_subjects = len(self.scenario.drones), len(self.scenario.actors)
+        n_drones = len(self.scenario.drones)
         self.possible_agents = agent_names(n_drones)
         self.agents: list[str] = []
-        self.layout = ObservationLayout(n_subjects, n_drones)
+        self.layout = ObservationLayout(len(self.scenario.actors), n_drones)
         self._observation_spaces = {a: self.layout.space() for a in self.possible_agents}
         self._action_spaces = {
             a: gymnasium.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
@@ -211,17 +151,13 @@ class CinemaParallelEnv(ParallelEnv):
         self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
         self._rng = np.random.default_rng()
         self._motions: list[ActorMotion] = []
-        self._shots: list[ShotState] = []
-        self._events: list[Any] = []
+        self._tracker = ShotTracker(self.scenario, weights)
+        """Live shots, events, edits, the subjects' filters, theta*, observation rows."""
         self._step_count = 0
-        self._subjects_true = self._world.actor_targets
-        """(K,3) the actors' true positions (m, world): the World's actor targets, which the
-        actor reader fills before each step and which hold the actors' current positions
-        after it."""
-        self._subject_velocities = self._world.actor_target_velocities
-        """(K,3) the actors' true velocities (m/s, world), likewise the World's."""
         self._states = np.zeros((n_drones, 10))
+        """(M, 10) a fresh copy of the drones' true states after the last step."""
         self._velocities = np.zeros((n_drones, 3))
+        """(M, 3) a fresh copy of the drones' true linear velocities (m/s, world)."""
         self._raw_actions = np.zeros((n_drones, 6))
         """The actions as given (M,6), stacked for the action writer."""
         self._raw_flat = self._raw_actions.reshape(-1)
@@ -230,35 +166,19 @@ class CinemaParallelEnv(ParallelEnv):
         """The clipped normalised actions (M,6) of the last step (read by the reward)."""
         self._action_writer: ActionWriter | None = None
         """Clips `_raw_actions` into `_actions` and the World's inputs (made on reset)."""
+        self._actor_reader: ActorReader | None = None
+        """Writes the actors' positions and velocities into the World's actor targets (made
+        with the motions; not pickled)."""
+        self._reward: TeamReward | None = None
+        """The compiled reward bound to the World's and the kernel's arrays (made on reset)."""
         self._renderer: Any = None
         self._occlusion = TeamOcclusion(obstacle_rows(self.scenario.obstacles))
         """The occlusion cost and test against every obstacle (`cinema_env.occlusion`)."""
-        self._team_evaluator: Any = None
-        self._team_outputs: tuple[np.ndarray, ...] = ()
-        """The evaluator's outputs as (M, rows) views."""
-        self._actor_reader: ActorReader | None = None
-        """Reads the actors' positions and velocities (made with the motions; not pickled)."""
-        self._kernel: StepKernel | None = None
-        """Filters, theta*, observations after the physics (made on reset, in C where it
-        builds: `cinema_env.step_kernel`)."""
-        self._scenario_rails: list[VirtualRail] = []
-        """The scenario's own rails, built on the first reset and shared by later ones."""
-        self._team_constants: np.ndarray | None = None
-        """(M, 3, K) bool: False where a shot does not frame a subject in its framing and
-        distance error rows, True elsewhere (where the evaluator's subject metrics are kept), with
-        the evaluator's inputs of targets, weights and betas written and
-        `_team_target_rows`, `_team_framed` made; None after an edit."""
-        self._team_target_rows: list[tuple[tuple[float, ...], ...]] = []
-        """Per drone, its shot's `targets_array` (TARGET_SIZE, K) as nested tuples: the
-        infos' truth entry (immutable, so shared by every step's infos without a copy)."""
-        self._team_framed = np.zeros((n_drones, n_subjects), dtype=bool)
-        """(M, K): the subjects each shot frames (a positive image weight)."""
         self._other_names = [
             [agent for j, agent in enumerate(self.possible_agents) if j != i]
             for i in range(n_drones)
         ]
         """Row i: the agent names of the drones other than i, in order."""
-        self._kernel_setup = KernelSetup.for_scenario(self.scenario)
         self._copied_note = ""
         """Why `step` needs a reset besides a finished episode (a mid-episode copy)."""
 
@@ -292,56 +212,45 @@ class CinemaParallelEnv(ParallelEnv):
                 for spec, s in zip(scenario.actors, actor_seeds, strict=True)
             ]
             self._actor_reader = None
-        n_subjects = len(scenario.actors)
-        if not self._scenario_rails:
-            self._scenario_rails = [
-                VirtualRail(np.asarray(d.shot.rail_points)) for d in scenario.drones
-            ]
-        self._shots = [
-            ShotState(
-                rail, d.shot.beta, d.shot.framing, targets_array(d.shot.framing, n_subjects),
-                self.weights.with_visibility(d.shot.visibility),
-            )
-            for d, rail in zip(scenario.drones, self._scenario_rails, strict=True)
-        ]
-        self._team_constants = None
-        world = self._world
-        if self._kernel is None:
-            self._kernel = make_step_kernel(
-                self._kernel_setup,
-                inputs=KernelInputs(world.live_states, world.live_velocities, self._subjects_true),
-            )
-            self._team_evaluator = None  # it reads the kernel's arrays: bind it to the new one
+        world, tracker = self._world, self._tracker
+        if not tracker.bound:
+            tracker.bind(KernelInputs(
+                world.live_states, world.live_velocities, world.actor_targets
+            ))
+            self._reward = None  # it reads the kernel's arrays: bind it to the new one
         if self._action_writer is None:
             self._action_writer = ActionWriter(
                 self.params.input_scale, self._raw_actions, self._actions, world.inputs
             )
-        kernel = self._kernel
+        kernel = tracker.kernel
         kernel.set_noise_source(self._rng)
-        self._bind_shots()
-        self._events = sorted(scenario.events, key=lambda e: e.time_s)
+        tracker.start(self.weights)
         starts = np.array(
             [
                 hover_state(np.asarray(d.start_position), d.start_yaw_rad, d.start_gimbal_pitch_rad)
                 for d in scenario.drones
             ]
         )
-        self._read_actors()
-        world.reset(starts, self._subjects_true)
+        self._move_actors()
+        world.reset(starts, world.actor_targets)
         self._step_count = 0
         self.agents = list(self.possible_agents)
         self._copied_note = ""
         kernel.draw_noise()
         kernel.reset_filters()
         self._read_drones()
-        kernel.thetas[:] = [
-            s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)
-        ]
+        tracker.locate(self._states[:, :3])
         progress = kernel.thetas.tolist()
-        observations = self._observations()
-        if self._team_evaluator is None:
+        observations = tracker.observations(kernel.rows(tracker.time_remaining_s))
+        if self._reward is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
-            self._evaluate_team()
+            self._reward = TeamReward(
+                len(self.possible_agents), len(scenario.actors), self.intrinsics, self.params,
+                {"states": kernel.states, "actions": self._actions,
+                 "theta_dots": kernel.theta_dots, "subjects": world.actor_targets,
+                 "rail_points": kernel.points, "rail_tangents": kernel.tangents},
+            )
+            self._reward.evaluate(tracker.shots, tracker.revision)
         infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -358,17 +267,16 @@ class CinemaParallelEnv(ParallelEnv):
         dt = self.control_dt_s
         for motion in self._motions:
             motion.step(dt)
-        self._read_actors()
+        self._move_actors()
         contacts = self._world.advance()
         self._step_count += 1
         time_s = self._step_count * dt
-        if self._events:
-            self._apply_events(time_s)
-        kernel = self._kernel
-        assert kernel is not None
-        self._read_drones()
-        observations = self._observations(step=True)
-        progress = kernel.thetas.tolist()
+        tracker = self._tracker
+        tracker.time_s = time_s
+        if tracker.pending_events:
+            tracker.apply_due_events(time_s, self._states[:, :3])
+        observations = self._observe()
+        kernel = tracker.kernel
         left_volume = [flag != 0.0 for flag in kernel.left_volume.tolist()]
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
@@ -378,93 +286,12 @@ class CinemaParallelEnv(ParallelEnv):
             [contacts.for_drone(i) for i in range(len(agents))]
             if contacts.events else [()] * len(agents)
         )
-        terms, subject_metrics, in_frame, in_view, rail_errors = self._evaluate_team()
-        # Fresh arrays every step (0.0 where a subject is not framed, the evaluator's numbers
-        # elsewhere); their rows, and those of the states and velocities (fresh copies), are
-        # the infos' arrays; the truth entry's lists are made here too.
-        metrics = np.where(self._team_constants, subject_metrics, 0.0)
-        framing_errors, distance_errors, subject_distances = (
-            metrics[:, 0], metrics[:, 1], metrics[:, 2]
-        )
-        subjects = self._subjects_true.tolist()
-        penalty = self.weights.collision_penalty
-        rewards: dict[str, float] = {}
-        infos: dict[str, dict[str, Any]] = {}
-        # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
-        for (
-            agent, costs, hits, left, state, velocity, framing_error, visible, distance_error,
-            distance, (lag, contour), theta, shot, names, view, point, tangent, theta_dot,
-            action, target, framed,
-        ) in zip(
-            agents, starmap(cost_terms_dict, terms.tolist()), events, left_volume, self._states,
-            self._velocities, framing_errors, in_frame != 0, distance_errors, subject_distances,
-            rail_errors.tolist(), progress, self._shots, self._other_names, in_view.tolist(),
-            kernel.points.tolist(), kernel.tangents.tolist(), kernel.theta_dots.tolist(),
-            self._actions.tolist(), self._team_target_rows, self._team_framed.copy(),
-            strict=False,
-        ):
-            rewards[agent] = -costs["total"] - (penalty if hits or left else 0.0)
-            infos[agent] = {
-                "progress_m": theta,
-                "costs": costs,
-                "metrics": {
-                    "framed": framed,
-                    "framing_error_px": framing_error,
-                    "in_frame": visible,
-                    "distance_error_m": distance_error,
-                    "subject_distances_m": distance,
-                    "contour_error_m": contour,
-                    "lag_error_m": lag,
-                    "rail_length_m": shot.rail.length,
-                    "drones_in_view": list(compress(names, view)),
-                },
-                "collisions": hits,
-                "left_volume": left,
-                "true_state": state,
-                "true_velocity": velocity,
-                "time_s": time_s,
-                "TimeLimit.truncated": truncated,
-                "truth": {
-                    "subjects_m": subjects,
-                    "rail_point_m": point,
-                    "rail_tangent": tangent,
-                    "theta_dot_m_s": theta_dot,
-                    "targets": target,
-                    "weights": shot.weights,
-                    "beta": shot.beta,
-                    "action": action,
-                },
-            }
-        self._add_occlusion(rewards, infos)
+        rewards, infos = self._reward_and_infos(events, left_volume, time_s, truncated)
         terminations = dict.fromkeys(agents, crashed)
         truncations = dict.fromkeys(agents, truncated)
         if crashed or out_of_time:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
-
-    def _add_occlusion(self, rewards: dict[str, float], infos: dict[str, dict[str, Any]]
-                       ) -> None:
-        """Each drone's occlusion cost (`costs["occlusion"]`, in its total and its reward) and
-        per subject whether an obstacle cuts its sight line (`metrics["subject_occluded"]`)."""
-        if not self._occlusion.rows.shape[0]:  # no obstacle: nothing to cost or to test
-            n_subjects = len(self.scenario.actors)
-            for agent in self.possible_agents:
-                infos[agent]["costs"]["occlusion"] = 0.0
-                infos[agent]["metrics"]["subject_occluded"] = np.zeros(n_subjects, dtype=bool)
-            return
-        shots = self._shots
-        costs, occluded = self._occlusion.evaluate(
-            self._states[:, :3], self._subjects_true,
-            np.array([shot.targets[3] for shot in shots]),
-            np.array([shot.weights.occlusion_per_m2 for shot in shots]),
-        )
-        for agent, cost, blocked in zip(self.possible_agents, costs.tolist(), occluded,
-                                        strict=True):
-            terms = infos[agent]["costs"]
-            terms["occlusion"] = cost
-            terms["total"] += cost
-            rewards[agent] -= cost
-            infos[agent]["metrics"]["subject_occluded"] = blocked
 
     def close(self) -> None:
         """Release the PyBullet client (a later reset creates a new one)."""
@@ -478,57 +305,38 @@ class CinemaParallelEnv(ParallelEnv):
             state["agents"] = []
             state["_copied_note"] = _COPIED_MID_EPISODE
         state["_renderer"] = None
-        state["_team_evaluator"] = None
-        state["_team_outputs"] = ()
-        state["_kernel"] = None
+        state["_reward"] = None
         state["_actor_reader"] = None
         state["_action_writer"] = None
-        del state["_subjects_true"], state["_subject_velocities"], state["_raw_flat"]
+        del state["_raw_flat"]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._raw_flat = self._raw_actions.reshape(-1)
-        self._subjects_true = self._world.actor_targets
-        self._subject_velocities = self._world.actor_target_velocities
 
     # -- live edits (the director's handles) ---------------------------------------------------
 
     def set_rail(self, agent: str, points: np.ndarray | Sequence[Sequence[float]]) -> None:
         """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail."""
         i = self._index(agent)
-        self._shots[i].rail = VirtualRail(np.asarray(points, dtype=float))
-        assert self._kernel is not None
-        self._kernel.thetas[i] = self._shots[i].rail.closest_theta(self._states[i, :3])
-        self._bind_shots()
+        self._tracker.set_rail(i, points, self._states[i, :3])
 
     def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
         """Replace a drone's framing targets (pixel, distance, subjects, weights)."""
-        i = self._index(agent)
-        shot = self._shots[i]
-        shot.framing = tuple(framing)
-        shot.targets = targets_array(shot.framing, len(self.scenario.actors))
-        self._team_constants = None
-        self._bind_shots()
+        self._tracker.set_framing(self._index(agent), framing)
 
     def set_beta(self, agent: str, beta: float) -> None:
         """Switch a drone's rail progress weight beta (0: subject-driven, > 0: advance)."""
-        if not np.isfinite(beta) or beta < 0:
-            raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
-        self._shots[self._index(agent)].beta = float(beta)
-        self._team_constants = None
-        self._bind_shots()
+        self._tracker.set_beta(self._index(agent), beta)
 
     def set_weights(self, agent: str, weights: CostWeights) -> None:
         """Replace a drone's cost weights (reward and, through the policy, the planner)."""
-        shot = self._shots[self._index(agent)]
-        shot.weights = weights
-        shot.weights_vector = weights.vector()
-        self._team_constants = None
+        self._tracker.set_weights(self._index(agent), weights)
 
     def shot(self, agent: str) -> ShotState:
         """A copy of a drone's live shot (rail, beta, framing, weights)."""
-        return copy.copy(self._shots[self._index(agent)])
+        return copy.copy(self._tracker.shots[self._index(agent)])
 
     # -- rendering -----------------------------------------------------------------------------
 
@@ -543,19 +351,19 @@ class CinemaParallelEnv(ParallelEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(self._world, self.intrinsics, self.render_width_px)
-        return self._renderer.frame(self._states, self._subjects_true)
+        return self._renderer.frame(self._states, self._world.actor_targets)
 
     @property
     def world(self) -> World:
         """The PyBullet world (for renderers and metrics; policies must not read it)."""
         return self._world
 
-    # -- internals -----------------------------------------------------------------------------
+    # -- the stages of a step ------------------------------------------------------------------
 
     def _index(self, agent: str) -> int:
         if agent not in self.possible_agents:
             raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
-        if not self._shots or self._kernel is None:
+        if not self._tracker.shots or not self._tracker.bound:
             raise RuntimeError(self._copied_note or "live edits need a reset() first")
         return self.possible_agents.index(agent)
 
@@ -588,16 +396,13 @@ class CinemaParallelEnv(ParallelEnv):
         self._raw_actions[:] = checked_actions(actions, self.agents, self.possible_agents)
         writer.write()
 
-    def _bind_shots(self) -> None:
-        """Give the step kernel every shot's rail, beta and framing (after an edit)."""
-        assert self._kernel is not None
-        self._kernel.set_live_shots(self._shots)
-
-    def _read_actors(self) -> None:
-        """The actors' true positions and velocities at their current time, in place."""
+    def _move_actors(self) -> None:
+        """The actors' true positions and velocities at their current time, into the World's
+        actor targets (which hold the actors' current positions after the physics)."""
         if self._actor_reader is None:
+            world = self._world
             self._actor_reader = ActorReader(
-                self._motions, self._subjects_true, self._subject_velocities
+                self._motions, world.actor_targets, world.actor_target_velocities
             )
         self._actor_reader.read()
 
@@ -607,77 +412,36 @@ class CinemaParallelEnv(ParallelEnv):
         self._states = self._world.drone_states()
         self._velocities = self._world.drone_velocities()
 
-    def _apply_events(self, time_s: float) -> None:
-        while self._events and self._events[0].time_s <= time_s + 1e-9:
-            event = self._events.pop(0)
-            agent = self.possible_agents[event.drone]
-            if isinstance(event, RailChange):
-                self.set_rail(agent, event.rail_points)
-            elif isinstance(event, FramingChange):
-                self.set_framing(agent, event.framing)
-            elif isinstance(event, BetaChange):
-                self.set_beta(agent, event.beta)
-
-    def _evaluate_team(self) -> tuple[np.ndarray, ...]:
-        """Every drone's cost terms and ground-truth metrics, in one compiled evaluation:
-        `team_step_terms`' outputs as (M, ...) views overwritten by the next evaluation (the
-        subject metrics (M, 3, K)).
-
-        The evaluator's inputs are flat column-major arrays (`team_step_terms`' shapes): the
-        states, clipped actions, rates, subjects and rail frames at theta* are read in place
-        from the World's, the env's and the step kernel's arrays, the shots' constants written
-        only after an edit.
-        """
-        m, k = len(self.possible_agents), len(self.scenario.actors)
-        shots = self._shots
-        kernel = self._kernel
-        assert kernel is not None
-        if self._team_evaluator is None:
-            self._team_evaluator = team_step_terms.evaluator(
-                self._states.T, self._actions.T, kernel.theta_dots, self._subjects_true.T,
-                np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
-                np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
-            )
-            for index, array in (
-                (0, kernel.states), (1, self._actions), (2, kernel.theta_dots),
-                (3, self._subjects_true),
-                (5, kernel.points), (6, kernel.tangents),
-            ):
-                self._team_evaluator.bind_input(index, array)
-            # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows);
-            # the subject metrics' column is three rows of K.
-            self._team_outputs = tuple(
-                value.reshape(m, 3, k) if index == 1
-                else value.reshape(m, -1) if value.size else value.reshape(m, 0)
-                for index, value in enumerate(self._team_evaluator.outputs)
-            )
-            self._team_constants = None
-        evaluator = self._team_evaluator
-        inputs = evaluator.inputs
-        if self._team_constants is None:
-            targets = np.array([shot.targets for shot in shots])
-            self._team_target_rows = [tuple(map(tuple, t)) for t in targets.tolist()]
-            self._team_framed = targets[:, 3] > 0
-            framed = self._team_framed.reshape(m, 1, k)
-            distances_row = (np.arange(3) == 2)[:, None]
-            self._team_constants = framed | distances_row
-            inputs[4][:] = np.concatenate([shot.targets.ravel(order="F") for shot in shots])
-            inputs[7][:] = np.concatenate([shot.weights_vector for shot in shots])
-            inputs[8][:] = [shot.beta for shot in shots]
-        evaluator.evaluate()
-        return self._team_outputs
-
-    def _observations(self, step: bool = False) -> dict[str, np.ndarray]:
-        """Every drone's observation at its theta*, with the sensor noise; with `step`, the
-        step kernel's control step first (the step's sensor noise from the env's generator:
+    def _observe(self) -> dict[str, np.ndarray]:
+        """The step kernel's control step (the step's sensor noise from the env's generator:
         mocap-like noise on the actors' true positions, then the drones' own-state noise;
-        filters, theta*, volume test)."""
-        kernel = self._kernel
-        assert kernel is not None
-        remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
-        rows = kernel.step(remaining) if step else kernel.rows(remaining)
-        # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
-        return dict(zip(self.possible_agents, rows, strict=False))
+        filters, theta*, volume test) and every drone's observation at its theta*."""
+        self._read_drones()
+        tracker = self._tracker
+        return tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
+
+    def _reward_and_infos(
+        self, events: list[Any], left_volume: list[bool], time_s: float, truncated: bool
+    ) -> tuple[dict[str, float], dict[str, dict[str, Any]]]:
+        """Every drone's reward and infos: the compiled reward on the bound arrays, then the
+        occlusion cost."""
+        reward, tracker = self._reward, self._tracker
+        assert reward is not None
+        kernel, shots = tracker.kernel, tracker.shots
+        outputs = reward.evaluate(shots, tracker.revision)
+        subjects = self._world.actor_targets
+        rewards, infos = step_infos(
+            reward, outputs, agents=self.agents, other_names=self._other_names, shots=shots,
+            events=events, left_volume=left_volume, states=self._states,
+            velocities=self._velocities, subjects=subjects.tolist(),
+            progress=kernel.thetas.tolist(), points=kernel.points, tangents=kernel.tangents,
+            theta_dots=kernel.theta_dots, actions=self._actions,
+            collision_penalty=self.weights.collision_penalty, time_s=time_s,
+            truncated=truncated,
+        )
+        add_occlusion(self._occlusion, self.possible_agents, len(self.scenario.actors),
+                      self._states[:, :3], subjects, shots, rewards, infos)
+        return rewards, infos
 
 
 _COPIED_MID_EPISODE = (
@@ -698,4 +462,7 @@ def env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> Any:
     return parallel_to_aec(CinemaParallelEnv(scenario, **kwargs))
 
 
-__all__ = ["CinemaParallelEnv", "CollisionEvent", "ShotState", "env", "parallel_env"]
+__all__ = [
+    "CinemaParallelEnv", "CollisionEvent", "ShotState", "env", "make_actor_motion",
+    "parallel_env",
+]

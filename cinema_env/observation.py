@@ -37,7 +37,7 @@ RAIL_WINDOW_AHEAD_M = 5.0
 """Window of rail (m around theta*) packed into `rail_params`; a horizon must stay inside."""
 THETA_SEARCH_WINDOW_M = 1.5
 """theta* is searched within this distance (m) of its previous value, so that a rail passing
-near itself does not make the progress jump (the env and the hardware observer alike)."""
+near itself does not make the progress jump (the env and the hardware runner alike)."""
 OBSERVATION_BOUND = 1.0e4
 """Every entry lies within +-this (m, m/s, rad, px, weights); finite so that checkers and
 learners get a proper Box. Values are never clipped: a set far beyond 10 km is not supported."""

@@ -19,8 +19,11 @@ from cinema_env.model import DEFAULT_PARAMS, PX, PZ, QuadrotorParams
 from cinema_env.rails import lag_contour_errors
 from cinema_env.symbolic import dual
 
+TEAM_STEP_OUTPUTS = ("terms", "subject_metrics", "in_frame", "in_view", "rail_errors")
+"""The names of `team_step_terms`' outputs, in order."""
 
-@dual
+
+@dual(outputs=TEAM_STEP_OUTPUTS)
 def team_step_terms(
     states: ca.SX, actions: ca.SX, theta_dots: ca.SX, subjects: ca.SX, targets: ca.SX,
     rail_points: ca.SX, rail_tangents: ca.SX, weights: ca.SX, betas: ca.SX,

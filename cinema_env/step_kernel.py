@@ -30,9 +30,8 @@ inputs, and `ActorReader` reads every actor's position and velocity, the scripte
 `NativeStepKernel` runs `step_kernel.c` (one ctypes call per step, `step`); `PythonStepKernel` runs
 the reference code (ConstantVelocityKalmanFilter, VirtualRail.closest_theta and frame,
 `observation_rows`). Both give the same numbers (tests/test_perf_equivalence.py compares
-them); `make_step_kernel` picks the C one where its library builds. The env and the hardware
-observer (`cinema_env.hardware.observer`) both use a step kernel, so a policy gets the same
-numbers from a vehicle as from the simulator.
+them); `make_step_kernel` picks the C one where its library builds. The shot tracker
+(`cinema_env.shot_tracker`), which the env and the hardware runner share, runs it.
 """
 
 from __future__ import annotations
@@ -43,12 +42,13 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cinema_env.actors import ActorMotion, ConstantVelocityKalmanFilter, WaypointWalker
+from cinema_env.actors import ActorMotion, WaypointWalker
 from cinema_env.costs import TARGET_SIZE
+from cinema_env.kalman import ConstantVelocityKalmanFilter
 from cinema_env.model import STATE_DIM
 from cinema_env.observation import (
     LOOKAHEAD_M,
@@ -68,6 +68,9 @@ from cinema_env.symbolic import (
     open_library,
     preconverted_call,
 )
+
+if TYPE_CHECKING:
+    from cinema_env.shot_tracker import ShotState
 
 _FOLDER = Path(__file__).parent
 _SOURCES = ("step_kernel.c", "rails_native.c")
@@ -129,15 +132,6 @@ class KernelSetup:
         return ConstantVelocityKalmanFilter(measurement_std_m=self.measurement_std_m)
 
 
-class ShotFields(Protocol):
-    """A drone's live shot as the env and the hardware observer keep it."""
-
-    rail: VirtualRail
-    beta: float
-    targets: np.ndarray
-    """(TARGET_SIZE, K) the framing targets (`cinema_env.costs.targets_array`)."""
-
-
 @dataclass(frozen=True)
 class KernelInputs:
     """Arrays a step kernel reads in place instead of its own (each kept alive by the caller):
@@ -194,7 +188,7 @@ class _Buffers:
         if self.noise_source is not None and self.draws.size:
             self.noise_source.standard_normal(out=self.draws)
 
-    def set_live_shots(self, shots: Sequence[ShotFields]) -> None:
+    def set_live_shots(self, shots: Sequence[ShotState]) -> None:
         """`set_shots` from every drone's live shot (after a reset or an edit)."""
         self.set_shots(
             [shot.rail for shot in shots], [shot.beta for shot in shots],

@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import inspect
 import logging
 import os
 import shutil
@@ -79,8 +80,18 @@ def _shape_of(value: Any) -> tuple[int, int]:
     raise ValueError(f"expected a scalar, vector or matrix, got an array of shape {array.shape}")
 
 
-def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Make a CasADi-written formula callable with numpy arrays as well as with symbols."""
+def dual(
+    fn: Callable[..., Any] | None = None, *, outputs: Sequence[str] = ()
+) -> Any:
+    """Make a CasADi-written formula callable with numpy arrays as well as with symbols.
+
+    Used bare (``@dual``) or with the names of the formula's outputs
+    (``@dual(outputs=("terms", ...))``): the built `casadi.Function`'s inputs carry the
+    formula's parameter names and its outputs these names (default ``o0``, ``o1``, ...), so an
+    evaluator binds arrays by name (`_NumericEvaluator.bind`, `output`)."""
+    if fn is None:
+        return functools.partial(dual, outputs=tuple(outputs))
+    output_names = tuple(outputs)
     cache: dict[tuple[Any, ...], _NumericEvaluator] = {}
     # Constants are looked up by identity first (hashing a dataclass per call is slow); the
     # evaluator keeps them alive so that an id is never reused while it is a key.
@@ -96,7 +107,7 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
             key = tuple(_shape_of(a) if _is_numeric(a) else ("const", a) for a in args)
             evaluator = cache.get(key)
             if evaluator is None:
-                evaluator = _NumericEvaluator(fn, args)
+                evaluator = _NumericEvaluator(fn, args, output_names=output_names)
                 cache[key] = evaluator
             evaluator.keep_alive.extend(a for a in args if not _is_numeric(a))
             by_identity[fast_key] = evaluator
@@ -106,7 +117,7 @@ def dual(fn: Callable[..., Any]) -> Callable[..., Any]:
         """The formula for arguments shaped like `args` (constants fixed) as `native` machine
         code, for hot loops that fill its `inputs` and read its `outputs` in place around
         `evaluate()`, skipping the per-call look-up and conversions of the plain call."""
-        return _NumericEvaluator(fn, args, compile_native=True)
+        return _NumericEvaluator(fn, args, compile_native=True, output_names=output_names)
 
     wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
     wrapper.evaluator = evaluator  # type: ignore[attr-defined]
@@ -255,15 +266,23 @@ class _NumericEvaluator:
     """
 
     def __init__(
-        self, fn: Callable[..., Any], args: tuple[Any, ...], compile_native: bool = False
+        self, fn: Callable[..., Any], args: tuple[Any, ...], compile_native: bool = False,
+        output_names: Sequence[str] = (),
     ) -> None:
         self.keep_alive: list[Any] = []
         self._numeric = [i for i, a in enumerate(args) if _is_numeric(a)]
-        symbols = {i: ca.SX.sym(f"a{i}", *_shape_of(args[i])) for i in self._numeric}
+        names = _parameter_names(fn, len(args))
+        symbols = {i: ca.SX.sym(names[i], *_shape_of(args[i])) for i in self._numeric}
         result = fn(*[symbols.get(i, a) for i, a in enumerate(args)])
         self._is_tuple = isinstance(result, tuple)
         outputs = [ca.densify(ca.SX(o)) for o in (result if self._is_tuple else (result,))]
-        self.function = ca.Function(fn.__name__, [symbols[i] for i in self._numeric], outputs)
+        if output_names and len(output_names) != len(outputs):
+            raise ValueError(f"{fn.__name__} has {len(outputs)} outputs, named {output_names}")
+        self.function = ca.Function(
+            fn.__name__, [symbols[i] for i in self._numeric], outputs,
+            [names[i] for i in self._numeric],
+            list(output_names) or [f"o{k}" for k in range(len(outputs))],
+        )
         if compile_native:
             self.function = native(self.function)
         self._input_shapes = [_shape_of(args[i]) for i in self._numeric]
@@ -290,6 +309,19 @@ class _NumericEvaluator:
         self._buffer.set_arg(index, memoryview(flat))
         self.inputs = (*self.inputs[:index], flat, *self.inputs[index + 1 :])
 
+    def bind(self, name: str, array: np.ndarray) -> None:
+        """`bind_input` of the input called `name` (the formula's parameter name)."""
+        self.bind_input(self.function.index_in(name), array)
+
+    def input(self, name: str) -> np.ndarray:
+        """The flat column-major array of the input called `name`."""
+        return self.inputs[self.function.index_in(name)]
+
+    def output(self, name: str) -> np.ndarray:
+        """The flat column-major array of the output called `name`, overwritten by every
+        evaluation."""
+        return self.outputs[self.function.index_out(name)]
+
     def __call__(self, args: tuple[Any, ...]) -> Any:
         for k, i in enumerate(self._numeric):
             value = args[i]
@@ -302,6 +334,20 @@ class _NumericEvaluator:
             for array, shape in zip(self.outputs, self._output_shapes, strict=True)
         ]
         return tuple(results) if self._is_tuple else results[0]
+
+
+def _parameter_names(fn: Callable[..., Any], count: int) -> list[str]:
+    """The names of `fn`'s first `count` parameters (``a<i>`` past the named ones)."""
+    try:
+        parameters = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        parameters = []
+    names = []
+    for parameter in parameters:
+        if parameter.kind not in (parameter.POSITIONAL_ONLY, parameter.POSITIONAL_OR_KEYWORD):
+            break
+        names.append(parameter.name)
+    return [names[i] if i < len(names) else f"a{i}" for i in range(count)]
 
 
 def _unpack(array: np.ndarray, shape: tuple[int, int]) -> float | np.ndarray:

@@ -10,10 +10,10 @@ import pytest
 from cinema_env.actors import (
     DEFAULT_ACTOR_HEIGHT_M,
     ActorMotion,
-    ConstantVelocityKalmanFilter,
     RandomWalker,
     WaypointWalker,
 )
+from cinema_env.kalman import ConstantVelocityKalmanFilter
 
 # ---------------------------------------------------------------- waypoint walker
 

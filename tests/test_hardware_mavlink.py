@@ -30,8 +30,7 @@ from cinema_env.hardware.autopilot import ARDUPILOT, PX4
 from cinema_env.hardware.link import DroneState, Drop, LinkLostError
 from cinema_env.hardware.lockstep import LockstepClock
 from cinema_env.hardware.mavlink import MavlinkConfig, MavlinkLink
-from cinema_env.hardware.observer import ShotObserver
-from cinema_env.hardware.runner import HardwareRunner, RunLog
+from cinema_env.hardware.runner import HardwareRunner, RunLog, drone_arrays, measured_tracker
 from cinema_env.hardware.safety import SafeLink, SafetyConfig
 from cinema_env.hardware.subjects import MocapSubjects, ScriptedSubjects
 from cinema_env.metrics import framing_geometry
@@ -292,9 +291,9 @@ def reference_run(
     scenario: Scenario, policy: MPCCPolicy
 ) -> tuple[list[float], dict[str, list[np.ndarray]]]:
     """The same policy on the same model in-process: every drone through discrete_step, the
-    observations through ShotObserver; times and each agent's states."""
+    observations through the runner's shot tracker; times and each agent's states."""
     motions = [walker(scenario, k) for k in range(len(scenario.actors))]
-    dt, observer = 1.0 / scenario.control_hz, ShotObserver(scenario)
+    dt, tracker = 1.0 / scenario.control_hz, measured_tracker(scenario)
     xs = [hover_state(np.array(d.start_position), *start_pose(scenario, i)[3:])
           for i, d in enumerate(scenario.drones)]
     vzs = [0.0] * len(xs)
@@ -306,16 +305,18 @@ def reference_run(
     def subjects(t: float) -> list[np.ndarray]:
         return [m.position_at(t) for m in motions]
 
-    observations = observer.reset(drone_states(), subjects(0.0))
+    observations = tracker.reset_measured(*drone_arrays(drone_states()), subjects(0.0))
     policy.reset()
-    times, states = [0.0], {a: [x.copy()] for a, x in zip(observer.agents, xs, strict=True)}
+    times, states = [0.0], {a: [x.copy()] for a, x in zip(tracker.agents, xs, strict=True)}
     for k in range(1, round(scenario.duration_s / dt) + 1):
         actions = policy.act(observations)
-        for i, agent in enumerate(observer.agents):
+        for i, agent in enumerate(tracker.agents):
             u = action_to_input(np.clip(actions[agent], -1, 1), DEFAULT_PARAMS)
             xs[i], vzs[i] = np.asarray(discrete_step(xs[i], u, dt)), float(u[0])
             states[agent].append(xs[i].copy())
-        observations = observer.update(k * dt, drone_states(), subjects(k * dt))
+        observations = tracker.update_measured(
+            k * dt, *drone_arrays(drone_states()), subjects(k * dt)
+        )
         times.append(k * dt)
     return times, states
 

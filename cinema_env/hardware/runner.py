@@ -5,8 +5,10 @@ Each step maps every action through `cinema_env.model.action_to_input` (the one 
 hands it to the drone's link, waits for the next tick of the control clock
 (``scenario.control_hz``; wall time, or a `lockstep.LockstepClock` as `clock` with its
 `wait_until`), reads every link's telemetry and the fresh subject
-measurements, and builds the observations with `ShotObserver`, the env's observation code.
-A policy cannot tell this from `CinemaParallelEnv` (there are no rewards: the world is real).
+measurements, and builds the observations with `cinema_env.shot_tracker.ShotTracker`, the
+env's own shot pipeline (live shots, events, subject filters, theta*, observation rows), fed
+measured states instead of simulated ones. A policy cannot tell this from `CinemaParallelEnv`
+(there are no rewards: the world is real).
 """
 
 from __future__ import annotations
@@ -14,20 +16,34 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium
 import numpy as np
 
-from cinema_env.hardware.link import DroneTelemetry, Link, LinkLostError
-from cinema_env.hardware.observer import ShotObserver
+from cinema_env.hardware.link import DroneState, DroneTelemetry, Link, LinkLostError
 from cinema_env.hardware.subjects import SubjectSource
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input
 from cinema_env.scene import Scenario
+from cinema_env.shot_tracker import ShotTracker
 
 _LOG = logging.getLogger(__name__)
+
+
+def measured_tracker(scenario: Scenario) -> ShotTracker:
+    """A shot tracker of `scenario` for measured drone states and subject positions (it adds
+    no simulated noise)."""
+    tracker = ShotTracker(scenario, simulated_noise=False)
+    tracker.bind()
+    return tracker
+
+
+def drone_arrays(states: Sequence[DroneState]) -> tuple[np.ndarray, np.ndarray]:
+    """The drones' model states (M, 10) and linear velocities (M, 3) (world ENU, SI)."""
+    return (np.array([st.model_state() for st in states]).reshape(-1, 10),
+            np.array([st.velocity for st in states], dtype=float).reshape(-1, 3))
 
 
 @dataclass
@@ -56,15 +72,15 @@ class HardwareRunner:
         wait_until: Callable[[float], None] | None = None,
     ) -> None:
         self.scenario = scenario
-        self.observer = ShotObserver(scenario)
-        self.possible_agents = list(self.observer.agents)
+        self.tracker = measured_tracker(scenario)
+        self.possible_agents = list(self.tracker.agents)
         if set(links) != set(self.possible_agents):
             raise ValueError(f"links must be given for {self.possible_agents}, got {sorted(links)}")
         self.agents = list(self.possible_agents)
         self.links = dict(links)
         self.subjects = subjects
         self.params = params
-        self.layout = self.observer.layout
+        self.layout = self.tracker.layout
         self.control_dt_s = 1.0 / scenario.control_hz
         self.telemetry_timeout_s = telemetry_timeout_s
         self.ready_timeout_s = ready_timeout_s
@@ -88,8 +104,8 @@ class HardwareRunner:
         measurement, then start the shot clock; nothing is sent to the drones."""
         self._states = self._wait_ready()
         measurements = self.subjects.fresh()
-        observations = self.observer.reset(
-            self._states, [np.asarray(m) for m in measurements if m is not None]
+        observations = self.tracker.reset_measured(
+            *drone_arrays(self._states), [np.asarray(m) for m in measurements if m is not None]
         )
         self.start_time_s = self._clock()
         self._step_count = 0
@@ -150,7 +166,9 @@ class HardwareRunner:
             states.append(telemetry)
         self._states = states
         time_s = now - self.start_time_s
-        observations = self.observer.update(time_s, states, self.subjects.fresh())
+        observations = self.tracker.update_measured(
+            time_s, *drone_arrays(states), self.subjects.fresh()
+        )
         return observations, self._infos(time_s, late)
 
     def _sleep_until(self, tick_s: float) -> None:
@@ -209,11 +227,12 @@ class HardwareRunner:
         return log
 
     def _infos(self, time_s: float, late: bool) -> dict[str, dict[str, Any]]:
-        contour = self.observer.contour_errors(self._states)
+        contour = self.tracker.contour_errors(np.array([st.position for st in self._states]))
+        progress = self.tracker.progress
         return {
             agent: {
                 "time_s": time_s,
-                "progress_m": float(self.observer.progress[i]),
+                "progress_m": float(progress[i]),
                 "contour_error_m": float(contour[i]),
                 "state": self._states[i].model_state(),
                 "late": late,
