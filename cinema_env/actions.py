@@ -10,14 +10,19 @@ unknown agent, NaN or an infinity is a ValueError.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from cinema_env.model import INPUT_DIM, INPUT_NAMES
+from cinema_env.model import INPUT_DIM, INPUT_NAMES, QuadrotorParams, action_to_input
+from cinema_env.symbolic import dual
 
+ACTION_OUTPUTS = ("actions", "inputs")
+"""The names of `clipped_inputs`' outputs."""
 _REAL_KINDS = "fiu"
 """numpy dtype kinds of real numbers: float, signed and unsigned integer."""
 
@@ -104,3 +109,22 @@ def _kind(value: Any) -> str:
     if isinstance(value, str | bytes):
         return f"of type {type(value).__name__}, length {len(value)}: {value[:20]!r}"
     return f"of type {type(value).__name__}"
+
+
+@dual(outputs=("finite",))
+def all_finite(raw_actions: ca.SX) -> ca.SX:
+    """1 where every entry of raw_actions is a finite number, else 0 (NaN and infinities)."""
+    finite = ca.SX(1)
+    for value in ca.vertsplit(ca.vec(raw_actions)):
+        finite = ca.logic_and(finite, ca.fabs(value) < math.inf)
+    return finite
+
+
+@dual(outputs=ACTION_OUTPUTS)
+def clipped_inputs(raw_actions: ca.SX, params: QuadrotorParams) -> tuple[ca.SX, ca.SX]:
+    """The team's normalised actions raw_actions (6, M) clipped to [-1, 1] (6, M), and the
+    physical inputs (6, M) they map to (`cinema_env.model.action_to_input`)."""
+    clipped = ca.fmin(ca.fmax(raw_actions, -1.0), 1.0)
+    n = raw_actions.shape[1]
+    inputs = ca.horzcat(*(action_to_input(clipped[:, j], params) for j in range(n)))
+    return clipped, inputs if n else ca.SX(INPUT_DIM, 0)

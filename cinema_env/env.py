@@ -220,7 +220,7 @@ class CinemaParallelEnv(ParallelEnv):
             self._reward = None  # it reads the kernel's arrays: bind it to the new one
         if self._action_writer is None:
             self._action_writer = ActionWriter(
-                self.params.input_scale, self._raw_actions, self._actions, world.inputs
+                self._raw_actions, self._actions, world.inputs, self.params
             )
         kernel = tracker.kernel
         kernel.set_noise_source(self._rng)

@@ -20,15 +20,19 @@ Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
+import casadi as ca
 import gymnasium
 import numpy as np
 
 from cinema_env.costs import TARGET_SIZE
 from cinema_env.model import STATE_DIM
 from cinema_env.rails import RAIL_PARAM_SIZE, VirtualRail
+from cinema_env.symbolic import dual, is_symbolic
 
 LOOKAHEAD_M = (1.0, 2.0, 4.0)
 """Distances ahead of theta* (m) at which the rail is sampled for the observation."""
@@ -228,7 +232,8 @@ def observation_rows(
     other_positions: np.ndarray,
     time_remaining_s: float,
 ) -> np.ndarray:
-    """`build_observations` from arrays: (N, layout.size) float32 for N drones.
+    """`build_observations` from arrays: (N, layout.size) float32 for N drones, `drone_row`
+    of each.
 
     `own` (N, 11): position, velocity, attitude, gimbal of each drone (world; the layout's
     leading fields, in its order);
@@ -236,33 +241,94 @@ def observation_rows(
     (TARGET_SIZE, K) targets subject by subject;
     `subject_estimates` (K, 6) and `other_positions` (N, M-1, 3) as in `build_observations`.
     """
-    n = len(rails)
-    slices = layout.slices
-    obs = np.empty((n, layout.size))
-    # Field blocks for all drones at once; the rail and framing block (contiguous from
-    # rail_progress to framing) row by row in plain floats. Then the "rel" entries are
-    # shifted by the drone's position in one product.
-    obs[:, slices["position"].start : slices["gimbal"].stop] = own
-    obs[:, slices["subjects"]] = np.asarray(subject_estimates, dtype=float).ravel()
-    obs[:, slices["rail_progress"].start : slices["framing"].stop] = [
-        [
-            theta, rail.length, *rail.frame(theta, LOOKAHEAD_M), beta, time_remaining_s, 0.0,
-            *rail.solver_parameters(theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M).tolist(),
-            *framing,
-        ]
-        for rail, theta, beta, framing in zip(
-            rails, rail_progress, betas, framing_rows, strict=True
+    estimates = np.asarray(subject_estimates, dtype=float).ravel().tolist()
+    others = np.asarray(other_positions, dtype=float).reshape(len(rails), -1).tolist()
+    rows = [
+        drone_row(
+            layout, own_row, estimates, theta, rail.length, rail.frame(theta, LOOKAHEAD_M),
+            beta, time_remaining_s,
+            rail.solver_parameters(theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M).tolist(),
+            framing, other,
+        )
+        for own_row, rail, theta, beta, framing, other in zip(
+            np.asarray(own, dtype=float).tolist(), rails, rail_progress, betas, framing_rows,
+            others, strict=True,
         )
     ]
-    obs[:, slices["others"]] = np.asarray(other_positions, dtype=float).reshape(n, -1)
-    # Element-wise, in a fixed order (no BLAS or einsum sums whose order depends on the
-    # machine), as step_kernel.c does it; a zero position is subtracted as +0.
-    positions = obs[:, slices["position"]] + 0.0
-    for axis, columns in enumerate(layout.relative_columns):
-        obs[:, columns] -= positions[:, axis : axis + 1]
-    closest = obs[:, slices["rail_closest"]]
-    obs[:, slices["rail_contour_error"].start] = np.sqrt(
-        (closest[:, 0] * closest[:, 0] + closest[:, 2] * closest[:, 2])
-        + closest[:, 1] * closest[:, 1]
+    return np.array(rows, dtype=float).reshape(len(rails), layout.size).astype(np.float32)
+
+
+def drone_row(
+    layout: ObservationLayout, own: Sequence[Any], subject_estimates: Sequence[Any],
+    theta: Any, length: Any, frame: Sequence[Any], beta: Any, time_remaining_s: Any,
+    rail_params: Sequence[Any], framing: Sequence[Any], other_positions: Sequence[Any],
+) -> list[Any]:
+    """One drone's observation entries (layout.size), on Python floats or CasADi symbols.
+
+    own (11): position, velocity, attitude, gimbal (world, noise included); subject_estimates
+    (6K): each subject's estimated position and velocity (world); theta (m) and length (m) of
+    its rail; frame (6 + 3 len(LOOKAHEAD_M)): `VirtualRail.frame` at theta with LOOKAHEAD_M;
+    beta; time_remaining_s (s); rail_params (RAIL_PARAM_SIZE); framing (TARGET_SIZE K): the
+    framing field; other_positions (3 (M-1)): the other drones' positions (world). The "rel"
+    entries are made relative to the drone's position (a zero position is subtracted as +0),
+    and the contour error is the norm of the relative closest point.
+    """
+    row = [
+        *own, *subject_estimates, theta, length, *frame, beta, time_remaining_s, 0.0,
+        *rail_params, *framing, *other_positions,
+    ]
+    shift = [own[axis] + 0.0 for axis in range(3)]
+    for k, axis in enumerate(layout.relative_axis.tolist()):
+        if axis >= 0:
+            row[k] = row[k] - shift[axis]
+    c = layout.slices["rail_closest"].start
+    squared = (row[c] * row[c] + row[c + 2] * row[c + 2]) + row[c + 1] * row[c + 1]
+    row[layout.slices["rail_contour_error"].start] = (
+        ca.sqrt(squared) if is_symbolic(squared) else math.sqrt(squared)
     )
-    return obs.astype(np.float32)
+    return row
+
+
+@dataclass(frozen=True)
+class OwnNoise:
+    """Which own-state fields carry sensor noise: 0 position, 1 velocity, 2 attitude, in the
+    order of their draws."""
+
+    fields: tuple[int, ...]
+
+
+@dual(outputs=("observations",))
+def team_rows(
+    states: ca.SX, velocities: ca.SX, own_draws: ca.SX, noise_stds: ca.SX, filter_states: ca.SX,
+    thetas: ca.SX, lengths: ca.SX, points: ca.SX, tangents: ca.SX, lookahead: ca.SX,
+    betas: ca.SX, time_remaining: ca.SX, rail_params: ca.SX, framing: ca.SX,
+    layout: ObservationLayout, noise: OwnNoise,
+) -> ca.SX:
+    """Every drone's observation (size, M), `drone_row` of each with its own-state noise.
+
+    states (10, M) model-layout states and velocities (3, M) (world); own_draws (3 F, M) the
+    standard normal draws of the F = len(noise.fields) noisy fields, noise_stds (F,) their
+    stds; filter_states (6 K,) the subjects' estimates; thetas, lengths, betas (M,);
+    points, tangents (3, M) and lookahead (3 len(LOOKAHEAD_M), M) the rail frames at theta*;
+    time_remaining (1,) s; rail_params (RAIL_PARAM_SIZE, M); framing (TARGET_SIZE K, M).
+    """
+    n = states.shape[1]
+    estimates = [filter_states[k] for k in range(filter_states.shape[0])]
+    columns = []
+    for j in range(n):
+        x = states[:, j]
+        own = [x[0], x[1], x[2], *(velocities[c, j] for c in range(3)),
+               x[5], x[6], x[7], x[8], x[9]]
+        for column, field in enumerate(noise.fields):
+            for c in range(3):
+                own[3 * field + c] = own[3 * field + c] + noise_stds[column] * own_draws[
+                    3 * column + c, j]
+        frame = [*(points[c, j] for c in range(3)), *(tangents[c, j] for c in range(3)),
+                 *(lookahead[c, j] for c in range(lookahead.shape[0]))]
+        others = [states[c, i] for i in range(n) if i != j for c in range(3)]
+        columns.append(ca.vertcat(*drone_row(
+            layout, own, estimates, thetas[j], lengths[j], frame, betas[j], time_remaining[0],
+            [rail_params[c, j] for c in range(rail_params.shape[0])],
+            [framing[c, j] for c in range(framing.shape[0])], others,
+        )))
+    return ca.horzcat(*columns)

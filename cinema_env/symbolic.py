@@ -113,11 +113,12 @@ def dual(
             by_identity[fast_key] = evaluator
         return evaluator(args)
 
-    def evaluator(*args: Any) -> _NumericEvaluator:
+    def evaluator(*args: Any, compiled: bool = True) -> _NumericEvaluator:
         """The formula for arguments shaped like `args` (constants fixed) as `native` machine
-        code, for hot loops that fill its `inputs` and read its `outputs` in place around
-        `evaluate()`, skipping the per-call look-up and conversions of the plain call."""
-        return _NumericEvaluator(fn, args, compile_native=True, output_names=output_names)
+        code (with `compiled`; else CasADi's virtual machine), for hot loops that fill its
+        `inputs` and read its `outputs` in place around `evaluate()`, skipping the per-call
+        look-up and conversions of the plain call."""
+        return _NumericEvaluator(fn, args, compile_native=compiled, output_names=output_names)
 
     wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
     wrapper.evaluator = evaluator  # type: ignore[attr-defined]
@@ -287,13 +288,10 @@ class _NumericEvaluator:
             self.function = native(self.function)
         self._input_shapes = [_shape_of(args[i]) for i in self._numeric]
         self._output_shapes = [o.shape for o in outputs]
-        self.inputs, self.outputs, self._buffer, self._trigger = array_buffer(self.function)
+        self.inputs, self.outputs, self._buffer, self.evaluate = array_buffer(self.function)
         """One flat column-major array per numeric argument, in order; one per output,
-        overwritten by every evaluation."""
-
-    def evaluate(self) -> None:
-        """Evaluate on the current `inputs` into `outputs`."""
-        self._trigger()
+        overwritten by every evaluation; `evaluate()` evaluates the current `inputs` into
+        `outputs`."""
 
     def bind_input(self, index: int, array: np.ndarray) -> None:
         """Read input `index` from the caller's `array` from now on (it becomes
@@ -308,6 +306,21 @@ class _NumericEvaluator:
         flat = array.reshape(-1)
         self._buffer.set_arg(index, memoryview(flat))
         self.inputs = (*self.inputs[:index], flat, *self.inputs[index + 1 :])
+
+    def bind_output(self, name: str, array: np.ndarray) -> None:
+        """Write the output called `name` into the caller's `array` from now on (it becomes
+        that entry of `outputs`): contiguous float64 holding the output's column-major
+        numbers, kept alive and in place by the caller."""
+        index = self.function.index_out(name)
+        size = self.function.nnz_out(index)
+        if array.dtype != np.float64 or not array.flags.c_contiguous or array.size != size:
+            raise ValueError(
+                f"output {name!r} needs a contiguous float64 array of {size} numbers, got "
+                f"{array.dtype} of shape {array.shape}"
+            )
+        flat = array.reshape(-1)
+        self._buffer.set_res(index, memoryview(flat))
+        self.outputs = (*self.outputs[:index], flat, *self.outputs[index + 1 :])
 
     def bind(self, name: str, array: np.ndarray) -> None:
         """`bind_input` of the input called `name` (the formula's parameter name)."""
@@ -328,7 +341,7 @@ class _NumericEvaluator:
             if isinstance(value, np.ndarray) and value.ndim == 2:
                 value = value.ravel(order="F")
             self.inputs[k][:] = value
-        self._trigger()
+        self.evaluate()
         results = [
             _unpack(array, shape)
             for array, shape in zip(self.outputs, self._output_shapes, strict=True)

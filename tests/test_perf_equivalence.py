@@ -2,8 +2,11 @@
 
 The compiled inner loop of all drones (`cinema_env.sim.inner_loop.InnerLoops`) against the
 plain-Python loop it replaced, the batched observation builder against the field-by-field
-single-drone one (both references are kept here only), and the C observation code against the
-batched builder.
+single-drone one (both references are kept here only), and the step kernel (CasADi's compiled
+filters, observation rows, walkers and action clipping; `rails_native.c`'s team rail step)
+against per-object references: one `ConstantVelocityKalmanFilter` per subject,
+`VirtualRail.closest_theta` and `frame`, `observation_rows` on Python floats,
+`WaypointWalker`'s own positions, `np.clip` and `action_to_input`.
 """
 
 from __future__ import annotations
@@ -16,17 +19,21 @@ import pytest
 
 from cinema_env.actors import RandomWalker, WaypointWalker
 from cinema_env.costs import targets_array
+from cinema_env.kalman import ConstantVelocityKalmanFilter
 from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams, action_to_input
 from cinema_env.observation import (
     LOOKAHEAD_M,
     RAIL_WINDOW_AHEAD_M,
     RAIL_WINDOW_BEHIND_M,
+    THETA_SEARCH_WINDOW_M,
     DroneView,
     ObservationLayout,
     build_observations,
     framing_row,
+    observation_rows,
 )
 from cinema_env.rails import VirtualRail
+from cinema_env.rails_native import rail_library
 from cinema_env.scene import FramingTarget
 from cinema_env.sim.inner_loop import (
     COMMAND_SIZE,
@@ -34,14 +41,7 @@ from cinema_env.sim.inner_loop import (
     WRENCH_SIZE,
     InnerLoops,
 )
-from cinema_env.step_kernel import (
-    ActionWriter,
-    ActorReader,
-    KernelSetup,
-    NativeStepKernel,
-    PythonStepKernel,
-    make_step_kernel,
-)
+from cinema_env.step_kernel import ActionWriter, ActorReader, KernelSetup, StepKernel
 
 ATTITUDE_NATURAL_FREQUENCY_RAD_S = 25.0
 ATTITUDE_DAMPING = 0.9
@@ -313,24 +313,80 @@ def test_batched_observations_match_the_field_by_field_reference() -> None:
         np.testing.assert_allclose(row, expected, rtol=1e-6, atol=1e-6)
 
 
+class ReferenceKernel:
+    """The step kernel's numbers from per-object code: a `ConstantVelocityKalmanFilter` per
+    subject, `VirtualRail.closest_theta` near the previous theta* and `frame`, the volume test
+    and `observation_rows` on Python floats."""
+
+    def __init__(self, setup: KernelSetup) -> None:
+        self.setup = setup
+        self.filters: list[ConstantVelocityKalmanFilter] = []
+        self.thetas = np.zeros(setup.layout.n_drones)
+
+    def measured(self, measurements: np.ndarray, subject_draws: np.ndarray) -> np.ndarray:
+        std = self.setup.subject_noise_std_m
+        return measurements + (0.0 + std * subject_draws) if std > 0 else measurements
+
+    def reset_filters(self, measured: np.ndarray) -> None:
+        self.filters = [self.setup.filter() for _ in measured]
+        for kf, z in zip(self.filters, measured, strict=True):
+            kf.update(z)
+
+    def advance(self, rails: list[VirtualRail], states: np.ndarray, measured: np.ndarray,
+                fresh: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        for kf, z, is_fresh in zip(self.filters, measured, fresh, strict=True):
+            kf.predict(dt)
+            if is_fresh:
+                kf.update(z)
+        previous = self.thetas.copy()
+        self.thetas = np.array([
+            rail.closest_theta(p, near=near, window_m=THETA_SEARCH_WINDOW_M)
+            for rail, p, near in zip(rails, states[:, :3], previous.tolist(), strict=True)
+        ])
+        dots = (self.thetas - previous) / dt if dt > 0 else np.zeros_like(previous)
+        low, high = np.array(self.setup.volume_min), np.array(self.setup.volume_max)
+        left = np.array([float(not (all(low <= p) and all(p <= high))) for p in states[:, :3]])
+        return self.thetas.copy(), dots, left
+
+    def rows(self, rails: list[VirtualRail], states: np.ndarray, velocities: np.ndarray,
+             own_draws: np.ndarray, betas: list[float], framing_rows: list[list[float]],
+             time_remaining_s: float) -> tuple[np.ndarray, np.ndarray]:
+        own = np.concatenate([states[:, 0:3], velocities, states[:, 5:10]], axis=1)
+        for column, (f, std) in enumerate(self.setup.noisy_fields):
+            own[:, 3 * f : 3 * f + 3] += std * own_draws[:, column]
+        m = len(rails)
+        others = np.array([np.delete(states[:, 0:3], i, axis=0) for i in range(m)])
+        estimates = np.array([kf.state for kf in self.filters]).reshape(-1, 6)
+        frames = np.array([rail.frame(t, LOOKAHEAD_M)
+                           for rail, t in zip(rails, self.thetas.tolist(), strict=True)])
+        return observation_rows(
+            self.setup.layout, own, rails, self.thetas.tolist(), betas, framing_rows,
+            estimates, others.reshape(m, m - 1, 3), time_remaining_s,
+        ), frames
+
+
+@pytest.mark.parametrize("native", [True, False])
 @pytest.mark.parametrize("subject_noise_std_m", [0.0, 0.03])
-def test_native_step_kernel_equals_the_python_one_bit_for_bit(subject_noise_std_m: float) -> None:
-    """step_kernel.c against the Python kernel (Kalman filters, with and without simulated
+def test_step_kernel_equals_the_per_object_reference_bit_for_bit(
+    subject_noise_std_m: float, native: bool
+) -> None:
+    """The step kernel (compiled, and on CasADi's virtual machine with the rail step's Python
+    reference) against `ReferenceKernel` (Kalman filters, with and without simulated
     measurement noise, theta*, its rate, the volume test, observation rows with own-state
-    noise, rail frames): three drones on three rails
-    (theta* before and past the ends, solver windows refitted as theta* moves, a rail change),
-    two subjects with missing measurements, steps of varying length (zero included), zero and
-    negative-zero positions, drones outside the volume; 300 steps, every byte equal."""
+    noise, rail frames): three drones on three rails (theta* before and past the ends,
+    solver windows refitted as theta* moves, a rail change), two subjects with missing
+    measurements, steps of varying length (zero included), drones outside the volume; 300
+    steps, every byte equal. Every tenth step a drone sits at (0, -0, 2): there the rows are
+    equal as numbers (the compiled code subtracts a zero position as it is, the reference as
+    +0, which can differ in the sign of a zero)."""
     layout = ObservationLayout(n_subjects=2, n_drones=3)
     setup = KernelSetup(
         layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((0, 0.05), (2, 0.01)), 0.02, 1.0 / 30.0,
         subject_noise_std_m,
     )
-    native = make_step_kernel(setup)
-    if not isinstance(native, NativeStepKernel):
-        pytest.skip("no C compiler: the env uses the Python kernel")
-    python = make_step_kernel(setup, native=False)
-    assert isinstance(python, PythonStepKernel)
+    if native and rail_library() is None:
+        pytest.skip("no C compiler: the kernel runs its Python reference")
+    kernel, reference = StepKernel(setup, native=native), ReferenceKernel(setup)
     rng = np.random.default_rng(11)
     rails = [
         VirtualRail(np.array([[0.0, 0.0, 2.0], [5.0, 1.0, 2.5], [9.0, -2.0, 3.0]])),
@@ -339,22 +395,21 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit(subject_noise_std_
     ]
     framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
     framing_rows = [framing_row(targets_array(framing, 2))] * 3
+    betas = [0.0, 1.0, 2.0]
     subjects = rng.normal(0.0, 2.0, (2, 3))
-    assert native.draws.size == (6 if subject_noise_std_m else 0) + 18
-    first_draws = rng.standard_normal(native.draws.size)
-    for kernel in (native, python):
-        kernel.set_shots(rails, [0.0, 1.0, 2.0], framing_rows)
-        kernel.measurements[:] = subjects
-        kernel.draws[:] = first_draws
-        kernel.reset_filters()
-        kernel.thetas[:] = [0.0, 3.0, rails[2].length]
+    assert kernel.draws.size == (6 if subject_noise_std_m else 0) + 18
+    kernel.set_shots(rails, betas, framing_rows)
+    kernel.measurements[:] = subjects
+    kernel.draws[:] = rng.standard_normal(kernel.draws.size)
+    kernel.reset_filters()
+    reference.reset_filters(reference.measured(subjects, kernel.subject_draws))
+    kernel.thetas[:] = reference.thetas[:] = [0.0, 3.0, rails[2].length]
     theta = np.array([0.0, 3.0, rails[2].length])
     outside = []
     for step in range(300):
         if step == 150:  # a live rail change: new tables, refitted windows
             rails[1] = VirtualRail(np.array([[0.0, -4.0, 2.5], [6.0, -1.0, 2.0]]))
-            for kernel in (native, python):
-                kernel.set_shots(rails, [0.0, 1.0, 2.0], framing_rows)
+            kernel.set_shots(rails, betas, framing_rows)
         theta = theta + rng.normal(0.1, 0.3, 3)
         positions = np.array([rail.point(t) for rail, t in zip(rails, theta, strict=True)])
         positions += rng.normal(0.0, 0.5 if step % 2 else 3.0, positions.shape)
@@ -363,32 +418,40 @@ def test_native_step_kernel_equals_the_python_one_bit_for_bit(subject_noise_std_
         states = np.concatenate([positions, rng.normal(0.0, 1.0, (3, 7))], axis=1)
         subjects += rng.normal(0.0, 0.05, subjects.shape)
         velocities = rng.normal(0.0, 1.0, (3, 3))
-        draws = rng.standard_normal(native.draws.size)
+        draws = rng.standard_normal(kernel.draws.size)
         fresh = (rng.uniform(size=2) > 0.3).astype(float)
         dt = (None, 0.05, 0.0, None)[step % 4]
-        for kernel in (native, python):
-            kernel.states[:] = states
-            kernel.velocities[:] = velocities
-            kernel.measurements[:] = subjects
-            kernel.fresh[:] = fresh
-            kernel.draws[:] = draws
-            kernel.advance(dt)
-        for name in ("thetas", "theta_dots", "left_volume"):
-            assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name
-        outside += python.left_volume.tolist()
-        rows = native.rows(4.5 - step / 30.0)
-        expected = python.rows(4.5 - step / 30.0)
+        kernel.states[:], kernel.velocities[:] = states, velocities
+        kernel.measurements[:] = subjects
+        kernel.fresh[:], kernel.draws[:] = fresh, draws
+        kernel.advance(dt)
+        expected = reference.advance(
+            rails, states, reference.measured(subjects, kernel.subject_draws), fresh,
+            setup.control_dt_s if dt is None else dt,
+        )
+        for name, value in zip(("thetas", "theta_dots", "left_volume"), expected, strict=True):
+            assert kernel.array(name).tobytes() == value.tobytes(), name
+        outside += kernel.left_volume.tolist()
+        rows = kernel.rows(4.5 - step / 30.0)
+        expected_rows, frames = reference.rows(
+            rails, states, velocities, kernel.own_draws, betas, framing_rows, 4.5 - step / 30.0
+        )
         assert rows.dtype == np.float32
-        assert rows.tobytes() == expected.tobytes()
-        for name in ("points", "tangents", "lookahead"):
-            assert getattr(native, name).tobytes() == getattr(python, name).tobytes(), name
+        if step % 10 == 0:
+            assert np.array_equal(rows, expected_rows)
+        else:
+            assert rows.tobytes() == expected_rows.tobytes()
+        assert kernel.points.tobytes() == np.ascontiguousarray(frames[:, 0:3]).tobytes()
+        assert kernel.tangents.tobytes() == np.ascontiguousarray(frames[:, 3:6]).tobytes()
+        assert kernel.lookahead.tobytes() == np.ascontiguousarray(frames[:, 6:]).tobytes()
     assert 0.0 < np.mean(outside) < 1.0
 
 
-def test_native_actor_reader_equals_the_walkers_own_positions() -> None:
-    """Scripted walkers evaluated in C (a looping walk with pauses, a late start, a single
-    leg that ends) and a random walker in Python: every position and velocity equal to the
-    motions' own, byte for byte, over 40 s of 1/30 s steps (several laps)."""
+@pytest.mark.parametrize("native", [True, False])
+def test_actor_reader_equals_the_walkers_own_positions(native: bool) -> None:
+    """Scripted walkers evaluated in one compiled call (a looping walk with pauses, a late
+    start, a single leg that ends) and a random walker in Python: every position and velocity
+    equal to the motions' own, byte for byte, over 40 s of 1/30 s steps (several laps)."""
     motions = [
         WaypointWalker([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]], [1.5, 1.0, 2.0], [0.5, 0.0, 1.0],
                        loop=True),
@@ -397,9 +460,7 @@ def test_native_actor_reader_equals_the_walkers_own_positions() -> None:
         WaypointWalker([[0.0, 0.0], [2.0, 0.0]], 0.8, 0.0),
     ]
     positions, velocities = np.zeros((4, 3)), np.zeros((4, 3))
-    reader = ActorReader(motions, positions, velocities)
-    if reader._library is None:
-        pytest.skip("no C compiler: the env reads every actor in Python")
+    reader = ActorReader(motions, positions, velocities, native=native)
     assert len(reader._walkers) == 3
     for _ in range(1200):
         for motion in motions:
@@ -409,77 +470,55 @@ def test_native_actor_reader_equals_the_walkers_own_positions() -> None:
         assert velocities.tobytes() == np.array([m.velocity for m in motions]).tobytes()
 
 
-def test_native_action_writer_equals_numpy_clip_and_scale() -> None:
+@pytest.mark.parametrize("native", [True, False])
+def test_action_writer_equals_numpy_clip_and_scale(native: bool) -> None:
     """Actions inside, on and beyond the box (signed zeros, +-1, huge values) give the clipped
-    actions and physical inputs of `np.clip` and `action_to_input`, byte for byte, in C and
-    in numpy; any non-finite entry writes nothing and reports it."""
+    actions and physical inputs of `np.clip` and `action_to_input`, byte for byte, compiled
+    and on CasADi's virtual machine; any non-finite entry writes nothing and reports it."""
     rng = np.random.default_rng(5)
     raw, clipped, inputs = np.zeros((4, 6)), np.zeros((4, 6)), np.zeros((4, 6))
-    writers = {
-        native: ActionWriter(DEFAULT_PARAMS.input_scale, raw, clipped, inputs, native=native)
-        for native in (True, False)
-    }
-    if writers[True]._library is None:
-        pytest.skip("no C compiler: the env clips actions with numpy")
+    writer = ActionWriter(raw, clipped, inputs, DEFAULT_PARAMS, native=native)
     specials = np.array([0.0, -0.0, 1.0, -1.0, 1.0 + 1e-16, -1e300, 1e300, 0.999999])
     for trial in range(200):
         values = rng.normal(0.0, 0.3 if trial % 2 else 3.0, (4, 6))
         mask = rng.random((4, 6)) < 0.3
         values[mask] = rng.choice(specials, mask.sum())
         expected = np.clip(values, -1.0, 1.0)
-        for writer in writers.values():
-            raw[:] = values
-            assert writer.write()
-            assert clipped.tobytes() == expected.tobytes()
-            assert inputs.tobytes() == action_to_input(expected).tobytes()
+        raw[:] = values
+        assert writer.write()
+        assert clipped.tobytes() == expected.tobytes()
+        assert inputs.tobytes() == action_to_input(expected).tobytes()
     for bad in (np.nan, np.inf, -np.inf):
-        for writer in writers.values():
-            raw[:] = 0.0
-            raw[2, 3] = bad
-            clipped[:] = inputs[:] = 7.0
-            assert not writer.write()
-            assert (clipped == 7.0).all() and (inputs == 7.0).all()
+        raw[:] = 0.0
+        raw[2, 3] = bad
+        clipped[:] = inputs[:] = 7.0
+        assert not writer.write()
+        assert (clipped == 7.0).all() and (inputs == 7.0).all()
 
 
-def test_native_step_draws_the_noise_numpy_draws() -> None:
-    """`step` with a noise source (drawn in C from the generator's bit generator where numpy's
-    sampler links): the same draws, filters, rows and generator state as the Python kernel
-    drawing with Generator.standard_normal, over 120 steps and a change of generator."""
+def test_step_draws_the_noise_numpy_draws() -> None:
+    """`step` with a noise source: the draws Generator.standard_normal gives, in order, over
+    120 steps and a change of generator, and the generator left where numpy leaves it."""
     layout = ObservationLayout(n_subjects=2, n_drones=2)
     setup = KernelSetup(
         layout, (-5.0, -6.0, 0.0), (12.0, 8.0, 6.0), ((1, 0.1),), 0.02, 1.0 / 30.0, 0.04
     )
-    native = make_step_kernel(setup)
-    if not isinstance(native, NativeStepKernel):
-        pytest.skip("no C compiler: the env uses the Python kernel")
-    python = make_step_kernel(setup, native=False)
+    kernel = StepKernel(setup)
     rails = [VirtualRail(np.array([[0.0, 0.0, 2.0], [9.0, 1.0, 2.0]]))] * 2
     framing = (FramingTarget(0, (300.0, 200.0), 4.0), FramingTarget(1, (500.0, 260.0), 6.0))
-    rng = np.random.default_rng(2)
-    for kernel in (native, python):
-        kernel.set_shots(rails, [1.0, 1.0], [framing_row(targets_array(framing, 2))] * 2)
-        kernel.set_noise_source(np.random.default_rng(7))
-        kernel.measurements[:] = [[1.0, 2.0, 0.9], [3.0, -1.0, 0.9]]
-        kernel.draw_noise()
-        kernel.reset_filters()
+    kernel.set_shots(rails, [1.0, 1.0], [framing_row(targets_array(framing, 2))] * 2)
+    kernel.set_noise_source(np.random.default_rng(7))
+    kernel.measurements[:] = [[1.0, 2.0, 0.9], [3.0, -1.0, 0.9]]
+    kernel.draw_noise()
+    kernel.reset_filters()
+    references = {0: np.random.default_rng(7), 60: np.random.default_rng(8)}
+    reference = references[0]
+    reference.standard_normal(kernel.draws.size)
     for step in range(120):
         if step == 60:
-            for kernel in (native, python):
-                kernel.set_noise_source(np.random.default_rng(8))
-        states = np.concatenate([rng.normal(0.0, 2.0, (2, 3)), rng.normal(0.0, 1.0, (2, 7))], 1)
-        subjects = rng.normal(0.0, 2.0, (2, 3))
-        velocities = rng.normal(0.0, 1.0, (2, 3))
-        rows = []
-        for kernel in (native, python):
-            kernel.states[:] = states
-            kernel.velocities[:] = velocities
-            kernel.measurements[:] = subjects
-            rows.append(kernel.step(4.0 - step / 30.0))
-        assert rows[0].tobytes() == rows[1].tobytes()
-        assert native.draws.tobytes() == python.draws.tobytes()
-    assert native.noise_source is not None and python.noise_source is not None
-    assert native.noise_source.bit_generator.state == python.noise_source.bit_generator.state
-    reference = np.random.default_rng(8)
-    for _ in range(60):
-        expected = reference.standard_normal(native.draws.size)
-    assert native.draws.tobytes() == expected.tobytes()
+            kernel.set_noise_source(np.random.default_rng(8))
+            reference = references[60]
+        kernel.step(4.0 - step / 30.0)
+        assert kernel.draws.tobytes() == reference.standard_normal(kernel.draws.size).tobytes()
+    assert kernel.noise_source is not None
+    assert kernel.noise_source.bit_generator.state == reference.bit_generator.state
