@@ -54,7 +54,6 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from cinema_env.actions import checked_actions
 from cinema_env.actors import ActorMotion, make_actor_motion
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
@@ -66,7 +65,8 @@ from cinema_env.scene import FramingTarget, Scenario
 from cinema_env.shot_tracker import ShotState, ShotTracker
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
-from cinema_env.step_kernel import ActionWriter, ActorReader, KernelInputs
+from cinema_env.step_kernel import KernelInputs
+from cinema_env.team_inputs import ActionWriter, ActorReader
 from cinema_env.team_reward import TeamReward, add_occlusion, step_infos
 
 _LOG = logging.getLogger(__name__)
@@ -160,8 +160,6 @@ class CinemaParallelEnv(ParallelEnv):
         """(M, 3) a fresh copy of the drones' true linear velocities (m/s, world)."""
         self._raw_actions = np.zeros((n_drones, 6))
         """The actions as given (M,6), stacked for the action writer."""
-        self._raw_flat = self._raw_actions.reshape(-1)
-        """The same numbers as one flat view, made once."""
         self._actions = np.zeros((n_drones, 6))
         """The clipped normalised actions (M,6) of the last step (read by the reward)."""
         self._action_writer: ActionWriter | None = None
@@ -308,12 +306,7 @@ class CinemaParallelEnv(ParallelEnv):
         state["_reward"] = None
         state["_actor_reader"] = None
         state["_action_writer"] = None
-        del state["_raw_flat"]
         return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._raw_flat = self._raw_actions.reshape(-1)
 
     # -- live edits (the director's handles) ---------------------------------------------------
 
@@ -368,33 +361,11 @@ class CinemaParallelEnv(ParallelEnv):
         return self.possible_agents.index(agent)
 
     def _write_actions(self, actions: dict[str, np.ndarray]) -> None:
-        """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs;
-        each must be there, six finite real numbers (`cinema_env.actions`; the others' are
-        zero). A refused step writes nothing the episode reads.
-
-        The common case (exactly the live agents, all of them, each an array of shape (6,) of
-        numbers) is copied in one concatenation and checked for finiteness at once; anything
-        else, or a failed check, goes through the per-agent checks that name the offending
-        agent.
-        """
+        """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs
+        (`ActionWriter.write_actions`: a refused step writes nothing the episode reads)."""
         writer = self._action_writer
         assert writer is not None
-        if (type(actions) is dict and len(actions) == len(self.possible_agents)
-                and self.agents == self.possible_agents):
-            try:
-                given = [actions[agent] for agent in self.possible_agents]
-                for action in given:
-                    # (no broadcasting of other shapes into the row; only real numbers)
-                    if action.shape != (6,) or action.dtype.kind not in "fiu":
-                        break
-                else:
-                    np.concatenate(given, out=self._raw_flat, casting="same_kind")
-                    if writer.write():
-                        return
-            except (KeyError, AttributeError, ValueError, TypeError):
-                pass
-        self._raw_actions[:] = checked_actions(actions, self.agents, self.possible_agents)
-        writer.write()
+        writer.write_actions(actions, self.agents, self.possible_agents)
 
     def _move_actors(self) -> None:
         """The actors' true positions and velocities at their current time, into the World's

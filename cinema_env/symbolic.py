@@ -298,12 +298,7 @@ class _NumericEvaluator:
         `inputs[index]`): contiguous float64 holding the input's column-major numbers, kept
         alive and in place by the caller."""
         rows, cols = self._input_shapes[index]
-        if array.dtype != np.float64 or not array.flags.c_contiguous or array.size != rows * cols:
-            raise ValueError(
-                f"input {index} needs a contiguous float64 array of {rows * cols} numbers, got "
-                f"{array.dtype} of shape {array.shape}"
-            )
-        flat = array.reshape(-1)
+        flat = _flat_view(array, rows * cols, f"input {index}")
         self._buffer.set_arg(index, memoryview(flat))
         self.inputs = (*self.inputs[:index], flat, *self.inputs[index + 1 :])
 
@@ -312,13 +307,7 @@ class _NumericEvaluator:
         that entry of `outputs`): contiguous float64 holding the output's column-major
         numbers, kept alive and in place by the caller."""
         index = self.function.index_out(name)
-        size = self.function.nnz_out(index)
-        if array.dtype != np.float64 or not array.flags.c_contiguous or array.size != size:
-            raise ValueError(
-                f"output {name!r} needs a contiguous float64 array of {size} numbers, got "
-                f"{array.dtype} of shape {array.shape}"
-            )
-        flat = array.reshape(-1)
+        flat = _flat_view(array, self.function.nnz_out(index), f"output {name!r}")
         self._buffer.set_res(index, memoryview(flat))
         self.outputs = (*self.outputs[:index], flat, *self.outputs[index + 1 :])
 
@@ -347,6 +336,15 @@ class _NumericEvaluator:
             for array, shape in zip(self.outputs, self._output_shapes, strict=True)
         ]
         return tuple(results) if self._is_tuple else results[0]
+
+
+def _flat_view(array: np.ndarray, size: int, what: str) -> np.ndarray:
+    """A flat view of `array`: ValueError naming `what` unless it is contiguous float64 with
+    `size` numbers."""
+    if array.dtype != np.float64 or not array.flags.c_contiguous or array.size != size:
+        raise ValueError(f"{what} needs a contiguous float64 array of {size} numbers, got "
+                         f"{array.dtype} of shape {array.shape}")
+    return array.reshape(-1)
 
 
 def _parameter_names(fn: Callable[..., Any], count: int) -> list[str]:

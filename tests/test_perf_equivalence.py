@@ -41,7 +41,8 @@ from cinema_env.sim.inner_loop import (
     WRENCH_SIZE,
     InnerLoops,
 )
-from cinema_env.step_kernel import ActionWriter, ActorReader, KernelSetup, StepKernel
+from cinema_env.step_kernel import KernelSetup, StepKernel
+from cinema_env.team_inputs import ActionWriter, ActorReader
 
 ATTITUDE_NATURAL_FREQUENCY_RAD_S = 25.0
 ATTITUDE_DAMPING = 0.9
