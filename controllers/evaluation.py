@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cinema_env.env import CinemaParallelEnv
+from cinema_env.procedural import expand_names
 from cinema_env.scene import Scenario
 from controllers.base import Policy
 
@@ -87,6 +88,18 @@ def evaluate_policy_on(
     finally:
         env.close()
     return results
+
+
+def evaluate_on_shots(scenario: str, policy: Policy, episodes: int) -> list[EpisodeResult]:
+    """`evaluate_policy_on` on the first `episodes` held-out seeds of `scenario`, or, where it
+    names several shots (`cinema_env.procedural.expand_names`), the first held-out seed of
+    each of them (one episode per shot)."""
+    from controllers.vec_adapter import held_out_seeds
+
+    shots = expand_names(scenario)
+    if len(shots) == 1:
+        return evaluate_policy_on(shots[0], policy, held_out_seeds(episodes))
+    return [r for shot in shots for r in evaluate_policy_on(shot, policy, held_out_seeds(1))]
 
 
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:

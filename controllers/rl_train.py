@@ -58,6 +58,9 @@ from tqdm import tqdm
 
 import cinema_env
 from cinema_env.env import resolve_scenario
+from cinema_env.observation import ObservationLayout
+from cinema_env.procedural import expand_names
+from cinema_env.shot_mixture import ShotMixture
 from controllers.checkpoints import (
     CHECKPOINTS_DIR,
     MODEL_FILE,
@@ -68,10 +71,11 @@ from controllers.checkpoints import (
     SNAPSHOT_PREFIX,
     snapshot_files,
 )
-from controllers.evaluation import evaluate_policy_on, summarize
+from controllers.evaluation import evaluate_on_shots, summarize
 from controllers.rl import ALGORITHMS, Algorithm, RLPolicy
 from controllers.vec_adapter import (
     HELD_OUT_SEED_BASE,
+    LeanInfos,
     ParallelVecEnv,
     SeededEpisodes,
     SeedStream,
@@ -124,6 +128,30 @@ class TrainConfig:
     torch_threads: int = 1
     termination_penalty: float = 0.0
     """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
+    eval_scenario: str | None = None
+    """The held-out evaluation's shot(s) (default: `scenario`), e.g. held-out generator seeds."""
+    overrides: tuple[tuple[str, float], ...] = ()
+    """(name, value) pairs replacing `hyperparameters` entries (a hyperparameter search)."""
+
+    def __post_init__(self) -> None:
+        known = set(hyperparameters(self.algo, self.steps)) - {"policy_kwargs"}
+        for name, _ in self.overrides:
+            if name not in known:
+                raise ValueError(f"unknown {self.algo} hyperparameter {name!r}; known: "
+                                 f"{', '.join(sorted(known))}")
+
+    @property
+    def evaluated(self) -> str:
+        """The shot(s) the held-out evaluations fly."""
+        return self.eval_scenario or self.scenario
+
+    def parameters(self) -> dict[str, Any]:
+        """The SB3 constructor arguments of this run: `hyperparameters` with the overrides
+        (integer-valued ones as int)."""
+        params = hyperparameters(self.algo, self.steps)
+        for name, value in self.overrides:
+            params[name] = type(params[name])(value)
+        return params
 
     def command(self) -> str:
         """The ``cinema train`` command line that reproduces this run."""
@@ -137,6 +165,10 @@ class TrainConfig:
             parts.append("--dummy")
         if self.termination_penalty:
             parts += ["--termination-penalty", str(self.termination_penalty)]
+        if self.eval_scenario:
+            parts += ["--eval-scenario", self.eval_scenario]
+        for name, value in self.overrides:
+            parts += ["--set", f"{name}={value}"]
         return shlex.join(parts)
 
 
@@ -159,24 +191,35 @@ def code_version() -> dict[str, Any]:
 # -- environments ------------------------------------------------------------------------------
 
 
-def _single_env(scenario: str, stream: SeedStream) -> gymnasium.Env:
-    return SeededEpisodes(gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=scenario), stream)
+def _single_env(shots: tuple[str, ...], stream: SeedStream, lean: bool) -> gymnasium.Env:
+    if len(shots) > 1:
+        env: gymnasium.Env = ShotMixture(shots)
+    else:
+        env = gymnasium.make(cinema_env.SINGLE_DRONE_ID, scenario=shots[0])
+    return SeededEpisodes(LeanInfos(env) if lean else env, stream)
 
 
 def make_vec_env(
-    scenario: str, n_envs: int, *, subprocess: bool, held_out: int = 0
+    scenario: str, n_envs: int, *, subprocess: bool, held_out: int = 0, lean_infos: bool = True
 ) -> VecEnv:
     """The (VecMonitor-wrapped) VecEnv of `n_envs` copies of `scenario`.
 
-    One drone: copies of `cinema_env/SingleDrone-v0` in a Dummy/SubprocVecEnv; several drones:
-    a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes cycle over the n
-    held-out seeds (evaluation); 0: training seed streams (restarted by ``VecEnv.seed``).
+    One drone: copies of `cinema_env/SingleDrone-v0` in a Dummy/SubprocVecEnv, or of a
+    `cinema_env.shot_mixture.ShotMixture` where `scenario` names several one-drone shots
+    (comma-separated, ``generated:A-B:1`` ranges: `cinema_env.procedural.expand_names`);
+    several drones: a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes
+    cycle over the n held-out seeds (evaluation); 0: training seed streams (restarted by
+    ``VecEnv.seed``). lean_infos: one-drone infos trimmed to
+    `controllers.vec_adapter.TRAINING_INFO_KEYS` (a team's always are).
     """
-    n_drones = len(resolve_scenario(scenario).drones)
+    shots = expand_names(scenario)
+    n_drones = len(resolve_scenario(shots[0]).drones)
     first = HELD_OUT_SEED_BASE if held_out else 0
+    if n_drones > 1 and len(shots) > 1:
+        raise ValueError(f"scenario {scenario!r}: a team trains on one shot, not a mixture")
     if n_drones == 1:
         factories = [
-            functools.partial(_single_env, scenario, SeedStream(first + j, held_out))
+            functools.partial(_single_env, shots, SeedStream(first + j, held_out), lean_infos)
             for j in range(n_envs)
         ]
         venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
@@ -262,11 +305,41 @@ def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
         model.save_replay_buffer(buffer_path)
 
 
+class TimedEvalCallback(EvalCallback):
+    """SB3's EvalCallback that also logs, at each evaluation, the wall time since training
+    started and the evaluation's own duration (s), for curves against wall time and for the
+    training throughput without evaluation time."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.wall_times_s: list[float] = []
+        self.eval_durations_s: list[float] = []
+        self._start = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        before, started = len(self.evaluations_timesteps), time.perf_counter()
+        keep_going = super()._on_step()
+        if len(self.evaluations_timesteps) > before:
+            self.eval_durations_s.append(time.perf_counter() - started)
+            self.wall_times_s.append(time.perf_counter() - self._start)
+        return keep_going
+
+
+def _layout(scenario: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """The observation fields (name, shape) the env gives for `scenario` (its first shot)."""
+    spec = resolve_scenario(expand_names(scenario)[0])
+    return ObservationLayout(len(spec.actors), len(spec.drones)).fields
+
+
 def _eval_callback(
     config: TrainConfig, training_slots: int, evaluation_env: VecEnv
-) -> EvalCallback:
+) -> TimedEvalCallback:
     """Every `config.eval_freq` timesteps, one episode per held-out seed (for every slot)."""
-    callback = EvalCallback(
+    callback = TimedEvalCallback(
         evaluation_env, n_eval_episodes=config.eval_episodes * evaluation_env.num_envs,
         eval_freq=max(1, config.eval_freq // training_slots), log_path=str(config.out),
         deterministic=True, verbose=0,
@@ -295,7 +368,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     slots = training_env.num_envs // config.n_envs
     evaluation_env = VecNormalize(
         _shaped(
-            make_vec_env(config.scenario, 1, subprocess=False, held_out=config.eval_episodes),
+            make_vec_env(config.evaluated, 1, subprocess=False, held_out=config.eval_episodes),
             config,
         ),
         training=False, norm_reward=False,
@@ -303,7 +376,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     snapshot = latest_snapshot(out) if config.resume else None
     previous = json.loads((out / RUN_FILE).read_text()) if snapshot else {}
     algorithm = ALGORITHMS[config.algo]
-    params = hyperparameters(config.algo, config.steps)
+    params = config.parameters()
     if snapshot is None:
         if config.resume:
             print(f"--resume: no snapshot in {out / PERIODIC_DIR}; starting afresh")
@@ -326,6 +399,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "seed": config.seed, "n_envs": config.n_envs, "slots_per_env": slots,
         "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
+        "observation_layout": [[name, list(shape)] for name, shape in _layout(config.scenario)],
         "termination_penalty": config.termination_penalty, "code": code_version(),
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
@@ -337,8 +411,9 @@ def train(config: TrainConfig) -> dict[str, Any]:
             save_path=str(out / PERIODIC_DIR), name_prefix=SNAPSHOT_PREFIX,
             save_replay_buffer=True, save_vecnormalize=True,
         ),
-        _eval_callback(config, training_env.num_envs, evaluation_env),
     ]
+    evaluations = _eval_callback(config, training_env.num_envs, evaluation_env)
+    callbacks.append(evaluations)
     if config.progress_bar:
         callbacks.append(ProgressBar())
     start = time.perf_counter()
@@ -349,16 +424,25 @@ def train(config: TrainConfig) -> dict[str, Any]:
             reset_num_timesteps=snapshot is None,
         )
     finally:
-        record["wall_time_s"] += time.perf_counter() - start
+        learn_s = time.perf_counter() - start
+        record["wall_time_s"] += learn_s
         record["num_timesteps"] = model.num_timesteps
+        done = model.num_timesteps - (snapshot[0] if snapshot else 0)
+        evaluating_s = sum(evaluations.eval_durations_s)
+        record["throughput"] = {
+            "timesteps": done, "learn_wall_time_s": learn_s, "evaluation_wall_time_s": evaluating_s,
+            "steps_per_s": done / max(learn_s - evaluating_s, 1e-9),
+        }
+        record["curve_wall_time_s"] = previous.get("curve_wall_time_s", []) + [
+            previous.get("wall_time_s", 0.0) + t for t in evaluations.wall_times_s]
         model.save(out / MODEL_FILE)
         venv.save(str(out / NORMALIZE_FILE))
         _save_snapshot(model, out)
         (out / RUN_FILE).write_text(json.dumps(record, indent=2))
         venv.close()
         evaluation_env.close()
-    results = evaluate_policy_on(
-        config.scenario, RLPolicy(out, trusted=True), held_out_seeds(config.eval_episodes)
+    results = evaluate_on_shots(
+        config.evaluated, RLPolicy(out, trusted=True), config.eval_episodes
     )
     record["final_eval"] = summarize(results)
     record["final_eval_episodes"] = [asdict(r) for r in results]

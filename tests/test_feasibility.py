@@ -11,10 +11,10 @@ import pytest
 
 from cinema_env.camera import BEBOP2_INTRINSICS as K
 from cinema_env.camera import back_project, camera_rotation_from_angles, project
+from cinema_env.feasibility import aim, check_feasibility
 from cinema_env.model import DEFAULT_PARAMS
 from cinema_env.shotfile import load
 from scenarios import cli
-from scenarios.feasibility import aim, check_feasibility
 from scenarios.suite import EpisodeSpec, run_episode
 
 STUDIES = Path(__file__).resolve().parents[1] / "scenarios" / "studies"
