@@ -91,10 +91,15 @@ class CostWeights:
     slack_l2: float = 1.0e3
     """Quadratic slack penalty added to the L1 term for a strictly convex slack subproblem."""
     collision_penalty: float = 1.0e4
-    """Explicit reward penalty (env only) on the step a drone collides or leaves the flight
-    volume. Every stage cost is positive, so ending a take early saves the cost of the rest of
-    it: the penalty must dwarf what a poor but complete take costs, or learners crash on
-    purpose (they did at 100). 1e4 is 3-4 orders above a well-framed step's cost."""
+    """P: reward penalty (env only) of a drone on the step it collides or leaves the flight
+    volume, on top of `step_cost_bound` times the steps the take loses."""
+    step_cost_bound: float = 1.0e3
+    """B: the reward's per-step cost bound (env only). Every drone's reward is minus its step
+    cost clipped at B, and on a step that ends the take early (any drone collides or leaves
+    the flight volume) every drone also pays B for each control step left in the take: the
+    rest of a take can never cost more than that, so ending it early never pays. Step costs
+    measured on the library shots stay below 600 even for random actions (a hovering drone
+    whose subject walks off: about 330), so the clip does not bind in practice."""
     occlusion_per_m2: float = 10.0
     """Q_o of `cinema_env.occlusion.occlusion_cost`: a sight line through the middle of a
     0.3 m pillar costs 2.5 (m^2 Q_o). 40 trapped drones behind a pillar's shadow edge (a

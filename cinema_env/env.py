@@ -6,11 +6,14 @@ piloting command); the PyBullet world runs its firmware-like inner loops for
 `scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
 Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
 
-Reward of drone i = -(stage cost + input cost) of docs/math.md, evaluated on the simulated (true)
-state with `cinema_env.costs.stage_cost_terms` — the very function the MPCC minimises — minus
-`CostWeights.collision_penalty` on a step with a real collision or a flight out of the
-volume. Progress along the rail is measured at the closest point theta* (so the lag error is
-zero except beyond the rail's ends) and theta_dot is the rate of theta*.
+Reward of drone i = -(stage cost + input cost + occlusion cost) of docs/math.md, evaluated on
+the simulated (true) state with `cinema_env.costs.stage_cost_terms` — the very function the
+MPCC minimises — clipped at `CostWeights.step_cost_bound` B per step, minus
+`CostWeights.collision_penalty` on a step with a real collision or a flight out of the volume,
+and, on a step that ends the take early, minus B times the control steps it loses, for every
+drone (`cinema_env.team_reward.take_rewards`): ending a take early never pays. Progress along
+the rail is measured at the closest point theta* (so the lag error is zero except beyond the
+rail's ends) and theta_dot is the rate of theta*.
 
 Episodes end for every drone at once: terminated when any drone touches the ground, an
 obstacle, an actor or another drone, or leaves the flight volume (a crash ruins the take);
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -67,7 +71,7 @@ from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
 from cinema_env.step_kernel import KernelInputs
 from cinema_env.team_inputs import ActionWriter, ActorReader
-from cinema_env.team_reward import TeamReward, add_occlusion, step_infos
+from cinema_env.team_reward import TeamReward, add_occlusion, step_infos, take_rewards
 
 _LOG = logging.getLogger(__name__)
 
@@ -284,7 +288,12 @@ class CinemaParallelEnv(ParallelEnv):
             [contacts.for_drone(i) for i in range(len(agents))]
             if contacts.events else [()] * len(agents)
         )
-        rewards, infos = self._reward_and_infos(events, left_volume, time_s, truncated)
+        infos = self._infos(events, left_volume, time_s, truncated)
+        rewards = take_rewards(
+            infos, ended_early=crashed, steps_left=self._steps_left(),
+            collision_penalty=self.weights.collision_penalty,
+            step_cost_bound=self.weights.step_cost_bound,
+        )
         terminations = dict.fromkeys(agents, crashed)
         truncations = dict.fromkeys(agents, truncated)
         if crashed or out_of_time:
@@ -391,28 +400,32 @@ class CinemaParallelEnv(ParallelEnv):
         tracker = self._tracker
         return tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
 
-    def _reward_and_infos(
+    def _infos(
         self, events: list[Any], left_volume: list[bool], time_s: float, truncated: bool
-    ) -> tuple[dict[str, float], dict[str, dict[str, Any]]]:
-        """Every drone's reward and infos: the compiled reward on the bound arrays, then the
+    ) -> dict[str, dict[str, Any]]:
+        """Every drone's infos: the compiled reward terms on the bound arrays, then the
         occlusion cost."""
         reward, tracker = self._reward, self._tracker
         assert reward is not None
         kernel, shots = tracker.kernel, tracker.shots
         outputs = reward.evaluate(shots, tracker.revision)
         subjects = self._world.actor_targets
-        rewards, infos = step_infos(
+        infos = step_infos(
             reward, outputs, agents=self.agents, other_names=self._other_names, shots=shots,
             events=events, left_volume=left_volume, states=self._states,
             velocities=self._velocities, subjects=subjects.tolist(),
             progress=kernel.thetas.tolist(), points=kernel.points, tangents=kernel.tangents,
             theta_dots=kernel.theta_dots, actions=self._actions,
-            collision_penalty=self.weights.collision_penalty, time_s=time_s,
-            truncated=truncated,
+            time_s=time_s, truncated=truncated,
         )
         add_occlusion(self._occlusion, self.possible_agents, len(self.scenario.actors),
-                      self._states[:, :3], subjects, shots, rewards, infos)
-        return rewards, infos
+                      self._states[:, :3], subjects, shots, infos)
+        return infos
+
+    def _steps_left(self) -> int:
+        """Control steps of the take after the current one."""
+        total = math.ceil((self.scenario.duration_s - 1e-9) / self.control_dt_s)
+        return max(0, total - self._step_count)
 
 
 _COPIED_MID_EPISODE = (

@@ -3,8 +3,9 @@
 `TeamReward` binds `cinema_env.reward.team_step_terms` (compiled CasADi) by input name to the
 team's arrays (the World's live states, the clipped actions, the step kernel's theta* rates and
 rail frames, the subjects' true positions), writes the shots' constants (targets, weights,
-betas) after an edit, and turns the outputs into every drone's reward and infos (the layout
-is documented in `cinema_env.env`), the occlusion cost (`cinema_env.occlusion`) included.
+betas) after an edit, and turns the outputs into every drone's infos (the layout is
+documented in `cinema_env.env`), the occlusion cost (`cinema_env.occlusion`) included;
+`take_rewards` gives the rewards from them.
 """
 
 from __future__ import annotations
@@ -96,10 +97,10 @@ class TeamReward:
 
 def add_occlusion(occlusion: TeamOcclusion, agents: Sequence[str], n_subjects: int,
                   cameras: np.ndarray, subjects: np.ndarray, shots: Sequence[ShotState],
-                  rewards: dict[str, float], infos: dict[str, dict[str, Any]]) -> None:
-    """Each drone's occlusion cost (`costs["occlusion"]`, in its total and its reward) and per
-    subject whether an obstacle cuts its sight line (`metrics["subject_occluded"]`), for
-    cameras (M, 3) and subjects (K, 3) (m, world)."""
+                  infos: dict[str, dict[str, Any]]) -> None:
+    """Each drone's occlusion cost (`costs["occlusion"]`, in its total) and per subject
+    whether an obstacle cuts its sight line (`metrics["subject_occluded"]`), for cameras
+    (M, 3) and subjects (K, 3) (m, world)."""
     if not occlusion.rows.shape[0]:  # no obstacle: nothing to cost or to test
         for agent in agents:
             infos[agent]["costs"]["occlusion"] = 0.0
@@ -114,7 +115,6 @@ def add_occlusion(occlusion: TeamOcclusion, agents: Sequence[str], n_subjects: i
         terms = infos[agent]["costs"]
         terms["occlusion"] = cost
         terms["total"] += cost
-        rewards[agent] -= cost
         infos[agent]["metrics"]["subject_occluded"] = blocked
 
 
@@ -124,10 +124,9 @@ def step_infos(
     events: Sequence[tuple[CollisionEvent, ...]], left_volume: Sequence[bool],
     states: np.ndarray, velocities: np.ndarray, subjects: list[list[float]],
     progress: Sequence[float], points: np.ndarray, tangents: np.ndarray,
-    theta_dots: np.ndarray, actions: np.ndarray, collision_penalty: float, time_s: float,
-    truncated: bool,
-) -> tuple[dict[str, float], dict[str, dict[str, Any]]]:
-    """Every drone's reward and infos (without occlusion: `add_occlusion`) from `outputs`.
+    theta_dots: np.ndarray, actions: np.ndarray, time_s: float, truncated: bool,
+) -> dict[str, dict[str, Any]]:
+    """Every drone's infos (without occlusion: `add_occlusion`) from `outputs`.
 
     states (M, 10) and velocities (M, 3) are fresh arrays whose rows go into the infos;
     subjects the subjects' true positions as one list shared by every agent's infos.
@@ -136,7 +135,6 @@ def step_infos(
     framing_errors, distance_errors, subject_distances = (
         metrics[:, 0], metrics[:, 1], metrics[:, 2]
     )
-    rewards: dict[str, float] = {}
     infos: dict[str, dict[str, Any]] = {}
     # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
     for (
@@ -151,7 +149,6 @@ def step_infos(
         actions.tolist(), reward.target_rows, reward.framed.copy(),
         strict=False,
     ):
-        rewards[agent] = -costs["total"] - (collision_penalty if hits or left else 0.0)
         infos[agent] = {
             "progress_m": theta,
             "costs": costs,
@@ -183,4 +180,20 @@ def step_infos(
                 "action": action,
             },
         }
-    return rewards, infos
+    return infos
+
+
+def take_rewards(
+    infos: Mapping[str, Mapping[str, Any]], *, ended_early: bool, steps_left: int,
+    collision_penalty: float, step_cost_bound: float,
+) -> dict[str, float]:
+    """Every drone's reward: minus its step cost (``costs["total"]``) clipped at
+    `step_cost_bound` B, minus `collision_penalty` where it collided or left the flight volume,
+    minus B times `steps_left` (the control steps the take loses) for every drone when the take
+    ended early. Flying on costs at most B a step, so an early end never pays."""
+    lost = step_cost_bound * steps_left if ended_early else 0.0
+    return {
+        agent: -min(info["costs"]["total"], step_cost_bound) - lost
+        - (collision_penalty if info["collisions"] or info["left_volume"] else 0.0)
+        for agent, info in infos.items()
+    }

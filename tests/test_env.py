@@ -254,3 +254,38 @@ def test_rgb_array_frame_tiles_overview_and_onboard_views() -> None:
     assert frame.dtype == np.uint8 and frame.shape == (90, 160 * 2, 3)
     assert frame[:90, :160].std() > 5 and frame[:90, 160:].std() > 5
     env.close()
+
+
+def test_an_early_end_costs_every_drone_the_steps_it_loses() -> None:
+    env = CinemaParallelEnv("two_drone_visibility")
+    bound, penalty = env.weights.step_cost_bound, env.weights.collision_penalty
+    total_steps = round(env.scenario.duration_s * env.scenario.control_hz)
+    env.reset(seed=0)
+    down = {"drone_0": np.array([-1.0, 0, 0, 0, 0, 0], dtype=np.float32),
+            "drone_1": np.zeros(6, dtype=np.float32)}
+    flown = 0
+    while env.agents:
+        _, rewards, terminations, _, infos = env.step(down)
+        flown += 1
+        if not terminations["drone_0"]:
+            for agent in rewards:  # a step that does not end the take: minus its clipped cost
+                assert rewards[agent] == -min(infos[agent]["costs"]["total"], bound)
+    assert terminations["drone_0"] and flown < total_steps
+    lost = bound * (total_steps - flown)
+    for agent, collided in (("drone_0", True), ("drone_1", False)):
+        cost = min(infos[agent]["costs"]["total"], bound)
+        expected = -cost - lost - (penalty if collided else 0.0)
+        assert rewards[agent] == pytest.approx(expected, rel=1e-12)
+    # Flying on could have cost at most `bound` a step: the early end is worse for both.
+    assert all(r < -lost + 1e-9 for r in rewards.values())
+
+
+def test_every_step_costs_at_most_the_bound() -> None:
+    env = CinemaParallelEnv(straight_shot(duration_s=2.0))
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    while env.agents:
+        action = {"drone_0": rng.uniform(-0.3, 0.3, 6).astype(np.float32)}
+        _, rewards, terminations, _, _ = env.step(action)
+        if not terminations["drone_0"]:
+            assert -env.weights.step_cost_bound <= rewards["drone_0"] <= 0.0
