@@ -1,6 +1,6 @@
 """The per-drone observation: one documented float32 layout shared by sim and hardware.
 
-Everything a policy may know arrives here (ARCHITECTURE.md): the drone's own state, each
+Everything a policy may know arrives here: the drone's own state, each
 subject's Kalman estimate, the rail near the drone (including its fixed-size solver
 representation, so a live rail edit reaches every policy), the framing targets and the other
 drones' positions. Frames: world ENU, metres, seconds, radians; "rel" means minus the drone's
