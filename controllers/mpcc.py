@@ -15,7 +15,8 @@ rail changed (the rail vector no longer describes the old curve at theta) or the
 than ``resync_distance_m`` from theta*, and it is always kept inside the observation's rail
 window.
 
-Several drones (Algorithm 2): in ``"sequential"`` mode drones plan one after another each step;
+Several drones (Algorithm 2): in ``"sequential"`` mode drones plan one after another each step
+(in index order, except that drones whose last solve the solve-time budget skipped go first);
 drone i puts an ellipsoid constraint and the mutual-visibility cost on every other drone, at
 their latest plans (re-planned this step, else last step's plan shifted, else the constant
 position from the observation's ``others`` field). The visibility cost is cooperative: drone i
@@ -116,8 +117,10 @@ class MPCCPolicy:
     control period less `controllers.mpcc_guard.DEFAULT_SOLVE_MARGIN` of it, ``inf``: no
     budget): a late answer is replaced by the shifted plan, and drones whose turn comes after
     the budget is spent fly their shifted plans unsolved (a drone without a usable shifted plan
-    always solves and applies its answer). `slack_tolerance`, `alarm_slack` and `alarm_after`
-    are the `SlackRules` fields of the same names (`slack_rules` gives all of them);
+    always solves and applies its answer); the drones with the stalest plans take their turns
+    first (`_turn`), so the skipped ones solve at the next step. `slack_tolerance`,
+    `alarm_slack` and `alarm_after` are the `SlackRules` fields of the same names
+    (`slack_rules` gives all of them);
     `obstacle_slots` and `occluder_slots` bound the static obstacles each drone's problem
     carries (at most the scenario's primitive count). An obstacle the planner cannot model
     raises `cinema_env.obstacles.UnmodelledObstacleError` here, naming it.
@@ -240,7 +243,7 @@ class MPCCPolicy:
                 )
                 memory.plan_age += 1
         actions, stats = {}, {}
-        for agent in sorted(observations, key=agent_index):
+        for agent in sorted(observations, key=self._turn):
             i = agent_index(agent)
             try:
                 fields = self.layout.split(np.asarray(observations[agent], dtype=float))
@@ -250,6 +253,17 @@ class MPCCPolicy:
             actions[agent] = action.astype(np.float32)
         self.last_stats = stats
         return actions
+
+    def _turn(self, agent: str) -> tuple[float, int]:
+        """The order of the drones' solves in a step: the stalest plan first (no plan at all
+        before any), ties by index. When every drone solved last step this is the index
+        order; when the solve-time budget cut the last step short, the drones it skipped
+        solve first, so the budget passes round the team instead of always skipping the same
+        drones."""
+        i = agent_index(agent)
+        memory = self._memory[i]
+        age = float("inf") if memory.plan is None else float(memory.plan_age)
+        return -age, i
 
     def _policy_fault(self, drone: int, error: Exception) -> tuple[np.ndarray, PolicyStats]:
         """The shifted plan's first input (where usable), else the level-hover command, after

@@ -212,3 +212,55 @@ def test_the_default_solve_budget_is_the_control_period_less_a_margin() -> None:
     for bad in (0.0, -1.0, math.nan):
         with pytest.raises(ValueError, match="solve_budget_s"):
             MPCCPolicy(scenario, solve_budget_s=bad)
+
+
+class _RecordingSolver:
+    """A real solver that appends its drone's index to `log` at every solve and sleeps past
+    the budget at the solve calls listed in `slow`."""
+
+    def __init__(self, solver: Solver, drone: int, log: list[int], slow: set[int]) -> None:
+        self.solver, self.problem = solver, solver.problem
+        self.drone, self.log, self.slow, self.calls = drone, log, slow, 0
+
+    def solve(self, *args: Any) -> Any:
+        self.log.append(self.drone)
+        if self.calls in self.slow:
+            time.sleep(SLEEP_S)
+        self.calls += 1
+        return self.solver.solve(*args)
+
+
+class _RecordingCache(SolverCache):
+    def __init__(self, log: list[int], slow: dict[int, set[int]]) -> None:
+        super().__init__()
+        self.log, self.slow, self._handed_out = log, slow, 0
+
+    def get(self, config: ProblemConfig, name: SolverName) -> Solver:
+        drone, self._handed_out = self._handed_out, self._handed_out + 1
+        return _RecordingSolver(
+            SOLVER_CACHE.get(config, name), drone, self.log, self.slow.get(drone, set())
+        )
+
+
+def test_the_drones_the_budget_skipped_solve_first_at_the_next_step() -> None:
+    """Four drones; drone 1's 6th solve sleeps past the budget: its answer is late and the
+    turns of drones 2 and 3 in that step are skipped. In the next step the three stale plans
+    (drones 1, 2, 3) are solved before drone 0's; in every other step all four solve in
+    index order."""
+    log: list[int] = []
+    env = cinema_env.parallel_env("four_drones")
+    policy = MPCCPolicy(
+        env.scenario, solver="rti", solve_budget_s=BUDGET_S, cache=_RecordingCache(log, {1: {5}})
+    )
+    observations, _ = env.reset(seed=0)
+    policy.reset(0)
+    per_step = []
+    for _ in range(9):
+        before = len(log)
+        observations, *_ = env.step(policy.act(observations))
+        per_step.append(log[before:])
+    env.close()
+    assert per_step[5] == [0, 1], "drones 2 and 3 skipped in the step drone 1 overran"
+    assert [policy.fallback_reasons[f"drone_{i}"]["deadline"] for i in range(4)] == [0, 1, 1, 1]
+    assert per_step[6] == [1, 2, 3, 0], "the stale plans go first"
+    assert all(step == [0, 1, 2, 3] for k, step in enumerate(per_step) if k not in (5, 6))
