@@ -9,6 +9,7 @@ the same seeds give the same records with either, except wall-clock timings.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -42,8 +43,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cut every episode after this many steps")
     parser.add_argument("--masks", action="store_true",
                         help="measure other drones in the image from rendered segmentation masks")
+    parser.add_argument("--solve-budget-ms", type=_budget_ms,
+                        help="the MPCC's solve-time budget per control step in ms, 'inf' for "
+                        "none: every metric then depends on the seed only, not on the "
+                        "machine's load (default: the control period less 20 %%)")
     add_trusted(parser)
     add_progress(parser)
+
+
+def _budget_ms(text: str) -> float:
+    """An argparse type: a number of milliseconds > 0, or inf."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds or 'inf', got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 ms (or inf), got {text}")
+    return value
 
 
 def _check(scenario_names: list[str], policies: list[str], trusted: bool) -> None:
@@ -72,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     specs = episode_specs(
         scenario_names, args.policies, range(args.seeds), max_steps=args.max_steps,
         masks=args.masks, trusted=args.trusted,
+        solve_budget_s=None if args.solve_budget_ms is None else args.solve_budget_ms / 1e3,
     )
     started = time.perf_counter()
     records = run_suite(specs, args.executor, args.workers, args.ray_address,
@@ -79,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
     config = {
         "scenarios": scenario_names, "policies": args.policies, "seeds": args.seeds,
         "executor": args.executor, "max_steps": args.max_steps, "masks": args.masks,
+        "solve_budget_ms": (
+            "inf" if args.solve_budget_ms == math.inf else args.solve_budget_ms
+        ),
         "wall_time_s": time.perf_counter() - started,
     }
     write_report(records, args.out, config)

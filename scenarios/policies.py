@@ -26,13 +26,15 @@ POLICY_NAMES = (
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
 
-def _mpcc(visibility: bool = True, **options: object) -> Callable[[Scenario, int], Policy]:
-    def build(scenario: Scenario, seed: int) -> Policy:
+def _mpcc(visibility: bool = True, **options: object) -> Callable[..., Policy]:
+    def build(scenario: Scenario, seed: int, solve_budget_s: float | None = None) -> Policy:
         from cinema_env.costs import DEFAULT_WEIGHTS
         from controllers.mpcc import MPCCPolicy
 
         weights = DEFAULT_WEIGHTS if visibility else DEFAULT_WEIGHTS.without_visibility()
-        return MPCCPolicy(scenario, weights=weights, **options)  # type: ignore[arg-type]
+        return MPCCPolicy(  # type: ignore[arg-type]
+            scenario, weights=weights, solve_budget_s=solve_budget_s, **options
+        )
 
     return build
 
@@ -67,8 +69,11 @@ _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
 }
 
 
-def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = False) -> Policy:
-    """The policy called `name` for `scenario`; raises ValueError naming the unknown policy."""
+def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = False,
+                solve_budget_s: float | None = None) -> Policy:
+    """The policy called `name` for `scenario`; raises ValueError naming the unknown policy.
+    `solve_budget_s` is the MPCC policies' solve-time budget per control step (s; None: their
+    default, ``math.inf``: none); the other policies ignore it."""
     if name.startswith("rl:"):
         from controllers.rl import RLPolicy
 
@@ -76,4 +81,6 @@ def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = Fa
     builder = _BUILDERS.get(name)
     if builder is None:
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(POLICY_NAMES)} or rl:PATH")
+    if name.startswith("mpcc"):
+        return builder(scenario, seed, solve_budget_s)
     return builder(scenario, seed)

@@ -38,6 +38,10 @@ class EpisodeSpec:
     max_steps: int | None = None
     masks: bool = False
     trusted: bool = False
+    solve_budget_s: float | None = None
+    """The MPCC's solve-time budget per control step (s): None its default (the control
+    period less 20 %), ``math.inf`` none, so that on a loaded machine every metric is a
+    function of the seed (no "deadline" fallback changes the flight)."""
 
 
 def _masks_in_view(
@@ -61,7 +65,9 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
     """Fly one episode and return its record: per-drone metrics, trajectories, rails."""
     scenario = load(spec.scenario)
     env = CinemaParallelEnv(scenario)
-    policy = make_policy(spec.policy, scenario, spec.seed, trusted=spec.trusted)
+    policy = make_policy(
+        spec.policy, scenario, spec.seed, trusted=spec.trusted, solve_budget_s=spec.solve_budget_s
+    )
     observations, _ = env.reset(seed=spec.seed)
     policy.reset(spec.seed)
     recorder = EpisodeRecorder(env.possible_agents, env.control_dt_s)

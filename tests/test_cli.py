@@ -80,6 +80,8 @@ BAD_ARGUMENTS = [
     (["bench", "--seeds", "0"], "--seeds"),
     (["bench", "--seeds", "-2"], "--seeds"),
     (["bench", "--workers", "-1"], "--workers"),
+    (["bench", "--solve-budget-ms", "0"], "--solve-budget-ms"),
+    (["bench", "--solve-budget-ms", "soon"], "--solve-budget-ms"),
     (["bench", "--scenarios", "dolly,"], "--scenarios"),
     (["bench", "--scenarios", "dolly", "--policies", "rl:no/such/run"], "does not exist"),
     (["bench", "--scenarios", "nosuch"], "nosuch"),

@@ -116,6 +116,18 @@ def test_unknown_policy_is_named() -> None:
         make_policy("mpc", still_scenario((0.0, 0.0), 0.0))
 
 
+def test_the_solve_budget_reaches_every_mpcc_policy_and_only_them() -> None:
+    """`solve_budget_s` (cinema bench --solve-budget-ms) sets the MPCC policies' budget; None
+    keeps their default, the control period (1/30 s here) less 20 %; others accept it."""
+    scenario = still_scenario((0.0, 0.0), 0.0)
+    for name in ("mpcc", "mpcc-novis", "mpcc-priority"):
+        assert make_policy(name, scenario, solve_budget_s=math.inf).solve_budget_s == math.inf
+        assert make_policy(name, scenario, solve_budget_s=0.05).solve_budget_s == 0.05
+        default = make_policy(name, scenario).solve_budget_s
+        assert default == pytest.approx(0.8 / scenario.control_hz)
+    make_policy("hover", scenario, solve_budget_s=math.inf)
+
+
 def _deterministic(record: dict) -> dict:
     return {
         agent: {k: v for k, v in metrics.items() if k not in TIMING_METRICS}
