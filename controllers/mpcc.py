@@ -123,7 +123,8 @@ class MPCCPolicy:
     (`slack_rules` gives all of them);
     `obstacle_slots` and `occluder_slots` bound the static obstacles each drone's problem
     carries (at most the scenario's primitive count). An obstacle the planner cannot model
-    raises `cinema_env.obstacles.UnmodelledObstacleError` here, naming it.
+    stops a shot file from loading (`cinema_env.shotfile`), and a scenario built in Python
+    with one raises `cinema_env.obstacles.UnmodelledObstacleError` here, naming it.
     """
 
     def __init__(

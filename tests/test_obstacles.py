@@ -111,6 +111,26 @@ def test_the_env_and_the_planner_refuse_an_unmodelled_obstacle() -> None:
         cinema_env.parallel_env(scenario)
 
 
+def test_a_shot_with_an_obstacle_the_planner_cannot_model_does_not_load(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A kind of obstacle the file format knows but the planner has no signed distance for
+    (here the schema's cylinder made to build a net) is reported when the shot loads, by its
+    index and name, before any env or policy exists."""
+    from cinema_env.shotfile import ScenarioError
+    from cinema_env.shotfile.schema import CylinderModel
+
+    @dataclass(frozen=True)
+    class Net:
+        name: str
+
+    monkeypatch.setattr(CylinderModel, "to_scene", lambda model: Net(model.name))
+    with pytest.raises(ScenarioError, match=r"obstacles\[0\]: .*'rail_pillar' \(Net\)"):
+        load("dolly_pillar")
+    monkeypatch.undo()
+    assert load("dolly_pillar").obstacles
+
+
 def test_sight_blocked_agrees_with_dense_sampling(rng: np.random.Generator) -> None:
     rows = obstacle_rows(PRIMITIVES)
     for _ in range(200):

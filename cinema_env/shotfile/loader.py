@@ -30,6 +30,7 @@ from pydantic_core import ErrorDetails
 
 from cinema_env.actors import RANDOM_WALK_CLEARANCE_M
 from cinema_env.model import DEFAULT_PARAMS
+from cinema_env.obstacles import UnmodelledObstacleError, planner_primitives
 from cinema_env.rails import RailError, VirtualRail
 from cinema_env.scene import (
     BetaChange,
@@ -269,6 +270,9 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
             f"physics_hz / control_hz = {scenario.physics_hz:g} / {scenario.control_hz:g} = "
             f"{ratio:g} must be a whole number of physics steps per control step",
         ))
+    unmodelled = _unmodelled_obstacle_problems(scenario)
+    if unmodelled:  # (the checks below need every obstacle's geometry)
+        return problems + unmodelled
     obstacles = primitive_obstacles(scenario.obstacles)
     volume = scenario.flight_volume
     n_actors, n_drones = len(scenario.actors), len(scenario.drones)
@@ -326,6 +330,18 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
             problems += _rail_problems(f"{where}.rail", event.rail_points, volume)
         elif isinstance(event, FramingChange):
             problems += _framing_problems(f"{where}.framing", event.framing, n_actors)
+    return problems
+
+
+def _unmodelled_obstacle_problems(scenario: Scenario) -> list[Problem]:
+    """Every obstacle the MPCC has no signed distance for (`planner_primitives`), by index and
+    name: a shot the planner would fly blind into must not load."""
+    problems: list[Problem] = []
+    for i, obstacle in enumerate(scenario.obstacles):
+        try:
+            planner_primitives((obstacle,))
+        except UnmodelledObstacleError as error:
+            problems.append((f"obstacles[{i}]", str(error)))
     return problems
 
 
