@@ -19,7 +19,8 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from controllers.checkpoints import checked_checkpoint
+from cinema_env.observation import ObservationLayout
+from controllers.checkpoints import check_layout, checked_checkpoint
 
 Algorithm = Literal["ppo", "sac"]
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -34,15 +35,21 @@ class RLPolicy:
     repository's ``checkpoints/``; a path outside it is refused unless ``trusted=True``, since
     SB3 files carry pickles). Observations are normalised with the saved
     statistics, which are never updated. deterministic: the mean action (else sampled; then
-    `reset(seed)` seeds torch's global generator).
+    `reset(seed)` seeds torch's global generator). layout: the env's observation layout; a
+    checkpoint trained on another raises `controllers.checkpoints.LayoutMismatchError` naming
+    the field.
     """
 
     def __init__(
-        self, checkpoint_path: str | Path, *, trusted: bool = False, deterministic: bool = True
+        self, checkpoint_path: str | Path, *, trusted: bool = False, deterministic: bool = True,
+        layout: ObservationLayout | None = None,
     ) -> None:
         model_path, normalize_path, run_path = checked_checkpoint(checkpoint_path, trusted)
         self.run = json.loads(run_path.read_text())
         self.model = ALGORITHMS[self.run["algo"]].load(model_path, device="cpu")
+        if layout is not None:
+            observation_size = int(np.prod(self.model.observation_space.shape))
+            check_layout(self.run, str(checkpoint_path), layout.fields, observation_size)
         with normalize_path.open("rb") as f:
             self.normalizer: VecNormalize = pickle.load(f)
         self.normalizer.training = False

@@ -75,9 +75,11 @@ def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = Fa
     `solve_budget_s` is the MPCC policies' solve-time budget per control step (s; None: their
     default, ``math.inf``: none); the other policies ignore it."""
     if name.startswith("rl:"):
+        from cinema_env.observation import ObservationLayout
         from controllers.rl import RLPolicy
 
-        return RLPolicy(name[3:], trusted=trusted)
+        layout = ObservationLayout(len(scenario.actors), len(scenario.drones))
+        return RLPolicy(name[3:], trusted=trusted, layout=layout)
     builder = _BUILDERS.get(name)
     if builder is None:
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(POLICY_NAMES)} or rl:PATH")
