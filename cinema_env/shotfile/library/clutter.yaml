@@ -1,13 +1,15 @@
 # Unpredictable subjects in clutter: two actors random-walk (seeded by the env's reset)
 # among eight 4 m pillars, which occlude the cameras' views; two drones on rails south and
 # west of the pillar field follow them (beta = 0), their rails >= 3 m from every pillar.
-# The south drone flies high and looks down, the west drone low, a quarter turn apart, so
-# neither is in the other's image wherever the actors wander.
+# Both drones fly above the 4 m pillars and look down, a quarter turn apart and 2 m apart in
+# height (south 4.5 m, west 6.5 m), so neither is in the other's image wherever the actors
+# wander (with the west drone low, at 1.5 m, it saw the south drone in 5.5-8.5 % of frames
+# in two of three seeds).
 name: clutter
 description: >-
-  Two random-walking actors in a 10 x 9 m area among eight pillars, filmed by a high drone
-  south and a low drone west of the pillar field; the constant-velocity Kalman filter cannot
-  predict them.
+  Two random-walking actors in a 10 x 9 m area among eight pillars, filmed from above the
+  pillars by a drone south and a higher drone west of the pillar field; the constant-velocity
+  Kalman filter cannot predict them.
 duration_s: 25.0
 control_hz: 30.0
 physics_hz: 240.0
@@ -43,15 +45,15 @@ drones:
     yaw_deg: 56.0
     gimbal_pitch_deg: 35.0
     shot:
-      rail: [[-6.0, -7.5, 5.5], [0.0, -8.0, 5.5], [6.0, -7.5, 5.5]]
+      rail: [[-6.0, -7.5, 4.5], [0.0, -8.0, 4.5], [6.0, -7.5, 4.5]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
   - name: west
     yaw_deg: 35.0
-    gimbal_pitch_deg: 8.0
+    gimbal_pitch_deg: 35.0
     shot:
-      rail: [[-8.5, -6.0, 1.5], [-9.0, 0.0, 1.5], [-8.5, 6.0, 1.5]]
+      rail: [[-8.5, -6.0, 6.5], [-9.0, 0.0, 6.5], [-8.5, 6.0, 6.5]]
       beta: 0.0
       framing:
         - {subject: 1, pixel: [428.0, 240.0], distance_m: 6.0}
