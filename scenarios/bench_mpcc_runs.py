@@ -4,7 +4,8 @@ For each number of drones d (the first d drones of the smallest of the library s
 ``four_drones``, ``six_drones`` and ``eight_drones`` that has d: actors walking side by side,
 pairs of rails that cross and force avoidance, cranes above; N = 20) and each solver,
 the env runs `steps` control steps under `MPCCPolicy`. Reported per run:
-solve_ms_* over every drone solve (median, p95, max), step_ms_median for one whole control
+solve_ms_* over every drone solve that ran (median, p95, max; a turn the solve-time budget
+skipped is none), step_ms_median for one whole control
 step of Algorithm 2 (all drones planning in sequence), collisions (steps with a physical
 contact), min_separation_m between drone centres, framing_error_px_median over framed
 subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of the env's cost
@@ -74,8 +75,9 @@ def run_one(
         actions = policy.act(observations)
         step_ms.append(1e3 * (time.perf_counter() - start))
         for agent, stats in policy.last_stats.items():
-            solve_ms.append(1e3 * stats.solve_time_s)
-            per_drone[agent].append(1e3 * stats.solve_time_s)
+            if stats.solve_time_s > 0:  # (a turn the solve-time budget skipped solved nothing)
+                solve_ms.append(1e3 * stats.solve_time_s)
+                per_drone[agent].append(1e3 * stats.solve_time_s)
             fallbacks += stats.fallback != "none"
         observations, _, terminations, truncations, infos = env.step(actions)
         positions = np.array([info["true_state"][:3] for info in infos.values()])
@@ -101,7 +103,9 @@ def run_one(
         "solve_ms_median": float(np.median(solve_ms)),
         "solve_ms_p95": float(np.percentile(solve_ms, 95)),
         "solve_ms_max": float(np.max(solve_ms)),
-        "solve_ms_median_per_drone": {a: float(np.median(t)) for a, t in per_drone.items()},
+        "solve_ms_median_per_drone": {
+            a: float(np.median(t)) if t else float("nan") for a, t in per_drone.items()
+        },
         "step_ms_median": float(np.median(step_ms)),
         "collisions": int(collisions),
         "min_separation_m": float(min_separation) if n_drones > 1 else None,
