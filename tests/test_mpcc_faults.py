@@ -214,6 +214,12 @@ def test_the_default_solve_budget_is_the_control_period_less_a_margin() -> None:
             MPCCPolicy(scenario, solve_budget_s=bad)
 
 
+_TEAM_BUDGET_S = 1.0
+_TEAM_SLEEP_S = 1.5
+"""A four-drone step's budget far above its real solves even on a loaded machine (4 x 5-30
+ms), and a sleep far above the budget."""
+
+
 class _RecordingSolver:
     """A real solver that appends its drone's index to `log` at every solve and sleeps past
     the budget at the solve calls listed in `slow`."""
@@ -225,7 +231,7 @@ class _RecordingSolver:
     def solve(self, *args: Any) -> Any:
         self.log.append(self.drone)
         if self.calls in self.slow:
-            time.sleep(SLEEP_S)
+            time.sleep(_TEAM_SLEEP_S)
         self.calls += 1
         return self.solver.solve(*args)
 
@@ -250,7 +256,8 @@ def test_the_drones_the_budget_skipped_solve_first_at_the_next_step() -> None:
     log: list[int] = []
     env = cinema_env.parallel_env("four_drones")
     policy = MPCCPolicy(
-        env.scenario, solver="rti", solve_budget_s=BUDGET_S, cache=_RecordingCache(log, {1: {5}})
+        env.scenario, solver="rti", solve_budget_s=_TEAM_BUDGET_S,
+        cache=_RecordingCache(log, {1: {5}}),
     )
     observations, _ = env.reset(seed=0)
     policy.reset(0)
