@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -24,14 +25,21 @@ _OPTICAL_IN_FLU = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics in pixels: image size, focal lengths and principal point."""
+    """Pinhole intrinsics in pixels: image size, focal lengths and principal point.
+
+    `zoom` is the digital zoom factor these focal lengths include (1: the lens's widest
+    setting): fx = zoom fx_wide. It and the focal lengths may be CasADi symbols (a zooming
+    camera's live intrinsics inside a cost or a plan, `at_zoom`); the image size and the
+    principal point are fixed (a crop keeps its centre and output resolution).
+    """
 
     width_px: int
     height_px: int
-    fx: float
-    fy: float
+    fx: Any
+    fy: Any
     cx: float
     cy: float
+    zoom: Any = 1.0
 
     @classmethod
     def from_fov(cls, width_px: int, height_px: int, horizontal_fov_rad: float) -> Intrinsics:
@@ -40,10 +48,19 @@ class Intrinsics:
         return cls(width_px, height_px, f, f, width_px / 2, height_px / 2)
 
     def scaled(self, width_px: int) -> Intrinsics:
-        """The same camera at another resolution (aspect ratio kept)."""
+        """The same camera at another resolution (aspect ratio and zoom kept)."""
         s = width_px / self.width_px
         return Intrinsics(
-            width_px, round(self.height_px * s), self.fx * s, self.fy * s, self.cx * s, self.cy * s
+            width_px, round(self.height_px * s), self.fx * s, self.fy * s, self.cx * s,
+            self.cy * s, self.zoom,
+        )
+
+    def at_zoom(self, zoom: Any) -> Intrinsics:
+        """The same camera at digital zoom factor `zoom` (1: widest; a number or a CasADi
+        symbol): focal lengths zoom / self.zoom times these, image and principal point kept."""
+        s = zoom / self.zoom
+        return Intrinsics(
+            self.width_px, self.height_px, self.fx * s, self.fy * s, self.cx, self.cy, zoom
         )
 
     @property
@@ -110,9 +127,10 @@ def viewing_direction(rotation: ca.SX) -> ca.SX:
     return rotation[2, :].T
 
 
-def cone_slope(intrinsics: Intrinsics) -> float:
-    """Radius of the view cone per metre of depth: max(Cx, Cy) / max(fx, fy) (docs/math.md)."""
-    return max(intrinsics.cx, intrinsics.cy) / max(intrinsics.fx, intrinsics.fy)
+def cone_slope(intrinsics: Intrinsics) -> Any:
+    """Radius of the view cone per metre of depth: max(Cx, Cy) / max(fx, fy) (docs/math.md);
+    a CasADi expression where the focal lengths are symbols (a zooming camera)."""
+    return max(intrinsics.cx, intrinsics.cy) / ca.fmax(intrinsics.fx, intrinsics.fy)
 
 
 def in_image(pixel: np.ndarray, depth: float, intrinsics: Intrinsics) -> bool:

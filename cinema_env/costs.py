@@ -41,10 +41,10 @@ from cinema_env.visibility import image_visibility_residual
 
 TARGET_SIZE = 5
 """A framing target as numbers: [u (px), v (px), distance (m), image weight, distance weight]."""
-OTHER_ROWS = 6
+OTHER_ROWS = 7
 """Another drone as numbers: [position (3, world m), camera yaw (rad, body + gimbal yaw),
 camera pitch (rad, positive down), cooperative factor (0..1: how much this drone pays for
-standing in that drone's image)]."""
+standing in that drone's image), zoom factor of its camera (1: widest, `cinema_env.zoom`)]."""
 VisibilityForm = Literal["image", "paper"]
 VISIBILITY_FORMS: tuple[VisibilityForm, ...] = ("image", "paper")
 
@@ -83,6 +83,8 @@ class CostWeights:
     input_yaw_rate: float = 0.1
     input_gimbal_pitch_rate: float = 0.05
     input_gimbal_yaw_rate: float = 0.05
+    input_zoom_rate: float = 0.05
+    """R on the normalised zoom rate, the seventh action entry of a zooming drone."""
     theta_dot_per_m2_s2: float = 0.05
     terminal: float = 5.0
     """a_N: weight of the terminal cost J_N."""
@@ -148,10 +150,11 @@ DRONE_ELLIPSOID = Ellipsoid(horizontal_m=0.9, vertical_m=0.6)
 """Keep-out between two drones (downwash makes the vertical axis count)."""
 
 
-def other_row(x: ca.SX, cooperative: ca.SX | float = 1.0) -> ca.SX:
-    """Another drone's column (OTHER_ROWS,) from its state x (10,) and cooperative factor."""
+def other_row(x: ca.SX, cooperative: ca.SX | float = 1.0, zoom: ca.SX | float = 1.0) -> ca.SX:
+    """Another drone's column (OTHER_ROWS,) from its state x (10,), cooperative factor and
+    zoom factor."""
     return ca.vertcat(
-        x[PX : PZ + 1], x[YAW] + x[GIMBAL_YAW], x[GIMBAL_PITCH], cooperative
+        x[PX : PZ + 1], x[YAW] + x[GIMBAL_YAW], x[GIMBAL_PITCH], cooperative, zoom
     )
 
 
@@ -262,7 +265,8 @@ def visibility_terms(
     other drone j, with sel = `visibility_paper`: (sel Q_v, d_surf) of eq. 10 (j inside this
     drone's cone); ((1 - sel) Q, h(this camera, j)) (j in this drone's image);
     ((1 - sel) Q c_j, h(j's camera, this drone)) (this drone in j's image, c_j the cooperative
-    factor), with h from `cinema_env.visibility.image_visibility_residual`.
+    factor), with h from `cinema_env.visibility.image_visibility_residual`. `intrinsics` are
+    this drone's live ones; drone j's camera is the same one at j's zoom factor.
     """
     select = _w(weights, "visibility_paper")
     paper = select * _w(weights, "visibility_per_m2")
@@ -272,11 +276,12 @@ def visibility_terms(
     for j in range(others.shape[1]):
         other = others[0:3, j]
         other_rotation = camera_rotation_from_angles(others[3, j], others[4, j])
+        other_camera = intrinsics.at_zoom(others[6, j])
         terms += [
             (paper, visibility_surface_distance(rotation, position, other, intrinsics, radius)),
             (image, image_visibility_residual(rotation, position, other, intrinsics, radius)),
             (image * others[5, j],
-             image_visibility_residual(other_rotation, other, position, intrinsics, radius)),
+             image_visibility_residual(other_rotation, other, position, other_camera, radius)),
         ]
     return terms
 
@@ -295,10 +300,11 @@ def stage_cost_terms(
 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """The terms of J_k + u^T R u (eq. 7-8) for one drone at one stage.
 
-    x (10,) drone state; action (6,) normalised; theta_dot (m/s) rail speed; subjects (3, K)
-    predicted positions; targets (TARGET_SIZE, K) from `targets_array`; rail_point and
-    rail_tangent (3,) = s(theta), s'(theta); others (OTHER_ROWS, J) the other drones; weights
-    (WEIGHT_SIZE,) from `CostWeights.vector()`; beta the progress weight.
+    x (10,) drone state; action (6,) normalised, or (7,) with a zooming drone's zoom rate;
+    `intrinsics` the camera's live ones (`Intrinsics.at_zoom`); theta_dot (m/s) rail speed;
+    subjects (3, K) predicted positions; targets (TARGET_SIZE, K) from `targets_array`;
+    rail_point and rail_tangent (3,) = s(theta), s'(theta); others (OTHER_ROWS, J) the other
+    drones; weights (WEIGHT_SIZE,) from `CostWeights.vector()`; beta the progress weight.
     Returns (image, distance, rail, visibility, input, total) where image, distance and rail
     already carry a_i, a_d, a_p and total = their sum plus visibility and input.
     """
@@ -327,7 +333,8 @@ def stage_cost_terms(
     ):
         visibility += weight * residual**2
     theta_dot_weight = _w(weights, "theta_dot_per_m2_s2")
-    effort = input_cost(action, _input_weights(weights)) + theta_dot_weight * theta_dot**2
+    effort = (input_cost(action, _input_weights(weights, action.shape[0]))
+              + theta_dot_weight * theta_dot**2)
     total = image + distance + rail + visibility + effort
     return image, distance, rail, visibility, effort, total
 
@@ -345,8 +352,10 @@ COST_TERM_NAMES = tuple(cost_terms_dict(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 """The names of `stage_cost_terms`' terms, in its order."""
 
 
-def _input_weights(weights: ca.SX) -> ca.SX:
-    return ca.vertcat(*[weights[i] for i, n in enumerate(WEIGHT_NAMES) if n.startswith("input_")])
+def _input_weights(weights: ca.SX, size: int) -> ca.SX:
+    """The first `size` input weights (the six of every drone, then the zoom rate's)."""
+    names = [i for i, n in enumerate(WEIGHT_NAMES) if n.startswith("input_")]
+    return ca.vertcat(*[weights[i] for i in names[:size]])
 
 
 def stage_residuals(
@@ -383,6 +392,6 @@ def stage_residuals(
         for weight, residual in visibility_terms(
             rotation, position, others, weights, intrinsics, params)
     ]
-    residuals.append(ca.sqrt(_input_weights(weights)) * action)
+    residuals.append(ca.sqrt(_input_weights(weights, action.shape[0])) * action)
     residuals.append(ca.sqrt(_w(weights, "theta_dot_per_m2_s2")) * theta_dot)
     return ca.vertcat(*residuals), -a_rail * beta * theta_dot

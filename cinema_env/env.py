@@ -2,8 +2,10 @@
 
 One agent per camera drone (`drone_0 … drone_{M-1}`). Each control step the policy gives every
 drone a normalised action a in [-1, 1]^6 (`cinema_env.model.action_to_input` maps it to the
-piloting command); the PyBullet world runs its firmware-like inner loops for
-`scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
+piloting command), with a seventh entry, the zoom rate, for a drone whose shot zooms
+(`cinema_env.zoom`: its costs, metrics, observation and onboard view use the live
+intrinsics); the PyBullet world runs its firmware-like inner loops for `scenario.substeps`
+physics steps; mocap-like noisy actor measurements feed one constant-velocity
 Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
 
 Reward of drone i = -(stage cost + input cost) of docs/math.md, evaluated on the simulated (true)
@@ -31,12 +33,14 @@ after `step` it holds (world ENU, SI units; K subjects, arrays fresh every step)
   ``rail_length_m``; ``drones_in_view``, the names of the other drones inside the view cone;
 - ``collisions`` (this drone's `CollisionEvent`s), ``left_volume``, ``true_state`` (10,),
   ``true_velocity`` (3,), ``time_s``, ``TimeLimit.truncated``;
+- ``zoom``: the camera's zoom factor after the step (`cinema_env.zoom`; 1.0 for a fixed lens);
 - ``truth``: what the reward was computed from, for analysis, as plain floats and nested
   lists or tuples (``np.asarray`` gives the arrays): ``subjects_m`` (K, 3) the subjects' true
   positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*), ``theta_dot_m_s``
   the rate of θ*, ``targets`` (5, K) the framing targets as `cinema_env.costs.targets_array`
   lays them out ([u px, v px, distance m, image weight, distance weight] per subject),
-  ``weights`` the `CostWeights`, ``beta`` and ``action`` (6,) the clipped normalised action.
+  ``weights`` the `CostWeights`, ``beta``, ``action`` (6,) the clipped normalised action and
+  ``zoom_action`` its clipped zoom rate (0.0 for a fixed lens).
   ``subjects_m`` is one list shared by every agent's infos of a step.
 """
 
@@ -98,6 +102,7 @@ from cinema_env.step_kernel import (
     StepKernel,
     make_step_kernel,
 )
+from cinema_env.zoom import ZoomBank
 
 _LOG = logging.getLogger(__name__)
 
@@ -202,10 +207,18 @@ class CinemaParallelEnv(ParallelEnv):
         self.possible_agents = agent_names(n_drones)
         self.agents: list[str] = []
         self.layout = ObservationLayout(n_subjects, n_drones)
-        self._observation_spaces = {a: self.layout.space() for a in self.possible_agents}
+        self._zoom = ZoomBank([d.zoom for d in self.scenario.drones], self.possible_agents)
+        """Every camera's zoom factor and zoom action (`cinema_env.zoom`)."""
+        self.agent_layouts = {
+            a: ObservationLayout(n_subjects, n_drones, zoom)
+            for a, zoom in zip(self.possible_agents, self._zoom.enabled, strict=True)
+        }
+        """Each agent's observation layout: `layout`, with the zoom field where it zooms."""
+        self._observation_spaces = {a: lay.space() for a, lay in self.agent_layouts.items()}
         self._action_spaces = {
-            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
-            for a in self.possible_agents
+            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(self._zoom.action_size(i),),
+                                    dtype=np.float32)
+            for i, a in enumerate(self.possible_agents)
         }
         self.control_dt_s = 1.0 / self.scenario.control_hz
         self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
@@ -270,7 +283,8 @@ class CinemaParallelEnv(ParallelEnv):
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         """Box(-1, 1, (6,), float32): [vz, roll, pitch, yaw rate, gimbal pitch rate, gimbal
-        yaw rate] as fractions of the model's limits."""
+        yaw rate] as fractions of the model's limits; (7,) with the normalised zoom rate
+        last for a drone whose shot zooms (`cinema_env.zoom`)."""
         return self._action_spaces[agent]
 
     # -- lifecycle -----------------------------------------------------------------------------
@@ -318,6 +332,7 @@ class CinemaParallelEnv(ParallelEnv):
             )
         kernel = self._kernel
         kernel.set_noise_source(self._rng)
+        self._zoom.reset()
         self._bind_shots()
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         starts = np.array(
@@ -354,12 +369,16 @@ class CinemaParallelEnv(ParallelEnv):
             raise RuntimeError(
                 self._copied_note or "step() called on a finished episode: call reset() first"
             )
+        if self._zoom.any:
+            actions = self._zoom.take(actions)
         self._write_actions(actions)
         dt = self.control_dt_s
         for motion in self._motions:
             motion.step(dt)
         self._read_actors()
         contacts = self._world.advance()
+        if self._zoom.any:
+            self._zoom.advance(dt)
         self._step_count += 1
         time_s = self._step_count * dt
         if self._events:
@@ -436,6 +455,10 @@ class CinemaParallelEnv(ParallelEnv):
                 },
             }
         self._add_occlusion(rewards, infos)
+        for agent, zoom, rate in zip(agents, self._zoom.factors.tolist(),
+                                     self._zoom.actions.tolist(), strict=False):
+            infos[agent]["zoom"] = zoom
+            infos[agent]["truth"]["zoom_action"] = rate
         terminations = dict.fromkeys(agents, crashed)
         truncations = dict.fromkeys(agents, truncated)
         if crashed or out_of_time:
@@ -543,7 +566,12 @@ class CinemaParallelEnv(ParallelEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(self._world, self.intrinsics, self.render_width_px)
-        return self._renderer.frame(self._states, self._subjects_true)
+        return self._renderer.frame(self._states, self._subjects_true, self._zoom.factors)
+
+    @property
+    def zoom_factors(self) -> np.ndarray:
+        """(M,) every camera's zoom factor now (`cinema_env.zoom`; 1 for a fixed lens), a copy."""
+        return self._zoom.factors.copy()
 
     @property
     def world(self) -> World:
@@ -636,12 +664,14 @@ class CinemaParallelEnv(ParallelEnv):
             self._team_evaluator = team_step_terms.evaluator(
                 self._states.T, self._actions.T, kernel.theta_dots, self._subjects_true.T,
                 np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
-                np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
+                np.zeros((WEIGHT_SIZE, m)), np.zeros(m), np.ones(m), np.zeros(m),
+                self.intrinsics, self.params,
             )
             for index, array in (
                 (0, kernel.states), (1, self._actions), (2, kernel.theta_dots),
                 (3, self._subjects_true),
                 (5, kernel.points), (6, kernel.tangents),
+                (9, self._zoom.factors), (10, self._zoom.actions),
             ):
                 self._team_evaluator.bind_input(index, array)
             # Outputs are (rows, M) column-major, so drone i's column is row i of an (M, rows);
@@ -677,7 +707,8 @@ class CinemaParallelEnv(ParallelEnv):
         remaining = self.scenario.duration_s - self._step_count * self.control_dt_s
         rows = kernel.step(remaining) if step else kernel.rows(remaining)
         # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
-        return dict(zip(self.possible_agents, rows, strict=False))
+        observations = dict(zip(self.possible_agents, rows, strict=False))
+        return self._zoom.extend(observations) if self._zoom.any else observations
 
 
 _COPIED_MID_EPISODE = (

@@ -15,6 +15,8 @@ Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
     rail_contour_error (1) | rail_params (RAIL_PARAM_SIZE)
     framing (K x 5): [u px, v px, distance m, image weight, distance weight] per subject
     others (M-1 x 3): other drones' positions rel, in drone-index order skipping self
+    zoom (1): the camera's zoom factor (`cinema_env.zoom`; 1 = widest), only for a drone
+    whose shot zooms (`ObservationLayout.zoom`; size one more)
 """
 
 from __future__ import annotations
@@ -63,10 +65,12 @@ def agent_index(agent: str) -> int:
 
 @dataclass(frozen=True)
 class ObservationLayout:
-    """Named slices of the observation vector for `n_subjects` subjects and `n_drones` drones."""
+    """Named slices of the observation vector for `n_subjects` subjects and `n_drones` drones;
+    with `zoom`, a zooming drone's (its zoom factor last)."""
 
     n_subjects: int
     n_drones: int
+    zoom: bool = False
 
     @property
     def fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
@@ -89,7 +93,7 @@ class ObservationLayout:
             ("rail_params", (RAIL_PARAM_SIZE,)),
             ("framing", (k, TARGET_SIZE)),
             ("others", (m - 1, 3)),
-        )
+        ) + ((("zoom", (1,)),) if self.zoom else ())
 
     @functools.cached_property
     def slices(self) -> dict[str, slice]:

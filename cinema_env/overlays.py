@@ -221,11 +221,13 @@ class ShotFrames:
                 self.plans(), states[:, :3], env.possible_agents,
             )
         ]
+        zooms = env.zoom_factors
         for i, shot in enumerate(shots):
-            onboard = onboard_view_of(states[i], world.lens_position(i), k)
+            zoom = float(zooms[i])
+            onboard = onboard_view_of(states[i], world.lens_position(i), k.at_zoom(zoom))
             views.append(
                 draw_onboard(
-                    self.renderer.onboard(states, i).rgb, onboard, actors, shot.framing,
+                    self.renderer.onboard(states, i, zoom).rgb, onboard, actors, shot.framing,
                     env.intrinsics, self.subject_colors,
                 )
             )

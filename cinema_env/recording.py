@@ -137,7 +137,7 @@ class EpisodeRecording:
                 translation=world.lens_position(i),
                 mat3x3=np.asarray(camera_rotation(states[i])).T))
             if self.renderer is not None:
-                rgb = self.renderer.onboard(states, i).rgb
+                rgb = self.renderer.onboard(states, i, float(env.zoom_factors[i])).rgb
                 s.log(f"world/cameras/{agent}/image", rr.EncodedImage(
                     contents=_jpeg(rgb), media_type="image/jpeg"))
         for agent, info in (infos or {}).items():

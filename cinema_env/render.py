@@ -37,9 +37,9 @@ class Renderer:
         self.world = world
         self.intrinsics = intrinsics.scaled(width_px)
 
-    def onboard(self, states: np.ndarray, drone: int) -> View:
-        """Drone `drone`'s camera image for model states (M, 10)."""
-        k = self.intrinsics
+    def onboard(self, states: np.ndarray, drone: int, zoom: float = 1.0) -> View:
+        """Drone `drone`'s camera image for model states (M, 10) at its zoom factor."""
+        k = self.intrinsics.at_zoom(float(zoom))
         rotation = camera_rotation(states[drone]).T
         rgb, seg = render_view(
             self.world.client, self.world.lens_position(drone), rotation,
@@ -62,10 +62,13 @@ class Renderer:
         )
         return View(rgb, seg)
 
-    def frame(self, states: np.ndarray, actor_positions: np.ndarray | None = None) -> np.ndarray:
-        """uint8 (H, W, 3): overview first, then each onboard view, in a near-square grid."""
+    def frame(self, states: np.ndarray, actor_positions: np.ndarray | None = None,
+              zooms: np.ndarray | None = None) -> np.ndarray:
+        """uint8 (H, W, 3): overview first, then each onboard view (at its zoom factor in
+        `zooms` (M,), default 1), in a near-square grid."""
         views = [self.overview(states, actor_positions).rgb]
-        views += [self.onboard(states, i).rgb for i in range(len(states))]
+        factors = np.ones(len(states)) if zooms is None else np.asarray(zooms, dtype=float)
+        views += [self.onboard(states, i, factors[i]).rgb for i in range(len(states))]
         return tile(views)
 
 

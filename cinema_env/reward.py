@@ -23,15 +23,17 @@ from cinema_env.symbolic import dual
 @dual
 def team_step_terms(
     states: ca.SX, actions: ca.SX, theta_dots: ca.SX, subjects: ca.SX, targets: ca.SX,
-    rail_points: ca.SX, rail_tangents: ca.SX, weights: ca.SX, betas: ca.SX,
-    intrinsics: Intrinsics, params: QuadrotorParams = DEFAULT_PARAMS,
+    rail_points: ca.SX, rail_tangents: ca.SX, weights: ca.SX, betas: ca.SX, zooms: ca.SX,
+    zoom_actions: ca.SX, intrinsics: Intrinsics, params: QuadrotorParams = DEFAULT_PARAMS,
 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """Per-drone cost terms and ground-truth framing geometry for M drones and K subjects.
 
     states (10, M); actions (6, M) normalised; theta_dots (M,) m/s; subjects (3, K) true
     positions; targets (TARGET_SIZE * K, M) each drone's targets_array flattened column-major;
     rail_points, rail_tangents (3, M) at each drone's theta*; weights (WEIGHT_SIZE, M);
-    betas (M,).
+    betas (M,); zooms (M,) every camera's zoom factor (`cinema_env.zoom`; 1 for a fixed lens)
+    and zoom_actions (M,) the clipped normalised zoom rates (0 for a fixed lens), so each
+    drone's costs and geometry use its live intrinsics, `intrinsics` at its zoom.
     Returns terms (6, M) in COST_TERM_NAMES order; subject metrics (3K, M): the framing
     errors (K) in px (NaN behind the camera), the distance errors (K) (distance minus target,
     m) and the distances (K) in m; subjects in frame (K, M) as 0/1; other drones in the
@@ -42,16 +44,20 @@ def team_step_terms(
     columns: list[list[ca.SX]] = [[] for _ in range(5)]
     for i in range(n_drones):
         x = states[:, i]
-        others = ca.horzcat(*[other_row(states[:, j]) for j in range(n_drones) if j != i])
+        others = ca.horzcat(
+            *[other_row(states[:, j], 1.0, zooms[j]) for j in range(n_drones) if j != i]
+        )
         if n_drones == 1:
             others = ca.SX(OTHER_ROWS, 0)
         target = ca.reshape(targets[:, i], TARGET_SIZE, n_subjects)
+        live = intrinsics.at_zoom(zooms[i])
         terms = stage_cost_terms(
-            x, actions[:, i], theta_dots[i], subjects, target, rail_points[:, i],
-            rail_tangents[:, i], others, weights[:, i], betas[i], intrinsics, params,
+            x, ca.vertcat(actions[:, i], zoom_actions[i]), theta_dots[i], subjects, target,
+            rail_points[:, i], rail_tangents[:, i], others, weights[:, i], betas[i], live,
+            params,
         )
         pixels, depths, distances, in_view = framing_geometry(
-            x, subjects, others[0:3, :], intrinsics, params.bounding_radius_m
+            x, subjects, others[0:3, :], live, params.bounding_radius_m
         )
         lag, contour = lag_contour_errors(rail_points[:, i], rail_tangents[:, i], x[PX : PZ + 1])
         errors = [

@@ -14,6 +14,8 @@ from typing import Literal
 
 import numpy as np
 
+from cinema_env.zoom import ZoomSpec
+
 Vec3 = tuple[float, float, float]
 Vec2 = tuple[float, float]
 
@@ -194,13 +196,15 @@ class Shot:
 
 @dataclass(frozen=True)
 class DroneSpec:
-    """A camera drone's start pose (world position m, yaw rad, gimbal pitch rad) and shot."""
+    """A camera drone's start pose (world position m, yaw rad, gimbal pitch rad), shot and
+    digital zoom (`cinema_env.zoom.ZoomSpec`; None: a fixed lens at the widest setting)."""
 
     name: str
     start_position: Vec3
     shot: Shot
     start_yaw_rad: float = 0.0
     start_gimbal_pitch_rad: float = 0.0
+    zoom: ZoomSpec | None = None
 
 
 @dataclass(frozen=True)

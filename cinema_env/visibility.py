@@ -31,7 +31,7 @@ plane (the four planes bound only z > 0), so no separate near plane is needed.
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
 import casadi as ca
 
@@ -43,15 +43,19 @@ MARGIN_RAD = 0.03
 """Clearance the cost asks for beyond the image edge (rad; about 15 px on the Bebop 2)."""
 
 
-def _edge_normals(intrinsics: Intrinsics) -> list[tuple[float, float, float]]:
-    """Outward unit normals (optical frame) of the left, right, top and bottom planes."""
+def _edge_normals(intrinsics: Intrinsics) -> list[tuple[Any, Any, Any]]:
+    """Outward unit normals (optical frame) of the left, right, top and bottom planes (CasADi
+    expressions where the focal lengths are symbols: a zooming camera)."""
     a_l = -intrinsics.cx / intrinsics.fx
     a_r = (intrinsics.width_px - intrinsics.cx) / intrinsics.fx
     b_t = -intrinsics.cy / intrinsics.fy
     b_b = (intrinsics.height_px - intrinsics.cy) / intrinsics.fy
     raw = [(-1.0, 0.0, a_l), (1.0, 0.0, -a_r), (0.0, -1.0, b_t), (0.0, 1.0, -b_b)]
-    return [(x / math.hypot(x, y, z), y / math.hypot(x, y, z), z / math.hypot(x, y, z))
-            for x, y, z in raw]
+    normals = []
+    for x, y, z in raw:
+        norm = ca.sqrt(x * x + y * y + z * z)
+        normals.append((x / norm, y / norm, z / norm))
+    return normals
 
 
 def edge_intrusions(

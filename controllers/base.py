@@ -9,8 +9,9 @@ the public `Scenario` they were given (ARCHITECTURE.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -139,3 +140,29 @@ class RandomPolicy:
             agent: self._rng.uniform(-1.0, 1.0, INPUT_DIM).astype(np.float32)
             for agent in observations
         }
+
+
+class FixedLens:
+    """`policy` (one that never zooms) flying a shot whose drones may zoom: each zooming
+    drone's action gets a zero zoom rate appended (its lens stays at the shot's start
+    factor). Everything else (`last_stats`, `plans`, ...) is the wrapped policy's."""
+
+    def __init__(self, policy: Any, zooming_agents: Iterable[str]) -> None:
+        self.policy = policy
+        self.zooming_agents = frozenset(zooming_agents)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.policy.reset(seed)
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        actions = self.policy.act(observations)
+        return {
+            agent: np.append(action, 0.0).astype(np.float32)
+            if agent in self.zooming_agents else action
+            for agent, action in actions.items()
+        }
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "policy":  # (not set yet, as while unpickling)
+            raise AttributeError(name)
+        return getattr(self.policy, name)

@@ -73,8 +73,8 @@ from controllers.mpcc_obstacles import (
     ObstacleSlots,
 )
 from controllers.mpcc_problem import (
-    N_CONTROLS,
     THETA,
+    ZOOM,
     MPCCProblem,
     ProblemConfig,
     augmented_step,
@@ -174,6 +174,12 @@ class MPCCPolicy:
             raise ValueError(f"cooperation must be 'sequential' or 'priority', got {cooperation!r}")
         self.n_drones, self.n_subjects = len(scenario.drones), len(scenario.actors)
         self.layout = ObservationLayout(self.n_subjects, self.n_drones)
+        self._zooms = tuple(d.zoom for d in scenario.drones)
+        """Each drone's zoom spec (`cinema_env.zoom`; None: a fixed lens)."""
+        self._layouts = [
+            ObservationLayout(self.n_subjects, self.n_drones, zoom is not None)
+            for zoom in self._zooms
+        ]
         self.horizon, self.dt_s, self.solver_name = horizon, dt_s, solver
         self._visibility_forms = tuple(d.shot.visibility for d in scenario.drones)
         self.weights = weights
@@ -217,7 +223,7 @@ class MPCCPolicy:
         return ProblemConfig(
             self.n_subjects, self.n_drones - 1, self.horizon, self.dt_s, self.control_period_s,
             self.intrinsics, self.params, n_obstacles=self._slots.n_obstacles,
-            n_occluders=self._slots.n_occluders, n_avoided=avoided,
+            n_occluders=self._slots.n_occluders, n_avoided=avoided, zoom=self._zooms[drone],
         )
 
     @property
@@ -268,7 +274,7 @@ class MPCCPolicy:
         for agent in sorted(observations, key=agent_index):
             i = agent_index(agent)
             try:
-                fields = self.layout.split(np.asarray(observations[agent], dtype=float))
+                fields = self._layouts[i].split(np.asarray(observations[agent], dtype=float))
                 action, stats[agent] = self._act_one(i, fields, self._weights[i], deadline)
             except Exception as error:  # the loop carries on: counted, reported, braking
                 action, stats[agent] = self._policy_fault(i, error)
@@ -282,13 +288,15 @@ class MPCCPolicy:
         memory = self._memory[drone]
         memory.reasons["policy_error"] += 1
         action: np.ndarray | None = None
+        problem = self._solvers[drone].problem
+        columns = problem.config.action_columns()
         if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
-            first = memory.plan[self._solvers[drone].problem.input_index[0, :INPUT_DIM]]
+            first = memory.plan[problem.input_index[0, columns]]
             action = first if np.isfinite(first).all() else None
         fallback: Fallback = "shifted" if action is not None else "hover"
         if action is None:
             memory.plan = None
-            action = np.zeros(INPUT_DIM)
+            action = np.zeros(len(columns))
         memory.counts[fallback] += 1
         status = f"policy error {type(error).__name__}: {error_summary(error)}"
         alarm = self._monitors[drone].update(False, np.zeros(0))
@@ -301,7 +309,9 @@ class MPCCPolicy:
         the stage after the last one simulated with the last input held."""
         problem = self._solvers[drone].problem
         z, v = w[problem.state_index], w[problem.input_index]
-        z_ext = np.vstack([z, augmented_step(z[-1], v[-1], self.dt_s, self.params)])
+        z_ext = np.vstack(
+            [z, augmented_step(z[-1], v[-1], self.dt_s, self.params, self._zooms[drone])]
+        )
         v_ext = np.vstack([v, v[-1]])
         s = self.shift_fraction
         shifted = np.empty_like(w)
@@ -312,16 +322,17 @@ class MPCCPolicy:
     def _others(self, drone: int, fields: dict[str, np.ndarray]
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Every other drone per stage, in the observation's order: positions (N+1, J, 3)
-        and views (N+1, J, 3) = [camera yaw, camera pitch, cooperative factor].
+        and views (N+1, J, 4) = [camera yaw, camera pitch, cooperative factor, zoom factor].
 
         From a drone's latest plan, else its observed position held constant (camera
-        unknown: factor 0). The factor is 1 towards every planned drone in sequential mode
+        unknown: factor 0, zoom 1). The factor is 1 towards every planned drone in sequential mode
         and towards the higher-priority ones (lower index) in priority mode.
         """
         n, j_other = self.horizon, self.n_drones - 1
         own = fields["position"]
         positions = np.zeros((n + 1, j_other, 3))
-        views = np.zeros((n + 1, j_other, 3))
+        views = np.zeros((n + 1, j_other, 4))
+        views[..., 3] = 1.0
         for row, j in enumerate(k for k in range(self.n_drones) if k != drone):
             memory = self._memory[j]
             if memory.plan is None:
@@ -332,6 +343,8 @@ class MPCCPolicy:
             views[:, row, 0] = states[:, YAW] + states[:, GIMBAL_YAW]
             views[:, row, 1] = states[:, GIMBAL_PITCH]
             views[:, row, 2] = float(self.cooperation == "sequential" or j < drone)
+            if self._zooms[j] is not None:
+                views[:, row, 3] = states[:, ZOOM]
         return positions, views
 
     def _theta0(self, memory: _DroneMemory, problem: MPCCProblem, rail: np.ndarray,
@@ -358,6 +371,8 @@ class MPCCPolicy:
         solver = self._solvers[drone]
         problem = solver.problem
         x0 = model_state(fields)
+        zoom0 = float(fields["zoom"][0]) if "zoom" in fields else 1.0
+        columns = problem.config.action_columns()
         if memory.plan is not None:  # observed yaw wraps at +-pi; the planned yaw does not
             planned_yaw = memory.plan[problem.state_index[0, YAW]]
             x0[YAW] = planned_yaw + (x0[YAW] - planned_yaw + np.pi) % (2 * np.pi) - np.pi
@@ -369,14 +384,15 @@ class MPCCPolicy:
         p = problem.layout.pack(
             x0, theta0, subjects, rail, fields["framing"], weights,
             float(fields["beta"][0]), *self._others(drone, fields),
-            obstacles=obstacles, occluders=occluders, sight=sight,
+            obstacles=obstacles, occluders=occluders, sight=sight, zoom0=zoom0,
         )
         if memory.fail_next > 0:
             memory.fail_next -= 1
             p[problem.layout.slices["x0"]] = np.nan
-        lbw, ubw = problem.bounds(x0, rail, self.rail_speed_m_s)
+        lbw, ubw = problem.bounds(x0, rail, self.rail_speed_m_s, zoom0)
         cold = memory.plan is None
-        guess = self._guess(memory, problem, x0, theta0)
+        z0 = np.append(x0, [theta0, zoom0][: problem.config.nz - len(x0)])
+        guess = self._guess(memory, problem, z0, theta0)
         guess = np.clip(guess, lbw, ubw)
         lam_w = np.zeros(problem.n_w) if cold or memory.lam_w is None else memory.lam_w
         lam_g = np.zeros(problem.g.shape[0]) if cold or memory.lam_g is None else memory.lam_g
@@ -398,17 +414,18 @@ class MPCCPolicy:
         if accepted:
             memory.plan, memory.lam_w, memory.lam_g = result.w, result.lam_w, result.lam_g
             memory.plan_age, memory.rail = 0, rail
-            action = result.w[problem.input_index[0, :INPUT_DIM]]
+            action = result.w[problem.input_index[0, columns]]
             fallback = "none"
         else:
             memory.reasons[fault] += 1
             if memory.plan is not None and memory.plan_age <= self.max_shifted_steps:
-                action = memory.plan[problem.input_index[0, :INPUT_DIM]]
+                action = memory.plan[problem.input_index[0, columns]]
                 fallback = "shifted"
             else:
                 memory.plan = None
                 # (The level hover where a non-finite observation makes the brake non-finite.)
                 action, _ = finite_action(brake_action(x0[3:5], float(x0[YAW]), self.params))
+                action = np.append(action, np.zeros(len(columns) - INPUT_DIM))  # zoom held
                 fallback = "hover"
         memory.counts[fallback] += 1
         alarm = monitor.update(accepted, slacks)
@@ -444,11 +461,10 @@ class MPCCPolicy:
         sight = sight_fraction_values(positions, predicted, occluders)
         return slots.keep_out(positions), occluders, sight
 
-    def _guess(self, memory: _DroneMemory, problem: MPCCProblem, x0: np.ndarray,
+    def _guess(self, memory: _DroneMemory, problem: MPCCProblem, z0: np.ndarray,
                theta0: float) -> np.ndarray:
-        """Shifted plan with its first state replaced by the measurement (theta trajectory
-        moved by the re-synchronisation), or a cold hover guess."""
-        z0 = np.append(x0, theta0)
+        """Shifted plan with its first state replaced by the measured augmented state z0
+        (theta trajectory moved by the re-synchronisation), or a cold hover guess."""
         slack_floor = 0.0 if self.solver_name == "rti" else _NLP_SLACK_FLOOR
         if memory.plan is None:
             guess = np.zeros(problem.n_w)
@@ -458,6 +474,6 @@ class MPCCPolicy:
             thetas = problem.state_index[:, THETA]
             guess[thetas] += theta0 - guess[thetas[0]]
             guess[problem.state_index[0]] = z0
-        slack_index = problem.input_index[:, N_CONTROLS:]
+        slack_index = problem.input_index[:, problem.config.n_controls:]
         guess[slack_index] = np.maximum(guess[slack_index], slack_floor)
         return guess

@@ -3,8 +3,12 @@
 Every run-time quantity is a parameter, so a live rail, framing, beta or weight change, new
 subject estimates and other drones' new plans reach a built solver as numbers (no rebuild).
 
-Augmented state ``z`` (NZ,) = ``[x (10,), theta (m)]``; augmented input ``v`` (nv,) =
-``[a (6,) normalised action, theta_dot (m/s), zeta (one slack, when there is an ellipsoid)]``.
+Augmented state ``z`` (nz,) = ``[x (10,), theta (m)]``, and for a drone whose shot zooms its
+camera's zoom factor last (`cinema_env.zoom`: ``[x, theta, zoom]``); augmented input ``v``
+(nv,) = ``[a (6,) normalised action, theta_dot (m/s), zoom rate (normalised, zooming drones
+only), zeta (one slack, when there is an ellipsoid)]``. A zooming drone's stage costs use the
+camera at the planned zoom (`Intrinsics.at_zoom`), its zoom follows `cinema_env.zoom.zoom_rate`
+(the env's rate limit) and stays in the shot's zoom range (a state bound).
 Decision variables are ordered ``w = [z0 v0 z1 v1 ... z_{N-1} v_{N-1} zN]`` and constraints
 ``[gap0, path0, gap1, path1, ..., gap_{N-1}, path_{N-1}]`` (the order that fatrop's structure
 detection and hpipm need), where ``path0`` starts with ``z0 - z0_param = 0``.
@@ -68,14 +72,22 @@ from cinema_env.obstacles import OBSTACLE_SIZE
 from cinema_env.occlusion import occlusion_residuals
 from cinema_env.rails import RAIL_PARAM_SIZE, local_rail
 from cinema_env.symbolic import dual
+from cinema_env.zoom import ZoomSpec, zoom_rate
 from controllers.mpcc_obstacles import keep_out_rows
 
 THETA = STATE_DIM
 """Index of theta (m along the rail) in the augmented state."""
 NZ = STATE_DIM + 1
+"""Augmented state size of a fixed-lens drone (a zooming one's has the zoom factor at NZ)."""
+ZOOM = NZ
+"""Index of the zoom factor in a zooming drone's augmented state."""
 THETA_DOT = INPUT_DIM
-"""Index of theta_dot (m/s) in the augmented input; the slacks follow it."""
+"""Index of theta_dot (m/s) in the augmented input; the zoom rate (zooming drones) and the
+slacks follow it."""
 N_CONTROLS = INPUT_DIM + 1
+"""Inputs before the slacks of a fixed-lens drone (a zooming one's has its zoom rate here)."""
+ZOOM_RATE = N_CONTROLS
+"""Index of the normalised zoom rate in a zooming drone's augmented input."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +114,23 @@ class ProblemConfig:
     """How many of the other drones (the first ones) get ellipsoid constraints: None all of
     them (Algorithm 2); priority planning gives drone i only the i drones it yields to. The
     cost terms cover every other drone either way."""
+    zoom: ZoomSpec | None = None
+    """The drone's zoom (`cinema_env.zoom`): a zoom state and rate input; None a fixed lens."""
+
+    @property
+    def nz(self) -> int:
+        """Augmented state size: NZ, plus the zoom factor for a zooming drone."""
+        return NZ + int(self.zoom is not None)
+
+    @property
+    def n_controls(self) -> int:
+        """Inputs before the slacks: action, theta_dot and (zooming) the zoom rate."""
+        return N_CONTROLS + int(self.zoom is not None)
+
+    def action_columns(self) -> np.ndarray:
+        """Where the env's action sits in v: the six of the model, then (zooming) the rate."""
+        extra = [ZOOM_RATE] if self.zoom is not None else []
+        return np.array([*range(INPUT_DIM), *extra])
 
     @property
     def n_avoided_others(self) -> int:
@@ -125,20 +154,21 @@ class ProblemConfig:
 
     @property
     def nv(self) -> int:
-        """Augmented input size: action, theta_dot and the stage's slack."""
-        return N_CONTROLS + self.n_slacks
+        """Augmented input size: action, theta_dot, (zooming) zoom rate, the stage's slack."""
+        return self.n_controls + self.n_slacks
 
 
 @dataclass(frozen=True)
 class ParameterLayout:
     """Named slices of the solver's parameter vector (all world ENU, SI units).
 
-    x0 (10,) drone state; theta0 (m); subjects (6, K) columns [position, velocity] (constant
+    x0 (10,) drone state; theta0 (m); zoom0 (1 for a zooming drone, else 0 entries) its
+    camera's zoom factor; subjects (6, K) columns [position, velocity] (constant
     velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
     vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
     drones' planned positions, column k J + j = drone j at stage k; other_views (3, (N+1) J)
-    in the same columns: their planned camera yaw and pitch (rad) and the cooperative factor
-    (rows 3..5 of `cinema_env.costs.OTHER_ROWS`); obstacles and occluders
+    in the same columns: their planned camera yaw and pitch (rad), the cooperative factor and
+    their zoom factor (rows 3..6 of `cinema_env.costs.OTHER_ROWS`); obstacles and occluders
     (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`); sight (occluders, (N+1) K)
     the sight fractions (`cinema_env.occlusion.sight_fraction`), column k K + s = subject s at
     stage k. Matrices are column-major.
@@ -149,6 +179,7 @@ class ParameterLayout:
     horizon: int
     n_obstacles: int = 0
     n_occluders: int = 0
+    zoom: bool = False
 
     @property
     def fields(self) -> tuple[tuple[str, tuple[int, int]], ...]:
@@ -156,6 +187,7 @@ class ParameterLayout:
         return (
             ("x0", (STATE_DIM, 1)),
             ("theta0", (1, 1)),
+            ("zoom0", (int(self.zoom), 1)),
             ("subjects", (6, k)),
             ("rail", (RAIL_PARAM_SIZE, 1)),
             ("targets", (TARGET_SIZE, k)),
@@ -185,27 +217,33 @@ class ParameterLayout:
         targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
         other_views: np.ndarray | None = None, out: np.ndarray | None = None,
         obstacles: np.ndarray | None = None, occluders: np.ndarray | None = None,
-        sight: np.ndarray | None = None,
+        sight: np.ndarray | None = None, zoom0: float = 1.0,
     ) -> np.ndarray:
         """The parameter vector (size,).
 
         subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
         observation's framing layout); others (N+1, J, 3) world positions per stage;
-        other_views (N+1, J, 3) [camera yaw, camera pitch, cooperative factor] per stage
-        (None: zeros, no cooperative term); obstacles and occluders (slots, OBSTACLE_SIZE) rows
+        other_views (N+1, J, 4) [camera yaw, camera pitch, cooperative factor, zoom factor]
+        per stage (None: no cooperative term, zoom 1); zoom0 the drone's zoom factor (used
+        where the layout zooms); obstacles and occluders (slots, OBSTACLE_SIZE) rows
         and sight (N+1, occluders, K) fractions (required when there are slots).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
         p[s["x0"]] = x0
         p[s["theta0"]] = theta0
+        p[s["zoom0"]] = zoom0
         p[s["subjects"]] = np.ravel(subjects)
         p[s["rail"]] = rail
         p[s["targets"]] = np.ravel(targets)
         p[s["weights"]] = weights
         p[s["beta"]] = beta
         p[s["others"]] = np.ravel(others)
-        p[s["other_views"]] = 0.0 if other_views is None else np.ravel(other_views)
+        if other_views is None:
+            views = np.zeros((self.horizon + 1, self.n_others, OTHER_ROWS - 3))
+            views[..., -1] = 1.0
+            other_views = views
+        p[s["other_views"]] = np.ravel(other_views)
         ordered = None if sight is None else np.transpose(sight, (0, 2, 1))
         for name, rows in (("obstacles", obstacles), ("occluders", occluders),
                            ("sight", ordered)):
@@ -224,11 +262,17 @@ class ParameterLayout:
 
 
 @dual
-def augmented_step(z: ca.SX, v: ca.SX, dt_s: float, params: QuadrotorParams) -> ca.SX:
-    """F(z, v): the model's RK4 step with the action mapped to physical units, and theta
-    (numpy arrays in, a numpy array out, as well as CasADi symbols)."""
+def augmented_step(
+    z: ca.SX, v: ca.SX, dt_s: float, params: QuadrotorParams, zoom: ZoomSpec | None = None
+) -> ca.SX:
+    """F(z, v): the model's RK4 step with the action mapped to physical units, theta, and
+    (a zooming drone, `zoom` its spec) the zoom factor at `cinema_env.zoom.zoom_rate` (numpy
+    arrays in, a numpy array out, as well as CasADi symbols)."""
     x_next = discrete_step(z[:STATE_DIM], action_to_input(v[:INPUT_DIM], params), dt_s, params)
-    return ca.vertcat(x_next, z[THETA] + dt_s * v[THETA_DOT])
+    theta_next = z[THETA] + dt_s * v[THETA_DOT]
+    if zoom is None:
+        return ca.vertcat(x_next, theta_next)
+    return ca.vertcat(x_next, theta_next, z[ZOOM] + dt_s * zoom_rate(v[ZOOM_RATE], zoom))
 
 
 def _weight(weights: ca.SX, name: str) -> ca.SX:
@@ -248,14 +292,15 @@ class MPCCProblem:
         self.gap_sign = gap_sign
         self.layout = ParameterLayout(
             config.n_subjects, config.n_others, config.horizon, config.n_obstacles,
-            config.n_occluders,
+            config.n_occluders, config.zoom is not None,
         )
-        n, nv, j_other = config.horizon, config.nv, config.n_others
-        self.state_index = np.array([np.arange(NZ) + k * (NZ + nv) for k in range(n + 1)])
-        """(N+1, NZ) positions of z_k in w."""
-        self.input_index = np.array([np.arange(nv) + NZ + k * (NZ + nv) for k in range(n)])
+        n, nv, j_other, nz = config.horizon, config.nv, config.n_others, config.nz
+        zoom = config.zoom
+        self.state_index = np.array([np.arange(nz) + k * (nz + nv) for k in range(n + 1)])
+        """(N+1, nz) positions of z_k in w."""
+        self.input_index = np.array([np.arange(nv) + nz + k * (nz + nv) for k in range(n)])
         """(N, nv) positions of v_k in w."""
-        self.n_w = (n + 1) * NZ + n * nv
+        self.n_w = (n + 1) * nz + n * nv
         self.w = ca.SX.sym("w", self.n_w)
         self.p = ca.SX.sym("p", self.layout.size)
         par = self.layout.unpack_symbols(self.p)
@@ -270,10 +315,11 @@ class MPCCProblem:
             rail_point, rail_tangent = local_rail(par["rail"], zk[THETA])
             columns = slice(k * j_other, (k + 1) * j_other)
             others = ca.vertcat(par["others"][:, columns], par["other_views"][:, columns])
+            camera = config.intrinsics if zoom is None else config.intrinsics.at_zoom(zk[ZOOM])
             return (
                 zk[:STATE_DIM], action, theta_dot, position + k * config.dt_s * velocity,
                 targets, rail_point, rail_tangent, others, weights, beta,
-                config.intrinsics, config.params,
+                camera, config.params,
             )
 
         def occlusion(k: int, zk: ca.SX) -> ca.SX:
@@ -285,8 +331,10 @@ class MPCCProblem:
             )
 
         cost, residuals, linear, constraints, equality = 0, [], 0, [], []
+        action_columns = config.action_columns()
         for k in range(n):
-            action, theta_dot, slacks = v[k][:INPUT_DIM], v[k][THETA_DOT], v[k][N_CONTROLS:]
+            action = ca.vertcat(*[v[k][c] for c in action_columns])
+            theta_dot, slacks = v[k][THETA_DOT], v[k][config.n_controls:]
             args = stage_args(k, z[k], action, theta_dot)
             occluded = occlusion(k, z[k])
             cost += stage_cost_terms(*args)[-1] + slack_l1 * ca.sum1(slacks)
@@ -294,15 +342,17 @@ class MPCCProblem:
             r, lin = stage_residuals(*args)
             residuals += [r, ca.sqrt(slack_l2) * slacks, occluded]
             linear += lin + slack_l1 * ca.sum1(slacks)
-            z_next = augmented_step(z[k], v[k], config.dt_s, config.params)
+            z_next = augmented_step(z[k], v[k], config.dt_s, config.params, zoom)
             constraints.append(gap_sign * (z[k + 1] - z_next))
-            equality += [True] * NZ
+            equality += [True] * nz
             if k == 0:
-                constraints.append(z[0] - ca.vertcat(par["x0"], par["theta0"]))
-                equality += [True] * NZ
+                constraints.append(z[0] - ca.vertcat(par["x0"], par["theta0"], par["zoom0"]))
+                equality += [True] * nz
             protected = [(z_next, k + 1.0)]
             if k == 0 and first_fraction < 1.0:
-                z_first = augmented_step(z[0], v[0], first_fraction * config.dt_s, config.params)
+                z_first = augmented_step(
+                    z[0], v[0], first_fraction * config.dt_s, config.params, zoom
+                )
                 protected.insert(0, (z_first, first_fraction))
             for z_protected, stage in protected:
                 constraints.append(self._ellipsoids(
@@ -314,7 +364,7 @@ class MPCCProblem:
                 ))
                 equality += [False] * config.n_keep_out
         a_terminal = _weight(weights, "terminal")
-        zero_action = ca.SX.zeros(INPUT_DIM)
+        zero_action = ca.SX.zeros(len(action_columns))
         terminal_args = stage_args(n, z[n], zero_action, ca.SX(0))
         occluded = occlusion(n, z[n])
         cost += a_terminal * (stage_cost_terms(*terminal_args)[-1] + ca.sumsqr(occluded))
@@ -329,7 +379,7 @@ class MPCCProblem:
         self.ubg = np.where(self.equality, 0.0, np.inf)
         n_first = 2 if first_fraction < 1.0 else 1
         self.ng_per_stage = (
-            [NZ + n_first * config.n_keep_out] + [config.n_keep_out] * (n - 1) + [0]
+            [nz + n_first * config.n_keep_out] + [config.n_keep_out] * (n - 1) + [0]
         )
         """Path constraints per stage 0..N (for the structured solvers)."""
         self.nu_per_stage = [nv] * n + [0]
@@ -360,10 +410,11 @@ class MPCCProblem:
             )
         return ca.vertcat(*rows)
 
-    def bounds(self, x0: np.ndarray, rail: np.ndarray, rail_speed_m_s: tuple[float, float]
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """Box bounds (lbw, ubw) on w: actions in [-1, 1], theta_dot in `rail_speed_m_s`,
-        slacks >= 0, theta_k in the rail window intersected with [0, L], and the model's
+    def bounds(self, x0: np.ndarray, rail: np.ndarray, rail_speed_m_s: tuple[float, float],
+               zoom0: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds (lbw, ubw) on w: actions (and a zoom rate) in [-1, 1], theta_dot in
+        `rail_speed_m_s`, slacks >= 0, theta_k in the rail window intersected with [0, L],
+        a zooming drone's zoom in its range (widened to contain `zoom0`), and the model's
         state box on z_1..z_N widened to contain x0 (a slightly out-of-box measured state must
         not make the plan infeasible). z_0 is free: path0 fixes it.
         """
@@ -380,21 +431,29 @@ class MPCCProblem:
         center, half, length = float(rail[0]), float(rail[1]), float(rail[2])
         thetas = self.state_index[1:, THETA]
         lbw[thetas], ubw[thetas] = max(0.0, center - half), min(length, center + half)
+        zoom = self.config.zoom
+        if zoom is not None:
+            zooms = self.state_index[1:, ZOOM]
+            lbw[zooms] = min(zoom.min_factor, zoom0)
+            ubw[zooms] = max(zoom.max_factor, zoom0)
         return lbw, ubw
 
     def _bound_template(self, rail_speed_m_s: tuple[float, float]
                         ) -> tuple[np.ndarray, np.ndarray]:
         """The bounds that depend on neither x0 nor the rail: inputs, slacks, free z_0."""
-        lbv = np.concatenate(
-            [-np.ones(INPUT_DIM), [rail_speed_m_s[0]], np.zeros(self.config.n_slacks)]
-        )
-        ubv = np.concatenate(
-            [np.ones(INPUT_DIM), [rail_speed_m_s[1]], np.full(self.config.n_slacks, np.inf)]
-        )
+        n_zoom = self.config.n_controls - N_CONTROLS
+        lbv = np.concatenate([
+            -np.ones(INPUT_DIM), [rail_speed_m_s[0]], -np.ones(n_zoom),
+            np.zeros(self.config.n_slacks),
+        ])
+        ubv = np.concatenate([
+            np.ones(INPUT_DIM), [rail_speed_m_s[1]], np.ones(n_zoom),
+            np.full(self.config.n_slacks, np.inf),
+        ])
         lbw, ubw = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
         lbw[self.input_index], ubw[self.input_index] = lbv, ubv
         return lbw, ubw
 
     def slack_values(self, w: np.ndarray) -> np.ndarray:
         """(N, 1) stage slacks of a solution w ((N, 0) without ellipsoids)."""
-        return w[self.input_index[:, N_CONTROLS:]]
+        return w[self.input_index[:, self.config.n_controls:]]

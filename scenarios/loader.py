@@ -287,6 +287,8 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
                 ))
         problems += _rail_problems(f"drones[{i}].shot.rail", drone.shot.rail_points, volume)
         problems += _framing_problems(f"drones[{i}].shot.framing", drone.shot.framing, n_actors)
+        if drone.zoom is not None:
+            problems += [(f"drones[{i}].zoom.{name}", why) for name, why in drone.zoom.check()]
     for i, actor in enumerate(scenario.actors):
         motion = actor.motion
         where = f"actors[{i}].motion"

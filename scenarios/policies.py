@@ -3,6 +3,8 @@
 ``mpcc`` (the default solver mode, RTI), ``mpcc-fatrop`` and ``mpcc-ipopt`` (full NLP solves),
 ``mpcc-priority`` (priority planning instead of Algorithm 2's sequential consensus),
 ``mpcc-novis`` (the MPCC with both visibility weights at 0: what visibility planning buys),
+``mpcc-fixedlens`` (the MPCC planning every zooming drone as a fixed lens at its start zoom:
+what zoom buys, `cinema_env.zoom`),
 ``heuristic`` (look at the subjects, follow the rail), ``hover``, ``random``, and
 ``rl:PATH`` (a stable-baselines3 checkpoint, found from the working directory first, then the
 repository's ``checkpoints/``; paths outside it need ``trusted=True``, since SB3 zips carry
@@ -20,9 +22,11 @@ if TYPE_CHECKING:
     from controllers.base import Policy
 
 POLICY_NAMES = (
-    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "heuristic", "hover",
-    "random",
+    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "mpcc-fixedlens",
+    "heuristic", "hover", "random",
 )
+_ZOOMING = ("mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis")
+"""The policies that drive a zooming drone's zoom; the others fly it as a fixed lens."""
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
 
@@ -61,6 +65,7 @@ _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
     "mpcc-ipopt": _mpcc(solver="ipopt"),
     "mpcc-priority": _mpcc(solver="rti", cooperation="priority"),
     "mpcc-novis": _mpcc(visibility=False, solver="rti"),
+    "mpcc-fixedlens": _mpcc(solver="rti"),
     "heuristic": _heuristic,
     "hover": _hover,
     "random": _random,
@@ -76,4 +81,14 @@ def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = Fa
     builder = _BUILDERS.get(name)
     if builder is None:
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(POLICY_NAMES)} or rl:PATH")
-    return builder(scenario, seed)
+    zooming = [f"drone_{i}" for i, d in enumerate(scenario.drones) if d.zoom is not None]
+    if not zooming or name in _ZOOMING:
+        return builder(scenario, seed)
+    import dataclasses
+
+    from controllers.base import FixedLens
+
+    fixed = dataclasses.replace(
+        scenario, drones=tuple(dataclasses.replace(d, zoom=None) for d in scenario.drones)
+    )
+    return FixedLens(builder(fixed, seed), zooming)

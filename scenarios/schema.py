@@ -31,6 +31,7 @@ from pydantic import (
 from cinema_env import scene
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.model import DEFAULT_PARAMS
+from cinema_env.zoom import BEBOP2_ZOOM, ZoomSpec
 from scenarios import limits
 
 _BOUND = limits.MAX_MAGNITUDE
@@ -273,6 +274,22 @@ class ShotModel(_Model):
         )
 
 
+class ZoomModel(_Model):
+    """`cinema_env.zoom.ZoomSpec`: the zoom factors the drone may use (1 = the widest crop),
+    the rate of a full zoom input (zoom factor per second) and the start factor. That they
+    lie within the camera's is checked by the loader (`ZoomSpec.check`)."""
+
+    range: tuple[Positive, Positive] = (1.0, BEBOP2_ZOOM.max_factor)
+    rate_per_s: Positive = BEBOP2_ZOOM.max_rate_per_s
+    start: Positive = 1.0
+
+    def to_scene(self) -> ZoomSpec:
+        return ZoomSpec(
+            min_factor=self.range[0], max_factor=self.range[1], rate_per_s=self.rate_per_s,
+            start_factor=self.start,
+        )
+
+
 _GIMBAL_PITCH_RANGE_DEG = tuple(math.degrees(a) for a in DEFAULT_PARAMS.gimbal_pitch_range_rad)
 
 
@@ -285,6 +302,8 @@ class DroneModel(_Model):
     start_position: Vec3 | None = None
     yaw_deg: Real = 0.0
     gimbal_pitch_deg: Real = 0.0
+    zoom: ZoomModel | None = None
+    """Digital zoom as a control (`cinema_env.zoom`); unset: a fixed lens at the widest."""
 
     @field_validator("gimbal_pitch_deg")
     @classmethod
@@ -302,6 +321,7 @@ class DroneModel(_Model):
             name=self.name, start_position=start, shot=self.shot.to_scene(),
             start_yaw_rad=math.radians(self.yaw_deg),
             start_gimbal_pitch_rad=math.radians(self.gimbal_pitch_deg),
+            zoom=None if self.zoom is None else self.zoom.to_scene(),
         )
 
 

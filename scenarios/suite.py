@@ -50,7 +50,7 @@ def _masks_in_view(
     actor_ids = env.world.actor_body_ids
     seen, subjects = {}, {}
     for i, agent in enumerate(env.possible_agents):
-        segmentation = renderer.onboard(states, i).segmentation
+        segmentation = renderer.onboard(states, i, float(env.zoom_factors[i])).segmentation
         others = [uid for j, uid in enumerate(drone_ids) if j != i]
         seen[agent] = bool(np.isin(segmentation, others).any())
         subjects[agent] = [bool(np.any(segmentation == uid)) for uid in actor_ids]

@@ -128,3 +128,11 @@ class Link(Protocol):
         """End of flight: land if this link is flying the drone, disarm once on the ground,
         close the connection. Safe to call twice."""
         ...
+
+
+class ZoomingLink(Link, Protocol):
+    """A `Link` to a drone whose camera zooms (`cinema_env.zoom`)."""
+
+    def send_zoom(self, zoom: float) -> None:
+        """Set the camera's zoom factor (1: widest); only a changed level goes out."""
+        ...

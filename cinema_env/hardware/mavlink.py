@@ -12,7 +12,9 @@ What goes out (MAVLink 2, from `MavlinkConfig.system_id` / ``component_id``):
   climb rate (0.5 = hold, `ThrustMap.ardupilot_thrust`). Then GIMBAL_MANAGER_SET_PITCHYAW with
   the gimbal rates (angles NaN, yaw in the vehicle frame).
 - COMMAND_LONG, each retried until its COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM,
-  DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND.
+  DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND. For a zooming drone, `send_zoom` sends
+  SET_CAMERA_ZOOM (ZOOM_TYPE_RANGE, `cinema_env.hardware.camera_zoom`) to the camera
+  component whenever the level changes, without waiting for its ack.
 
 What comes in (from the vehicle the link locked on to, `mavlink_inbound.InboundFilter`):
 HEARTBEAT (armed flag, custom mode), LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS,
@@ -42,6 +44,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from cinema_env.hardware import frames
 from cinema_env.hardware.autopilot import PX4, AutopilotFlavor, ThrustMap
+from cinema_env.hardware.camera_zoom import ZOOM_PERCENT_QUANTUM, ZoomDeduplicator, zoom_percent
 from cinema_env.hardware.link import DroneTelemetry, LinkError, LinkLostError, LinkStatus
 from cinema_env.hardware.mavlink_inbound import InboundFilter
 from cinema_env.hardware.mavlink_signing import Codec, enable_signing
@@ -53,6 +56,7 @@ from cinema_env.model import (
     U_VZ,
     U_YAW_RATE,
 )
+from cinema_env.zoom import BEBOP2_ZOOM, ZoomLimits
 
 _LOG = logging.getLogger(__name__)
 
@@ -95,6 +99,10 @@ class MavlinkConfig:
     """How long `stop` waits for touchdown (and the autopilot's own disarm) after landing."""
     gimbal_device_id: int = 0
     """GIMBAL_MANAGER_SET_PITCHYAW.gimbal_device_id (0: all gimbals)."""
+    camera_component_id: int = mavlink.MAV_COMP_ID_CAMERA
+    """The component of the vehicle's camera (SET_CAMERA_ZOOM goes there)."""
+    camera_zoom: ZoomLimits = BEBOP2_ZOOM
+    """The camera's zoom range: 100 % of ZOOM_TYPE_RANGE is its largest factor."""
     setpoint_clock: Callable[[], float] = time.monotonic
     """Time base (s) of SET_ATTITUDE_TARGET.time_boot_ms and of the yaw-setpoint integration.
     A `lockstep.LockstepClock` makes a vehicle_sim started with --lockstep advance exactly to
@@ -146,6 +154,7 @@ class MavlinkLink:
         self._input: np.ndarray | None = None
         self._yaw_setpoint = 0.0
         self._last_setpoint_s: float | None = None
+        self._zoom_sent = ZoomDeduplicator(ZOOM_PERCENT_QUANTUM)
         self._stop = threading.Event()
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="mavlink-link", daemon=True)
@@ -211,6 +220,19 @@ class MavlinkLink:
             raise ValueError(f"MavlinkLink input must be 6 finite numbers, got {value.tolist()}")
         with self._lock:
             self._input = value
+
+    def send_zoom(self, zoom: float) -> None:
+        """SET_CAMERA_ZOOM to `zoom` (zoom factor, `cinema_env.zoom`) as a ZOOM_TYPE_RANGE
+        percentage, to the camera component, when it differs from the last level sent."""
+        percent = zoom_percent(float(zoom), self.config.camera_zoom)
+        if not self._zoom_sent.fresh(percent):
+            return
+        with self._lock:
+            system, _ = self._target
+        self._write(self._mav.command_long_encode(
+            system, self.config.camera_component_id, mavlink.MAV_CMD_SET_CAMERA_ZOOM, 0,
+            mavlink.ZOOM_TYPE_RANGE, percent, 0, 0, 0, 0, 0,
+        ))
 
     def telemetry(self) -> DroneTelemetry | None:
         """Latest position, velocity, attitude and gimbal (ENU/FLU), or None before all arrived."""

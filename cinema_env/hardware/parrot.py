@@ -14,6 +14,10 @@ its max speed, in the drone's "relative" frame (FRD: pitch > 0 = up, yaw > 0 = r
 ratios are the negated normalised gimbal actions. The ANAFI's gimbal has no yaw axis: the gimbal
 yaw action is dropped and the reported gimbal yaw is 0.
 
+A zooming drone's zoom factor (`cinema_env.zoom`) goes out as
+``camera.set_zoom_target(cam_id=0, control_mode="level", target=zoom)`` (`send_zoom`; the
+ANAFI's zoom level is the factor, 1 = no zoom), when it changed.
+
 Telemetry: ANAFI reports attitude (``AttitudeChanged``, rad, NED/FRD) and velocity
 (``SpeedChanged``, NED) but no local position, so drone positions come from motion capture
 through `ParrotLink.push_position` (a non-finite position is refused and counted). Olympe's
@@ -38,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from cinema_env.hardware import frames
+from cinema_env.hardware.camera_zoom import ZoomDeduplicator
 from cinema_env.hardware.link import DroneTelemetry, Drop, LinkError, LinkStatus
 from cinema_env.model import (
     DEFAULT_PARAMS,
@@ -54,6 +59,10 @@ from cinema_env.model import (
 _COMMAND_TIMEOUT_S = 10.0
 GIMBAL_ID = 0
 """The ANAFI's one gimbal."""
+CAMERA_ID = 0
+"""The ANAFI's main camera (``camera`` feature cam_id)."""
+ZOOM_LEVEL_QUANTUM = 0.001
+"""A zoom level closer than this to the last one sent is not re-sent."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +124,7 @@ class ParrotLink:
         self._flying = False
         self._closed = False
         self._dropped: collections.Counter[str] = collections.Counter()
+        self._zoom_sent = ZoomDeduplicator(ZOOM_LEVEL_QUANTUM)
         self.would_send: list[Any] = []
         """Dry run: the Olympe command expectations the link would have sent, in order."""
         if not self.dry_run and not self._drone.connect():
@@ -178,6 +188,22 @@ class ParrotLink:
             return
         self._drone.piloting(command.roll, command.pitch, command.yaw, command.gaz, 0.05)
         self._drone(gimbal_target)
+
+    def send_zoom(self, zoom: float) -> None:
+        """``camera.set_zoom_target`` to zoom level `zoom` (the zoom factor), when it differs
+        from the last level sent; `ValueError` unless it is a finite number."""
+        level = float(zoom)
+        if not np.isfinite(level):
+            raise ValueError(f"ParrotLink zoom must be a finite number, got {zoom!r}")
+        if not self._zoom_sent.fresh(level):
+            return
+        message = self._messages("camera").set_zoom_target(
+            cam_id=CAMERA_ID, control_mode="level", target=level
+        )
+        if self.dry_run:
+            self.would_send.append(message)
+            return
+        self._drone(message)
 
     def telemetry(self) -> DroneTelemetry | None:
         """Mocap position, Olympe's speed and attitude states converted to ENU/FLU; None before

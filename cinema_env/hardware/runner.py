@@ -2,7 +2,9 @@
 real drones, one `Link` per drone and a `SubjectSource` for the subjects.
 
 Each step maps every action through `cinema_env.model.action_to_input` (the one mapping),
-hands it to the drone's link, waits for the next tick of the control clock
+hands it to the drone's link (a zooming drone's seventh entry drives its zoom state,
+`cinema_env.zoom.ZoomBank` as in the env, whose factor goes to the link's `send_zoom` and into
+the observation), waits for the next tick of the control clock
 (``scenario.control_hz``; wall time, or a `lockstep.LockstepClock` as `clock` with its
 `wait_until`), reads every link's telemetry and the fresh subject
 measurements, and builds the observations with `ShotObserver`, the env's observation code.
@@ -25,7 +27,9 @@ from cinema_env.hardware.link import DroneTelemetry, Link, LinkLostError
 from cinema_env.hardware.observer import ShotObserver
 from cinema_env.hardware.subjects import SubjectSource
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, action_to_input
+from cinema_env.observation import ObservationLayout
 from cinema_env.scene import Scenario
+from cinema_env.zoom import ZoomBank
 
 _LOG = logging.getLogger(__name__)
 
@@ -65,6 +69,11 @@ class HardwareRunner:
         self.subjects = subjects
         self.params = params
         self.layout = self.observer.layout
+        self.zoom = ZoomBank([d.zoom for d in scenario.drones], self.possible_agents)
+        """The zooming drones' zoom states, integrated from their actions as in the env."""
+        for agent, zooms in zip(self.possible_agents, self.zoom.enabled, strict=True):
+            if zooms and not callable(getattr(self.links[agent], "send_zoom", None)):
+                raise ValueError(f"{agent}'s shot zooms but its link has no send_zoom")
         self.control_dt_s = 1.0 / scenario.control_hz
         self.telemetry_timeout_s = telemetry_timeout_s
         self.ready_timeout_s = ready_timeout_s
@@ -76,12 +85,17 @@ class HardwareRunner:
         self._states: list[DroneTelemetry] = []
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
-        """As the env's: the float32 Box of `cinema_env.observation`."""
-        return self.layout.space()
+        """As the env's: the float32 Box of `cinema_env.observation` (with the zoom field
+        for a zooming drone)."""
+        i = self.possible_agents.index(agent)
+        return ObservationLayout(
+            self.layout.n_subjects, self.layout.n_drones, self.zoom.enabled[i]
+        ).space()
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
-        """As the env's: Box(-1, 1, (6,), float32)."""
-        return gymnasium.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        """As the env's: Box(-1, 1, (6,), float32), (7,) for a zooming drone."""
+        size = self.zoom.action_size(self.possible_agents.index(agent))
+        return gymnasium.spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
 
     def reset(self) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """Wait (up to `ready_timeout_s`) for every drone's telemetry and every subject's first
@@ -93,7 +107,12 @@ class HardwareRunner:
         )
         self.start_time_s = self._clock()
         self._step_count = 0
-        return observations, self._infos(0.0, late=False)
+        self.zoom.reset()
+        for agent, zooms, factor in zip(self.possible_agents, self.zoom.enabled,
+                                        self.zoom.factors.tolist(), strict=True):
+            if zooms:
+                self.links[agent].send_zoom(factor)  # type: ignore[attr-defined]
+        return self.zoom.extend(observations), self._infos(0.0, late=False)
 
     def _wait_ready(self) -> list[DroneTelemetry]:
         """Every link's telemetry once it and every subject's first measurement are there."""
@@ -123,6 +142,7 @@ class HardwareRunner:
         link's telemetry is older than `telemetry_timeout_s` or its heartbeat is gone."""
         if self.start_time_s is None:
             raise RuntimeError("step() before reset()")
+        actions = self.zoom.take(actions)
         for agent in self.possible_agents:
             if agent not in actions:
                 raise ValueError(f"missing action for agent {agent!r}")
@@ -130,6 +150,11 @@ class HardwareRunner:
             if a.shape != (6,) or not np.all(np.isfinite(a)):
                 raise ValueError(f"action for {agent!r} must be 6 finite numbers, got {a}")
             self.links[agent].send_input(action_to_input(np.clip(a, -1.0, 1.0), self.params))
+        self.zoom.advance(self.control_dt_s)
+        for agent, zooms, factor in zip(self.possible_agents, self.zoom.enabled,
+                                        self.zoom.factors.tolist(), strict=True):
+            if zooms:
+                self.links[agent].send_zoom(factor)  # type: ignore[attr-defined]
         self._step_count += 1
         tick = self.start_time_s + self._step_count * self.control_dt_s
         late = self._clock() > tick
@@ -151,7 +176,7 @@ class HardwareRunner:
         self._states = states
         time_s = now - self.start_time_s
         observations = self.observer.update(time_s, states, self.subjects.fresh())
-        return observations, self._infos(time_s, late)
+        return self.zoom.extend(observations), self._infos(time_s, late)
 
     def _sleep_until(self, tick_s: float) -> None:
         """Real time: sleep until `clock` reads `tick_s`."""

@@ -187,6 +187,13 @@ class SafeLink:
             self._record("resumed", "fresh input after the watchdog")
         self.link.send_input(u_safe)
 
+    def send_zoom(self, zoom: float) -> None:
+        """Forward the camera's zoom factor (a `link.ZoomingLink`), unless a landing is
+        latched or the wrapped link cannot zoom."""
+        send = getattr(self.link, "send_zoom", None)
+        if self._latched is None and send is not None:
+            send(zoom)
+
     def telemetry(self) -> DroneTelemetry | None:
         return self.link.telemetry()
 

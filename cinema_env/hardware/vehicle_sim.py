@@ -78,6 +78,8 @@ class VehicleServer:
         self.received: Counter[str] = Counter()
         self.bad_packets = 0
         self.commands: list[tuple[int, int]] = []
+        self.zoom_percent: list[float] = []
+        """Every SET_CAMERA_ZOOM level accepted (ZOOM_TYPE_RANGE percent), in order."""
         self.start_s = vehicle.origin_s = time.monotonic()
         self.lockstep = lockstep
         self.clock_ms = 0.0
@@ -199,6 +201,11 @@ class VehicleServer:
             return accepted
         if message.command == mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE:
             return accepted
+        if message.command == mavlink.MAV_CMD_SET_CAMERA_ZOOM:
+            if message.param1 != mavlink.ZOOM_TYPE_RANGE or not 0 <= message.param2 <= 100:
+                return denied
+            self.zoom_percent.append(float(message.param2))
+            return accepted
         return mavlink.MAV_RESULT_UNSUPPORTED
 
     def telemetry(self, tick: int) -> None:
@@ -269,6 +276,7 @@ class VehicleServer:
             "received": dict(self.received),
             "bad_packets": self.bad_packets,
             "commands": self.commands,
+            "zoom_percent": self.zoom_percent,
             "events": vehicle.events,
             "armed": vehicle.armed,
             "mode": vehicle.mode,
