@@ -4,7 +4,7 @@ The learner is one drone of a `CinemaParallelEnv` (default `drone_0` of the one-
 shot); it gets that drone's observation, reward, termination and truncation. Other drones, if
 the scenario has any, are flown by `other_policy`: any object with ``act(observations) ->
 actions`` over the other agents (the `controllers.base.Policy` protocol), or None for a level
-hover (zero action).
+hover (zero action, and no zoom where a drone zooms).
 """
 
 from __future__ import annotations
@@ -69,7 +69,9 @@ class SingleDroneEnv(gymnasium.Env):
         actions = {self.learner: action}  # checked by the parallel env, by name
         if self._others:
             if self.other_policy is None:
-                actions.update({a: np.zeros(6) for a in self._others})
+                actions.update({
+                    a: np.zeros(self.parallel.action_space(a).shape) for a in self._others
+                })
             else:
                 actions.update(self.other_policy.act(self._others))
         observations, rewards, terminations, truncations, infos = self.parallel.step(actions)

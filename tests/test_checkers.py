@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import warnings
+from pathlib import Path
 from typing import Any
 
 import gymnasium
@@ -25,6 +26,7 @@ from pettingzoo.test import (
 )
 
 import cinema_env
+import scenarios
 from cinema_env.env import CinemaParallelEnv
 from cinema_env.scene import Scenario
 from scenarios.loader import load, names
@@ -35,6 +37,9 @@ CYCLES = 40
 RENDER_WIDTH_PX = 48
 
 LIBRARY = names()
+ZOOM_STUDY = str(Path(scenarios.__file__).parent / "studies" / "zoom_coverage.yaml")
+"""A shot with a zooming drone (seven-entry action, zoom field in its observation)."""
+CHECKED = [*LIBRARY, ZOOM_STUDY]
 
 
 def short(name: str) -> Scenario:
@@ -61,36 +66,36 @@ def test_the_library_is_read_from_its_directory() -> None:
     assert len(LIBRARY) >= 8 and "house" in LIBRARY and "dolly" in LIBRARY
 
 
-@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("name", CHECKED)
 def test_parallel_api_test(name: str) -> None:
     env = parallel_factory(name)
     parallel_api_test(env, num_cycles=CYCLES)
     env.close()
 
 
-@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("name", CHECKED)
 def test_aec_api_test(name: str) -> None:
     env = aec_factory(name)
     api_test(env, num_cycles=CYCLES)
     env.close()
 
 
-@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("name", CHECKED)
 def test_seed_test(name: str) -> None:
     seed_test(functools.partial(aec_factory, name), num_cycles=CYCLES)
 
 
-@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("name", CHECKED)
 def test_parallel_seed_test(name: str) -> None:
     parallel_seed_test(functools.partial(parallel_factory, name), num_cycles=CYCLES)
 
 
-@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("name", CHECKED)
 def test_render_test(name: str) -> None:
     render_test(functools.partial(aec_factory, name))
 
 
-@pytest.mark.parametrize("name", LIBRARY)
+@pytest.mark.parametrize("name", CHECKED)
 def test_gymnasium_check_env_without_warnings(name: str) -> None:
     env = gymnasium.make(
         cinema_env.SINGLE_DRONE_ID, scenario=short(name), render_width_px=RENDER_WIDTH_PX

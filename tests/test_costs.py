@@ -145,7 +145,7 @@ def test_stage_cost_is_the_weighted_sum(rng: np.random.Generator) -> None:
     targets = costs.targets_array(framing, 2)
     s, ds = np.array([0.0, 0, 2]), np.array([0.0, 1, 0])
     other = x[:3] + rng.normal(size=3)
-    others = np.array([[*other, 0.3, 0.2, 1.0]]).T
+    others = np.array([[*other, 0.3, 0.2, 1.0, 1.0]]).T
     weights = W.replace(a_image=2.0, visibility_per_m2=7.0, visibility_paper=1.0)
     terms = costs.stage_cost_terms(x, a, 0.7, subjects, targets, s, ds, others,
                                    weights.vector(), 0.4, K)

@@ -23,8 +23,9 @@ olympe = pytest.importorskip(
 )
 od = pytest.importorskip("olympe_deps")
 
+from olympe.enums import camera as camera_enums  # noqa: E402
 from olympe.enums import gimbal as gimbal_enums  # noqa: E402
-from olympe.messages import gimbal  # noqa: E402
+from olympe.messages import camera, gimbal  # noqa: E402
 from olympe.messages.ardrone3 import Piloting, PilotingSettings, SpeedSettings  # noqa: E402
 from olympe.messages.ardrone3.PilotingState import AttitudeChanged, SpeedChanged  # noqa: E402
 
@@ -160,3 +161,19 @@ def test_runner_flies_a_parrot_link_in_dry_run_with_encodable_commands(link: Par
     assert len(pcmds) == 3
     assert all(-100 <= p[k] <= 100 for p in pcmds for k in ("roll", "pitch", "yaw", "gaz"))
     safe.stop()
+
+
+def test_a_zoom_factor_is_an_olympe_zoom_level_command_sent_once_per_level(
+    link: ParrotLink,
+) -> None:
+    link.send_zoom(1.8)
+    link.send_zoom(1.8)  # unchanged: not sent again
+    link.send_zoom(2.2)
+    sent = [wire(e) for e in link.would_send]
+    assert [name for name, _ in sent] == [camera.set_zoom_target.fullName] * 2
+    first, second = (args for _, args in sent)
+    assert first["cam_id"] == 0
+    assert first["control_mode"] == camera_enums.zoom_control_mode.level
+    assert (first["target"], second["target"]) == pytest.approx((1.8, 2.2), abs=1e-6)
+    with pytest.raises(ValueError, match="finite"):
+        link.send_zoom(math.nan)

@@ -135,7 +135,7 @@ def test_stage_cost_charges_viewer_and_viewed(rng: np.random.Generator) -> None:
     assert mine > 0 and theirs > 0
     targets = costs.targets_array((), 1)
     for factor in (0.0, 1.0, 0.5):
-        others = np.array([[*other, other_yaw, other_pitch, factor]]).T
+        others = np.array([[*other, other_yaw, other_pitch, factor, 1.0]]).T
         terms = costs.stage_cost_terms(
             x, np.zeros(6), 0.0, np.array([[3.0, 3.0, 1.0]]).T, targets, np.zeros(3),
             np.array([1.0, 0, 0]), others, weights.vector(), 0.0, K)
@@ -143,7 +143,7 @@ def test_stage_cost_charges_viewer_and_viewed(rng: np.random.Generator) -> None:
     paper = weights.with_visibility("paper")
     terms = costs.stage_cost_terms(
         x, np.zeros(6), 0.0, np.array([[3.0, 3.0, 1.0]]).T, targets, np.zeros(3),
-        np.array([1.0, 0, 0]), np.array([[*other, other_yaw, other_pitch, 1.0]]).T,
+        np.array([1.0, 0, 0]), np.array([[*other, other_yaw, other_pitch, 1.0, 1.0]]).T,
         paper.vector(), 0.0, K)
     assert terms[3] == pytest.approx(reference.visibility_cost(
         rc, x[:3], other, paper.visibility_per_m2, K.cx / K.fx, RADIUS), rel=1e-6)
