@@ -94,6 +94,8 @@ def format_report(report: FeasibilityReport) -> str:
             f"  {drone.name}: best framing with the others out of view "
             f"{_px(s['clear_error_px_median'])} median, {_px(s['clear_error_px_max'])} worst "
             f"(unconstrained {_px(s['free_error_px_median'])} median)"
+            + (f", zoom {min(drone.zoom):.2f}-{max(drone.zoom):.2f}"
+               if drone.zoom and max(drone.zoom) > 1.0 else "")
         )
     for c in report.conflicts:
         why = {

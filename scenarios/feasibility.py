@@ -2,7 +2,10 @@
 
 Over the take (samples every `step_s`), each drone may stand anywhere on its rail that it can
 reach from where it stood at the previous sample (at the model's horizontal speed limit), with
-any camera yaw (body yaw is free) and a gimbal pitch inside the model's range. For each
+any camera yaw (body yaw is free) and a gimbal pitch inside the model's range, and a zooming
+drone (`cinema_env.zoom`) any of `_ZOOM_LEVELS` zoom factors over its range (a fixed lens
+stays at 1; the zoom rate is not modelled: a zoom crosses its range in a second or two). For
+each
 candidate pose the framing error (px, the mean over the drone's framed subjects, weighted by
 their image weights) and the mutual visibility are scored with the cost module's own formulas
 (`cinema_env.visibility.image_visibility_residual`, margin included): a pose is **clear** when
@@ -46,6 +49,7 @@ from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingChange, FramingTarget, RailChange, Scenario
 from cinema_env.symbolic import array_buffer, native
 from cinema_env.visibility import image_visibility_residual
+from cinema_env.zoom import ZoomSpec
 
 BEHIND_PX = 1.0e4
 """Framing error given to a subject behind the camera (px)."""
@@ -53,6 +57,8 @@ _YAW_OFFSETS = np.linspace(-0.7, 0.7, 11)
 _PITCH_OFFSETS = np.linspace(-0.45, 0.45, 7)
 _DISTANCE_TIE_PX_PER_M = 5.0
 """Score of a metre of distance error beside the framing error, to choose among clear poses."""
+_ZOOM_LEVELS = 7
+"""Zoom factors sampled over a zooming drone's range (those within reach are candidates)."""
 _INTRUSION_PX = 2000.0
 """Score per unit of visibility residual h when no pose is clear (px): the least intrusion."""
 
@@ -82,6 +88,8 @@ class DroneFeasibility:
     clear_error_px: list[float] = field(default_factory=list)
     free_error_px: list[float] = field(default_factory=list)
     theta_m: list[float] = field(default_factory=list)
+    zoom: list[float] = field(default_factory=list)
+    """Per sample, the zoom factor of the chosen pose (1 for a fixed lens)."""
 
     def summary(self) -> dict[str, float]:
         clear = np.array(self.clear_error_px)
@@ -117,7 +125,7 @@ class FeasibilityReport:
             "tolerance_px": self.tolerance_px,
             "times_s": self.times_s,
             "drones": {d.name: {**d.summary(), "clear_error_px": d.clear_error_px,
-                                "theta_m": d.theta_m} for d in self.drones},
+                                "theta_m": d.theta_m, "zoom": d.zoom} for d in self.drones},
             "conflicts": [dataclasses.asdict(c) for c in self.conflicts],
         })
 
@@ -166,17 +174,18 @@ class _Batched:
 
 @lru_cache(maxsize=16)
 def _framing_scorer(n_subjects: int, intrinsics: Intrinsics) -> _Batched:
-    """Per pose (yaw, pitch, position (3), subjects (3K), targets (TARGET_SIZE K)): the
-    framing error (px, image-weighted mean over the framed subjects; `BEHIND_PX` for one
-    behind the camera) and the distance error (m, distance-weighted sum)."""
-    yaw, pitch = ca.SX.sym("yaw"), ca.SX.sym("pitch")
+    """Per pose (yaw, pitch, position (3), subjects (3K), targets (TARGET_SIZE K), zoom
+    factor): the framing error (px, image-weighted mean over the framed subjects; `BEHIND_PX`
+    for one behind the camera) and the distance error (m, distance-weighted sum)."""
+    yaw, pitch, zoom = ca.SX.sym("yaw"), ca.SX.sym("pitch"), ca.SX.sym("zoom")
     position = ca.SX.sym("position", 3)
     subjects = ca.SX.sym("subjects", 3, n_subjects)
     targets = ca.SX.sym("targets", TARGET_SIZE, n_subjects)
     rotation = camera_rotation_from_angles(yaw, pitch)
+    live = intrinsics.at_zoom(zoom)
     weighted, weights, distance = 0, 0, 0
     for k in range(n_subjects):
-        pixel, depth = project(rotation, position, subjects[:, k], intrinsics)
+        pixel, depth = project(rotation, position, subjects[:, k], live)
         error = ca.if_else(depth > 0, ca.norm_2(pixel - targets[0:2, k]), BEHIND_PX)
         weighted += targets[3, k] * error
         weights += targets[3, k]
@@ -185,21 +194,23 @@ def _framing_scorer(n_subjects: int, intrinsics: Intrinsics) -> _Batched:
         )
     return _Batched(ca.Function(
         f"framing_scores_{n_subjects}",
-        [yaw, pitch, position, ca.vec(subjects), ca.vec(targets)],
+        [yaw, pitch, position, ca.vec(subjects), ca.vec(targets), zoom],
         [weighted / ca.fmax(weights, 1e-12), distance],
     ))
 
 
 @lru_cache(maxsize=16)
 def _visibility_scorer(intrinsics: Intrinsics, radius_m: float) -> _Batched:
-    """Per (camera yaw, camera pitch, camera position (3), other position (3)): the visibility
-    residual h of the other drone in that camera's image (`image_visibility_residual`)."""
-    yaw, pitch = ca.SX.sym("yaw"), ca.SX.sym("pitch")
+    """Per (camera yaw, camera pitch, camera position (3), other position (3), camera zoom
+    factor): the visibility residual h of the other drone in that camera's image
+    (`image_visibility_residual`)."""
+    yaw, pitch, zoom = ca.SX.sym("yaw"), ca.SX.sym("pitch"), ca.SX.sym("zoom")
     camera, other = ca.SX.sym("camera", 3), ca.SX.sym("other", 3)
     h = image_visibility_residual(
-        camera_rotation_from_angles(yaw, pitch), camera, other, intrinsics, radius_m
+        camera_rotation_from_angles(yaw, pitch), camera, other, intrinsics.at_zoom(zoom),
+        radius_m,
     )
-    return _Batched(ca.Function("visibility_scores", [yaw, pitch, camera, other], [h]))
+    return _Batched(ca.Function("visibility_scores", [yaw, pitch, camera, other, zoom], [h]))
 
 
 def aim(position: np.ndarray, subject: np.ndarray, pixel: tuple[float, float],
@@ -222,8 +233,8 @@ def aim(position: np.ndarray, subject: np.ndarray, pixel: tuple[float, float],
 @dataclass
 class _Candidates:
     """Every pose a drone may take at one sample: rail positions (P, 3) and, per pose, its
-    theta (m), row into the positions, camera yaw and pitch (rad), framing error (px) and
-    distance error (m)."""
+    theta (m), row into the positions, camera yaw and pitch (rad), framing error (px),
+    distance error (m) and zoom factor."""
 
     theta: np.ndarray
     rows: np.ndarray
@@ -232,6 +243,7 @@ class _Candidates:
     pitch: np.ndarray
     framing_px: np.ndarray
     distance_m: np.ndarray
+    zoom: np.ndarray
 
     @property
     def score(self) -> np.ndarray:
@@ -294,7 +306,8 @@ def check_feasibility(
         subjects = np.array([m.position for m in motions]).reshape(-1, 3).T
         candidates = [
             _candidates(framing_scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
-                        rail_step_m, subjects, intrinsics, params)
+                        rail_step_m, subjects, intrinsics, params,
+                        _zoom_levels(scenario.drones[i].zoom))
             for i in range(n_drones)
         ]
         choice = search.solve(candidates, rounds)
@@ -304,6 +317,7 @@ def check_feasibility(
             clear = not (np.any(mine[:, k] > 0) or np.any(theirs[:, k] > 0))
             error = float(c.framing_px[k]) if clear else math.inf
             thetas[i] = float(c.theta[k])
+            results[i].zoom.append(float(c.zoom[k]))
             results[i].clear_error_px.append(error)
             results[i].free_error_px.append(float(np.min(c.framing_px)))
             results[i].theta_m.append(thetas[i])
@@ -319,13 +333,21 @@ def check_feasibility(
     return FeasibilityReport(scenario.name, tolerance_px, times, results, _merge(raw, step_s))
 
 
+def _zoom_levels(spec: ZoomSpec | None) -> np.ndarray:
+    """The zoom factors a drone may take: 1 for a fixed lens, `_ZOOM_LEVELS` over a zooming
+    drone's range."""
+    if spec is None:
+        return np.array([1.0])
+    return np.linspace(spec.min_factor, spec.max_factor, _ZOOM_LEVELS)
+
+
 def _candidates(
     scorer: _Batched, rail: VirtualRail, framing: tuple[FramingTarget, ...], theta: float,
     reach_m: float, rail_step_m: float, subjects: np.ndarray, intrinsics: Intrinsics,
-    params: QuadrotorParams,
+    params: QuadrotorParams, zoom_levels: np.ndarray,
 ) -> _Candidates:
-    """The poses a drone can take: rail positions within reach, each with its aimed camera and
-    the grid of offsets around it."""
+    """The poses a drone can take: rail positions within reach, at each zoom level, each with
+    its aimed camera and the grid of offsets around it."""
     lo, hi = max(0.0, theta - reach_m), min(rail.length, theta + reach_m)
     grid = np.unique(np.clip(np.append(np.arange(lo, hi + 1e-9, rail_step_m), theta), lo, hi))
     positions = np.array([rail.point(t) for t in grid]).reshape(-1, 3)
@@ -333,26 +355,30 @@ def _candidates(
     framed = [t for t in framing if t.image_weight > 0]
     pitch_lo, pitch_hi = params.gimbal_pitch_range_rad
     offsets_yaw, offsets_pitch = np.meshgrid(_YAW_OFFSETS, _PITCH_OFFSETS)
-    index, yaw, pitch = [], [], []
-    for row, position in enumerate(positions):
-        aims = [aim(position, subjects[:, t.subject], t.pixel, intrinsics) for t in framed]
-        if len(framed) > 1:
-            centroid = np.mean([subjects[:, t.subject] for t in framed], axis=0)
-            pixel = tuple(np.mean([t.pixel for t in framed], axis=0))
-            aims.append(aim(position, centroid, pixel, intrinsics))
-        for yaw0, pitch0 in aims or [(0.0, 0.0)]:
-            index.append(np.full(offsets_yaw.size, row))
-            yaw.append(yaw0 + offsets_yaw.ravel())
-            pitch.append(np.clip(pitch0 + offsets_pitch.ravel(), pitch_lo, pitch_hi))
+    index, yaw, pitch, zoom = [], [], [], []
+    for level in zoom_levels:
+        live = intrinsics.at_zoom(float(level))
+        for row, position in enumerate(positions):
+            aims = [aim(position, subjects[:, t.subject], t.pixel, live) for t in framed]
+            if len(framed) > 1:
+                centroid = np.mean([subjects[:, t.subject] for t in framed], axis=0)
+                pixel = tuple(np.mean([t.pixel for t in framed], axis=0))
+                aims.append(aim(position, centroid, pixel, live))
+            for yaw0, pitch0 in aims or [(0.0, 0.0)]:
+                index.append(np.full(offsets_yaw.size, row))
+                yaw.append(yaw0 + offsets_yaw.ravel())
+                pitch.append(np.clip(pitch0 + offsets_pitch.ravel(), pitch_lo, pitch_hi))
+                zoom.append(np.full(offsets_yaw.size, level))
     rows = np.concatenate(index)
-    yaws, pitches = np.concatenate(yaw), np.concatenate(pitch)
+    yaws, pitches, zooms = np.concatenate(yaw), np.concatenate(pitch), np.concatenate(zoom)
     framing_px, distance_m = scorer(
-        yaws, pitches, positions[rows].T, subjects.T.reshape(-1, 1), targets.T.reshape(-1, 1)
+        yaws, pitches, positions[rows].T, subjects.T.reshape(-1, 1), targets.T.reshape(-1, 1),
+        zooms,
     )
     if not framed:
         framing_px = np.zeros_like(framing_px)
     return _Candidates(grid[rows], rows, positions, yaws, pitches, framing_px.ravel(),
-                       distance_m.ravel())
+                       distance_m.ravel(), zooms)
 
 
 class _Search:
@@ -381,8 +407,9 @@ class _Search:
         mine, theirs = np.zeros((len(others), n)), np.zeros((len(others), n))
         for row, (other, k) in enumerate(others):
             position = other.positions[other.rows[k]].reshape(3, 1)
-            (mine[row],) = self.scorer(c.yaw, c.pitch, c.positions[c.rows].T, position)
-            (per_place,) = self.scorer(other.yaw[k], other.pitch[k], position, c.positions.T)
+            (mine[row],) = self.scorer(c.yaw, c.pitch, c.positions[c.rows].T, position, c.zoom)
+            (per_place,) = self.scorer(other.yaw[k], other.pitch[k], position, c.positions.T,
+                                       other.zoom[k])
             theirs[row] = per_place.ravel()[c.rows]
         return mine, theirs
 

@@ -200,7 +200,8 @@ def test_residual_form_equals_the_shared_stage_cost(rng: np.random.Generator) ->
     # The second other drone sits on the optical axis, in the image and inside the view cone,
     # looking back at this drone (both sides of the cooperative term are exercised).
     ahead = x[:3] + 3.0 * camera_rotation(x)[2, :]
-    others = np.array([[3.0, -0.5, 2.1, 0.2, 0.1, 1.0], [*ahead, 0.4 + math.pi, 0.0, 0.7]]).T
+    others = np.array([[3.0, -0.5, 2.1, 0.2, 0.1, 1.0, 1.0],
+                       [*ahead, 0.4 + math.pi, 0.0, 0.7, 1.6]]).T  # the last zooms 1.6 times
     for weights in (DEFAULT_WEIGHTS, DEFAULT_WEIGHTS.with_visibility("paper"),
                     DEFAULT_WEIGHTS.replace(visibility_paper=0.3)):
         args = (x, rng.uniform(-1, 1, 6), 0.7, subjects, targets, point, tangent, others,
@@ -222,7 +223,8 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
     others = rng.normal(size=(config.horizon + 1, 1, 3)) + np.array([1.0, -3.0, 2.0])
     views = np.stack([rng.uniform(-3, 3, (config.horizon + 1, 1)),
                       rng.uniform(0, 0.5, (config.horizon + 1, 1)),
-                      np.full((config.horizon + 1, 1), 0.8)], axis=2)
+                      np.full((config.horizon + 1, 1), 0.8),
+                      np.ones((config.horizon + 1, 1))], axis=2)
     weights, beta = DEFAULT_WEIGHTS.vector(), 0.8
     w = rng.normal(scale=0.2, size=problem.n_w)
     w[problem.state_index[:, 0:3]] += np.array([1.0, -2.0, 2.0])

@@ -229,3 +229,55 @@ def test_the_zooming_mpcc_zooms_in_when_the_wide_view_holds_other_drones() -> No
     assert not any(in_view[-30:])
     fixed_zooms, _ = results["mpcc-fixedlens"]
     assert fixed_zooms == [1.0] * len(fixed_zooms)
+
+
+def test_the_zooming_planners_objective_is_the_shared_stage_cost_at_the_planned_zoom(
+    rng: np.random.Generator,
+) -> None:
+    """f(w, p) of a zooming drone = sum_k stage_cost_terms at the intrinsics of z_f,k with the
+    action [a, a_z] (+ slack penalty + a_N J_N), evaluated independently."""
+    import casadi as ca
+
+    from cinema_env.rails import VirtualRail, local_rail
+    from controllers.mpcc_problem import THETA, THETA_DOT
+
+    config = ProblemConfig(n_subjects=1, n_others=1, horizon=3, dt_s=0.1, zoom=ZoomSpec())
+    problem = MPCCProblem(config)
+    rail = VirtualRail(np.array([[0.0, -3.0, 1.5], [6.0, -3.0, 1.5]]))
+    rail_params = rail.local_parameters(1.0)
+    subjects = np.array([[2.0, 0.0, 0.9, 0.3, 0.0, 0.0]])
+    targets = np.array([[380.0, 220.0, 3.0, 1.0, 0.5]])
+    others = rng.normal(size=(config.horizon + 1, 1, 3)) + np.array([3.0, 2.0, 2.0])
+    views = np.stack([rng.uniform(-3, 3, (config.horizon + 1, 1)),
+                      rng.uniform(0, 0.5, (config.horizon + 1, 1)),
+                      np.full((config.horizon + 1, 1), 0.8),
+                      rng.uniform(1.0, 2.0, (config.horizon + 1, 1))], axis=2)
+    weights, beta = DEFAULT_WEIGHTS.vector(), 0.5
+    w = rng.normal(scale=0.2, size=problem.n_w)
+    w[problem.state_index[:, 0:3]] += np.array([1.0, -3.0, 1.5])
+    w[problem.state_index[:, THETA]] = np.linspace(1.0, 1.3, config.horizon + 1)
+    w[problem.state_index[:, ZOOM]] = np.linspace(1.2, 2.0, config.horizon + 1)
+    slack_index = problem.input_index[:, config.n_controls:]
+    w[slack_index] = np.abs(w[slack_index])
+    p = problem.layout.pack(w[problem.state_index[0, :10]], 1.0, subjects, rail_params, targets,
+                            weights, beta, others, views, zoom0=1.2)
+    solver_cost = float(ca.Function("f", [problem.w, problem.p], [problem.f])(w, p))
+    expected = 0.0
+    for k in range(config.horizon + 1):
+        z = w[problem.state_index[k]]
+        predicted = (subjects[:, 0:3] + k * config.dt_s * subjects[:, 3:6]).T
+        point, tangent = local_rail(rail_params, z[THETA])
+        if k < config.horizon:
+            v = w[problem.input_index[k]]
+            action, theta_dot, scale = np.append(v[:6], v[ZOOM_RATE]), v[THETA_DOT], 1.0
+            slacks = v[config.n_controls:]
+            expected += DEFAULT_WEIGHTS.slack_l1 * slacks.sum()
+            expected += DEFAULT_WEIGHTS.slack_l2 * (slacks**2).sum()
+        else:
+            action, theta_dot, scale = np.zeros(7), 0.0, DEFAULT_WEIGHTS.terminal
+        expected += scale * stage_cost_terms(
+            z[:10], action, theta_dot, predicted, targets.T, point, tangent,
+            np.hstack([others[k], views[k]]).T, weights, beta,
+            BEBOP2_INTRINSICS.at_zoom(float(z[ZOOM])), DEFAULT_PARAMS,
+        )[-1]
+    assert solver_cost == pytest.approx(expected, rel=1e-10)
