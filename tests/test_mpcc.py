@@ -42,11 +42,12 @@ from cinema_env.scene import (
     WaypointMotion,
 )
 from cinema_env.visibility import sphere_in_image
+from cinema_env.zoom import ZoomSpec
 from controllers.mpcc import MPCCPolicy
 from controllers.mpcc_problem import (
-    N_CONTROLS,
     THETA,
     THETA_DOT,
+    ZOOM,
     MPCCProblem,
     ProblemConfig,
 )
@@ -213,9 +214,14 @@ def test_residual_form_equals_the_shared_stage_cost(rng: np.random.Generator) ->
         assert value == pytest.approx(terms[-1], rel=1e-10)
 
 
-def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Generator) -> None:
-    """f(w, p) = sum_k stage_cost_terms + slack penalty + a_N J_N, evaluated independently."""
-    config = ProblemConfig(n_subjects=2, n_others=1, horizon=4, dt_s=0.1)
+@pytest.mark.parametrize("zoom", [None, ZoomSpec(rate_per_s=0.8)], ids=["fixed", "zooming"])
+def test_solver_objective_is_the_sum_of_shared_stage_costs(
+    rng: np.random.Generator, zoom: ZoomSpec | None,
+) -> None:
+    """f(w, p) = sum_k stage_cost_terms + slack penalty + a_N J_N, evaluated independently; a
+    zooming drone's stages at the intrinsics of its planned zoom z_f,k, with the action
+    [a, a_z]."""
+    config = ProblemConfig(n_subjects=2, n_others=1, horizon=4, dt_s=0.1, zoom=zoom)
     problem = MPCCProblem(config)
     rail_params = VirtualRail(STRAIGHT_RAIL).local_parameters(1.0)
     subjects = np.array([[2.0, 2.0, 0.9, 0.5, 0.1, 0.0], [3.0, 2.5, 0.9, -0.2, 0.3, 0.0]])
@@ -224,16 +230,19 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
     views = np.stack([rng.uniform(-3, 3, (config.horizon + 1, 1)),
                       rng.uniform(0, 0.5, (config.horizon + 1, 1)),
                       np.full((config.horizon + 1, 1), 0.8),
-                      np.ones((config.horizon + 1, 1))], axis=2)
+                      rng.uniform(1.0, 2.0, (config.horizon + 1, 1))], axis=2)
     weights, beta = DEFAULT_WEIGHTS.vector(), 0.8
     w = rng.normal(scale=0.2, size=problem.n_w)
     w[problem.state_index[:, 0:3]] += np.array([1.0, -2.0, 2.0])
     w[problem.state_index[:, THETA]] = np.linspace(1.0, 1.5, config.horizon + 1)
-    slack_index = problem.input_index[:, N_CONTROLS:]
+    if zoom is not None:
+        w[problem.state_index[:, ZOOM]] = np.linspace(1.2, 2.0, config.horizon + 1)
+    slack_index = problem.input_index[:, config.n_controls:]
     w[slack_index] = np.abs(w[slack_index])
     p = problem.layout.pack(w[problem.state_index[0, :10]], 1.0, subjects, rail_params, targets,
-                            weights, beta, others, views)
+                            weights, beta, others, views, zoom0=1.2)
     solver_cost = float(ca.Function("f", [problem.w, problem.p], [problem.f])(w, p))
+    columns = config.action_columns()
     expected = 0.0
     for k in range(config.horizon + 1):
         z = w[problem.state_index[k]]
@@ -241,15 +250,16 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(rng: np.random.Genera
         point, tangent = local_rail(rail_params, z[THETA])
         if k < config.horizon:
             v = w[problem.input_index[k]]
-            action, theta_dot, scale = v[:6], v[THETA_DOT], 1.0
-            slacks = v[N_CONTROLS:]
+            action, theta_dot, scale = v[columns], v[THETA_DOT], 1.0
+            slacks = v[config.n_controls:]
             expected += DEFAULT_WEIGHTS.slack_l1 * slacks.sum()
             expected += DEFAULT_WEIGHTS.slack_l2 * (slacks**2).sum()
         else:
-            action, theta_dot, scale = np.zeros(6), 0.0, DEFAULT_WEIGHTS.terminal
+            action, theta_dot, scale = np.zeros(len(columns)), 0.0, DEFAULT_WEIGHTS.terminal
+        camera = BEBOP2_INTRINSICS if zoom is None else BEBOP2_INTRINSICS.at_zoom(float(z[ZOOM]))
         expected += scale * stage_cost_terms(
             z[:10], action, theta_dot, predicted, targets.T, point, tangent,
-            np.hstack([others[k], views[k]]).T, weights, beta, BEBOP2_INTRINSICS,
+            np.hstack([others[k], views[k]]).T, weights, beta, camera, DEFAULT_PARAMS,
         )[-1]
     assert solver_cost == pytest.approx(expected, rel=1e-10)
 
