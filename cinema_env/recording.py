@@ -9,7 +9,7 @@ Entities (world ENU, metres; one timeline ``sim_time``, seconds since reset):
 - ``world/plans/<agent>``: each drone's planned horizon, when the policy has ``plans()``.
 - ``world/cameras/<agent>`` (Transform3D: lens position, world-from-optical rotation) and
   ``world/cameras/<agent>/image`` (Pinhole with the scaled intrinsics, RDF optical axes, and
-  the onboard image as JPEG).
+  the onboard image as JPEG; a zooming drone's Pinhole at its zoom, every step).
 - ``costs/<agent>/<term>``: the env's cost terms (image, distance, rail, visibility, input,
   total); ``framing_error_px/<agent>/subject_<k>``; ``solve_ms/<agent>`` when reported.
 
@@ -94,11 +94,8 @@ class EpisodeRecording:
             color = [*DRONE_COLORS[i % len(DRONE_COLORS)], 255]
             s.log(f"world/drones/{agent}/body", rr.Boxes3D(
                 half_sizes=[half], colors=[color], labels=[agent]), static=True)
-            s.log(f"world/cameras/{agent}/image", rr.Pinhole(
-                image_from_camera=[[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]],
-                resolution=[k.width_px, k.height_px], camera_xyz=rr.ViewCoordinates.RDF,
-                image_plane_distance=1.0,
-            ), static=True)
+            if self.env.scenario.drones[i].zoom is None:  # (a zooming one's: every step)
+                s.log(f"world/cameras/{agent}/image", _pinhole(k), static=True)
 
     def log_step(self, time_s: float, infos: dict[str, dict[str, Any]] | None = None,
                  plans: dict[str, np.ndarray] | None = None,
@@ -136,8 +133,12 @@ class EpisodeRecording:
             s.log(f"world/cameras/{agent}", rr.Transform3D(
                 translation=world.lens_position(i),
                 mat3x3=np.asarray(camera_rotation(states[i])).T))
+            zoom = float(env.zoom_factors[i])
+            if env.scenario.drones[i].zoom is not None:
+                k = self.renderer.intrinsics if self.renderer is not None else env.intrinsics
+                s.log(f"world/cameras/{agent}/image", _pinhole(k.at_zoom(zoom)))
             if self.renderer is not None:
-                rgb = self.renderer.onboard(states, i, float(env.zoom_factors[i])).rgb
+                rgb = self.renderer.onboard(states, i, zoom).rgb
                 s.log(f"world/cameras/{agent}/image", rr.EncodedImage(
                     contents=_jpeg(rgb), media_type="image/jpeg"))
         for agent, info in (infos or {}).items():
@@ -154,3 +155,12 @@ class EpisodeRecording:
         """Flush everything to the file and detach the sink."""
         self.stream.flush()
         self.stream.disconnect()
+
+
+def _pinhole(k: Any) -> Any:
+    """rerun's Pinhole of intrinsics `k` (optical axes RDF)."""
+    return rr.Pinhole(
+        image_from_camera=[[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]],
+        resolution=[k.width_px, k.height_px], camera_xyz=rr.ViewCoordinates.RDF,
+        image_plane_distance=1.0,
+    )

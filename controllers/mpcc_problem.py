@@ -78,16 +78,13 @@ from controllers.mpcc_obstacles import keep_out_rows
 THETA = STATE_DIM
 """Index of theta (m along the rail) in the augmented state."""
 NZ = STATE_DIM + 1
-"""Augmented state size of a fixed-lens drone (a zooming one's has the zoom factor at NZ)."""
+"""Augmented state size of a fixed lens; a zooming drone's zoom factor is at ZOOM = NZ."""
 ZOOM = NZ
-"""Index of the zoom factor in a zooming drone's augmented state."""
 THETA_DOT = INPUT_DIM
-"""Index of theta_dot (m/s) in the augmented input; the zoom rate (zooming drones) and the
-slacks follow it."""
+"""Index of theta_dot (m/s) in the augmented input; the zoom rate and the slacks follow it."""
 N_CONTROLS = INPUT_DIM + 1
-"""Inputs before the slacks of a fixed-lens drone (a zooming one's has its zoom rate here)."""
+"""Inputs before a fixed lens's slacks; a zooming drone's zoom rate is at ZOOM_RATE."""
 ZOOM_RATE = N_CONTROLS
-"""Index of the normalised zoom rate in a zooming drone's augmented input."""
 
 
 @dataclass(frozen=True)
@@ -239,10 +236,8 @@ class ParameterLayout:
         p[s["weights"]] = weights
         p[s["beta"]] = beta
         p[s["others"]] = np.ravel(others)
-        if other_views is None:
-            views = np.zeros((self.horizon + 1, self.n_others, OTHER_ROWS - 3))
-            views[..., -1] = 1.0
-            other_views = views
+        if other_views is None:  # no cooperative term, zoom 1
+            other_views = np.zeros((self.horizon + 1, self.n_others, OTHER_ROWS - 3)) + [0, 0, 0, 1]
         p[s["other_views"]] = np.ravel(other_views)
         ordered = None if sight is None else np.transpose(sight, (0, 2, 1))
         for name, rows in (("obstacles", obstacles), ("occluders", occluders),
@@ -441,15 +436,13 @@ class MPCCProblem:
     def _bound_template(self, rail_speed_m_s: tuple[float, float]
                         ) -> tuple[np.ndarray, np.ndarray]:
         """The bounds that depend on neither x0 nor the rail: inputs, slacks, free z_0."""
-        n_zoom = self.config.n_controls - N_CONTROLS
-        lbv = np.concatenate([
-            -np.ones(INPUT_DIM), [rail_speed_m_s[0]], -np.ones(n_zoom),
-            np.zeros(self.config.n_slacks),
-        ])
-        ubv = np.concatenate([
-            np.ones(INPUT_DIM), [rail_speed_m_s[1]], np.ones(n_zoom),
-            np.full(self.config.n_slacks, np.inf),
-        ])
+        n_zoom, n_slacks = self.config.n_controls - N_CONTROLS, self.config.n_slacks
+        lbv = np.concatenate(
+            [-np.ones(INPUT_DIM), [rail_speed_m_s[0]], -np.ones(n_zoom), np.zeros(n_slacks)]
+        )
+        ubv = np.concatenate(
+            [np.ones(INPUT_DIM), [rail_speed_m_s[1]], np.ones(n_zoom), np.full(n_slacks, np.inf)]
+        )
         lbw, ubw = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
         lbw[self.input_index], ubw[self.input_index] = lbv, ubv
         return lbw, ubw

@@ -84,11 +84,15 @@ def make_policy(name: str, scenario: Scenario, seed: int = 0, trusted: bool = Fa
     zooming = [f"drone_{i}" for i, d in enumerate(scenario.drones) if d.zoom is not None]
     if not zooming or name in _ZOOMING:
         return builder(scenario, seed)
-    import dataclasses
-
     from controllers.base import FixedLens
 
-    fixed = dataclasses.replace(
+    return FixedLens(builder(without_zoom(scenario), seed), zooming)
+
+
+def without_zoom(scenario: Scenario) -> Scenario:
+    """`scenario` with every drone's zoom removed (what a policy that does not zoom plans)."""
+    import dataclasses
+
+    return dataclasses.replace(
         scenario, drones=tuple(dataclasses.replace(d, zoom=None) for d in scenario.drones)
     )
-    return FixedLens(builder(fixed, seed), zooming)

@@ -12,9 +12,8 @@ What goes out (MAVLink 2, from `MavlinkConfig.system_id` / ``component_id``):
   climb rate (0.5 = hold, `ThrustMap.ardupilot_thrust`). Then GIMBAL_MANAGER_SET_PITCHYAW with
   the gimbal rates (angles NaN, yaw in the vehicle frame).
 - COMMAND_LONG, each retried until its COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM,
-  DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND. For a zooming drone, `send_zoom` sends
-  SET_CAMERA_ZOOM (ZOOM_TYPE_RANGE, `cinema_env.hardware.camera_zoom`) to the camera
-  component whenever the level changes, without waiting for its ack.
+  DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND; and (`send_zoom`, not waiting for an ack) a zooming
+  drone's SET_CAMERA_ZOOM to the camera component (`cinema_env.hardware.camera_zoom`).
 
 What comes in (from the vehicle the link locked on to, `mavlink_inbound.InboundFilter`):
 HEARTBEAT (armed flag, custom mode), LOCAL_POSITION_NED, ATTITUDE, GIMBAL_DEVICE_ATTITUDE_STATUS,
@@ -100,9 +99,8 @@ class MavlinkConfig:
     gimbal_device_id: int = 0
     """GIMBAL_MANAGER_SET_PITCHYAW.gimbal_device_id (0: all gimbals)."""
     camera_component_id: int = mavlink.MAV_COMP_ID_CAMERA
-    """The component of the vehicle's camera (SET_CAMERA_ZOOM goes there)."""
     camera_zoom: ZoomLimits = BEBOP2_ZOOM
-    """The camera's zoom range: 100 % of ZOOM_TYPE_RANGE is its largest factor."""
+    """The camera's (component's) zoom range: 100 % of ZOOM_TYPE_RANGE is its largest factor."""
     setpoint_clock: Callable[[], float] = time.monotonic
     """Time base (s) of SET_ATTITUDE_TARGET.time_boot_ms and of the yaw-setpoint integration.
     A `lockstep.LockstepClock` makes a vehicle_sim started with --lockstep advance exactly to
@@ -225,14 +223,11 @@ class MavlinkLink:
         """SET_CAMERA_ZOOM to `zoom` (zoom factor, `cinema_env.zoom`) as a ZOOM_TYPE_RANGE
         percentage, to the camera component, when it differs from the last level sent."""
         percent = zoom_percent(float(zoom), self.config.camera_zoom)
-        if not self._zoom_sent.fresh(percent):
-            return
-        with self._lock:
-            system, _ = self._target
-        self._write(self._mav.command_long_encode(
-            system, self.config.camera_component_id, mavlink.MAV_CMD_SET_CAMERA_ZOOM, 0,
-            mavlink.ZOOM_TYPE_RANGE, percent, 0, 0, 0, 0, 0,
-        ))
+        if self._zoom_sent.fresh(percent):
+            self._write(self._mav.command_long_encode(
+                self._target[0], self.config.camera_component_id,
+                mavlink.MAV_CMD_SET_CAMERA_ZOOM, 0, mavlink.ZOOM_TYPE_RANGE, percent, 0, 0, 0, 0, 0,
+            ))
 
     def telemetry(self) -> DroneTelemetry | None:
         """Latest position, velocity, attitude and gimbal (ENU/FLU), or None before all arrived."""
