@@ -108,10 +108,7 @@ class HardwareRunner:
         self.start_time_s = self._clock()
         self._step_count = 0
         self.zoom.reset()
-        for agent, zooms, factor in zip(self.possible_agents, self.zoom.enabled,
-                                        self.zoom.factors.tolist(), strict=True):
-            if zooms:
-                self.links[agent].send_zoom(factor)  # type: ignore[attr-defined]
+        self._send_zooms()
         return self.zoom.extend(observations), self._infos(0.0, late=False)
 
     def _wait_ready(self) -> list[DroneTelemetry]:
@@ -151,10 +148,7 @@ class HardwareRunner:
                 raise ValueError(f"action for {agent!r} must be 6 finite numbers, got {a}")
             self.links[agent].send_input(action_to_input(np.clip(a, -1.0, 1.0), self.params))
         self.zoom.advance(self.control_dt_s)
-        for agent, zooms, factor in zip(self.possible_agents, self.zoom.enabled,
-                                        self.zoom.factors.tolist(), strict=True):
-            if zooms:
-                self.links[agent].send_zoom(factor)  # type: ignore[attr-defined]
+        self._send_zooms()
         self._step_count += 1
         tick = self.start_time_s + self._step_count * self.control_dt_s
         late = self._clock() > tick
@@ -177,6 +171,13 @@ class HardwareRunner:
         time_s = now - self.start_time_s
         observations = self.observer.update(time_s, states, self.subjects.fresh())
         return self.zoom.extend(observations), self._infos(time_s, late)
+
+    def _send_zooms(self) -> None:
+        """Every zooming drone's zoom factor to its link (`link.ZoomingLink.send_zoom`)."""
+        for agent, zooms, factor in zip(self.possible_agents, self.zoom.enabled,
+                                        self.zoom.factors.tolist(), strict=True):
+            if zooms:
+                self.links[agent].send_zoom(factor)  # type: ignore[attr-defined]
 
     def _sleep_until(self, tick_s: float) -> None:
         """Real time: sleep until `clock` reads `tick_s`."""
@@ -241,6 +242,7 @@ class HardwareRunner:
                 "progress_m": float(self.observer.progress[i]),
                 "contour_error_m": float(contour[i]),
                 "state": self._states[i].model_state(),
+                "zoom": float(self.zoom.factors[i]),
                 "late": late,
             }
             for i, agent in enumerate(self.possible_agents)
