@@ -230,3 +230,21 @@ def test_the_zooming_mpcc_zooms_in_when_the_wide_view_holds_other_drones() -> No
     fixed_zooms, _ = results["mpcc-fixedlens"]
     assert fixed_zooms == [1.0] * len(fixed_zooms)
 
+
+
+def test_cinema_check_finds_the_study_feasible_only_through_the_zoom() -> None:
+    from scenarios.feasibility import check_feasibility
+    from scenarios.policies import without_zoom
+
+    scenario = dataclasses.replace(load(STUDY), duration_s=4.0)
+    zooming = check_feasibility(scenario, step_s=1.0)
+    fixed = check_feasibility(without_zoom(scenario), step_s=1.0)
+    assert zooming.feasible
+    assert {c.drone for c in fixed.conflicts} == {"front"}
+    # By hand: from the front drone's start the left drone is atan(2.8 / 5) = 29.25 degrees off
+    # the actor's direction, its 0.25 m sphere 2.49 degrees wide at 5.75 m, the cost's margin
+    # 1.72 degrees: the half field of view must be under 25.04 degrees, a zoom over
+    # 428 / (510.1 tan 25.04 deg) = 1.80 (the search samples the range in steps of 0.25).
+    needed = 428.0 / (F_WIDE * math.tan(math.radians(29.25 - 2.49 - 1.72)))
+    assert min(zooming.drones[0].zoom) >= needed
+    assert fixed.drones[0].zoom == [1.0] * len(fixed.drones[0].zoom)
