@@ -19,10 +19,10 @@ from cinema_env.model import DEFAULT_PARAMS, hover_state
 from cinema_env.observation import ObservationLayout
 from cinema_env.rails import RAIL_PARAM_SIZE
 from cinema_env.scene import FramingTarget
+from cinema_env.shotfile.loader import ScenarioError, load, loads
 from cinema_env.visibility import sphere_in_image
 from cinema_env.zoom import BEBOP2_ZOOM, ZoomBank, ZoomSpec, crop_zoom_limit, field_of_view_deg
 from controllers.mpcc_problem import ZOOM, ZOOM_RATE, MPCCProblem, ProblemConfig, augmented_step
-from scenarios.loader import ScenarioError, load, loads
 
 STUDY = Path(scenarios.__file__).parent / "studies" / "zoom_coverage.yaml"
 F_WIDE = 428.0 / math.tan(math.radians(40.0))
@@ -233,7 +233,7 @@ def test_the_zooming_mpcc_zooms_in_when_the_wide_view_holds_other_drones() -> No
 
 
 def test_cinema_check_finds_the_study_feasible_only_through_the_zoom() -> None:
-    from scenarios.feasibility import check_feasibility
+    from cinema_env.feasibility import check_feasibility
     from scenarios.policies import without_zoom
 
     scenario = dataclasses.replace(load(STUDY), duration_s=4.0)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-import scenarios
 from cinema_env.hardware.camera_zoom import zoom_from_percent, zoom_percent
 from cinema_env.scene import Scenario
+from cinema_env.shotfile import load
 from cinema_env.zoom import ZoomSpec
 from controllers.heuristic import HeuristicPolicy
 from tests.test_hardware_mavlink import lockstep_flight, make_link, start_pose, wait_for
@@ -86,7 +86,7 @@ class ZoomingHeuristic:
 
 
 def test_the_runner_integrates_the_zoom_and_the_vehicle_gets_every_level() -> None:
-    base = scenarios.load("dolly")
+    base = load("dolly")
     zoom = ZoomSpec(min_factor=1.0, max_factor=2.0, rate_per_s=0.6, start_factor=1.0)
     scenario = replace(base, duration_s=1.0,
                        drones=(replace(base.drones[0], zoom=zoom),))

@@ -42,9 +42,9 @@ class _TimedSolver:
 def fly(policy_name: str, seed: int, steps: int | None) -> dict[str, dict[str, float]]:
     """One episode's per-drone figures: ``mpcc`` zooms, ``mpcc-fixedlens`` does not."""
     from cinema_env.env import CinemaParallelEnv
+    from cinema_env.shotfile.loader import load
     from controllers.base import FixedLens
     from controllers.mpcc import MPCCPolicy, SolverCache
-    from scenarios.loader import load
     from scenarios.policies import without_zoom
 
     scenario = load(STUDY)
