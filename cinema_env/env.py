@@ -2,8 +2,10 @@
 
 One agent per camera drone (`drone_0 … drone_{M-1}`). Each control step the policy gives every
 drone a normalised action a in [-1, 1]^6 (`cinema_env.model.action_to_input` maps it to the
-piloting command); the PyBullet world runs its firmware-like inner loops for
-`scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
+piloting command), with a seventh entry, the zoom rate, for a drone whose shot zooms
+(`cinema_env.zoom`: its costs, metrics, observation and onboard view use the live
+intrinsics); the PyBullet world runs its firmware-like inner loops for `scenario.substeps`
+physics steps; mocap-like noisy actor measurements feed one constant-velocity
 Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
 
 Reward of drone i = -(stage cost + input cost + occlusion cost) of docs/math.md, evaluated on
@@ -34,12 +36,14 @@ after `step` it holds (world ENU, SI units; K subjects, arrays fresh every step)
   ``rail_length_m``; ``drones_in_view``, the names of the other drones inside the view cone;
 - ``collisions`` (this drone's `CollisionEvent`s), ``left_volume``, ``true_state`` (10,),
   ``true_velocity`` (3,), ``time_s``, ``TimeLimit.truncated``;
+- ``zoom``: the camera's zoom factor after the step (`cinema_env.zoom`; 1.0 for a fixed lens);
 - ``truth``: what the reward was computed from, for analysis, as plain floats and nested
   lists or tuples (``np.asarray`` gives the arrays): ``subjects_m`` (K, 3) the subjects' true
   positions, ``rail_point_m`` and ``rail_tangent`` (3,) s(θ*) and s'(θ*), ``theta_dot_m_s``
   the rate of θ*, ``targets`` (5, K) the framing targets as `cinema_env.costs.targets_array`
   lays them out ([u px, v px, distance m, image weight, distance weight] per subject),
-  ``weights`` the `CostWeights`, ``beta`` and ``action`` (6,) the clipped normalised action.
+  ``weights`` the `CostWeights`, ``beta``, ``action`` (6,) the clipped normalised action and
+  ``zoom_action`` its clipped zoom rate (0.0 for a fixed lens).
   ``subjects_m`` is one list shared by every agent's infos of a step.
 """
 
@@ -71,7 +75,8 @@ from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
 from cinema_env.step_kernel import KernelInputs
 from cinema_env.team_inputs import ActionWriter, ActorReader
-from cinema_env.team_reward import TeamReward, add_occlusion, step_infos, take_rewards
+from cinema_env.team_reward import TeamReward, add_occlusion, add_zoom, step_infos, take_rewards
+from cinema_env.zoom import ZoomBank
 
 _LOG = logging.getLogger(__name__)
 
@@ -148,10 +153,18 @@ class CinemaParallelEnv(ParallelEnv):
         self.possible_agents = agent_names(n_drones)
         self.agents: list[str] = []
         self.layout = ObservationLayout(len(self.scenario.actors), n_drones)
-        self._observation_spaces = {a: self.layout.space() for a in self.possible_agents}
+        self._zoom = ZoomBank([d.zoom for d in self.scenario.drones], self.possible_agents)
+        """Every camera's zoom factor and zoom action (`cinema_env.zoom`)."""
+        self.agent_layouts = {
+            a: ObservationLayout(len(self.scenario.actors), n_drones, zoom)
+            for a, zoom in zip(self.possible_agents, self._zoom.enabled, strict=True)
+        }
+        """Each agent's observation layout: `layout`, with the zoom field where it zooms."""
+        self._observation_spaces = {a: lay.space() for a, lay in self.agent_layouts.items()}
         self._action_spaces = {
-            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
-            for a in self.possible_agents
+            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(self._zoom.action_size(i),),
+                                    dtype=np.float32)
+            for i, a in enumerate(self.possible_agents)
         }
         self.control_dt_s = 1.0 / self.scenario.control_hz
         self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
@@ -194,7 +207,8 @@ class CinemaParallelEnv(ParallelEnv):
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         """Box(-1, 1, (6,), float32): [vz, roll, pitch, yaw rate, gimbal pitch rate, gimbal
-        yaw rate] as fractions of the model's limits."""
+        yaw rate] as fractions of the model's limits; (7,) with the normalised zoom rate
+        last for a drone whose shot zooms (`cinema_env.zoom`)."""
         return self._action_spaces[agent]
 
     # -- lifecycle -----------------------------------------------------------------------------
@@ -229,6 +243,7 @@ class CinemaParallelEnv(ParallelEnv):
         kernel = tracker.kernel
         kernel.set_noise_source(self._rng)
         tracker.start(self.weights)
+        self._zoom.reset()
         starts = np.array(
             [
                 hover_state(np.asarray(d.start_position), d.start_yaw_rad, d.start_gimbal_pitch_rad)
@@ -245,14 +260,17 @@ class CinemaParallelEnv(ParallelEnv):
         self._read_drones()
         tracker.locate(self._states[:, :3])
         progress = kernel.thetas.tolist()
-        observations = tracker.observations(kernel.rows(tracker.time_remaining_s))
+        observations = self._zoom.extend(
+            tracker.observations(kernel.rows(tracker.time_remaining_s))
+        )
         if self._reward is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
             self._reward = TeamReward(
                 len(self.possible_agents), len(scenario.actors), self.intrinsics, self.params,
                 {"states": kernel.states, "actions": self._actions,
                  "theta_dots": kernel.theta_dots, "subjects": world.actor_targets,
-                 "rail_points": kernel.points, "rail_tangents": kernel.tangents},
+                 "rail_points": kernel.points, "rail_tangents": kernel.tangents,
+                 "zooms": self._zoom.factors, "zoom_actions": self._zoom.actions},
             )
             self._reward.evaluate(tracker.shots, tracker.revision)
         infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
@@ -267,12 +285,16 @@ class CinemaParallelEnv(ParallelEnv):
             raise RuntimeError(
                 self._copied_note or "step() called on a finished episode: call reset() first"
             )
+        if self._zoom.any:
+            actions = self._zoom.take(actions)
         self._write_actions(actions)
         dt = self.control_dt_s
         for motion in self._motions:
             motion.step(dt)
         self._move_actors()
         contacts = self._world.advance()
+        if self._zoom.any:
+            self._zoom.advance(dt)
         self._step_count += 1
         time_s = self._step_count * dt
         tracker = self._tracker
@@ -355,7 +377,12 @@ class CinemaParallelEnv(ParallelEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(self._world, self.intrinsics, self.render_width_px)
-        return self._renderer.frame(self._states, self._world.actor_targets)
+        return self._renderer.frame(self._states, self._world.actor_targets, self._zoom.factors)
+
+    @property
+    def zoom_factors(self) -> np.ndarray:
+        """(M,) every camera's zoom factor now (`cinema_env.zoom`; 1 for a fixed lens), a copy."""
+        return self._zoom.factors.copy()
 
     @property
     def world(self) -> World:
@@ -400,7 +427,8 @@ class CinemaParallelEnv(ParallelEnv):
         filters, theta*, volume test) and every drone's observation at its theta*."""
         self._read_drones()
         tracker = self._tracker
-        return tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
+        observations = tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
+        return self._zoom.extend(observations) if self._zoom.any else observations
 
     def _infos(
         self, events: list[Any], left_volume: list[bool], time_s: float, truncated: bool
@@ -422,6 +450,7 @@ class CinemaParallelEnv(ParallelEnv):
         )
         add_occlusion(self._occlusion, self.possible_agents, len(self.scenario.actors),
                       self._states[:, :3], subjects, shots, infos)
+        add_zoom(self._zoom, self.agents, infos)
         return infos
 
     def _steps_left(self) -> int:

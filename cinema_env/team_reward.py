@@ -23,8 +23,12 @@ from cinema_env.occlusion import TeamOcclusion
 from cinema_env.reward import team_step_terms
 from cinema_env.shot_tracker import ShotState
 from cinema_env.sim.contacts import CollisionEvent
+from cinema_env.zoom import ZoomBank
 
-BOUND_INPUTS = ("states", "actions", "theta_dots", "subjects", "rail_points", "rail_tangents")
+BOUND_INPUTS = (
+    "states", "actions", "theta_dots", "subjects", "rail_points", "rail_tangents", "zooms",
+    "zoom_actions",
+)
 """The evaluator's inputs read in place from the team's arrays (by `team_step_terms`' names);
 its others (targets, weights, betas) are the shots' constants, written after an edit."""
 
@@ -34,7 +38,8 @@ class TeamReward:
 
     arrays: for each name of `BOUND_INPUTS`, the contiguous float64 array (kept alive and in
     place by the caller) holding that input row by row per drone (per subject for
-    ``subjects``): (M, 10), (M, 6), (M,), (K, 3), (M, 3), (M, 3).
+    ``subjects``): (M, 10), (M, 6), (M,), (K, 3), (M, 3), (M, 3), and the zoom factors and
+    clipped zoom actions (M,), (M,) (`cinema_env.zoom.ZoomBank`).
     """
 
     def __init__(self, n_drones: int, n_subjects: int, intrinsics: Intrinsics,
@@ -44,7 +49,7 @@ class TeamReward:
         evaluator = team_step_terms.evaluator(
             np.zeros((STATE_DIM, m)), np.zeros((6, m)), np.zeros(m), np.zeros((3, k)),
             np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
-            np.zeros((WEIGHT_SIZE, m)), np.zeros(m), intrinsics, params,
+            np.zeros((WEIGHT_SIZE, m)), np.zeros(m), np.ones(m), np.zeros(m), intrinsics, params,
         )
         for name in BOUND_INPUTS:
             evaluator.bind(name, arrays[name])
@@ -116,6 +121,15 @@ def add_occlusion(occlusion: TeamOcclusion, agents: Sequence[str], n_subjects: i
         terms["occlusion"] = cost
         terms["total"] += cost
         infos[agent]["metrics"]["subject_occluded"] = blocked
+
+
+def add_zoom(zoom: ZoomBank, agents: Sequence[str], infos: dict[str, dict[str, Any]]) -> None:
+    """Each drone's zoom factor (``zoom``) and clipped zoom action (``truth["zoom_action"]``)
+    in its infos (1.0 and 0.0 for a fixed lens)."""
+    for agent, factor, rate in zip(agents, zoom.factors.tolist(), zoom.actions.tolist(),
+                                   strict=False):
+        infos[agent]["zoom"] = factor
+        infos[agent]["truth"]["zoom_action"] = rate
 
 
 def step_infos(

@@ -17,7 +17,7 @@ import numpy as np
 from cinema_env.model import QuadrotorParams
 from cinema_env.rails import local_rail
 from controllers.base import FAULT_REASONS
-from controllers.mpcc_problem import N_CONTROLS, THETA, MPCCProblem, augmented_step
+from controllers.mpcc_problem import THETA, MPCCProblem, augmented_step
 
 NLP_SLACK_FLOOR = 0.1
 """Interior-point NLP solvers (fatrop especially) fail often from slacks exactly at their
@@ -53,9 +53,9 @@ def shifted_plan(problem: MPCCProblem, w: np.ndarray, fraction: float, dt_s: flo
                  params: QuadrotorParams) -> np.ndarray:
     """The plan `w` moved forward by `fraction` of a planning step (control period / `dt_s`):
     stages interpolated at k + fraction, the stage after the last one simulated for `dt_s`
-    seconds with the last input held."""
+    seconds with the last input held (a zooming drone's zoom at its rate)."""
     z, v = w[problem.state_index], w[problem.input_index]
-    z_ext = np.vstack([z, augmented_step(z[-1], v[-1], dt_s, params)])
+    z_ext = np.vstack([z, augmented_step(z[-1], v[-1], dt_s, params, problem.config.zoom)])
     v_ext = np.vstack([v, v[-1]])
     shifted = np.empty_like(w)
     shifted[problem.state_index] = (1 - fraction) * z_ext[:-1] + fraction * z_ext[1:]
@@ -84,11 +84,12 @@ def resynced_theta(memory: DroneMemory, problem: MPCCProblem, rail: np.ndarray,
 
 
 def warm_start_guess(memory: DroneMemory, problem: MPCCProblem, x0: np.ndarray, theta0: float,
-                     slack_floor: float) -> np.ndarray:
+                     slack_floor: float, zoom0: float = 1.0) -> np.ndarray:
     """The shifted plan with its first state replaced by the measurement `x0` and `theta0`
-    (the theta trajectory moved by the re-synchronisation), or a cold guess holding that state
-    at every stage with zero inputs; every slack raised to at least `slack_floor`."""
-    z0 = np.append(x0, theta0)
+    (and a zooming drone's zoom factor `zoom0`; the theta trajectory moved by the
+    re-synchronisation), or a cold guess holding that state at every stage with zero inputs;
+    every slack raised to at least `slack_floor`."""
+    z0 = np.append(x0, [theta0, zoom0][: problem.config.nz - len(x0)])
     if memory.plan is None:
         guess = np.zeros(problem.n_w)
         guess[problem.state_index] = z0
@@ -97,6 +98,6 @@ def warm_start_guess(memory: DroneMemory, problem: MPCCProblem, x0: np.ndarray, 
         thetas = problem.state_index[:, THETA]
         guess[thetas] += theta0 - guess[thetas[0]]
         guess[problem.state_index[0]] = z0
-    slack_index = problem.input_index[:, N_CONTROLS:]
+    slack_index = problem.input_index[:, problem.config.n_controls:]
     guess[slack_index] = np.maximum(guess[slack_index], slack_floor)
     return guess
