@@ -72,6 +72,7 @@ from cinema_env.costs import (
     cost_terms_dict,
     targets_array,
 )
+from cinema_env.drone_estimator import SimulatedDronePoses
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
 from cinema_env.observation import ObservationLayout, agent_names
 from cinema_env.obstacles import obstacle_rows
@@ -98,6 +99,7 @@ from cinema_env.step_kernel import (
     StepKernel,
     make_step_kernel,
 )
+from cinema_env.subject_rails import SubjectRailTracker, progress_weight, subject_estimates
 
 _LOG = logging.getLogger(__name__)
 
@@ -259,6 +261,19 @@ class CinemaParallelEnv(ParallelEnv):
         ]
         """Row i: the agent names of the drones other than i, in order."""
         self._kernel_setup = KernelSetup.for_scenario(self.scenario)
+        noise = self.scenario.sensor_noise
+        self._drone_poses = (
+            SimulatedDronePoses(n_drones, noise) if noise.drone_poses_noisy else None
+        )
+        """Noisy poses and the drone-state estimate the step kernel reads as the drones'
+        states (`cinema_env.drone_estimator`); None for noise-free poses (the true states)."""
+        self._subject_rails = SubjectRailTracker(
+            [d.shot.subject_rail for d in self.scenario.drones]
+        )
+        """The shots' subject-relative rails (`cinema_env.subject_rails`), re-placed before
+        every control step from the subjects' estimates in the last observation."""
+        self._estimates = np.zeros((n_subjects, 6))
+        """The subjects' Kalman estimates (K, 6) of the last observation."""
         self._copied_note = ""
         """Why `step` needs a reset besides a finished episode (a mid-episode copy)."""
 
@@ -307,10 +322,12 @@ class CinemaParallelEnv(ParallelEnv):
         self._team_constants = None
         world = self._world
         if self._kernel is None:
-            self._kernel = make_step_kernel(
-                self._kernel_setup,
-                inputs=KernelInputs(world.live_states, world.live_velocities, self._subjects_true),
-            )
+            poses = self._drone_poses
+            self._kernel = make_step_kernel(self._kernel_setup, inputs=KernelInputs(
+                world.live_states if poses is None else poses.states,
+                world.live_velocities if poses is None else poses.velocities,
+                self._subjects_true,
+            ))
             self._team_evaluator = None  # it reads the kernel's arrays: bind it to the new one
         if self._action_writer is None:
             self._action_writer = ActionWriter(
@@ -334,11 +351,15 @@ class CinemaParallelEnv(ParallelEnv):
         kernel.draw_noise()
         kernel.reset_filters()
         self._read_drones()
-        kernel.thetas[:] = [
-            s.rail.closest_theta(p) for s, p in zip(self._shots, self._states[:, :3], strict=True)
-        ]
-        progress = kernel.thetas.tolist()
+        if self._drone_poses is not None:
+            self._drone_poses.reset(self._states, self._rng)
+        self._project_thetas()
         observations = self._observations()
+        if self._subject_rails:
+            self._subject_rails.reset()
+            self._move_subject_rails(observations, 0.0, 0.0)
+            observations = self._observations()
+        progress = kernel.thetas.tolist()
         if self._team_evaluator is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
             self._evaluate_team()
@@ -367,9 +388,18 @@ class CinemaParallelEnv(ParallelEnv):
         kernel = self._kernel
         assert kernel is not None
         self._read_drones()
+        if self._drone_poses is not None:
+            self._drone_poses.step(time_s, self._states)
+        if self._subject_rails:
+            self._move_subject_rails(None, time_s, dt)
         observations = self._observations(step=True)
+        if self._subject_rails:
+            self._estimates = subject_estimates(self.layout, observations[self.possible_agents[0]])
         progress = kernel.thetas.tolist()
-        left_volume = [flag != 0.0 for flag in kernel.left_volume.tolist()]
+        left_volume = (
+            [flag != 0.0 for flag in kernel.left_volume.tolist()] if self._drone_poses is None
+            else [not self.scenario.flight_volume.contains(p) for p in self._states[:, :3]]
+        )
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         truncated = out_of_time and not crashed
@@ -495,11 +525,13 @@ class CinemaParallelEnv(ParallelEnv):
     # -- live edits (the director's handles) ---------------------------------------------------
 
     def set_rail(self, agent: str, points: np.ndarray | Sequence[Sequence[float]]) -> None:
-        """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail."""
+        """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail.
+        A subject-relative rail becomes this world rail until the next reset."""
         i = self._index(agent)
         self._shots[i].rail = VirtualRail(np.asarray(points, dtype=float))
+        self._subject_rails.release(i)
         assert self._kernel is not None
-        self._kernel.thetas[i] = self._shots[i].rail.closest_theta(self._states[i, :3])
+        self._kernel.thetas[i] = self._shots[i].rail.closest_theta(self._kernel.states[i, :3])
         self._bind_shots()
 
     def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
@@ -588,6 +620,38 @@ class CinemaParallelEnv(ParallelEnv):
         self._raw_actions[:] = checked_actions(actions, self.agents, self.possible_agents)
         writer.write()
 
+    def _project_thetas(self) -> None:
+        """Every drone's theta* by a global search from its observed (estimated) position."""
+        kernel = self._kernel
+        assert kernel is not None
+        kernel.thetas[:] = [
+            s.rail.closest_theta(p) for s, p in zip(self._shots, kernel.states[:, :3], strict=True)
+        ]
+
+    def _move_subject_rails(self, observations: dict[str, np.ndarray] | None, time_s: float,
+                            dt_s: float) -> None:
+        """Re-place every subject-relative rail for the control time `time_s` (s): from the
+        subjects' estimates in `observations` (at `time_s`) or, with None, the last ones
+        predicted by `dt_s` (s) with their velocities (the filters' prior); theta* is
+        re-projected onto each moved rail, as by `set_rail`, and a timed rail's beta set by
+        `cinema_env.subject_rails.progress_weight`."""
+        if observations is not None:
+            self._estimates = subject_estimates(self.layout, observations[self.possible_agents[0]])
+        estimates = self._estimates.copy()
+        estimates[:, 0:3] += dt_s * estimates[:, 3:6]
+        kernel = self._kernel
+        assert kernel is not None
+        for placed in self._subject_rails.rails(time_s, estimates, dt_s):
+            shot = self._shots[placed.drone]
+            shot.rail = VirtualRail(placed.points)
+            theta = shot.rail.closest_theta(kernel.states[placed.drone, :3])
+            kernel.thetas[placed.drone] = theta
+            if placed.theta_ref_m is not None:
+                shot.beta = progress_weight(placed.theta_ref_m, theta, placed.speed_m_s,
+                                            shot.weights.theta_dot_per_m2_s2)
+        self._team_constants = None
+        self._bind_shots()
+
     def _bind_shots(self) -> None:
         """Give the step kernel every shot's rail, beta and framing (after an edit)."""
         assert self._kernel is not None
@@ -639,7 +703,7 @@ class CinemaParallelEnv(ParallelEnv):
                 np.zeros((WEIGHT_SIZE, m)), np.zeros(m), self.intrinsics, self.params,
             )
             for index, array in (
-                (0, kernel.states), (1, self._actions), (2, kernel.theta_dots),
+                (0, self._world.live_states), (1, self._actions), (2, kernel.theta_dots),
                 (3, self._subjects_true),
                 (5, kernel.points), (6, kernel.tangents),
             ):

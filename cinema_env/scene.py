@@ -170,6 +170,17 @@ class ActorSpec:
     color: tuple[float, float, float, float] = (0.85, 0.35, 0.25, 1.0)
 
 
+def subject_start(actor: ActorSpec) -> Vec3 | None:
+    """Where an actor stands at time 0 (world, m): its first waypoint, or a random walker's
+    `start_xy` at half its height; None for a random walker without one."""
+    motion = actor.motion
+    if isinstance(motion, WaypointMotion):
+        return motion.waypoints[0]
+    if motion.start_xy is not None:
+        return (motion.start_xy[0], motion.start_xy[1], actor.height_m / 2)
+    return None
+
+
 @dataclass(frozen=True)
 class FramingTarget:
     """Where a subject should appear: pixel (u, v) in the image, camera distance (m), weights."""
@@ -182,14 +193,70 @@ class FramingTarget:
 
 
 @dataclass(frozen=True)
+class OrbitPath:
+    """A circle around the subject in its frame (`cinema_env.subject_rails`): radius (m),
+    height above the subject's estimated position (m), angular speed (rad/s, >= 0), direction
+    ("ccw" counter-clockwise seen from above, "cw") and the bearing at time 0 (rad in the
+    subject frame: 0 ahead of the subject, pi/2 on its left)."""
+
+    radius_m: float
+    height_m: float
+    angular_speed_rad_s: float
+    direction: Literal["ccw", "cw"] = "ccw"
+    start_bearing_rad: float = math.pi
+
+
+@dataclass(frozen=True)
+class FollowPath:
+    """A fixed offset in the subject frame (m): behind the subject (along -x), beside it (+y,
+    its left) and above its estimated position (+z)."""
+
+    behind_m: float
+    beside_m: float = 0.0
+    above_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class FramePath:
+    """A polyline in the subject frame (m, x ahead, y left, z up). With `speed_m_s` > 0 a
+    reveal: the drone's reference point travels the path at that speed (m/s) from
+    `start_time_s` (s) on and stops at its end; with 0 the whole polyline is the rail and the
+    drone moves along it by its progress weight beta, as on a world rail."""
+
+    points: tuple[Vec3, ...]
+    speed_m_s: float = 0.0
+    start_time_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class SubjectRail:
+    """A rail given in subject `subject`'s frame and re-placed every control step.
+
+    The frame's origin is the subject's Kalman estimate; its x axis is the subject's smoothed
+    heading (`axes` "heading") or world east (`axes` "world", the frame only translates);
+    `initial_heading_rad` is the heading until the subject has walked (world yaw, rad).
+    """
+
+    subject: int
+    path: OrbitPath | FollowPath | FramePath
+    axes: Literal["heading", "world"] = "heading"
+    initial_heading_rad: float = 0.0
+
+
+@dataclass(frozen=True)
 class Shot:
     """One drone's shot: the virtual rail's points (world, m), progress weight beta, framing,
-    and the visibility cost it plans with ("image", "paper" for eq. 10, None: the weights')."""
+    and the visibility cost it plans with ("image", "paper" for eq. 10, None: the weights').
+
+    With `subject_rail` the rail moves with a subject and `rail_points` is that rail as placed
+    at time 0 (from the subject's start and the initial heading).
+    """
 
     rail_points: tuple[Vec3, ...]
     framing: tuple[FramingTarget, ...]
     beta: float = 0.0
     visibility: str | None = None
+    subject_rail: SubjectRail | None = None
 
 
 @dataclass(frozen=True)
@@ -205,12 +272,23 @@ class DroneSpec:
 
 @dataclass(frozen=True)
 class SensorNoise:
-    """Measurement noise: mocap-like actor positions and optional noise on the drone's state."""
+    """Measurement noise: mocap-like actor positions (m) and mocap-like drone poses.
+
+    The drones' poses (position m, attitude rad) are measured `drone_pose_rate_hz` times a
+    second with the given standard deviations and filtered by
+    `cinema_env.drone_estimator.DroneStateEstimator`, whose estimate is the drone state every
+    policy observes; with both at 0 the observation holds the true state (no filter runs).
+    """
 
     actor_position_std_m: float = 0.02
     drone_position_std_m: float = 0.0
-    drone_velocity_std_m_s: float = 0.0
-    drone_angle_std_rad: float = 0.0
+    drone_attitude_std_rad: float = 0.0
+    drone_pose_rate_hz: float = 100.0
+
+    @property
+    def drone_poses_noisy(self) -> bool:
+        """True when the drones' poses are measured with noise (the estimator runs)."""
+        return self.drone_position_std_m > 0 or self.drone_attitude_std_rad > 0
 
 
 @dataclass(frozen=True)

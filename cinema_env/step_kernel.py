@@ -107,19 +107,19 @@ class KernelSetup:
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, simulated_noise: bool = True) -> KernelSetup:
-        """The setup of `scenario`'s drones and subjects: its flight volume, its own-state and
-        subject measurement noise (none with `simulated_noise` False, as for measured states
-        and positions), filters assuming its subject measurement noise (at least 1 mm) and its
-        control step."""
+        """The setup of `scenario`'s drones and subjects: its flight volume, its subject
+        measurement noise (none with `simulated_noise` False, as for measured positions),
+        filters assuming it (at least 1 mm) and its control step. No own-state noise: the
+        drones' noisy poses are filtered by `cinema_env.drone_estimator`, whose estimates the
+        kernel reads as its states."""
         noise = scenario.sensor_noise
-        stds = (noise.drone_position_std_m, noise.drone_velocity_std_m_s, noise.drone_angle_std_rad)
         volume = scenario.flight_volume
         low, high = (tuple(float(v) for v in corner)
                      for corner in (volume.min_corner, volume.max_corner))
         return cls(
             ObservationLayout(len(scenario.actors), len(scenario.drones)),
             (low[0], low[1], low[2]), (high[0], high[1], high[2]),
-            tuple((f, float(std)) for f, std in enumerate(stds) if std > 0 and simulated_noise),
+            (),
             max(noise.actor_position_std_m, 1e-3), 1.0 / scenario.control_hz,
             float(noise.actor_position_std_m) if simulated_noise else 0.0,
         )

@@ -258,7 +258,7 @@ def _strip_optional(annotation: Any) -> Any:
 
 def _cross_check(scenario: Scenario) -> list[Problem]:
     """Every problem that involves more than one value of a parsed scenario."""
-    problems = _rail_length_problems(scenario)
+    problems = _rail_length_problems(scenario) or _subject_rail_problems(scenario)
     if problems:  # (building such rails is what the limits exist to avoid)
         return problems
     ratio = scenario.physics_hz / scenario.control_hz
@@ -285,7 +285,11 @@ def _cross_check(scenario: Scenario) -> list[Problem]:
                     f"{drone.start_position}{note} is inside obstacle {obstacle.name!r} "
                     f"(grown by the drone's {_DRONE_MARGIN_M} m radius)",
                 ))
-        problems += _rail_problems(f"drones[{i}].shot.rail", drone.shot.rail_points, volume)
+        relative = drone.shot.subject_rail is not None
+        problems += _rail_problems(
+            f"drones[{i}].shot.{'subject_rail' if relative else 'rail'}", drone.shot.rail_points,
+            volume, " at time 0" if relative else "",
+        )
         problems += _framing_problems(f"drones[{i}].shot.framing", drone.shot.framing, n_actors)
     for i, actor in enumerate(scenario.actors):
         motion = actor.motion
@@ -347,16 +351,41 @@ def _rail_length_problems(scenario: Scenario) -> list[Problem]:
     return problems
 
 
-def _rail_problems(where: str, points: tuple[Vec3, ...], volume: FlightVolume) -> list[Problem]:
+def _rail_problems(where: str, points: tuple[Vec3, ...], volume: FlightVolume,
+                   when: str = "") -> list[Problem]:
+    """A rail that cannot be built, or its points outside the volume (`when`: " at time 0"
+    for a subject-relative rail's first placement, whose points are samples: the first
+    outside one is named)."""
     try:
         VirtualRail(np.asarray(points, dtype=float))
     except RailError as error:
         return [(where, str(error))]
-    return [
-        (f"{where}[{k}]", f"rail point {p} {_outside(volume)}")
-        for k, p in enumerate(points)
-        if not volume.contains(np.asarray(p))
-    ]
+    outside = [k for k, p in enumerate(points) if not volume.contains(np.asarray(p))]
+    if when and outside:
+        point = tuple(round(v, 3) for v in points[outside[0]])
+        return [(where, f"the rail{when} passes {point}, {_outside(volume)}")]
+    return [(f"{where}[{k}]", f"rail point {points[k]} {_outside(volume)}") for k in outside]
+
+
+def _subject_rail_problems(scenario: Scenario) -> list[Problem]:
+    """Subject-relative rails naming a subject that does not exist, or one whose start (where
+    the rail is first placed) is unknown."""
+    problems: list[Problem] = []
+    n_actors = len(scenario.actors)
+    for i, drone in enumerate(scenario.drones):
+        rail = drone.shot.subject_rail
+        if rail is None:
+            continue
+        where = f"drones[{i}].shot.subject_rail.subject"
+        if rail.subject >= n_actors:
+            problems.append((where, f"subject index {rail.subject} does not exist "
+                                    f"(actors: {n_actors})"))
+        elif not drone.shot.rail_points:
+            problems.append((where, (
+                f"subject {rail.subject} walks randomly from an unknown start: give its "
+                "motion a start_xy (the rail is first placed at the subject's start)"
+            )))
+    return problems
 
 
 def _framing_problems(

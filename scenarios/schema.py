@@ -31,6 +31,7 @@ from pydantic import (
 from cinema_env import scene
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.model import DEFAULT_PARAMS
+from cinema_env.subject_rails import initial_rail_points, reference_point
 from scenarios import limits
 
 _BOUND = limits.MAX_MAGNITUDE
@@ -253,23 +254,131 @@ class FramingModel(_Model):
 Framing = Annotated[list[FramingModel], Field(max_length=limits.MAX_FRAMING_TARGETS)]
 
 
-class ShotModel(_Model):
-    """`scene.Shot`: the virtual rail (world points, m), framing targets, progress weight,
-    visibility cost form."""
+class _SubjectRailModel(_Model):
+    """A subject-relative rail (`scene.SubjectRail`): the subject's index, its frame's axes
+    ("heading": x along the smoothed walking direction; "world": x east) and the heading
+    (degrees, world yaw) until the subject has walked."""
 
-    rail: Rail
+    subject: Index
+    axes: Literal["heading", "world"] = "heading"
+    initial_heading_deg: Real = 0.0
+
+    def _rail(self, path: scene.OrbitPath | scene.FollowPath | scene.FramePath
+              ) -> scene.SubjectRail:
+        return scene.SubjectRail(
+            subject=self.subject, path=path, axes=self.axes,
+            initial_heading_rad=math.radians(self.initial_heading_deg),
+        )
+
+
+class OrbitRailModel(_SubjectRailModel):
+    """`scene.OrbitPath`: radius (m), height above the subject (m), angular speed (deg/s) or
+    period (s), direction, bearing at time 0 (degrees; 0 ahead, 90 on the subject's left)."""
+
+    type: Literal["orbit"]
+    radius_m: Positive
+    height_m: Real
+    angular_speed_deg_s: NonNegative | None = None
+    period_s: Positive | None = None
+    direction: Literal["ccw", "cw"] = "ccw"
+    start_bearing_deg: Real = 180.0
+
+    @model_validator(mode="after")
+    def _one_rate(self) -> OrbitRailModel:
+        if (self.angular_speed_deg_s is None) == (self.period_s is None):
+            raise ValueError("give exactly one of angular_speed_deg_s and period_s")
+        return self
+
+    def to_scene(self) -> scene.SubjectRail:
+        rate = (2 * math.pi / self.period_s if self.period_s is not None
+                else math.radians(self.angular_speed_deg_s or 0.0))
+        return self._rail(scene.OrbitPath(
+            radius_m=self.radius_m, height_m=self.height_m, angular_speed_rad_s=rate,
+            direction=self.direction, start_bearing_rad=math.radians(self.start_bearing_deg),
+        ))
+
+
+class FollowRailModel(_SubjectRailModel):
+    """`scene.FollowPath`: the offset behind, beside (left positive) and above the subject (m)."""
+
+    type: Literal["follow"]
+    behind_m: Real
+    beside_m: Real = 0.0
+    above_m: Real = 0.0
+
+    def to_scene(self) -> scene.SubjectRail:
+        return self._rail(scene.FollowPath(behind_m=self.behind_m, beside_m=self.beside_m,
+                                           above_m=self.above_m))
+
+
+class RevealRailModel(_SubjectRailModel):
+    """`scene.FramePath` with a speed: the path (subject frame, m) travelled at `speed_m_s`
+    (m/s) from `start_time_s` (s)."""
+
+    type: Literal["reveal"]
+    path_points: Rail
+    speed_m_s: Positive
+    start_time_s: NonNegative = 0.0
+
+    def to_scene(self) -> scene.SubjectRail:
+        return self._rail(scene.FramePath(points=tuple(self.path_points),
+                                          speed_m_s=self.speed_m_s,
+                                          start_time_s=self.start_time_s))
+
+
+class PolylineRailModel(_SubjectRailModel):
+    """`scene.FramePath` without a speed: a whole polyline in the subject frame (m)."""
+
+    type: Literal["polyline"]
+    points: Rail
+
+    def to_scene(self) -> scene.SubjectRail:
+        return self._rail(scene.FramePath(points=tuple(self.points)))
+
+
+SubjectRailEntry = Annotated[
+    OrbitRailModel | FollowRailModel | RevealRailModel | PolylineRailModel,
+    Field(discriminator="type"),
+]
+
+
+class ShotModel(_Model):
+    """`scene.Shot`: the virtual rail (world points, m) or a subject-relative rail, framing
+    targets, progress weight, visibility cost form."""
+
+    rail: Rail | None = None
+    subject_rail: SubjectRailEntry | None = None
     framing: Framing = []
     beta: NonNegative = scene.Shot.beta
     visibility: Literal["image", "paper"] | None = None
     """The mutual-visibility cost: "image" (the image rectangle, cooperative) or "paper"
     (eq. 10's view cone); unset: the weights' choice (the image form by default)."""
 
-    def to_scene(self) -> scene.Shot:
+    @model_validator(mode="after")
+    def _one_rail(self) -> ShotModel:
+        if (self.rail is None) == (self.subject_rail is None):
+            raise ValueError("give exactly one of rail (world points) and subject_rail")
+        return self
+
+    def to_scene(self, subject_starts: tuple[scene.Vec3 | None, ...]) -> scene.Shot:
+        """The shot; a subject rail's `rail_points` placed at its subject's start (in
+        `subject_starts`, world m; none where the subject or its start is unknown)."""
+        relative = self.subject_rail.to_scene() if self.subject_rail is not None else None
+        if relative is None:
+            points = tuple(self.rail or ())
+        else:
+            start = (subject_starts[relative.subject]
+                     if relative.subject < len(subject_starts) else None)
+            points = () if start is None else tuple(
+                (float(x), float(y), float(z))
+                for x, y, z in initial_rail_points(relative, start).tolist()
+            )
         return scene.Shot(
-            rail_points=tuple(self.rail),
+            rail_points=points,
             framing=tuple(f.to_scene() for f in self.framing),
             beta=self.beta,
             visibility=self.visibility,
+            subject_rail=relative,
         )
 
 
@@ -296,10 +405,21 @@ class DroneModel(_Model):
             )
         return pitch_deg
 
-    def to_scene(self) -> scene.DroneSpec:
-        start = self.shot.rail[0] if self.start_position is None else self.start_position
+    def to_scene(self, subject_starts: tuple[scene.Vec3 | None, ...]) -> scene.DroneSpec:
+        """The drone; its start by default its rail's first point (a timed subject rail's:
+        its reference point at time 0)."""
+        shot = self.shot.to_scene(subject_starts)
+        relative = shot.subject_rail
+        if not shot.rail_points:  # (an unknown subject or start: the loader reports it)
+            default: scene.Vec3 = (0.0, 0.0, 0.0)
+        elif relative is None:
+            default = shot.rail_points[0]
+        else:
+            x, y, z = reference_point(relative, subject_starts[relative.subject]).tolist()
+            default = (x, y, z)
+        start = default if self.start_position is None else self.start_position
         return scene.DroneSpec(
-            name=self.name, start_position=start, shot=self.shot.to_scene(),
+            name=self.name, start_position=start, shot=shot,
             start_yaw_rad=math.radians(self.yaw_deg),
             start_gimbal_pitch_rad=math.radians(self.gimbal_pitch_deg),
         )
@@ -369,15 +489,23 @@ class FlightVolumeModel(_Model):
 
 
 class SensorNoiseModel(_Model):
-    """`scene.SensorNoise`: standard deviations (m, m/s, rad) of the measurements."""
+    """`scene.SensorNoise`: standard deviations of the measurements (m; the drones' attitude
+    in degrees) and the drones' pose rate (Hz)."""
 
     actor_position_std_m: NonNegative = scene.SensorNoise.actor_position_std_m
     drone_position_std_m: NonNegative = scene.SensorNoise.drone_position_std_m
-    drone_velocity_std_m_s: NonNegative = scene.SensorNoise.drone_velocity_std_m_s
-    drone_angle_std_rad: NonNegative = scene.SensorNoise.drone_angle_std_rad
+    drone_attitude_std_deg: NonNegative = math.degrees(scene.SensorNoise.drone_attitude_std_rad)
+    drone_pose_rate_hz: Annotated[
+        float, Strict(), Field(ge=limits.MIN_CONTROL_HZ, le=limits.MAX_PHYSICS_HZ)
+    ] = scene.SensorNoise.drone_pose_rate_hz
 
     def to_scene(self) -> scene.SensorNoise:
-        return scene.SensorNoise(**self.model_dump())
+        return scene.SensorNoise(
+            actor_position_std_m=self.actor_position_std_m,
+            drone_position_std_m=self.drone_position_std_m,
+            drone_attitude_std_rad=math.radians(self.drone_attitude_std_deg),
+            drone_pose_rate_hz=self.drone_pose_rate_hz,
+        )
 
 
 class ScenarioFile(_Model):
@@ -404,10 +532,12 @@ class ScenarioFile(_Model):
     events: Annotated[list[Event], Field(max_length=limits.MAX_EVENTS)] = []
 
     def to_scene(self) -> scene.Scenario:
+        actors = tuple(a.to_scene() for a in self.actors)
+        starts = tuple(scene.subject_start(actor) for actor in actors)
         return scene.Scenario(
             name=self.name,
-            drones=tuple(d.to_scene() for d in self.drones),
-            actors=tuple(a.to_scene() for a in self.actors),
+            drones=tuple(d.to_scene(starts) for d in self.drones),
+            actors=actors,
             obstacles=tuple(o.to_scene() for o in self.obstacles),
             duration_s=self.duration_s,
             control_hz=self.control_hz,
