@@ -44,6 +44,7 @@ from cinema_env.env import make_actor_motion
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingChange, FramingTarget, RailChange, Scenario
+from cinema_env.subject_rails import SubjectRailTracker
 from cinema_env.symbolic import array_buffer, native
 from cinema_env.visibility import image_visibility_residual
 
@@ -240,24 +241,38 @@ class _Candidates:
 
 
 class _ShotTimeline:
-    """Each drone's rail and framing targets at a time, following the scenario's events."""
+    """Each drone's rail and framing targets at a time, following the scenario's events; a
+    subject-relative rail placed at its subject's true position and velocity
+    (`cinema_env.subject_rails`, as the env places it at the subject's estimate)."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         self.rails = [VirtualRail(np.asarray(d.shot.rail_points)) for d in scenario.drones]
+        self._subject_rails = SubjectRailTracker([d.shot.subject_rail for d in scenario.drones])
         self.framing = [d.shot.framing for d in scenario.drones]
         self._events = sorted(
             (e for e in scenario.events if isinstance(e, RailChange | FramingChange)),
             key=lambda e: e.time_s,
         )
 
-    def advance(self, time_s: float) -> None:
+    def advance(self, time_s: float, dt_s: float, subjects: np.ndarray,
+                velocities: np.ndarray) -> list[int]:
+        """Move to `time_s` (s), `dt_s` (s) after the last call, with the subjects' positions
+        and velocities (K, 3) (world); the drones whose rail moved."""
+        moved = []
         while self._events and self._events[0].time_s <= time_s + 1e-9:
             event = self._events.pop(0)
             if isinstance(event, RailChange):
                 self.rails[event.drone] = VirtualRail(np.asarray(event.rail_points))
+                self._subject_rails.release(event.drone)
+                moved.append(event.drone)
             else:
                 self.framing[event.drone] = event.framing
+        states = np.concatenate([subjects, velocities], axis=1)
+        for placed in self._subject_rails.rails(time_s, states, dt_s):
+            self.rails[placed.drone] = VirtualRail(placed.points)
+            moved.append(placed.drone)
+        return moved
 
 
 def check_feasibility(
@@ -276,8 +291,10 @@ def check_feasibility(
     motions = [make_actor_motion(spec, scenario, s)
                for spec, s in zip(scenario.actors, actor_seeds, strict=True)]
     timeline = _ShotTimeline(scenario)
-    thetas = [rail.closest_theta(np.asarray(d.start_position))
-              for rail, d in zip(timeline.rails, scenario.drones, strict=True)]
+    positions = [np.asarray(d.start_position, dtype=float) for d in scenario.drones]
+    timeline.advance(0.0, 0.0, np.array([m.position for m in motions]).reshape(-1, 3),
+                     np.array([m.velocity for m in motions]).reshape(-1, 3))
+    thetas = [rail.closest_theta(p) for rail, p in zip(timeline.rails, positions, strict=True)]
     framing_scorer = _framing_scorer(n_subjects, intrinsics)
     search = _Search(_visibility_scorer(intrinsics, params.bounding_radius_m), tolerance_px)
     reach = params.max_horizontal_speed_m_s * step_s
@@ -289,9 +306,11 @@ def check_feasibility(
         for motion in motions:
             motion.step(step_s)
         time_s += step_s
-        timeline.advance(time_s)
-        times.append(round(time_s, 6))
         subjects = np.array([m.position for m in motions]).reshape(-1, 3).T
+        velocities = np.array([m.velocity for m in motions]).reshape(-1, 3)
+        for i in timeline.advance(time_s, step_s, subjects.T, velocities):
+            thetas[i] = timeline.rails[i].closest_theta(positions[i])
+        times.append(round(time_s, 6))
         candidates = [
             _candidates(framing_scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
                         rail_step_m, subjects, intrinsics, params)
@@ -304,6 +323,7 @@ def check_feasibility(
             clear = not (np.any(mine[:, k] > 0) or np.any(theirs[:, k] > 0))
             error = float(c.framing_px[k]) if clear else math.inf
             thetas[i] = float(c.theta[k])
+            positions[i] = timeline.rails[i].point(thetas[i])
             results[i].clear_error_px.append(error)
             results[i].free_error_px.append(float(np.min(c.framing_px)))
             results[i].theta_m.append(thetas[i])
