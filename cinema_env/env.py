@@ -99,7 +99,11 @@ from cinema_env.step_kernel import (
     StepKernel,
     make_step_kernel,
 )
-from cinema_env.subject_rails import SubjectRailTracker, progress_weight, subject_estimates
+from cinema_env.subject_rails import (
+    SubjectRailTracker,
+    move_subject_rails,
+    subject_estimates,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -630,25 +634,17 @@ class CinemaParallelEnv(ParallelEnv):
 
     def _move_subject_rails(self, observations: dict[str, np.ndarray] | None, time_s: float,
                             dt_s: float) -> None:
-        """Re-place every subject-relative rail for the control time `time_s` (s): from the
-        subjects' estimates in `observations` (at `time_s`) or, with None, the last ones
-        predicted by `dt_s` (s) with their velocities (the filters' prior); theta* is
-        re-projected onto each moved rail, as by `set_rail`, and a timed rail's beta set by
-        `cinema_env.subject_rails.progress_weight`."""
+        """`cinema_env.subject_rails.move_subject_rails` for the control time `time_s` (s), from
+        the subjects' estimates in `observations` (at `time_s`) or, with None, the last ones
+        `dt_s` (s) before."""
         if observations is not None:
             self._estimates = subject_estimates(self.layout, observations[self.possible_agents[0]])
-        estimates = self._estimates.copy()
-        estimates[:, 0:3] += dt_s * estimates[:, 3:6]
         kernel = self._kernel
         assert kernel is not None
-        for placed in self._subject_rails.rails(time_s, estimates, dt_s):
-            shot = self._shots[placed.drone]
-            shot.rail = VirtualRail(placed.points)
-            theta = shot.rail.closest_theta(kernel.states[placed.drone, :3])
-            kernel.thetas[placed.drone] = theta
-            if placed.theta_ref_m is not None:
-                shot.beta = progress_weight(placed.theta_ref_m, theta, placed.speed_m_s,
-                                            shot.weights.theta_dot_per_m2_s2)
+        move_subject_rails(
+            self._subject_rails, self._shots, kernel.states[:, :3], kernel.thetas, time_s,
+            self._estimates, dt_s, [shot.weights.theta_dot_per_m2_s2 for shot in self._shots],
+        )
         self._team_constants = None
         self._bind_shots()
 

@@ -43,10 +43,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from cinema_env.observation import ObservationLayout
+from cinema_env.rails import VirtualRail
 from cinema_env.scene import FollowPath, FramePath, OrbitPath, SubjectRail
 
 BEHIND_S = 1.0
@@ -240,6 +242,13 @@ def subject_estimates(layout: ObservationLayout, row: np.ndarray) -> np.ndarray:
     return estimates
 
 
+class MovableShot(Protocol):
+    """A drone's live shot as the env and the hardware observer keep it."""
+
+    rail: VirtualRail
+    beta: float
+
+
 class SubjectRailTracker:
     """Every drone's subject-relative rail (None: a world rail), re-placed each control step.
 
@@ -290,3 +299,28 @@ class PlacedRail:
     points: np.ndarray
     theta_ref_m: float | None
     speed_m_s: float
+
+
+def move_subject_rails(
+    tracker: SubjectRailTracker, shots: Sequence[MovableShot], positions: np.ndarray,
+    thetas: np.ndarray, time_s: float, estimates: np.ndarray, dt_s: float,
+    theta_dot_weights: Sequence[float],
+) -> None:
+    """Re-place every subject-relative rail of `shots` for the control time `time_s` (s).
+
+    `estimates` (K, 6): the subjects' Kalman estimates `dt_s` (s) before `time_s`, predicted to
+    it with their velocities (the filters' prior). Each moved rail's theta* (in `thetas` (M,),
+    m) is re-projected from the drone's observed position (`positions` (M, 3), m) by a global
+    search, as a live rail edit does, and a timed rail's beta set by `progress_weight` with
+    the shot's theta_dot weight (`theta_dot_weights` (M,), 1/(m/s)^2).
+    """
+    predicted = np.array(estimates, dtype=float)
+    predicted[:, 0:3] += dt_s * predicted[:, 3:6]
+    for placed in tracker.rails(time_s, predicted, dt_s):
+        shot = shots[placed.drone]
+        shot.rail = VirtualRail(placed.points)
+        theta = shot.rail.closest_theta(positions[placed.drone])
+        thetas[placed.drone] = theta
+        if placed.theta_ref_m is not None:
+            shot.beta = progress_weight(placed.theta_ref_m, theta, placed.speed_m_s,
+                                        theta_dot_weights[placed.drone])
