@@ -258,7 +258,7 @@ def _strip_optional(annotation: Any) -> Any:
 
 def _cross_check(scenario: Scenario) -> list[Problem]:
     """Every problem that involves more than one value of a parsed scenario."""
-    problems = _rail_length_problems(scenario) or _subject_rail_problems(scenario)
+    problems = _subject_rail_problems(scenario) or _rail_length_problems(scenario)
     if problems:  # (building such rails is what the limits exist to avoid)
         return problems
     ratio = scenario.physics_hz / scenario.control_hz
