@@ -4,7 +4,11 @@ One agent per camera drone (`drone_0 … drone_{M-1}`). Each control step the po
 drone a normalised action a in [-1, 1]^6 (`cinema_env.model.action_to_input` maps it to the
 piloting command); the PyBullet world runs its firmware-like inner loops for
 `scenario.substeps` physics steps; mocap-like noisy actor measurements feed one constant-velocity
-Kalman filter per actor; every drone gets the observation of `cinema_env.observation`.
+Kalman filter per actor; every drone gets the observation of `cinema_env.observation`. Where the
+shot gives the drones' pose noise, the observation holds the drone-state estimate of
+`cinema_env.drone_estimator` (the reward, the infos and the termination use the true state);
+subject-relative rails (`cinema_env.subject_rails`) are re-placed before every control step
+from the subjects' estimates of the last observation.
 
 Reward of drone i = -(stage cost + input cost) of docs/math.md, evaluated on the simulated (true)
 state with `cinema_env.costs.stage_cost_terms` — the very function the MPCC minimises — minus

@@ -9,6 +9,7 @@ the same seeds give the same records with either, except wall-clock timings.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -40,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="parallel episodes (default: CPU count)")
     parser.add_argument("--max-steps", type=int_at_least(1),
                         help="cut every episode after this many steps")
+    parser.add_argument("--pose-noise", type=comma_list(float), metavar="M,DEG",
+                        help="the drones' pose noise for every shot: position std (m) and "
+                        "attitude std (degrees), e.g. 0.01,0.5 (default: each shot's own)")
     parser.add_argument("--masks", action="store_true",
                         help="measure other drones in the image from rendered segmentation masks")
     add_trusted(parser)
@@ -69,9 +73,15 @@ def run(args: argparse.Namespace) -> int:
 
     scenario_names = args.scenarios or names()
     _check(scenario_names, args.policies, args.trusted)
+    pose_noise = None
+    if args.pose_noise is not None:
+        if len(args.pose_noise) != 2 or min(args.pose_noise) < 0:
+            raise CommandError("--pose-noise takes two numbers >= 0: position std (m), "
+                               f"attitude std (degrees); got {args.pose_noise}")
+        pose_noise = (args.pose_noise[0], math.radians(args.pose_noise[1]))
     specs = episode_specs(
         scenario_names, args.policies, range(args.seeds), max_steps=args.max_steps,
-        masks=args.masks, trusted=args.trusted,
+        masks=args.masks, trusted=args.trusted, pose_noise=pose_noise,
     )
     started = time.perf_counter()
     records = run_suite(specs, args.executor, args.workers, args.ray_address,
@@ -79,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     config = {
         "scenarios": scenario_names, "policies": args.policies, "seeds": args.seeds,
         "executor": args.executor, "max_steps": args.max_steps, "masks": args.masks,
+        "pose_noise": args.pose_noise,
         "wall_time_s": time.perf_counter() - started,
     }
     write_report(records, args.out, config)

@@ -8,6 +8,7 @@ records in a fixed order.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -38,6 +39,16 @@ class EpisodeSpec:
     max_steps: int | None = None
     masks: bool = False
     trusted: bool = False
+    pose_noise: tuple[float, float] | None = None
+    """The drones' pose noise (position std m, attitude std rad) replacing the shot's."""
+
+
+def with_pose_noise(scenario: Scenario, position_std_m: float, attitude_std_rad: float
+                    ) -> Scenario:
+    """`scenario` with its drones' poses measured with these standard deviations (m, rad)."""
+    noise = dataclasses.replace(scenario.sensor_noise, drone_position_std_m=position_std_m,
+                                drone_attitude_std_rad=attitude_std_rad)
+    return dataclasses.replace(scenario, sensor_noise=noise)
 
 
 def _masks_in_view(
@@ -60,6 +71,8 @@ def _masks_in_view(
 def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
     """Fly one episode and return its record: per-drone metrics, trajectories, rails."""
     scenario = load(spec.scenario)
+    if spec.pose_noise is not None:
+        scenario = with_pose_noise(scenario, *spec.pose_noise)
     env = CinemaParallelEnv(scenario)
     policy = make_policy(spec.policy, scenario, spec.seed, trusted=spec.trusted)
     observations, _ = env.reset(seed=spec.seed)
