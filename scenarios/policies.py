@@ -3,6 +3,8 @@
 ``mpcc`` (the default solver mode, RTI), ``mpcc-fatrop`` and ``mpcc-ipopt`` (full NLP solves),
 ``mpcc-priority`` (priority planning instead of Algorithm 2's sequential consensus),
 ``mpcc-novis`` (the MPCC with both visibility weights at 0: what visibility planning buys),
+``mpcc-lockstep`` (RTI without a solve-time budget: every solve is used however long it took,
+so a flight does not depend on the machine's load; for comparisons, not for timings),
 ``heuristic`` (look at the subjects, follow the rail), ``hover``, ``random``, and
 ``rl:PATH`` (a stable-baselines3 checkpoint, found from the working directory first, then the
 repository's ``checkpoints/``; paths outside it need ``trusted=True``, since SB3 zips carry
@@ -12,6 +14,7 @@ options read its names.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -20,8 +23,8 @@ if TYPE_CHECKING:
     from controllers.base import Policy
 
 POLICY_NAMES = (
-    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "heuristic", "hover",
-    "random",
+    "mpcc", "mpcc-fatrop", "mpcc-ipopt", "mpcc-priority", "mpcc-novis", "mpcc-lockstep",
+    "heuristic", "hover", "random",
 )
 DEFAULT_POLICIES = ("mpcc", "heuristic")
 
@@ -61,6 +64,7 @@ _BUILDERS: dict[str, Callable[[Scenario, int], Policy]] = {
     "mpcc-ipopt": _mpcc(solver="ipopt"),
     "mpcc-priority": _mpcc(solver="rti", cooperation="priority"),
     "mpcc-novis": _mpcc(visibility=False, solver="rti"),
+    "mpcc-lockstep": _mpcc(solver="rti", solve_budget_s=math.inf),
     "heuristic": _heuristic,
     "hover": _hover,
     "random": _random,
