@@ -15,7 +15,7 @@ from cinema_env.hardware.link import DroneState
 from cinema_env.hardware.observer import ShotObserver
 from cinema_env.model import STATE_DIM
 from cinema_env.scene import Scenario, SensorNoise
-from scenarios import load
+from cinema_env.shotfile import load
 
 RATE_HZ = 100.0
 

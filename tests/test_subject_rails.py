@@ -16,6 +16,7 @@ from cinema_env.hardware.link import DroneState
 from cinema_env.hardware.observer import ShotObserver
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FollowPath, FramePath, OrbitPath, SubjectRail
+from cinema_env.shotfile import ScenarioError, load, loads
 from cinema_env.subject_rails import (
     CATCH_UP_TIME_S,
     HEADING_TIME_CONSTANT_S,
@@ -26,10 +27,9 @@ from cinema_env.subject_rails import (
     reference_sigma,
     world_rail,
 )
-from scenarios import ScenarioError, load, loads
 from scenarios.policies import make_policy
 
-LIBRARY_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "library"
+LIBRARY_DIR = Path(__file__).resolve().parents[1] / "cinema_env" / "shotfile" / "library"
 
 
 def test_orbit_point_is_the_hand_computed_circle_point() -> None:
