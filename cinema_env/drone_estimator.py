@@ -3,7 +3,7 @@
 A pose is a position (3,) (world ENU, m) and an attitude (3,) (roll, pitch, yaw, rad; positive
 pitch nose down, as `cinema_env.model`), measured `drone_pose_rate_hz` times a second with
 isotropic Gaussian noise (`cinema_env.scene.SensorNoise`). `DroneStateEstimator` runs per
-drone two constant-velocity Kalman filters (`cinema_env.actors.ConstantVelocityKalmanFilter`,
+drone two constant-velocity Kalman filters (`cinema_env.kalman.ConstantVelocityKalmanFilter`,
 the subjects' filter): one on the position (its velocity is the drone's velocity estimate), one
 on the attitude (the yaw measurement unwrapped to within pi of the estimate); between the last
 pose and the control time both are extrapolated at their estimated rates. The gimbal angles
@@ -14,7 +14,8 @@ The env (`SimulatedDronePoses`) samples the poses between two control steps from
 states at the step's ends (linear interpolation; the physics returns only a step's end) and
 writes the estimate into the arrays its step kernel reads as the drones' states, so every
 policy (MPCC, heuristic, RL) observes the estimate; the reward is computed on the true state.
-The hardware observer feeds the same estimator the poses a vehicle reports.
+The hardware runner's shot tracker (`cinema_env.shot_tracker`) feeds the same estimator the
+poses a vehicle reports.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import math
 
 import numpy as np
 
-from cinema_env.actors import ConstantVelocityKalmanFilter
+from cinema_env.kalman import ConstantVelocityKalmanFilter
 from cinema_env.model import STATE_DIM
 from cinema_env.scene import SensorNoise
 

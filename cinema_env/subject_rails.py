@@ -243,7 +243,7 @@ def subject_estimates(layout: ObservationLayout, row: np.ndarray) -> np.ndarray:
 
 
 class MovableShot(Protocol):
-    """A drone's live shot as the env and the hardware observer keep it."""
+    """A drone's live shot as `cinema_env.shot_tracker.ShotState` keeps it."""
 
     rail: VirtualRail
     beta: float

@@ -1,5 +1,6 @@
 """The drone-state estimator: against constant-velocity and constant-rate truths, in the env
-(the observation holds the estimate, the reward the truth) and in the hardware observer."""
+(the observation holds the estimate, the reward the truth) and in the hardware runner's shot
+tracker."""
 
 from __future__ import annotations
 
@@ -11,8 +12,7 @@ import pytest
 
 import cinema_env
 from cinema_env.drone_estimator import DroneStateEstimator, SimulatedDronePoses, wrap_angle
-from cinema_env.hardware.link import DroneState
-from cinema_env.hardware.observer import ShotObserver
+from cinema_env.hardware.runner import measured_tracker
 from cinema_env.model import STATE_DIM
 from cinema_env.scene import Scenario, SensorNoise
 from cinema_env.shotfile import load
@@ -152,20 +152,21 @@ def test_mpcc_frames_the_dolly_as_well_with_noisy_poses() -> None:
     assert abs(medians[1] - medians[0]) < 2.0
 
 
-def test_hardware_observer_estimates_the_velocity_from_the_reported_poses() -> None:
-    """A vehicle reporting its poses flying east at 1.5 m/s but a zero velocity field: with the
-    shot's pose noise the observer's estimator, not the report, gives the observed velocity."""
+def test_hardware_tracker_estimates_the_velocity_from_the_reported_poses() -> None:
+    """A vehicle reporting its poses flying east at 1.5 m/s but a zero velocity: with the
+    shot's pose noise the runner's tracker's estimator, not the report, gives the observed
+    velocity."""
     scenario = _noisy(load("dolly"))
-    observer = ShotObserver(scenario)
+    tracker = measured_tracker(scenario)
     dt = 1.0 / scenario.control_hz
 
-    def state(t: float) -> DroneState:
-        return DroneState(np.array([-1.0 + 1.5 * t, -4.0, 2.0]), np.zeros(3), np.zeros(3),
-                          np.zeros(2))
+    def state(t: float) -> np.ndarray:
+        return np.concatenate([[-1.0 + 1.5 * t, -4.0, 2.0], np.zeros(7)])[None]
 
-    observer.reset([state(0.0)], [np.array([0.0, 0.0, 0.9])])
+    subject = [np.array([0.0, 0.0, 0.9])]
+    tracker.reset_measured(state(0.0), np.zeros((1, 3)), subject)
     for k in range(1, 61):
-        observations = observer.update(k * dt, [state(k * dt)], [np.array([0.0, 0.0, 0.9])])
-    fields = observer.layout.split(observations["drone_0"])
+        observations = tracker.update_measured(k * dt, state(k * dt), np.zeros((1, 3)), subject)
+    fields = tracker.layout.split(observations["drone_0"])
     np.testing.assert_allclose(fields["velocity"], [1.5, 0.0, 0.0], atol=0.05)
-    np.testing.assert_allclose(fields["position"], state(60 * dt).position, atol=1e-3)
+    np.testing.assert_allclose(fields["position"], state(60 * dt)[0, :3], atol=1e-3)

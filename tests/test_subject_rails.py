@@ -12,8 +12,7 @@ import pytest
 import yaml
 
 import cinema_env
-from cinema_env.hardware.link import DroneState
-from cinema_env.hardware.observer import ShotObserver
+from cinema_env.hardware.runner import measured_tracker
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FollowPath, FramePath, OrbitPath, SubjectRail
 from cinema_env.shotfile import ScenarioError, load, loads
@@ -215,26 +214,28 @@ def test_mpcc_follows_behind_the_walking_actor() -> None:
     assert math.sqrt(np.mean(np.square(contour))) < 0.3
 
 
-def test_hardware_observer_moves_the_rail_with_the_measured_subject() -> None:
-    """The observer fed a subject measured walking east at 1 m/s (and a drone standing still):
+def test_hardware_tracker_moves_the_rail_with_the_measured_subject() -> None:
+    """The hardware runner's shot tracker fed a subject measured walking east at 1 m/s (and a
+    drone standing still):
     after 4 s the follow rail's point nearest the drone lies on the line 1 m right of and
     1.5 m above the subject's track, about 4 m behind it (the filter's lag aside)."""
     scenario = load("follow")
-    observer = ShotObserver(scenario)
-    drone = DroneState(np.array([-4.0, -1.0, 2.4]), np.zeros(3), np.zeros(3), np.zeros(2))
+    tracker = measured_tracker(scenario)
+    position = np.array([-4.0, -1.0, 2.4])
+    state = np.concatenate([position, np.zeros(7)])[None]
     start = np.array([0.0, 0.0, 0.9])
-    observer.reset([drone], [start])
+    tracker.reset_measured(state, np.zeros((1, 3)), [start])
     dt = 1.0 / scenario.control_hz
     steps = 120
     for k in range(1, steps + 1):
         t = k * dt
         subject = start + np.array([max(t - 1.0, 0.0), 0.0, 0.0])
-        observations = observer.update(t, [drone], [subject])
-    fields = observer.layout.split(observations["drone_0"])
-    lookahead = fields["rail_lookahead"] + drone.position  # rail points ahead of theta*
+        observations = tracker.update_measured(t, state, np.zeros((1, 3)), [subject])
+    fields = tracker.layout.split(observations["drone_0"])
+    lookahead = fields["rail_lookahead"] + position  # rail points ahead of theta*
     np.testing.assert_allclose(lookahead[:, 1:], np.tile([-1.0, 2.4], (3, 1)), atol=0.1)
     # The reference (4 m behind the subject, now at x = 3) is ahead of the still drone.
-    rail = observer.shots[0].rail
+    rail = tracker.shots[0].rail
     reference_x = 3.0 - 4.0
     assert np.min(np.abs(np.array([rail.point(t)[0] for t in np.linspace(0, rail.length, 200)])
                          - reference_x)) < 0.1
