@@ -411,12 +411,14 @@ class DroneModel(_Model):
         its reference point at time 0)."""
         shot = self.shot.to_scene(subject_starts)
         relative = shot.subject_rail
+        subject_start = (subject_starts[relative.subject]
+                         if relative is not None and shot.rail_points else None)
         if not shot.rail_points:  # (an unknown subject or start: the loader reports it)
             default: scene.Vec3 = (0.0, 0.0, 0.0)
-        elif relative is None:
+        elif relative is None or subject_start is None:
             default = shot.rail_points[0]
         else:
-            x, y, z = reference_point(relative, subject_starts[relative.subject]).tolist()
+            x, y, z = reference_point(relative, subject_start).tolist()
             default = (x, y, z)
         start = default if self.start_position is None else self.start_position
         return scene.DroneSpec(
