@@ -120,7 +120,9 @@ class CinemaParallelEnv(ParallelEnv):
     draws the data path.
     """
 
-    metadata = {"name": "cinema_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30}
+    metadata: dict[str, Any] = {
+        "name": "cinema_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30,
+    }
 
     def __init__(
         self,

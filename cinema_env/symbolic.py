@@ -25,7 +25,7 @@ import subprocess
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, cast, overload
 
 import casadi as ca
 import numpy as np
@@ -80,9 +80,30 @@ def _shape_of(value: Any) -> tuple[int, int]:
     raise ValueError(f"expected a scalar, vector or matrix, got an array of shape {array.shape}")
 
 
+class DualFunction(Protocol):
+    """What `dual` makes of a formula: called with symbols it runs as written (symbolic
+    results); called with numbers it evaluates the formula's compiled Function (floats and
+    arrays). `evaluator` gives that Function bound to buffers for a hot loop."""
+
+    symbolic_cache: dict[tuple[Any, ...], _NumericEvaluator]
+    evaluator: Callable[..., _NumericEvaluator]
+
+    def __call__(self, *args: Any) -> Any: ...
+
+
+@overload
+def dual(fn: Callable[..., Any], *, outputs: Sequence[str] = ()) -> DualFunction: ...
+
+
+@overload
+def dual(
+    fn: None = None, *, outputs: Sequence[str] = ()
+) -> Callable[[Callable[..., Any]], DualFunction]: ...
+
+
 def dual(
     fn: Callable[..., Any] | None = None, *, outputs: Sequence[str] = ()
-) -> Any:
+) -> DualFunction | Callable[[Callable[..., Any]], DualFunction]:
     """Make a CasADi-written formula callable with numpy arrays as well as with symbols.
 
     Used bare (``@dual``) or with the names of the formula's outputs
@@ -120,9 +141,10 @@ def dual(
         look-up and conversions of the plain call."""
         return _NumericEvaluator(fn, args, compile_native=compiled, output_names=output_names)
 
-    wrapper.symbolic_cache = cache  # type: ignore[attr-defined]
-    wrapper.evaluator = evaluator  # type: ignore[attr-defined]
-    return wrapper
+    typed = cast(DualFunction, wrapper)
+    typed.symbolic_cache = cache
+    typed.evaluator = evaluator
+    return typed
 
 
 def native(function: ca.Function, optimization: str = "-O2") -> ca.Function:
@@ -251,10 +273,12 @@ def array_buffer(
     inputs = tuple(np.zeros(function.nnz_in(i)) for i in range(function.n_in()))
     outputs = tuple(np.zeros(function.nnz_out(i)) for i in range(function.n_out()))
     buffer, trigger = function.buffer()
+    # (casadi's stub lists set_arg's and set_res's C++ size argument, which SWIG takes from the
+    # memoryview itself.)
     for k, array in enumerate(inputs):
-        buffer.set_arg(k, memoryview(array))
+        buffer.set_arg(k, array.data)  # type: ignore[call-arg]
     for k, array in enumerate(outputs):
-        buffer.set_res(k, memoryview(array))
+        buffer.set_res(k, array.data)  # type: ignore[call-arg]
     return inputs, outputs, buffer, trigger
 
 
@@ -299,7 +323,7 @@ class _NumericEvaluator:
         alive and in place by the caller."""
         rows, cols = self._input_shapes[index]
         flat = _flat_view(array, rows * cols, f"input {index}")
-        self._buffer.set_arg(index, memoryview(flat))
+        self._buffer.set_arg(index, flat.data)
         self.inputs = (*self.inputs[:index], flat, *self.inputs[index + 1 :])
 
     def bind_output(self, name: str, array: np.ndarray) -> None:
@@ -308,7 +332,7 @@ class _NumericEvaluator:
         numbers, kept alive and in place by the caller."""
         index = self.function.index_out(name)
         flat = _flat_view(array, self.function.nnz_out(index), f"output {name!r}")
-        self._buffer.set_res(index, memoryview(flat))
+        self._buffer.set_res(index, flat.data)
         self.outputs = (*self.outputs[:index], flat, *self.outputs[index + 1 :])
 
     def bind(self, name: str, array: np.ndarray) -> None:
@@ -350,7 +374,7 @@ def _flat_view(array: np.ndarray, size: int, what: str) -> np.ndarray:
 def _parameter_names(fn: Callable[..., Any], count: int) -> list[str]:
     """The names of `fn`'s first `count` parameters (``a<i>`` past the named ones)."""
     try:
-        parameters = inspect.signature(fn).parameters.values()
+        parameters = list(inspect.signature(fn).parameters.values())
     except (TypeError, ValueError):
         parameters = []
     names = []

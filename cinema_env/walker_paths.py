@@ -61,7 +61,7 @@ def team_walkers(walker_times: ca.SX, walker_tables: ca.SX, layout: WalkerLayout
             t = ca.if_else(t >= start + period, start + ca.fmod(t - start, period), t)
         phases = [table[PHASE_TABLE_HEAD + PHASE_SIZE * p : PHASE_TABLE_HEAD + PHASE_SIZE * (p + 1)]
                   for p in range(count)]
-        index = -1
+        index = ca.SX(-1)
         for phase in phases:
             index = index + ca.if_else(phase[0] <= t, 1, 0)
         if not phases:

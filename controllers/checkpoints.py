@@ -128,3 +128,13 @@ def check_layout(
         raise LayoutMismatchError(
             f"checkpoint {source}: {len(theirs)} observation fields, the env has {len(fields)} "
             f"(first unmatched: {extra[0][0]!r})")
+
+
+def latest_snapshot(out: Path) -> tuple[int, Path] | None:
+    """(timesteps, zip) of the newest CheckpointCallback snapshot under ``out/periodic``."""
+    found = [
+        (int(m.group(1)), p)
+        for p in (out / PERIODIC_DIR).glob(f"{SNAPSHOT_PREFIX}_*_steps.zip")
+        if (m := SNAPSHOT_PATTERN.match(p.name))
+    ]
+    return max(found) if found else None

@@ -6,9 +6,9 @@ the expert alone and records (observation, expert action) for every drone and st
 that applies, independently at every step and drone, the expert's action with probability
 ``beta_decay ** r`` and the learner's otherwise, while the expert labels every visited
 observation; the data of all rounds are aggregated and the learner is refitted on them. The
-learner is the policy network of an SB3 PPO or SAC model (`controllers.rl.hyperparameters`'
+learner is the policy network of an SB3 PPO or SAC model (`controllers.rl_train.hyperparameters`'
 architecture), so `cinema train --init-from` can fine-tune it with RL, and the run directory
-is the same as a `controllers.rl.train` run's (``model.zip``, ``vecnormalize.pkl``,
+is the same as a `controllers.rl_train.train` run's (``model.zip``, ``vecnormalize.pkl``,
 ``run.json``): `controllers.rl.RLPolicy` loads it. The fit minimises the mean squared error
 between the learner's deterministic action (PPO: the Gaussian mean; SAC: the tanh-squashed
 mean) and the expert's normalised action in [-1, 1]^6, on observations normalised by the
@@ -31,6 +31,7 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 from tqdm import tqdm
 
@@ -178,6 +179,7 @@ class _Learner:
         """Refit on all of `data`; the last epoch's mean loss."""
         observations, actions = data.arrays()
         rms = self.venv.obs_rms
+        assert isinstance(rms, RunningMeanStd)  # (a Box observation space: one running mean)
         rms.mean = observations.mean(axis=0).astype(np.float64)
         rms.var = np.maximum(observations.var(axis=0), MIN_OBSERVATION_STD**2).astype(np.float64)
         rms.count = float(len(observations))

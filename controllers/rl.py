@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 import torch
+from gymnasium.spaces import flatdim
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
@@ -48,7 +49,7 @@ class RLPolicy:
         self.run = json.loads(run_path.read_text())
         self.model = ALGORITHMS[self.run["algo"]].load(model_path, device="cpu")
         if layout is not None:
-            observation_size = int(np.prod(self.model.observation_space.shape))
+            observation_size = flatdim(self.model.observation_space)
             check_layout(self.run, str(checkpoint_path), layout.fields, observation_size)
         with normalize_path.open("rb") as f:
             self.normalizer: VecNormalize = pickle.load(f)

@@ -30,6 +30,7 @@ import json
 import shlex
 import subprocess as sp
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -67,8 +68,8 @@ from controllers.checkpoints import (
     NORMALIZE_FILE,
     PERIODIC_DIR,
     RUN_FILE,
-    SNAPSHOT_PATTERN,
     SNAPSHOT_PREFIX,
+    latest_snapshot,
     snapshot_files,
 )
 from controllers.evaluation import evaluate_on_shots, summarize
@@ -218,14 +219,14 @@ def make_vec_env(
     if n_drones > 1 and len(shots) > 1:
         raise ValueError(f"scenario {scenario!r}: a team trains on one shot, not a mixture")
     if n_drones == 1:
-        factories = [
+        factories: list[Callable[[], gymnasium.Env]] = [
             functools.partial(_single_env, shots, SeedStream(first + j, held_out), lean_infos)
             for j in range(n_envs)
         ]
         venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
     else:
-        factories = [functools.partial(cinema_env.parallel_env, scenario)] * n_envs
-        venv = ParallelVecEnv(factories, subprocess=subprocess, seed=first, stream_cycle=held_out)
+        team = [functools.partial(cinema_env.parallel_env, scenario)] * n_envs
+        venv = ParallelVecEnv(team, subprocess=subprocess, seed=first, stream_cycle=held_out)
     return VecMonitor(venv)
 
 
@@ -282,16 +283,6 @@ def _shaped(venv: VecEnv, config: TrainConfig) -> VecEnv:
     return venv
 
 
-def latest_snapshot(out: Path) -> tuple[int, Path] | None:
-    """(timesteps, zip) of the newest CheckpointCallback snapshot under ``out/periodic``."""
-    found = [
-        (int(m.group(1)), p)
-        for p in (out / PERIODIC_DIR).glob(f"{SNAPSHOT_PREFIX}_*_steps.zip")
-        if (m := SNAPSHOT_PATTERN.match(p.name))
-    ]
-    return max(found) if found else None
-
-
 def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
     """The final state as a snapshot too (so --resume can extend a finished run)."""
     zip_path = out / PERIODIC_DIR / f"{SNAPSHOT_PREFIX}_{model.num_timesteps}_steps.zip"
@@ -300,7 +291,7 @@ def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
     normalize_path, buffer_path = snapshot_files(zip_path)
     venv = model.get_vec_normalize_env()
     if venv is not None:
-        venv.save(normalize_path)
+        venv.save(str(normalize_path))
     if isinstance(model, OffPolicyAlgorithm):
         model.save_replay_buffer(buffer_path)
 

@@ -1,6 +1,6 @@
 """Training sweeps: seeds x hyperparameter grid, run locally or as Ray tasks, ranked.
 
-`sweep` expands one `controllers.rl.TrainConfig` into a run per (grid point, seed), each in
+`sweep` expands one `controllers.rl_train.TrainConfig` into a run per (grid point, seed), each in
 its own run directory ``OUT/<point>/seed_<s>`` (``<point>`` is ``default`` or the overrides,
 e.g. ``learning_rate=0.0001,n_steps=512``), runs them with the chosen executor and writes
 ``OUT/sweep.json``: per run the final held-out evaluation (the env's true return) and wall
@@ -18,7 +18,7 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -99,7 +99,7 @@ def sweep(base: TrainConfig, seeds: Sequence[int], grid: dict[str, Sequence[floa
                      for seed, c, r, ret in zip(seeds, configs[k * len(seeds):], mine, returns,
                                                 strict=False)],
         })
-    best = max(summary_points, key=lambda p: p["return_mean"])
+    best = max(summary_points, key=lambda p: cast(float, p["return_mean"]))
     summary = {"algo": base.algo, "scenario": base.scenario, "steps": base.steps,
                "executor": executor, "seeds": [int(s) for s in seeds], "points": summary_points,
                "best_point": best["point"]}

@@ -41,6 +41,10 @@ class EpisodeSpec:
     trusted: bool = False
     pose_noise: tuple[float, float] | None = None
     """The drones' pose noise (position std m, attitude std rad) replacing the shot's."""
+    solve_budget_s: float | None = None
+    """The MPCC's solve-time budget per control step (s): None its default (the control
+    period less 20 %), ``math.inf`` none, so that on a loaded machine every metric is a
+    function of the seed (no "deadline" fallback changes the flight)."""
 
 
 def with_pose_noise(scenario: Scenario, position_std_m: float, attitude_std_rad: float
@@ -74,7 +78,9 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
     if spec.pose_noise is not None:
         scenario = with_pose_noise(scenario, *spec.pose_noise)
     env = CinemaParallelEnv(scenario)
-    policy = make_policy(spec.policy, scenario, spec.seed, trusted=spec.trusted)
+    policy = make_policy(
+        spec.policy, scenario, spec.seed, trusted=spec.trusted, solve_budget_s=spec.solve_budget_s
+    )
     observations, _ = env.reset(seed=spec.seed)
     policy.reset(spec.seed)
     recorder = EpisodeRecorder(env.possible_agents, env.control_dt_s)
