@@ -65,6 +65,7 @@ from pettingzoo import ParallelEnv
 from cinema_env.actors import ActorMotion, make_actor_motion
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
+from cinema_env.drone_estimator import SimulatedDronePoses
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
 from cinema_env.observation import ObservationLayout, agent_names
 from cinema_env.obstacles import obstacle_rows
@@ -172,6 +173,12 @@ class CinemaParallelEnv(ParallelEnv):
         self._motions: list[ActorMotion] = []
         self._tracker = ShotTracker(self.scenario, weights)
         """Live shots, events, edits, the subjects' filters, theta*, observation rows."""
+        noise = self.scenario.sensor_noise
+        self._drone_poses = (
+            SimulatedDronePoses(n_drones, noise) if noise.drone_poses_noisy else None
+        )
+        """Noisy poses and the drone-state estimate the step kernel reads as the drones'
+        states (`cinema_env.drone_estimator`); None for noise-free poses (the true states)."""
         self._step_count = 0
         self._states = np.zeros((n_drones, 10))
         """(M, 10) a fresh copy of the drones' true states after the last step."""
@@ -232,8 +239,11 @@ class CinemaParallelEnv(ParallelEnv):
             self._actor_reader = None
         world, tracker = self._world, self._tracker
         if not tracker.bound:
+            poses = self._drone_poses
             tracker.bind(KernelInputs(
-                world.live_states, world.live_velocities, world.actor_targets
+                world.live_states if poses is None else poses.states,
+                world.live_velocities if poses is None else poses.velocities,
+                world.actor_targets,
             ))
             self._reward = None  # it reads the kernel's arrays: bind it to the new one
         if self._action_writer is None:
@@ -258,16 +268,17 @@ class CinemaParallelEnv(ParallelEnv):
         kernel.draw_noise()
         kernel.reset_filters()
         self._read_drones()
-        tracker.locate(self._states[:, :3])
+        if self._drone_poses is not None:
+            self._drone_poses.reset(self._states, self._rng)
+        tracker.locate(kernel.states[:, :3])
+        observations = tracker.start_following()
         progress = kernel.thetas.tolist()
-        observations = self._zoom.extend(
-            tracker.observations(kernel.rows(tracker.time_remaining_s))
-        )
+        observations = self._zoom.extend(observations)
         if self._reward is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
             self._reward = TeamReward(
                 len(self.possible_agents), len(scenario.actors), self.intrinsics, self.params,
-                {"states": kernel.states, "actions": self._actions,
+                {"states": world.live_states, "actions": self._actions,
                  "theta_dots": kernel.theta_dots, "subjects": world.actor_targets,
                  "rail_points": kernel.points, "rail_tangents": kernel.tangents,
                  "zooms": self._zoom.factors, "zoom_actions": self._zoom.actions},
@@ -300,10 +311,14 @@ class CinemaParallelEnv(ParallelEnv):
         tracker = self._tracker
         tracker.time_s = time_s
         if tracker.pending_events:
-            tracker.apply_due_events(time_s, self._states[:, :3])
+            observed = self._states if self._drone_poses is None else self._drone_poses.states
+            tracker.apply_due_events(time_s, observed[:, :3])
         observations = self._observe()
         kernel = tracker.kernel
-        left_volume = [flag != 0.0 for flag in kernel.left_volume.tolist()]
+        left_volume = (
+            [flag != 0.0 for flag in kernel.left_volume.tolist()] if self._drone_poses is None
+            else [not self.scenario.flight_volume.contains(p) for p in self._states[:, :3]]
+        )
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         truncated = out_of_time and not crashed
@@ -344,9 +359,10 @@ class CinemaParallelEnv(ParallelEnv):
     # -- live edits (the director's handles) ---------------------------------------------------
 
     def set_rail(self, agent: str, points: np.ndarray | Sequence[Sequence[float]]) -> None:
-        """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail."""
+        """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail.
+        A subject-relative rail becomes this world rail until the next reset."""
         i = self._index(agent)
-        self._tracker.set_rail(i, points, self._states[i, :3])
+        self._tracker.set_rail(i, points, self._tracker.kernel.states[i, :3])
 
     def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
         """Replace a drone's framing targets (pixel, distance, subjects, weights)."""
@@ -422,12 +438,17 @@ class CinemaParallelEnv(ParallelEnv):
         self._velocities = self._world.drone_velocities()
 
     def _observe(self) -> dict[str, np.ndarray]:
-        """The step kernel's control step (the step's sensor noise from the env's generator:
-        mocap-like noise on the actors' true positions, then the drones' own-state noise;
-        filters, theta*, volume test) and every drone's observation at its theta*."""
+        """The drones' pose estimate (with pose noise) and the moved subject-relative rails,
+        then the step kernel's control step (the step's sensor noise
+        from the env's generator: mocap-like noise on the actors' true positions; filters,
+        theta*, volume test) and every drone's observation at its theta*."""
         self._read_drones()
         tracker = self._tracker
+        if self._drone_poses is not None:
+            self._drone_poses.step(tracker.time_s, self._states)
+        tracker.follow_subjects(self.control_dt_s)
         observations = tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
+        tracker.remember(observations)
         return self._zoom.extend(observations) if self._zoom.any else observations
 
     def _infos(

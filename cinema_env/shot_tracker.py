@@ -7,7 +7,11 @@ theta* (m along its rail, searched near the previous one), its rate (m/s), the f
 test and every drone's observation row (`cinema_env.observation`). `CinemaParallelEnv` feeds it
 the simulator's true states (it adds the scenario's sensor noise); the hardware runner feeds
 it telemetry and measured subject positions (no simulated noise), so a policy gets the same
-numbers from a vehicle as from the simulator.
+numbers from a vehicle as from the simulator. Subject-relative rails
+(`cinema_env.subject_rails`) are re-placed before every control step from the subjects'
+estimates of the last observation (`follow_subjects`, `remember`); measured drone poses go
+through the drone-state estimator (`cinema_env.drone_estimator`) where the shot gives their
+noise (the simulator runs its own `SimulatedDronePoses` and feeds the kernel the estimate).
 
 Frames and units: world ENU, metres, seconds.
 """
@@ -21,10 +25,12 @@ from typing import Any
 import numpy as np
 
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights, targets_array
+from cinema_env.drone_estimator import DroneStateEstimator
 from cinema_env.observation import ObservationLayout, agent_names
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import BetaChange, FramingChange, FramingTarget, RailChange, Scenario
 from cinema_env.step_kernel import KernelInputs, KernelSetup, StepKernel, make_step_kernel
+from cinema_env.subject_rails import SubjectRailTracker, move_subject_rails, subject_estimates
 
 ShotEvent = RailChange | FramingChange | BetaChange
 """A scenario's timed edit of one drone's shot."""
@@ -76,6 +82,17 @@ class ShotTracker:
         self._kernel: StepKernel | None = None
         self._scenario_rails: list[VirtualRail] = []
         """The scenario's own rails, built on the first start and shared by later ones."""
+        self.subject_rails = SubjectRailTracker([d.shot.subject_rail for d in scenario.drones])
+        """The shots' subject-relative rails, re-placed by `follow_subjects`."""
+        self._estimates = np.zeros((n_subjects, 6))
+        """The subjects' Kalman estimates (K, 6) of the last observation (`remember`)."""
+        noise = scenario.sensor_noise
+        self.estimator = (
+            DroneStateEstimator(n_drones, noise.drone_position_std_m, noise.drone_attitude_std_rad)
+            if noise.drone_poses_noisy and not simulated_noise else None
+        )
+        """Filters measured drone poses (`reset_measured`, `update_measured`) where the shot
+        gives their noise; None otherwise (and in the simulator, which filters its own)."""
 
     # -- the kernel ----------------------------------------------------------------------------
 
@@ -128,6 +145,7 @@ class ShotTracker:
         self.revision += 1
         self._events = sorted(scenario.events, key=lambda e: e.time_s)
         self.time_s = 0.0
+        self.subject_rails.reset()
         self.kernel.set_live_shots(self.shots)
 
     def locate(self, positions: np.ndarray) -> None:
@@ -157,9 +175,11 @@ class ShotTracker:
     def set_rail(self, drone: int, points: np.ndarray | Sequence[Sequence[float]],
                  position: np.ndarray) -> None:
         """Replace a drone's rail (world points, m); theta* is re-projected from `position`
-        (3,) onto the new rail (global search)."""
+        (3,) onto the new rail (global search). A subject-relative rail becomes this world
+        rail until the next start."""
         shot = self.shots[drone]
         shot.rail = VirtualRail(np.asarray(points, dtype=float))
+        self.subject_rails.release(drone)
         self.kernel.thetas[drone] = shot.rail.closest_theta(position)
         self.kernel.set_live_shots(self.shots)
 
@@ -186,6 +206,38 @@ class ShotTracker:
         shot.weights_vector = weights.vector()
         self.revision += 1
 
+    # -- subject-relative rails ----------------------------------------------------------------
+
+    def remember(self, observations: dict[str, np.ndarray]) -> None:
+        """Keep the subjects' estimates of these observations for the next `follow_subjects`."""
+        if self.subject_rails:
+            self._estimates = subject_estimates(self.layout, observations[self.agents[0]])
+
+    def follow_subjects(self, dt_s: float) -> None:
+        """Re-place every subject-relative rail for the shot clock's time from the remembered
+        estimates `dt_s` (s) before (`cinema_env.subject_rails.move_subject_rails`; theta*
+        re-projected from the kernel's drone positions, a timed rail's beta set)."""
+        if not self.subject_rails:
+            return
+        kernel = self.kernel
+        move_subject_rails(
+            self.subject_rails, self.shots, kernel.states[:, 0:3], kernel.thetas, self.time_s,
+            self._estimates, dt_s, [shot.weights.theta_dot_per_m2_s2 for shot in self.shots],
+        )
+        self.revision += 1
+        kernel.set_live_shots(self.shots)
+
+    def start_following(self) -> dict[str, np.ndarray]:
+        """At the start of a shot: the kernel's observations, with every subject-relative rail
+        first placed from them (and the observations made again on the placed rails)."""
+        kernel = self.kernel
+        observations = self.observations(kernel.rows(self.time_remaining_s))
+        if self.subject_rails:
+            self.remember(observations)
+            self.follow_subjects(0.0)
+            observations = self.observations(kernel.rows(self.time_remaining_s))
+        return observations
+
     # -- measured states (real drones) ---------------------------------------------------------
 
     def reset_measured(self, states: np.ndarray, velocities: np.ndarray,
@@ -197,9 +249,9 @@ class ShotTracker:
         kernel = self.kernel
         kernel.measurements[:] = np.asarray(measurements, dtype=float).reshape(-1, 3)
         kernel.reset_filters()
-        self.locate(np.asarray(states, dtype=float)[:, 0:3])
-        self._read(states, velocities)
-        return self.observations(kernel.rows(self.time_remaining_s))
+        self._read(states, velocities, first=True)
+        self.locate(kernel.states[:, 0:3])
+        return self.start_following()
 
     def update_measured(self, time_s: float, states: np.ndarray, velocities: np.ndarray,
                         measurements: Sequence[np.ndarray | None]) -> dict[str, np.ndarray]:
@@ -208,20 +260,34 @@ class ShotTracker:
         moves; every drone's observation."""
         dt = time_s - self.time_s
         self.time_s = time_s
-        self.apply_due_events(time_s, np.asarray(states, dtype=float)[:, 0:3])
         kernel = self.kernel
         for s, z in enumerate(measurements):
             kernel.fresh[s] = z is not None
             if z is not None:
                 kernel.measurements[s] = z
         self._read(states, velocities)
+        self.apply_due_events(time_s, kernel.states[:, 0:3])
+        self.follow_subjects(dt)
         kernel.advance(dt)
-        return self.observations(kernel.rows(self.time_remaining_s))
+        observations = self.observations(kernel.rows(self.time_remaining_s))
+        self.remember(observations)
+        return observations
 
-    def _read(self, states: np.ndarray, velocities: np.ndarray) -> None:
+    def _read(self, states: np.ndarray, velocities: np.ndarray, first: bool = False) -> None:
+        """Measured states (M, 10) and velocities (M, 3) into the kernel; with pose noise,
+        their positions and attitudes through the estimator at the shot clock's time (`first`:
+        it starts from them)."""
         kernel = self.kernel
         kernel.states[:] = states
         kernel.velocities[:] = velocities
+        estimator = self.estimator
+        if estimator is not None:
+            positions, attitudes = kernel.states[:, 0:3].copy(), kernel.states[:, 5:8].copy()
+            if first:
+                estimator.reset(self.time_s, positions, attitudes)
+            else:
+                estimator.update(self.time_s, positions, attitudes)
+            estimator.write(self.time_s, kernel.states, kernel.velocities)
 
     # -- outputs -------------------------------------------------------------------------------
 
