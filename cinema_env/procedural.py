@@ -177,36 +177,35 @@ def _rail(path: np.ndarray, offset_m: float, along_m: float, height_m: float,
     side = _offset_polyline(path, offset_m)
     first = (side[1] - side[0]) / np.linalg.norm(side[1] - side[0])
     last = (side[-1] - side[-2]) / np.linalg.norm(side[-1] - side[-2])
-    ground = np.vstack([side[0] - (extension_m - along_m) * first, side[1:-1] + along_m * first,
+    ground = np.vstack([side[0] - (extension_m - along_m) * first,
+                        side[1:-1] + along_m * (first + last) / 2,
                         side[-1] + (extension_m + along_m) * last])
-    if len(side) > 2:
-        ground[1:-1] = side[1:-1] + along_m * (first + last) / 2
     return np.column_stack([ground, np.full(len(ground), height_m)])
+
+
+def _nearest_on_polyline(xy: np.ndarray, polyline: np.ndarray) -> tuple[np.ndarray, float]:
+    """The point of `polyline` (P, 2 or 3) nearest on the ground to `xy` (2,), and that ground
+    distance (m)."""
+    best, best_d = polyline[0], math.inf
+    for a, b in zip(polyline[:-1], polyline[1:], strict=True):
+        ab = b[:2] - a[:2]
+        t = float(np.clip(np.dot(xy - a[:2], ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
+        point = a + t * (b - a)
+        d = float(np.linalg.norm(point[:2] - xy))
+        if d < best_d:
+            best, best_d = point, d
+    return np.asarray(best, dtype=float), best_d
 
 
 def _rail_point_beside(rail: np.ndarray, subject_xy: np.ndarray, along_m: float,
                        along: np.ndarray) -> np.ndarray:
-    """The rail vertex or segment point nearest to the subject's start shifted `along_m`."""
-    target = subject_xy + along_m * along
-    best, best_d = rail[0], math.inf
-    for a, b in zip(rail[:-1], rail[1:], strict=True):
-        ab = b[:2] - a[:2]
-        t = float(np.clip(np.dot(target - a[:2], ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
-        point = a + t * (b - a)
-        d = float(np.linalg.norm(point[:2] - target))
-        if d < best_d:
-            best, best_d = point, d
-    return np.asarray(best, dtype=float)
+    """The rail point nearest to the subject's start shifted `along_m`."""
+    return _nearest_on_polyline(subject_xy + along_m * along, rail)[0]
 
 
 def _segment_distance(point: np.ndarray, polyline: np.ndarray) -> float:
     """The ground distance (m) from `point` (2,) to a polyline (P, 2 or 3)."""
-    best = math.inf
-    for a, b in zip(polyline[:-1, :2], polyline[1:, :2], strict=True):
-        ab = b - a
-        t = float(np.clip(np.dot(point - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
-        best = min(best, float(np.linalg.norm(point - (a + t * ab))))
-    return best
+    return _nearest_on_polyline(point, polyline)[1]
 
 
 def _obstacles(rng: np.random.Generator, keep_clear: list[np.ndarray], lo: np.ndarray,
