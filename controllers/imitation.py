@@ -175,9 +175,10 @@ class _Learner:
         clipped = np.clip(actions, -1.0, 1.0).astype(np.float32)
         return {agent: clipped[i] for i, agent in enumerate(agents)}
 
-    def fit(self, data: Dataset, config: ImitationConfig, rng: np.random.Generator) -> float:
-        """Refit on all of `data`; the last epoch's mean loss."""
-        observations, actions = data.arrays()
+    def fit(self, observations: np.ndarray, actions: np.ndarray, config: ImitationConfig,
+            rng: np.random.Generator) -> float:
+        """Refit on all the data so far, `observations` (S, size) and the expert's `actions`
+        (S, 6); the last epoch's mean loss."""
         rms = self.venv.obs_rms
         assert isinstance(rms, RunningMeanStd)  # (a Box observation space: one running mean)
         rms.mean = observations.mean(axis=0).astype(np.float64)
@@ -267,12 +268,13 @@ def imitate(config: ImitationConfig) -> dict[str, Any]:
                                share, rng, data)
                 early += ended
                 bar.update(1)
-            loss = learner.fit(data, config, rng)
+            observations, actions = data.arrays()
+            loss = learner.fit(observations, actions, config, rng)
             evaluations = [fly(evaluation.env, seed, evaluation.expert, learner, 0.0, rng, None)
                            for seed in held_out_seeds(config.eval_episodes)]
             rounds.append(RoundRecord(
                 round=r, expert_share=share, samples=len(data), episodes_ended_early=early,
-                fit_loss=loss, label_variance=float(np.mean(data.arrays()[1].var(axis=0))),
+                fit_loss=loss, label_variance=float(np.mean(actions.var(axis=0))),
                 eval_return_mean=float(np.mean([e[0] for e in evaluations]))
                 if evaluations else math.nan,
                 eval_ended_early=sum(e[1] for e in evaluations),

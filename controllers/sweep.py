@@ -84,7 +84,8 @@ def sweep(base: TrainConfig, seeds: Sequence[int], grid: dict[str, Sequence[floa
     records = run_all(train, configs, executor, workers)
     summary_points = []
     for k, point in enumerate(points):
-        mine = records[k * len(seeds):(k + 1) * len(seeds)]
+        runs = slice(k * len(seeds), (k + 1) * len(seeds))
+        mine, point_configs = records[runs], configs[runs]
         returns = [_final_return(r) for r in mine]
         low, high = t_interval_95(returns)
         median = median_index(returns)
@@ -92,12 +93,12 @@ def sweep(base: TrainConfig, seeds: Sequence[int], grid: dict[str, Sequence[floa
             "point": point_label(point), "overrides": dict(point),
             "return_mean": float(np.mean(returns)), "return_std": float(np.std(returns)),
             "return_ci95": [low, high], "median_seed": int(seeds[median]),
-            "median_run": str(configs[k * len(seeds) + median].out),
+            "median_run": str(point_configs[median].out),
             "runs": [{"seed": int(seed), "out": str(c.out), "final_return": ret,
                       "terminated_fraction": r["final_eval"]["terminated_fraction"],
                       "wall_time_s": r["wall_time_s"]}
-                     for seed, c, r, ret in zip(seeds, configs[k * len(seeds):], mine, returns,
-                                                strict=False)],
+                     for seed, c, r, ret in zip(seeds, point_configs, mine, returns,
+                                                strict=True)],
         })
     best = max(summary_points, key=lambda p: cast(float, p["return_mean"]))
     summary = {"algo": base.algo, "scenario": base.scenario, "steps": base.steps,
