@@ -105,10 +105,16 @@ def project(
     meaningless.
     """
     ray = rotation @ (point - camera_position)
-    depth = ray[2]
-    u = intrinsics.fx * ray[0] / depth + intrinsics.cx
-    v = intrinsics.fy * ray[1] / depth + intrinsics.cy
-    return ca.vertcat(u, v), depth
+    return ray_pixel(ray, intrinsics), ray[2]
+
+
+def ray_pixel(ray: ca.SX, intrinsics: Intrinsics) -> ca.SX:
+    """The pinhole: pixel (2,) of a ray (3,) in the optical frame (x right, y down, z forward),
+    u = fx x / z + cx, v = fy y / z + cy."""
+    return ca.vertcat(
+        intrinsics.fx * ray[0] / ray[2] + intrinsics.cx,
+        intrinsics.fy * ray[1] / ray[2] + intrinsics.cy,
+    )
 
 
 @dual

@@ -171,7 +171,7 @@ class CinemaParallelEnv(ParallelEnv):
         self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
         self._rng = np.random.default_rng()
         self._motions: list[ActorMotion] = []
-        self._tracker = ShotTracker(self.scenario, weights)
+        self._tracker = ShotTracker(self.scenario, weights, intrinsics=intrinsics)
         """Live shots, events, edits, the subjects' filters, theta*, observation rows."""
         noise = self.scenario.sensor_noise
         self._drone_poses = (
@@ -243,7 +243,7 @@ class CinemaParallelEnv(ParallelEnv):
             tracker.bind(KernelInputs(
                 world.live_states if poses is None else poses.states,
                 world.live_velocities if poses is None else poses.velocities,
-                world.actor_targets,
+                world.actor_targets, self._zoom.factors,
             ))
             self._reward = None  # it reads the kernel's arrays: bind it to the new one
         if self._action_writer is None:

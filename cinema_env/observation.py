@@ -6,7 +6,7 @@ representation, so a live rail edit reaches every policy), the framing targets a
 drones' positions. Frames: world ENU, metres, seconds, radians; "rel" means minus the drone's
 own position (still world axes); pixels as in `cinema_env.camera`.
 
-Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
+Layout for K subjects and M drones (size = 34 + RAIL_PARAM_SIZE + 17K + 6(M-1)):
 
     position (3) | velocity (3) | attitude: roll, pitch, yaw (3) | gimbal: pitch, yaw (2)
     subjects (K x 6): estimated position rel, estimated velocity
@@ -15,6 +15,11 @@ Layout for K subjects and M drones (size = 31 + RAIL_PARAM_SIZE + 11K + 3(M-1)):
     rail_contour_error (1) | rail_params (RAIL_PARAM_SIZE)
     framing (K x 5): [u px, v px, distance m, image weight, distance weight] per subject
     others (M-1 x 3): other drones' positions rel, in drone-index order skipping self
+    subject_image (K x 6): [u px, v px, u error px, v error px, depth m, distance error m]
+    rail_errors (3): lag, contour along the rail's horizontal normal, contour vertical (m)
+    other_bearings (M-1 x 3): unit vectors to the other drones in the optical frame
+        (the last three: `cinema_env.learner_features`, the reward's own functions on what
+        the drone knows, through its camera at the live zoom)
     zoom (1): the camera's zoom factor (`cinema_env.zoom`; 1 = widest), only for a drone
     whose shot zooms (`ObservationLayout.zoom`; size one more)
 """
@@ -31,7 +36,14 @@ import casadi as ca
 import gymnasium
 import numpy as np
 
+from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import TARGET_SIZE
+from cinema_env.learner_features import (
+    BEARING_FEATURES,
+    RAIL_FEATURES,
+    SUBJECT_FEATURES,
+    learner_features,
+)
 from cinema_env.model import STATE_DIM
 from cinema_env.rails import RAIL_PARAM_SIZE, VirtualRail
 from cinema_env.symbolic import dual, is_symbolic
@@ -97,6 +109,9 @@ class ObservationLayout:
             ("rail_params", (RAIL_PARAM_SIZE,)),
             ("framing", (k, TARGET_SIZE)),
             ("others", (m - 1, 3)),
+            ("subject_image", (k, SUBJECT_FEATURES)),
+            ("rail_errors", (RAIL_FEATURES,)),
+            ("other_bearings", (m - 1, BEARING_FEATURES)),
         ) + ((("zoom", (1,)),) if self.zoom else ())
 
     @functools.cached_property
@@ -178,6 +193,8 @@ class DroneView:
     beta: float
     targets: np.ndarray
     """(TARGET_SIZE, K) framing targets, `cinema_env.costs.targets_array`."""
+    zoom: float = 1.0
+    """The camera's zoom factor (1 = widest, `cinema_env.zoom`)."""
 
 
 def build_observation(
@@ -187,14 +204,17 @@ def build_observation(
     other_positions: np.ndarray,
     time_remaining_s: float,
     out: np.ndarray | None = None,
+    intrinsics: Intrinsics = BEBOP2_INTRINSICS,
 ) -> np.ndarray:
     """Fill one drone's float32 observation (layout.size,).
 
     `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
-    `other_positions` (M-1, 3) other drones' positions (world).
+    `other_positions` (M-1, 3) other drones' positions (world); `intrinsics` the camera's
+    widest lens (the view's zoom applies).
     """
     others = np.asarray(other_positions, dtype=float).reshape(1, -1, 3)
-    row = build_observations(layout, [drone], subject_estimates, others, time_remaining_s)[0]
+    row = build_observations(layout, [drone], subject_estimates, others, time_remaining_s,
+                             intrinsics)[0]
     if out is None:
         return row
     out[:] = row
@@ -207,11 +227,13 @@ def build_observations(
     subject_estimates: np.ndarray,
     other_positions: np.ndarray,
     time_remaining_s: float,
+    intrinsics: Intrinsics = BEBOP2_INTRINSICS,
 ) -> np.ndarray:
     """Every drone's float32 observation at once, (N, layout.size) for N views.
 
     `subject_estimates` (K, 6) Kalman position and velocity per subject (world);
-    `other_positions` (N, M-1, 3): for each view, the other drones' positions (world).
+    `other_positions` (N, M-1, 3): for each view, the other drones' positions (world);
+    `intrinsics` the cameras' widest lens (each view's zoom applies).
     """
     own = np.array(
         [np.concatenate([d.position, d.velocity, d.attitude, d.gimbal]) for d in drones],
@@ -221,7 +243,7 @@ def build_observations(
         layout, own, [d.rail for d in drones], [d.rail_progress for d in drones],
         [d.beta for d in drones], [framing_row(d.targets) for d in drones],
         subject_estimates,
-        other_positions, time_remaining_s,
+        other_positions, time_remaining_s, [d.zoom for d in drones], intrinsics,
     )
 
 
@@ -235,6 +257,8 @@ def observation_rows(
     subject_estimates: np.ndarray,
     other_positions: np.ndarray,
     time_remaining_s: float,
+    zooms: Sequence[float],
+    intrinsics: Intrinsics,
 ) -> np.ndarray:
     """`build_observations` from arrays: (N, layout.size) float32 for N drones, `drone_row`
     of each.
@@ -243,7 +267,8 @@ def observation_rows(
     leading fields, in its order);
     per drone its rail, theta* (m), beta and framing field (TARGET_SIZE K,): its
     (TARGET_SIZE, K) targets subject by subject;
-    `subject_estimates` (K, 6) and `other_positions` (N, M-1, 3) as in `build_observations`.
+    `subject_estimates` (K, 6) and `other_positions` (N, M-1, 3) as in `build_observations`;
+    per drone its zoom factor, through `intrinsics` (the widest lens's).
     """
     estimates = np.asarray(subject_estimates, dtype=float).ravel().tolist()
     others = np.asarray(other_positions, dtype=float).reshape(len(rails), -1).tolist()
@@ -252,11 +277,11 @@ def observation_rows(
             layout, own_row, estimates, theta, rail.length, rail.frame(theta, LOOKAHEAD_M),
             beta, time_remaining_s,
             rail.solver_parameters(theta, RAIL_WINDOW_BEHIND_M, RAIL_WINDOW_AHEAD_M).tolist(),
-            framing, other,
+            framing, other, zoom, intrinsics,
         )
-        for own_row, rail, theta, beta, framing, other in zip(
+        for own_row, rail, theta, beta, framing, other, zoom in zip(
             np.asarray(own, dtype=float).tolist(), rails, rail_progress, betas, framing_rows,
-            others, strict=True,
+            others, zooms, strict=True,
         )
     ]
     return np.array(rows, dtype=float).reshape(len(rails), layout.size).astype(np.float32)
@@ -266,6 +291,7 @@ def drone_row(
     layout: ObservationLayout, own: Sequence[Any], subject_estimates: Sequence[Any],
     theta: Any, length: Any, frame: Sequence[Any], beta: Any, time_remaining_s: Any,
     rail_params: Sequence[Any], framing: Sequence[Any], other_positions: Sequence[Any],
+    zoom: Any, intrinsics: Intrinsics,
 ) -> list[Any]:
     """One drone's observation entries (layout.size), on Python floats or CasADi symbols.
 
@@ -273,13 +299,15 @@ def drone_row(
     (6K): each subject's estimated position and velocity (world); theta (m) and length (m) of
     its rail; frame (6 + 3 len(LOOKAHEAD_M)): `VirtualRail.frame` at theta with LOOKAHEAD_M;
     beta; time_remaining_s (s); rail_params (RAIL_PARAM_SIZE); framing (TARGET_SIZE K): the
-    framing field; other_positions (3 (M-1)): the other drones' positions (world). The "rel"
-    entries are made relative to the drone's position (a zero position is subtracted as +0),
-    and the contour error is the norm of the relative closest point.
+    framing field; other_positions (3 (M-1)): the other drones' positions (world); zoom the
+    camera's zoom factor, through `intrinsics` (the widest lens's). The "rel" entries are made
+    relative to the drone's position (a zero position is subtracted as +0), the contour error
+    is the norm of the relative closest point, and the last fields are `learner_features`.
     """
     row = [
         *own, *subject_estimates, theta, length, *frame, beta, time_remaining_s, 0.0,
         *rail_params, *framing, *other_positions,
+        *_features(own, subject_estimates, framing, frame, other_positions, zoom, intrinsics),
     ]
     shift = [own[axis] + 0.0 for axis in range(3)]
     for k, axis in enumerate(layout.relative_axis.tolist()):
@@ -291,6 +319,35 @@ def drone_row(
         ca.sqrt(squared) if is_symbolic(squared) else math.sqrt(squared)
     )
     return row
+
+
+def _features(own: Sequence[Any], subject_estimates: Sequence[Any], framing: Sequence[Any],
+              frame: Sequence[Any], other_positions: Sequence[Any], zoom: Any,
+              intrinsics: Intrinsics) -> list[Any]:
+    """`learner_features` of `drone_row`'s arguments, flattened in the layout's order (each
+    subject's, the rail's, each other drone's), on Python floats or CasADi symbols."""
+    k, j = len(subject_estimates) // 6, len(other_positions) // 3
+    if is_symbolic(zoom, *own, *subject_estimates, *framing, *frame, *other_positions):
+        def columns(values: Sequence[Any], rows: int, stride: int, count: int) -> ca.SX:
+            return ca.horzcat(ca.SX(rows, 0), *(
+                ca.vertcat(*values[c * stride : c * stride + rows]) for c in range(count)))
+
+        parts = learner_features(
+            ca.vertcat(*own), columns(subject_estimates, 3, 6, k),
+            columns(framing, TARGET_SIZE, TARGET_SIZE, k), ca.vertcat(*frame[0:3]),
+            ca.vertcat(*frame[3:6]), columns(other_positions, 3, 3, j), zoom, intrinsics,
+        )
+        return [part[r, c] for part in parts for c in range(part.shape[1])
+                for r in range(part.shape[0])]
+    parts = learner_features(
+        np.array(own, dtype=float), np.array(subject_estimates, dtype=float).reshape(k, 6)[:, :3].T,
+        np.array(framing, dtype=float).reshape(k, TARGET_SIZE).T, np.array(frame[0:3], dtype=float),
+        np.array(frame[3:6], dtype=float), np.array(other_positions, dtype=float).reshape(j, 3).T,
+        float(zoom), intrinsics,
+    )
+    sizes = (SUBJECT_FEATURES, RAIL_FEATURES, BEARING_FEATURES)
+    return [float(v) for part, rows in zip(parts, sizes, strict=True)
+            for v in np.asarray(part, dtype=float).reshape(rows, -1).T.ravel()]
 
 
 @dataclass(frozen=True)
@@ -305,8 +362,8 @@ class OwnNoise:
 def team_rows(
     states: ca.SX, velocities: ca.SX, own_draws: ca.SX, noise_stds: ca.SX, filter_states: ca.SX,
     thetas: ca.SX, lengths: ca.SX, points: ca.SX, tangents: ca.SX, lookahead: ca.SX,
-    betas: ca.SX, time_remaining: ca.SX, rail_params: ca.SX, framing: ca.SX,
-    layout: ObservationLayout, noise: OwnNoise,
+    betas: ca.SX, time_remaining: ca.SX, rail_params: ca.SX, framing: ca.SX, zooms: ca.SX,
+    layout: ObservationLayout, noise: OwnNoise, intrinsics: Intrinsics,
 ) -> ca.SX:
     """Every drone's observation (size, M), `drone_row` of each with its own-state noise.
 
@@ -314,7 +371,8 @@ def team_rows(
     standard normal draws of the F = len(noise.fields) noisy fields, noise_stds (F,) their
     stds; filter_states (6 K,) the subjects' estimates; thetas, lengths, betas (M,);
     points, tangents (3, M) and lookahead (3 len(LOOKAHEAD_M), M) the rail frames at theta*;
-    time_remaining (1,) s; rail_params (RAIL_PARAM_SIZE, M); framing (TARGET_SIZE K, M).
+    time_remaining (1,) s; rail_params (RAIL_PARAM_SIZE, M); framing (TARGET_SIZE K, M);
+    zooms (M,) the zoom factors of the cameras, whose widest lens is `intrinsics`.
     """
     n = states.shape[1]
     estimates = [filter_states[k] for k in range(filter_states.shape[0])]
@@ -333,6 +391,6 @@ def team_rows(
         columns.append(ca.vertcat(*drone_row(
             layout, own, estimates, thetas[j], lengths[j], frame, betas[j], time_remaining[0],
             [rail_params[c, j] for c in range(rail_params.shape[0])],
-            [framing[c, j] for c in range(framing.shape[0])], others,
+            [framing[c, j] for c in range(framing.shape[0])], others, zooms[j], intrinsics,
         )))
     return ca.horzcat(*columns)

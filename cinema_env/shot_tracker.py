@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights, targets_array
 from cinema_env.drone_estimator import DroneStateEstimator
 from cinema_env.observation import ObservationLayout, agent_names
@@ -63,16 +64,18 @@ class ShotTracker:
     weights: the cost weights every shot starts from (each with its shot's visibility form).
     simulated_noise: whether the kernel adds the scenario's sensor noise to the states and
     subject positions it is given (True for the simulator; False for measured ones).
+    intrinsics: the cameras' widest lens (the observation's image features).
     """
 
     def __init__(self, scenario: Scenario, weights: CostWeights = DEFAULT_WEIGHTS, *,
-                 simulated_noise: bool = True) -> None:
+                 simulated_noise: bool = True,
+                 intrinsics: Intrinsics = BEBOP2_INTRINSICS) -> None:
         n_drones, n_subjects = len(scenario.drones), len(scenario.actors)
         self.scenario = scenario
         self.weights = weights
         self.agents = agent_names(n_drones)
         self.layout = ObservationLayout(n_subjects, n_drones)
-        self.setup = KernelSetup.for_scenario(scenario, simulated_noise)
+        self.setup = KernelSetup.for_scenario(scenario, simulated_noise, intrinsics)
         self.shots: list[ShotState] = []
         self.time_s = 0.0
         """The shot clock (s since the start)."""

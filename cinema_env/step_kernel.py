@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.kalman import ConstantVelocityKalmanFilter, team_filters
 from cinema_env.model import STATE_DIM
 from cinema_env.observation import (
@@ -62,6 +63,8 @@ class KernelSetup:
     subjects' measurement noise the filters assume. control_dt_s: the control step (s), the
     default time step of `advance`. subject_noise_std_m: the std (m) of the simulated
     measurement noise the kernel adds to `measurements` (0: they are measured already).
+    intrinsics: the cameras' widest lens (the observation's image features use it at each
+    drone's `zooms`).
     """
 
     layout: ObservationLayout
@@ -71,9 +74,11 @@ class KernelSetup:
     measurement_std_m: float
     control_dt_s: float
     subject_noise_std_m: float = 0.0
+    intrinsics: Intrinsics = BEBOP2_INTRINSICS
 
     @classmethod
-    def for_scenario(cls, scenario: Scenario, simulated_noise: bool = True) -> KernelSetup:
+    def for_scenario(cls, scenario: Scenario, simulated_noise: bool = True,
+                     intrinsics: Intrinsics = BEBOP2_INTRINSICS) -> KernelSetup:
         """The setup of `scenario`'s drones and subjects: its flight volume, its subject
         measurement noise (none with `simulated_noise` False, as for measured positions),
         filters assuming it (at least 1 mm) and its control step. No own-state noise: the
@@ -88,7 +93,7 @@ class KernelSetup:
             (low[0], low[1], low[2]), (high[0], high[1], high[2]),
             (),
             max(noise.actor_position_std_m, 1e-3), 1.0 / scenario.control_hz,
-            float(noise.actor_position_std_m) if simulated_noise else 0.0,
+            float(noise.actor_position_std_m) if simulated_noise else 0.0, intrinsics,
         )
 
     def filter(self) -> ConstantVelocityKalmanFilter:
@@ -99,13 +104,15 @@ class KernelSetup:
 @dataclass(frozen=True)
 class KernelInputs:
     """Arrays a step kernel reads in place instead of its own (each kept alive by the caller):
-    `states` (M, 10), `velocities` (M, 3) (such as a World's live arrays) and `measurements`
+    `states` (M, 10), `velocities` (M, 3) (such as a World's live arrays), `measurements`
     (K, 3) (such as the World's actor targets: the true positions, which the kernel's simulated
-    noise turns into measurements)."""
+    noise turns into measurements) and `zooms` (M,) the cameras' zoom factors (such as a
+    `ZoomBank`'s; default all 1)."""
 
     states: np.ndarray | None = None
     velocities: np.ndarray | None = None
     measurements: np.ndarray | None = None
+    zooms: np.ndarray | None = None
 
 
 class StepKernel(TeamArrays):
@@ -121,7 +128,7 @@ class StepKernel(TeamArrays):
         super().__init__(
             setup.layout, len(setup.noisy_fields), setup.subject_noise_std_m > 0,
             {"states": given.states, "velocities": given.velocities,
-             "measurements": given.measurements},
+             "measurements": given.measurements, "zooms": given.zooms},
         )
         self.setup = setup
         template = setup.filter()
@@ -154,8 +161,8 @@ class StepKernel(TeamArrays):
             self.states.T, self.velocities.T, self.own_draws.reshape(m, -1).T, self.noise_stds,
             self.next_filter_states.ravel(), self.next_filter_covariances.ravel(), self.thetas,
             self.lengths, self.points.T, self.tangents.T, self.lookahead.T, self.betas,
-            self.time_remaining, self.rail_params.T, self.framing.T, layout,
-            OwnNoise(tuple(f for f, _ in setup.noisy_fields)), compiled=native,
+            self.time_remaining, self.rail_params.T, self.framing.T, self.zooms, layout,
+            OwnNoise(tuple(f for f, _ in setup.noisy_fields)), setup.intrinsics, compiled=native,
         )
         bind_by_name(self._rows, self)
         self._rows_call = self._rows.evaluate
@@ -328,14 +335,15 @@ def observation_stage(
     states: ca.SX, velocities: ca.SX, own_draws: ca.SX, noise_stds: ca.SX,
     next_filter_states: ca.SX, next_filter_covariances: ca.SX, thetas: ca.SX, lengths: ca.SX,
     points: ca.SX, tangents: ca.SX, lookahead: ca.SX, betas: ca.SX, time_remaining: ca.SX,
-    rail_params: ca.SX, framing: ca.SX, layout: ObservationLayout, noise: OwnNoise,
+    rail_params: ca.SX, framing: ca.SX, zooms: ca.SX, layout: ObservationLayout, noise: OwnNoise,
+    intrinsics: Intrinsics,
 ) -> tuple[ca.SX, ca.SX, ca.SX]:
     """`team_rows` on the filters' new estimates next_filter_states (6 K,), which it also
     returns as the current ones, with next_filter_covariances (3 K,): one compiled call makes
     the rows and carries the filter step over (the other arguments as `team_rows`')."""
     rows = team_rows(states, velocities, own_draws, noise_stds, next_filter_states, thetas,
                      lengths, points, tangents, lookahead, betas, time_remaining, rail_params,
-                     framing, layout, noise)
+                     framing, zooms, layout, noise, intrinsics)
     return rows, next_filter_states, next_filter_covariances
 
 

@@ -7,7 +7,8 @@ fields and A look-aheads (world ENU, SI units; every array contiguous float64):
 
 - inputs: ``states`` (M, 10) model-layout states, ``velocities`` (M, 3) linear velocities,
   ``measurements`` (K, 3) subject positions (true ones, with simulated noise added, or
-  measured), ``fresh`` (K,) 1.0 where a measurement is new since the last step;
+  measured), ``fresh`` (K,) 1.0 where a measurement is new since the last step, ``zooms``
+  (M,) the cameras' zoom factors (1 = widest);
 - noise: ``draws`` every standard normal draw of a step: ``subject_draws`` (K or 0, 3), then
   ``own_draws`` (M, F, 3) (views of ``draws``); ``noise_stds`` (F,) the own-state stds;
 - subject filters: ``filter_states`` (K, 6) (p, v), ``filter_covariances`` (K, 3) per-axis
@@ -37,7 +38,7 @@ from cinema_env.rails import RAIL_PARAM_SIZE
 from cinema_env.rails_native import RAIL_CONSTANTS
 from cinema_env.symbolic import bound_array
 
-BOUND_NAMES = ("states", "velocities", "measurements")
+BOUND_NAMES = ("states", "velocities", "measurements", "zooms")
 """The arrays a caller may give (such as a World's live arrays) instead of the team's own."""
 
 
@@ -62,6 +63,9 @@ class TeamArrays:
         self.states = bound("states", (m, STATE_DIM))
         self.velocities = bound("velocities", (m, 3))
         self.measurements = bound("measurements", (k, 3))
+        self.zooms = bound("zooms", (m,))
+        if supplied.get("zooms") is None:
+            self.zooms[:] = 1.0
         self.fresh = np.ones(k)
         noisy_subjects = k if subject_noise else 0
         self.draws = np.zeros(3 * noisy_subjects + 3 * m * n_noisy)

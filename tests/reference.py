@@ -67,3 +67,30 @@ def image_visibility(rc, pc, pj, radius, width, height, fx, fy, cx, cy, k, margi
     """max(0, -log(sum exp(-k s)) / k + margin) over the edge intrusions s."""
     s = image_intrusions(rc, pc, pj, radius, width, height, fx, fy, cx, cy)
     return max(0.0, float(-np.log(np.sum(np.exp(-k * s))) / k + margin))
+
+
+def learner_features(own, subjects, targets, point, tangent, others, fx, fy, cx, cy, width,
+                     height) -> np.ndarray:
+    """The observation's learner features from their definitions: per subject the clipped
+    pinhole pixel (depth held at 5 cm), its error to the target, the depth and the distance
+    error; the rail's lag and contour vector in (horizontal normal, vertical); unit bearings
+    to the other drones in the optical frame. Subjects (K, 3), targets (K, 5), others (J, 3)."""
+    x = np.zeros(10)
+    x[7], x[8], x[9] = own[8], own[9], own[10]
+    rc, p = camera_rotation(x), np.asarray(own[0:3])
+    out = []
+    for s, t in zip(subjects, targets, strict=True):
+        ray = rc @ (s - p)
+        z = max(ray[2], 0.05)
+        u = min(max(fx * ray[0] / z + cx, -width), 2 * width)
+        v = min(max(fy * ray[1] / z + cy, -height), 2 * height)
+        out += [u, v, u - t[0], v - t[1], ray[2], np.linalg.norm(s - p) - t[2]]
+    n = tangent / np.linalg.norm(tangent)
+    r = point - p
+    lag = r @ n
+    contour = r - lag * n
+    left = np.array([-n[1], n[0], 0.0]) / math.hypot(n[0], n[1])
+    out += [lag, contour @ left, contour @ np.cross(n, left)]
+    for q in others:
+        out += list(rc @ (q - p) / np.linalg.norm(q - p))
+    return np.array(out)

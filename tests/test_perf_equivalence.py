@@ -18,6 +18,7 @@ import pybullet as pb
 import pytest
 
 from cinema_env.actors import RandomWalker, WaypointWalker
+from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.costs import targets_array
 from cinema_env.kalman import ConstantVelocityKalmanFilter
 from cinema_env.model import DEFAULT_PARAMS, GRAVITY_M_S2, QuadrotorParams, action_to_input
@@ -43,6 +44,7 @@ from cinema_env.sim.inner_loop import (
 )
 from cinema_env.step_kernel import KernelSetup, StepKernel
 from cinema_env.team_inputs import ActionWriter, ActorReader
+from tests import reference as numpy_reference
 
 ATTITUDE_NATURAL_FREQUENCY_RAD_S = 25.0
 ATTITUDE_DAMPING = 0.9
@@ -284,6 +286,14 @@ def reference_observation(
     )
     obs[s["framing"]] = drone.targets.T.ravel()
     obs[s["others"]] = (other_positions - p).ravel()
+    i = BEBOP2_INTRINSICS
+    own = np.concatenate([p, drone.velocity, drone.attitude, drone.gimbal])
+    features = numpy_reference.learner_features(
+        own, subject_estimates[:, 0:3], drone.targets.T, closest, rail.tangent(theta),
+        other_positions, i.fx, i.fy, i.cx, i.cy, i.width_px, i.height_px,
+    )
+    start = s["subject_image"].start
+    obs[start : start + features.size] = features
     return obs
 
 
@@ -362,7 +372,8 @@ class ReferenceKernel:
                            for rail, t in zip(rails, self.thetas.tolist(), strict=True)])
         return observation_rows(
             self.setup.layout, own, rails, self.thetas.tolist(), betas, framing_rows,
-            estimates, others.reshape(m, m - 1, 3), time_remaining_s,
+            estimates, others.reshape(m, m - 1, 3), time_remaining_s, [1.0] * m,
+            self.setup.intrinsics,
         ), frames
 
 
