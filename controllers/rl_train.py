@@ -69,6 +69,8 @@ from controllers.checkpoints import (
     PERIODIC_DIR,
     RUN_FILE,
     SNAPSHOT_PREFIX,
+    check_layout,
+    checked_checkpoint,
     latest_snapshot,
     snapshot_files,
 )
@@ -133,6 +135,9 @@ class TrainConfig:
     """The held-out evaluation's shot(s) (default: `scenario`), e.g. held-out generator seeds."""
     overrides: tuple[tuple[str, float], ...] = ()
     """(name, value) pairs replacing `hyperparameters` entries (a hyperparameter search)."""
+    init_from: Path | None = None
+    """A run directory (such as `cinema imitate`'s) whose policy network and observation
+    statistics the new model starts from (fine-tuning); its algorithm and layout must match."""
 
     def __post_init__(self) -> None:
         known = set(hyperparameters(self.algo, self.steps)) - {"policy_kwargs"}
@@ -170,6 +175,8 @@ class TrainConfig:
             parts += ["--eval-scenario", self.eval_scenario]
         for name, value in self.overrides:
             parts += ["--set", f"{name}={value}"]
+        if self.init_from is not None:
+            parts += ["--init-from", str(self.init_from)]
         return shlex.join(parts)
 
 
@@ -343,6 +350,27 @@ def _eval_callback(
     return callback
 
 
+def _start_from(model: BaseAlgorithm, venv: VecNormalize, config: TrainConfig) -> None:
+    """Load `config.init_from`'s policy parameters and observation statistics into `model`
+    and `venv` (ValueError naming the mismatch: another algorithm, layout or network)."""
+    assert config.init_from is not None
+    source = config.init_from
+    files = checked_checkpoint(source, trusted=True)
+    run = json.loads(files[2].read_text())
+    if run.get("algo") != config.algo:
+        raise ValueError(f"--init-from {source}: a {run.get('algo')} run, not {config.algo}")
+    check_layout(run, str(source), _layout(config.scenario),
+                 int(np.prod(model.observation_space.shape or (0,))))
+    trained = ALGORITHMS[config.algo].load(files[0], device="cpu")
+    try:
+        model.policy.load_state_dict(trained.policy.state_dict())
+    except RuntimeError as error:
+        raise ValueError(f"--init-from {source}: its network differs from this run's "
+                         f"({error})") from None
+    statistics = VecNormalize.load(str(files[1]), venv.venv)
+    venv.obs_rms = statistics.obs_rms
+
+
 def train(config: TrainConfig) -> dict[str, Any]:
     """Train (or, with `config.resume`, continue) a run; returns the record saved as run.json.
 
@@ -376,6 +404,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
             "MlpPolicy", venv, seed=config.seed, device="cpu",
             tensorboard_log=str(out / "tb"), verbose=0, **params,
         )
+        if config.init_from is not None:
+            _start_from(model, venv, config)
     else:
         done_steps, zip_path = snapshot
         normalize_path, buffer_path = snapshot_files(zip_path)
@@ -392,6 +422,9 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
         "observation_layout": [[name, list(shape)] for name, shape in _layout(config.scenario)],
         "termination_penalty": config.termination_penalty, "code": code_version(),
+        "init_from": None if config.init_from is None else {
+            "run": str(config.init_from),
+            "code": json.loads((config.init_from / RUN_FILE).read_text()).get("code")},
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
     }

@@ -80,6 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="held-out seeds per eval")
     parser.add_argument("--checkpoint-freq", type=positive, default=25_000,
                         help="timesteps per periodic snapshot")
+    parser.add_argument("--init-from", type=Path, default=None, metavar="RUN_DIR",
+                        help="fine-tune: start from this run's policy network and observation "
+                             "statistics (e.g. a `cinema imitate` run; same algorithm)")
     parser.add_argument("--termination-penalty", type=_penalty, default=0.0,
                         help="shaping, off by default: training reward -P on a crash step")
     parser.add_argument("--set", type=_setting, action="append", default=[], dest="settings",
@@ -106,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
             load(name)
     except (ScenarioError, FileNotFoundError, ValueError) as error:
         raise CommandError(str(error)) from None
+    if args.init_from is not None and not (args.init_from / "run.json").is_file():
+        raise CommandError(f"--init-from {args.init_from}: not a run directory (no run.json)")
     from controllers.rl_train import TrainConfig, train
 
     grid = dict(args.settings)
@@ -119,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
             eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
             checkpoint_freq=args.checkpoint_freq, progress_bar=progress_enabled(args),
             termination_penalty=args.termination_penalty, eval_scenario=args.eval_scenario,
-            overrides=tuple(sorted(single.items())),
+            overrides=tuple(sorted(single.items())), init_from=args.init_from,
         )
         TrainConfig(algo=args.algo, out=args.out, overrides=tuple(
             (name, values[0]) for name, values in grid.items()))

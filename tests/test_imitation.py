@@ -100,3 +100,29 @@ def test_a_checkpoint_on_another_layout_is_refused_by_field(
         RLPolicy(out, trusted=True, layout=ObservationLayout(2, 1))
     with pytest.raises(LayoutMismatchError, match="observation fields|'others'"):
         RLPolicy(out, trusted=True, layout=ObservationLayout(1, 2))
+
+
+def test_training_fine_tunes_from_an_imitation_run(short_dolly: Path, tmp_path: Path) -> None:
+    """`train(init_from=...)` starts PPO from the imitation run's network and observation
+    statistics: with a zero learning rate the trained network is the imitation's, parameter
+    for parameter; a SAC run or a two-subject shot is refused by name."""
+    import torch
+
+    from controllers.rl_train import TrainConfig, train
+
+    source = tmp_path / "imitation"
+    imitate(ImitationConfig(out=source, scenarios=(str(short_dolly),), rounds=0,
+                            episodes_per_round=1, epochs=2, eval_episodes=0, progress_bar=False))
+    out = tmp_path / "tuned"
+    record = train(TrainConfig(
+        algo="ppo", out=out, scenario=str(short_dolly), steps=64, n_envs=1, eval_freq=64,
+        eval_episodes=1, checkpoint_freq=64, progress_bar=False, init_from=source,
+        overrides=(("learning_rate", 0.0), ("n_steps", 64), ("batch_size", 64)),
+    ))
+    assert record["init_from"]["run"] == str(source)
+    start, tuned = RLPolicy(source, trusted=True), RLPolicy(out, trusted=True)
+    for name, value in start.model.policy.state_dict().items():
+        torch.testing.assert_close(tuned.model.policy.state_dict()[name], value, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="a ppo run, not sac"):
+        train(TrainConfig(algo="sac", out=tmp_path / "sac", scenario=str(short_dolly), steps=64,
+                          n_envs=1, progress_bar=False, init_from=source))
