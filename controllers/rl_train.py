@@ -89,20 +89,22 @@ from controllers.vec_adapter import (
 def hyperparameters(algo: Algorithm, steps: int) -> dict[str, Any]:
     """The SB3 constructor arguments of each algorithm (CPU-sized networks, < 2 MB zips).
 
-    PPO: SB3's defaults except 1024-step rollouts per slot, minibatches of 256 and an initial
-    action std of e^-1 (0.37 of the action range: std 1 crashes most early episodes). SAC:
-    128x128 networks, a replay buffer holding the whole run (at most 100k transitions).
+    PPO: SB3's defaults except 256x256 networks (64x64 could not fit the MPCC's actions over
+    many generated shots in `cinema imitate`, and a fine-tuned run keeps the imitation's
+    network), 1024-step rollouts per slot, minibatches of 256 and an initial action std of
+    e^-1 (0.37 of the action range: std 1 crashes most early episodes). SAC: 256x256
+    networks, a replay buffer holding the whole run (at most 300k transitions).
     """
     if algo == "ppo":
         return {
             "n_steps": 1024, "batch_size": 256, "n_epochs": 10, "learning_rate": 3e-4,
             "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
+            "policy_kwargs": {"net_arch": [256, 256], "log_std_init": -1.0},
         }
     return {
-        "learning_rate": 3e-4, "buffer_size": min(100_000, steps), "learning_starts": 1000,
+        "learning_rate": 3e-4, "buffer_size": min(300_000, steps), "learning_starts": 1000,
         "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
-        "policy_kwargs": {"net_arch": [128, 128]},
+        "policy_kwargs": {"net_arch": [256, 256]},
     }
 
 
