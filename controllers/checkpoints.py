@@ -3,8 +3,8 @@
 A checkpoint is a run directory of `controllers.rl_train.train` (``model.zip``,
 ``vecnormalize.pkl``, ``run.json``), its ``model.zip``, or a ``periodic/rl_model_<N>_steps.zip``
 snapshot. A relative path is looked up in the working directory first, then from the repository's
-root (so ``checkpoints/ppo_dolly`` works from anywhere inside or outside a clone), then inside the
-repository's ``checkpoints/`` (so ``ppo_dolly`` does too). SB3 zips and VecNormalize files carry
+root (so ``checkpoints/ppo_single`` works from anywhere inside or outside a clone), then inside the
+repository's ``checkpoints/`` (so ``ppo_single`` does too). SB3 zips and VecNormalize files carry
 pickles, which can run code: a checkpoint outside ``checkpoints/`` is refused unless the caller
 trusts it. Both checks run before any episode (`checked_checkpoint`).
 """

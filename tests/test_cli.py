@@ -132,7 +132,7 @@ def test_rl_checkpoints_resolve_from_outside_the_repository(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    code, out, _ = run_cli(["run", "dolly", "--policy", "rl:checkpoints/ppo_dolly",
+    code, out, _ = run_cli(["run", "dolly", "--policy", "rl:checkpoints/ppo_single",
                             "--max-steps", "3"], capfd)
     assert code == 0 and "3 steps" in out
 

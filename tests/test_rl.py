@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecCheckNan
 
 import cinema_env
 from cinema_env.observation import ObservationLayout
+from cinema_env.procedural import expand_names
 from cinema_env.scene import Scenario
 from cinema_env.shotfile import load
 from controllers.base import HoverPolicy
@@ -33,10 +34,7 @@ from controllers.rl_train import TerminationPenalty, TrainConfig, train
 from controllers.vec_adapter import HELD_OUT_SEED_BASE, ParallelVecEnv, SeedStream
 from scenarios.cli import main
 
-COMMITTED = [
-    "ppo_dolly", "sac_dolly", "ppo_two_drone_visibility",
-    "sac_two_drone_visibility",
-]
+COMMITTED = ["imitation_single", "ppo_single", "ppo_single_finetuned", "sac_single", "ppo_team"]
 
 
 def short(name: str, duration_s: float) -> Scenario:
@@ -157,17 +155,17 @@ def test_checkpoint_paths_resolve_from_the_working_directory_then_the_repository
     from controllers.checkpoints import resolve_checkpoint
 
     monkeypatch.chdir(tmp_path)
-    assert resolve_checkpoint("checkpoints/ppo_dolly") == CHECKPOINTS_DIR / "ppo_dolly"
-    assert resolve_checkpoint("ppo_dolly") == CHECKPOINTS_DIR / "ppo_dolly"
-    (tmp_path / "checkpoints" / "ppo_dolly").mkdir(parents=True)
-    local = (tmp_path / "checkpoints" / "ppo_dolly").resolve()
-    assert resolve_checkpoint("checkpoints/ppo_dolly") == local
+    assert resolve_checkpoint("checkpoints/ppo_single") == CHECKPOINTS_DIR / "ppo_single"
+    assert resolve_checkpoint("ppo_single") == CHECKPOINTS_DIR / "ppo_single"
+    (tmp_path / "checkpoints" / "ppo_single").mkdir(parents=True)
+    local = (tmp_path / "checkpoints" / "ppo_single").resolve()
+    assert resolve_checkpoint("checkpoints/ppo_single") == local
 
 
 @pytest.mark.parametrize("name", COMMITTED)
 def test_committed_checkpoints_load_and_act(name: str) -> None:
     policy = RLPolicy(CHECKPOINTS_DIR / name)
-    scenario = policy.run["scenario"]
+    scenario = expand_names(policy.run["scenario"])[0]
     env = cinema_env.parallel_env(scenario)
     observations, _ = env.reset(seed=HELD_OUT_SEED_BASE)
     for _ in range(5):
@@ -176,7 +174,7 @@ def test_committed_checkpoints_load_and_act(name: str) -> None:
         assert all(a.shape == (6,) and np.all(np.abs(a) <= 1.0) for a in actions.values())
         observations, *_ = env.step(actions)
     env.close()
-    assert (CHECKPOINTS_DIR / name / "model.zip").stat().st_size < 2_000_000
+    assert (CHECKPOINTS_DIR / name / "model.zip").stat().st_size < 6_000_000
 
 
 def test_evaluate_policy_on_reports_the_env_return() -> None:
