@@ -1,7 +1,12 @@
 """Can a shot be filmed? The best framing each drone can reach with every other drone out of view.
 
 Over the take (samples every `step_s`), each drone may stand anywhere on its rail that it can
-reach from where it stood at the previous sample (at the model's horizontal speed limit), with
+reach from where it stood at the previous sample (at the model's horizontal speed limit) and
+whose distance error is within `distance_tolerance_m` of the smallest it can reach there
+(default: any; the planner's distance term holds a drone near its requested distance, so a
+clear pose that needs a drone, or the drone in its way, metres further off its distance is
+one the planner may not take: a finite tolerance asks whether the shot stays clear with the
+drones held near their distances), with
 any camera yaw (body yaw is free) and a gimbal pitch inside the model's range, and a zooming
 drone (`cinema_env.zoom`) any of `_ZOOM_LEVELS` zoom factors over its range (a fixed lens
 stays at 1; the zoom rate is not modelled: a zoom crosses its range in a second or two). For
@@ -250,6 +255,15 @@ class _Candidates:
     distance_m: np.ndarray
     zoom: np.ndarray
 
+    def near_distance(self, tolerance_m: float) -> _Candidates:
+        """The poses whose distance error is within `tolerance_m` (m) of the smallest one."""
+        keep = self.distance_m <= np.min(self.distance_m) + tolerance_m
+        if np.all(keep):
+            return self
+        return _Candidates(self.theta[keep], self.rows[keep], self.positions, self.yaw[keep],
+                           self.pitch[keep], self.framing_px[keep], self.distance_m[keep],
+                           self.zoom[keep])
+
     @property
     def score(self) -> np.ndarray:
         """What the search minimises among allowed poses: framing plus the distance tie-break."""
@@ -295,11 +309,12 @@ def check_feasibility(
     scenario: Scenario, *, step_s: float = 0.5, tolerance_px: float = 10.0, seed: int = 0,
     rail_step_m: float = 0.25, rounds: int = 4, intrinsics: Intrinsics = BEBOP2_INTRINSICS,
     params: QuadrotorParams = DEFAULT_PARAMS,
+    distance_tolerance_m: float = math.inf,
 ) -> FeasibilityReport:
     """The feasibility report of `scenario` (random actors drawn with `seed`, as the env's
     reset does for that seed)."""
-    if step_s <= 0 or tolerance_px <= 0 or rail_step_m <= 0:
-        raise ValueError("step_s, tolerance_px and rail_step_m must be > 0")
+    if step_s <= 0 or tolerance_px <= 0 or rail_step_m <= 0 or not distance_tolerance_m > 0:
+        raise ValueError("step_s, tolerance_px, rail_step_m and distance_tolerance_m must be > 0")
     names = [d.name for d in scenario.drones]
     n_drones, n_subjects = len(names), len(scenario.actors)
     rng = np.random.default_rng(seed)
@@ -330,7 +345,7 @@ def check_feasibility(
         candidates = [
             _candidates(framing_scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
                         rail_step_m, subjects, intrinsics, params,
-                        _zoom_levels(scenario.drones[i].zoom))
+                        _zoom_levels(scenario.drones[i].zoom)).near_distance(distance_tolerance_m)
             for i in range(n_drones)
         ]
         choice = search.solve(candidates, rounds)

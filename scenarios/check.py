@@ -46,6 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(one file per shot: PATH, or PATH with the shot's name added)")
     parser.add_argument("--tolerance-px", type=_positive, default=10.0,
                         help="framing error above which a sample is a conflict (px)")
+    parser.add_argument("--distance-tolerance-m", type=_positive, default=math.inf,
+                        help="let each drone stand at most this much further from its "
+                             "requested distance than the nearest its rail allows (m; "
+                             "default: anywhere on its rail)")
     parser.add_argument("--step-s", type=_positive, default=0.5,
                         help="time between samples (s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of random-walking actors")
@@ -68,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     reports = []
     for scenario in tqdm(scenarios, desc="check", unit="shot", disable=not progress_enabled(args)):
         reports.append(check_feasibility(
-            scenario, step_s=args.step_s, tolerance_px=args.tolerance_px, seed=args.seed
+            scenario, step_s=args.step_s, tolerance_px=args.tolerance_px, seed=args.seed,
+            distance_tolerance_m=args.distance_tolerance_m,
         ))
     if args.plot is not None:
         for report in reports:

@@ -17,6 +17,8 @@ from cinema_env.shotfile import load
 from scenarios import cli
 from scenarios.suite import EpisodeSpec, run_episode
 
+LIBRARY_DIR = Path(__file__).resolve().parents[1] / "cinema_env" / "shotfile" / "library"
+
 STUDIES = Path(__file__).resolve().parents[1] / "scenarios" / "studies"
 
 
@@ -89,3 +91,33 @@ def test_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert cli.main(["check", str(broken), "--no-progress"]) == 2
     assert "drones" in capsys.readouterr().err
     assert cli.main(["check", "dolly", "--tolerance-px", "0", "--no-progress"]) == 2
+
+
+OLD_CLUTTER_RAILS = {
+    "rail: [[-6.0, -7.5, 7.5], [0.0, -8.0, 7.5], [6.0, -7.5, 7.5]]":
+        "rail: [[-6.0, -7.5, 4.5], [0.0, -8.0, 4.5], [6.0, -7.5, 4.5]]",
+    "rail: [[-7.5, -6.0, 7.5], [-8.0, 0.0, 7.5], [-7.5, 6.0, 7.5]]":
+        "rail: [[-8.5, -6.0, 6.5], [-9.0, 0.0, 6.5], [-8.5, 6.0, 6.5]]",
+    "distance_m: 10.0": "distance_m: 6.0",
+}
+
+
+def test_a_distance_tolerance_flags_clear_poses_the_distance_term_forbids(
+    tmp_path: Path,
+) -> None:
+    """clutter's earlier design (west drone 2 m above the south one, 6 m asked of rails 7-13 m
+    from the walkers): clear only with the south drone metres along its rail from its walker,
+    so feasible by default and a conflict once drones stay within 0.5 m of their nearest
+    distance error."""
+    text = (LIBRARY_DIR / "clutter.yaml").read_text()
+    for new, old in OLD_CLUTTER_RAILS.items():
+        assert new in text
+        text = text.replace(new, old)
+    path = tmp_path / "clutter_stacked.yaml"
+    path.write_text(text)
+    scenario = load(path)
+    assert check_feasibility(scenario).feasible
+    held = check_feasibility(scenario, distance_tolerance_m=0.5)
+    assert not held.feasible
+    assert {(c.drone, c.blocker, c.kind) for c in held.conflicts} == {("west", "south", "in_image")}
+    assert check_feasibility(load("clutter"), distance_tolerance_m=0.5).feasible

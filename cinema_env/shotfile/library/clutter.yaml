@@ -1,19 +1,24 @@
 # Unpredictable subjects in clutter: two actors random-walk (seeded by the env's reset)
 # among eight 4 m pillars, which occlude the cameras' views; two drones on rails south and
 # west of the pillar field follow them (beta = 0), their rails >= 3 m from every pillar.
-# Both drones fly above the 4 m pillars and look down, a quarter turn apart and 2 m apart in
-# height (south 4.5 m, west 6.5 m), so neither is in the other's image wherever the actors
-# wander (with the west drone low, at 1.5 m, it saw the south drone in 5.5-8.5 % of frames
-# in two of three seeds).
+# Both drones fly at the same height, 6.5 m, a quarter turn apart, and look down at their
+# walkers (about 38 degrees at the requested 9 m): another drone at the camera's own height
+# lies above the top edge of its image (25 degrees above the optical axis) at the 28-70
+# degrees the walkers' area asks for. With the west drone 2 m above the south one (6.5 and 4.5 m) and 6 m asked
+# of both rails, the south drone stood just inside the top of the west drone's image whenever
+# it followed its walker east, and the west drone tilted 20-60 px off its walker to keep it
+# out (13.5 and 14.1 px median in two of three seeds); `cinema check` found clear poses only
+# with the south drone 6 m along its rail from its walker, which its distance term never
+# allowed (`cinema check clutter --distance-tolerance-m 0.5` on that design flags it).
 name: clutter
 description: >-
   Two random-walking actors in a 10 x 9 m area among eight pillars, filmed from above the
-  pillars by a drone south and a higher drone west of the pillar field; the constant-velocity
-  Kalman filter cannot predict them.
+  pillars by a drone south and a drone west of the pillar field at the same height; the
+  constant-velocity Kalman filter cannot predict them.
 duration_s: 25.0
 control_hz: 30.0
 physics_hz: 240.0
-flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 7.0]}
+flight_volume: {min_corner: [-10.0, -10.0, 0.0], max_corner: [10.0, 10.0, 8.0]}
 sensor_noise: {actor_position_std_m: 0.02}
 obstacles:
   - {type: cylinder, name: pillar_sw, base_center: [-3.0, -3.0, 0.0], radius_m: 0.3, height_m: 4.0}
@@ -45,15 +50,15 @@ drones:
     yaw_deg: 56.0
     gimbal_pitch_deg: 35.0
     shot:
-      rail: [[-6.0, -7.5, 4.5], [0.0, -8.0, 4.5], [6.0, -7.5, 4.5]]
+      rail: [[-6.0, -6.75, 6.5], [0.0, -7.25, 6.5], [6.0, -6.75, 6.5]]
       beta: 0.0
       framing:
-        - {subject: 0, pixel: [428.0, 240.0], distance_m: 6.0}
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 9.0}
   - name: west
     yaw_deg: 35.0
     gimbal_pitch_deg: 35.0
     shot:
-      rail: [[-8.5, -6.0, 6.5], [-9.0, 0.0, 6.5], [-8.5, 6.0, 6.5]]
+      rail: [[-6.75, -6.0, 6.5], [-7.25, 0.0, 6.5], [-6.75, 6.0, 6.5]]
       beta: 0.0
       framing:
-        - {subject: 1, pixel: [428.0, 240.0], distance_m: 6.0}
+        - {subject: 1, pixel: [428.0, 240.0], distance_m: 9.0}
