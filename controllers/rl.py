@@ -22,6 +22,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from cinema_env.observation import ObservationLayout
 from controllers.checkpoints import check_layout, checked_checkpoint
+from controllers.numpy_actor import NumpyActor
 
 Algorithm = Literal["ppo", "sac"]
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -55,6 +56,9 @@ class RLPolicy:
             self.normalizer: VecNormalize = pickle.load(f)
         self.normalizer.training = False
         self.deterministic = deterministic
+        self.numpy_actor = NumpyActor.of(self.model) if deterministic else None
+        """The deterministic action without torch (`controllers.numpy_actor`; None: SB3's
+        ``predict``)."""
 
     def reset(self, seed: int | None = None) -> None:
         """Stateless (an MLP); a seed fixes the sampling of a stochastic policy."""
@@ -64,8 +68,10 @@ class RLPolicy:
     def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         agents = list(observations)
         batch = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
-        actions, _ = self.model.predict(
-            self.normalizer.normalize_obs(batch), deterministic=self.deterministic
-        )
+        normalised = self.normalizer.normalize_obs(batch)
+        if self.numpy_actor is not None:
+            actions = self.numpy_actor(normalised)
+        else:
+            actions, _ = self.model.predict(normalised, deterministic=self.deterministic)
         actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
         return {agent: actions[i] for i, agent in enumerate(agents)}

@@ -12,6 +12,7 @@ import functools
 import json
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 import pytest
 from stable_baselines3.common.monitor import Monitor
@@ -295,3 +296,23 @@ def test_termination_penalty_shapes_only_crash_steps() -> None:
         np.testing.assert_allclose(shaped_reward, reward - (1000.0 if crashes else 0.0))
         plain.close()
         shaped.close()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_numpy_actor_gives_sb3s_deterministic_action(algo: str) -> None:
+    """`NumpyActor` of a fresh PPO and SAC model (random weights) against SB3's own
+    ``predict(deterministic=True)`` on random normalised observations, to float32 rounding."""
+    from controllers.numpy_actor import NumpyActor
+    from controllers.rl import ALGORITHMS
+    from controllers.rl_train import hyperparameters
+
+    env = gymnasium.make("cinema_env/SingleDrone-v0")
+    model = ALGORITHMS[algo]("MlpPolicy", env, seed=3, device="cpu",
+                             **hyperparameters(algo, 2000))  # type: ignore[arg-type]
+    actor = NumpyActor.of(model)
+    assert actor is not None
+    observations = np.random.default_rng(0).normal(0.0, 2.0, (5, env.observation_space.shape[0]))
+    expected, _ = model.predict(observations.astype(np.float32), deterministic=True)
+    np.testing.assert_allclose(np.clip(actor(observations), -1, 1), np.clip(expected, -1, 1),
+                               rtol=1e-5, atol=1e-5)
+    env.close()
