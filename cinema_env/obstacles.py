@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from cinema_env.scene import Box, Cylinder, Obstacle, primitive_obstacles
-from cinema_env.symbolic import array_buffer, dual
+from cinema_env.symbolic import array_buffer, dual, native
 
 OBSTACLE_SIZE = 9
 """Numbers per obstacle row: centre (3), half extents (3), cos yaw, sin yaw, rounding radius."""
@@ -99,11 +99,14 @@ def _outside_norm(a: ca.SX, b: ca.SX) -> ca.SX:
 
 
 class MappedEvaluator:
-    """A one-column CasADi Function mapped over `count` columns, evaluated through CasADi's
-    buffer API (`cinema_env.symbolic.array_buffer`: no per-call SWIG conversion)."""
+    """A one-column CasADi Function mapped over `count` columns, compiled
+    (`cinema_env.symbolic.native`, CasADi's virtual machine without a compiler) and evaluated
+    through CasADi's buffer API (`cinema_env.symbolic.array_buffer`: no per-call SWIG
+    conversion)."""
 
     def __init__(self, single: ca.Function, count: int) -> None:
-        self._inputs, self._outputs, self._buffer, self._run = array_buffer(single.map(count))
+        mapped = native(single.map(count))
+        self._inputs, self._outputs, self._buffer, self._run = array_buffer(mapped)
 
     def __call__(self, *columns: np.ndarray) -> np.ndarray:
         """The outputs (count,) for inputs given as (count, size) rows, one array per input."""
@@ -141,6 +144,7 @@ def nearest_slots(distances: np.ndarray, rows: np.ndarray, slots: int,
     if slots == 0 or rows.shape[0] == 0:
         return out
     closest = distances.min(axis=0)
-    order = [i for i in np.argsort(closest, kind="stable") if closest[i] <= reach_m][:slots]
+    order = np.argsort(closest, kind="stable")
+    order = order[closest[order] <= reach_m][:slots]
     out[: len(order)] = rows[order]
     return out

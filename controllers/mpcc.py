@@ -49,8 +49,6 @@ from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
 from cinema_env.model import (
     DEFAULT_PARAMS,
-    GIMBAL_PITCH,
-    GIMBAL_YAW,
     INPUT_DIM,
     PX,
     PZ,
@@ -72,8 +70,9 @@ from controllers.mpcc_obstacles import (
     DEFAULT_OCCLUDER_SLOTS,
     ObstacleSlots,
 )
-from controllers.mpcc_problem import ZOOM, MPCCProblem, ProblemConfig
+from controllers.mpcc_problem import MPCCProblem, ProblemConfig
 from controllers.mpcc_solvers import Solver, SolverName, build_solver, error_summary, gap_sign
+from controllers.mpcc_team import TeamPlans
 from controllers.mpcc_warm_start import (
     NLP_SLACK_FLOOR,
     DroneMemory,
@@ -178,6 +177,7 @@ class MPCCPolicy:
         self._cache = cache
         self._solvers = [cache.get(self._config(i), solver) for i in range(self.n_drones)]
         self._memory = [DroneMemory() for _ in range(self.n_drones)]
+        self._team = TeamPlans(self.n_drones, horizon, cooperation == "priority")
         self._monitors = [
             SlackMonitor(self.slack_rules, dt_s, control_period) for _ in range(self.n_drones)
         ]
@@ -234,6 +234,7 @@ class MPCCPolicy:
     def reset(self, seed: int | None = None) -> None:
         """Forget plans, theta and statistics (the built solvers stay)."""
         self._memory = [DroneMemory() for _ in range(self.n_drones)]
+        self._team.clear()
         for monitor in self._monitors:
             monitor.reset()
         self.last_stats = {}
@@ -244,11 +245,12 @@ class MPCCPolicy:
         deadline = time.perf_counter() + self.solve_budget_s
         for i, memory in enumerate(self._memory):
             if memory.plan is not None:
+                problem = self._solvers[i].problem
                 memory.plan = shifted_plan(
-                    self._solvers[i].problem, memory.plan, self.shift_fraction, self.dt_s,
-                    self.params,
+                    problem, memory.plan, self.shift_fraction, self.dt_s, self.params
                 )
                 memory.plan_age += 1
+                self._team.publish(i, memory.plan, problem)
         actions, stats = {}, {}
         for agent in sorted(observations, key=self._turn):
             i = agent_index(agent)
@@ -286,6 +288,7 @@ class MPCCPolicy:
         fallback: Fallback = "shifted" if action is not None else "hover"
         if action is None:
             memory.plan = None
+            self._team.publish(drone, None, problem)
             action = np.zeros(len(columns))
         memory.counts[fallback] += 1
         status = f"policy error {type(error).__name__}: {error_summary(error)}"
@@ -293,34 +296,6 @@ class MPCCPolicy:
         return np.clip(action, -1.0, 1.0), PolicyStats(
             0.0, status, float("nan"), fallback, 0, alarm, "policy_error"
         )
-
-    def _others(self, drone: int, fields: dict[str, np.ndarray]
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Every other drone per stage, in the observation's order: positions (N+1, J, 3)
-        and views (N+1, J, 4) = [camera yaw, camera pitch, cooperative factor, zoom factor].
-
-        From a drone's latest plan, else its observed position held constant (camera
-        unknown: factor 0, zoom 1). The factor is 1 towards every planned drone in sequential mode
-        and towards the higher-priority ones (lower index) in priority mode.
-        """
-        n, j_other = self.horizon, self.n_drones - 1
-        own = fields["position"]
-        positions = np.zeros((n + 1, j_other, 3))
-        views = np.zeros((n + 1, j_other, 4))
-        views[..., 3] = 1.0
-        for row, j in enumerate(k for k in range(self.n_drones) if k != drone):
-            memory = self._memory[j]
-            if memory.plan is None:
-                positions[:, row] = own + fields["others"][row]
-                continue
-            states = memory.plan[self._solvers[j].problem.state_index]
-            positions[:, row] = states[:, PX : PZ + 1]
-            views[:, row, 0] = states[:, YAW] + states[:, GIMBAL_YAW]
-            views[:, row, 1] = states[:, GIMBAL_PITCH]
-            views[:, row, 2] = float(self.cooperation == "sequential" or j < drone)
-            if self._zooms[j] is not None:
-                views[:, row, 3] = states[:, ZOOM]
-        return positions, views
 
     def _act_one(
         self, drone: int, fields: dict[str, np.ndarray], weights: np.ndarray, deadline_s: float
@@ -343,7 +318,8 @@ class MPCCPolicy:
         obstacles, occluders, sight = self._obstacle_rows(memory, problem, x0, subjects, fields)
         p = problem.layout.pack(
             x0, theta0, subjects, rail, fields["framing"], weights,
-            float(fields["beta"][0]), *self._others(drone, fields),
+            float(fields["beta"][0]),
+            *self._team.others(drone, fields["position"], fields["others"]),
             obstacles=obstacles, occluders=occluders, sight=sight, zoom0=zoom0,
         )
         if memory.fail_next > 0:
@@ -374,6 +350,7 @@ class MPCCPolicy:
         if fault is None:
             memory.plan, memory.lam_w, memory.lam_g = result.w, result.lam_w, result.lam_g
             memory.plan_age, memory.rail = 0, rail
+            self._team.publish(drone, memory.plan, problem)
             action = result.w[problem.input_index[0, columns]]
             fallback = "none"
         else:
@@ -383,6 +360,7 @@ class MPCCPolicy:
                 fallback = "shifted"
             else:
                 memory.plan = None
+                self._team.publish(drone, None, problem)
                 # (The level hover where a non-finite observation makes the brake non-finite.)
                 action, _ = finite_action(brake_action(x0[3:5], float(x0[YAW]), self.params))
                 action = np.append(action, np.zeros(len(columns) - INPUT_DIM))  # zoom held

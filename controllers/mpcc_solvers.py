@@ -4,7 +4,7 @@
   step (`MPCCPolicy(rti_steps=...)`, 1 by default). Compiled code
   evaluates, at the shifted guess, the exact cost gradient, the Gauss-Newton Hessian
   ``2 J_r^T J_r`` of the residual form (block diagonal per stage), the constraints and their
-  Jacobian; hpipm (Riccati-based interior point, ``mode: speed``) solves the structured QP in
+  Jacobian; hpipm (Riccati-based interior point, ``mode: speed_abs``) solves the structured QP in
   the step. The gradient comes from the costs module's objective, so a converged iterate is a
   KKT point of the same objective the env rewards; only the Hessian is approximated.
 * ``"fatrop"``: the full NLP with fatrop's structure detection (exact Hessian).
@@ -33,12 +33,12 @@ about 10 iterations, where CasADi's default 1e8 makes it run out of its iteratio
 
 
 HPIPM_OPTIONS: Mapping[str, str | int | float] = MappingProxyType({
-    "mode": "speed", "iter_max": 50, "mu0": 0.1, "res_g_max": 1e-4, "res_b_max": 1e-6,
-    "res_d_max": 1e-6, "res_m_max": 1e-5,
+    "mode": "speed_abs", "iter_max": 50, "mu0": 0.1, "res_m_max": 1e-4,
 })
-"""hpipm's interior point in the RTI: `speed` mode, and an initial barrier mu0 = 0.1 (speed
-mode's default is 10) for these warm-started QPs, whose step is small (docs/design/history.md
-gives the measurements behind both)."""
+"""hpipm's interior point in the RTI: `speed_abs` mode (the absolute formulation, stopping on
+the complementarity measure mu <= res_m_max = 1e-4 alone, without computing the other
+residuals), and an initial barrier mu0 = 0.1 (the mode's default is 10) for these
+warm-started QPs, whose step is small (docs/design/history.md gives the measurements)."""
 
 
 @dataclass

@@ -71,16 +71,21 @@ def resynced_theta(memory: DroneMemory, problem: MPCCProblem, rail: np.ndarray,
     theta = theta_star
     if memory.plan is not None and memory.rail is not None:
         planned = float(memory.plan[problem.state_index[0, THETA]])
-        old_point, _ = local_rail(memory.rail, planned)
-        new_point, _ = local_rail(rail, planned)
-        same_rail = (
-            abs(rail[2] - memory.rail[2]) < 1e-6
-            and np.linalg.norm(old_point - new_point) < RAIL_CHANGE_M
-        )
+        same_rail = np.array_equal(rail, memory.rail) or _same_curve(memory.rail, rail, planned)
         if same_rail and abs(planned - theta_star) <= resync_distance_m:
             theta = planned
     lo, hi = max(0.0, rail[0] - rail[1]), min(rail[2], rail[0] + rail[1])
-    return float(np.clip(theta, lo, hi))
+    return float(min(max(theta, lo), hi))
+
+
+def _same_curve(old: np.ndarray, new: np.ndarray, theta: float) -> bool:
+    """Whether two rail vectors describe the same rail at `theta` (m): the same length and
+    points within RAIL_CHANGE_M of each other there (a re-fit in a moved window)."""
+    if abs(new[2] - old[2]) >= 1e-6:
+        return False
+    old_point, _ = local_rail(old, theta)
+    new_point, _ = local_rail(new, theta)
+    return bool(np.linalg.norm(old_point - new_point) < RAIL_CHANGE_M)
 
 
 def warm_start_guess(memory: DroneMemory, problem: MPCCProblem, x0: np.ndarray, theta0: float,
