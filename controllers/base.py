@@ -71,6 +71,9 @@ class PolicyStats:
     """Persistent trouble (several fallbacks in a row or a large slack): a runner may land."""
     fallback_reason: FaultReason | Literal[""] = ""
     """Why a fallback was taken; "" without one."""
+    solve_cpu_s: float = 0.0
+    """CPU time of the calling thread in this agent's solver call(s) in this step (s): on a
+    loaded machine it grows far less than the wall time."""
 
 
 def velocity_tracking_action(

@@ -335,7 +335,7 @@ class MPCCPolicy:
         # The budget only ever trades a late plan for the shifted one: a drone without one
         # to fall back to keeps its (late) answer, or it might never get a plan under load.
         shifted_usable = memory.plan is not None and memory.plan_age <= self.max_shifted_steps
-        result, solve_time, fault = guarded_solve(
+        result, spent, fault = guarded_solve(
             solver, guess, lam_w, lam_g, p, lbw, ubw,
             self.rti_cold_steps if cold else self.rti_steps,
             deadline_s if shifted_usable else float("inf"),
@@ -368,8 +368,8 @@ class MPCCPolicy:
         memory.counts[fallback] += 1
         alarm = monitor.update(accepted, slacks)
         stats = PolicyStats(
-            solve_time, result.status, max_slack, fallback, result.iterations, bool(alarm),
-            fault or "",
+            spent.wall_s, result.status, max_slack, fallback, result.iterations, bool(alarm),
+            fault or "", spent.cpu_s,
         )
         return np.clip(action, -1.0, 1.0), stats
 

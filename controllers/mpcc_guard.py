@@ -14,6 +14,7 @@ solve (the policy gives an infinite deadline to a drone with no shifted plan to 
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,25 +32,35 @@ def default_solve_budget_s(control_period_s: float) -> float:
     return (1.0 - DEFAULT_SOLVE_MARGIN) * control_period_s
 
 
+class SolveTime(NamedTuple):
+    """How long a solver call took: wall time and the calling thread's CPU time (s)."""
+
+    wall_s: float
+    cpu_s: float
+
+
 def guarded_solve(
     solver: Solver, guess: np.ndarray, lam_w: np.ndarray, lam_g: np.ndarray, p: np.ndarray,
     lbw: np.ndarray, ubw: np.ndarray, sqp_steps: int, deadline_s: float,
-) -> tuple[SolveResult, float, FaultReason | None]:
-    """`solver.solve(...)`, its wall time (s) and why its answer must not be applied (None:
-    it may, subject to the policy's slack check). `deadline_s` is a `time.perf_counter()`
-    instant (inf: no budget); past it the solver is not called. A faulty result carries the
-    guess and the given multipliers."""
+) -> tuple[SolveResult, SolveTime, FaultReason | None]:
+    """`solver.solve(...)`, its wall and thread CPU time and why its answer must not be
+    applied (None: it may, subject to the policy's slack check). `deadline_s` is a
+    `time.perf_counter()` instant (inf: no budget); past it the solver is not called. A
+    faulty result carries the guess and the given multipliers."""
     unused = SolveResult(guess, lam_w, lam_g, False, "", 0)
     start = time.perf_counter()
     if start >= deadline_s:
         unused.status = "skipped: the step's solve-time budget was spent"
-        return unused, 0.0, "deadline"
+        return unused, SolveTime(0.0, 0.0), "deadline"
+    cpu_start = time.thread_time()
     try:
         result = solver.solve(guess, lam_w, lam_g, p, lbw, ubw, sqp_steps)
     except Exception as error:  # any solver fault falls back; the loop carries on
         unused.status = f"raised {type(error).__name__}: {error_summary(error)}"
-        return unused, time.perf_counter() - start, "solver_error"
-    elapsed = time.perf_counter() - start
+        spent = SolveTime(time.perf_counter() - start, time.thread_time() - cpu_start)
+        return unused, spent, "solver_error"
+    spent = SolveTime(time.perf_counter() - start, time.thread_time() - cpu_start)
+    elapsed = spent.wall_s
     try:
         w, lam_x, lam_a = (np.asarray(v, dtype=float).reshape(-1)
                            for v in (result.w, result.lam_w, result.lam_g))
@@ -58,21 +69,21 @@ def guarded_solve(
         success, status = bool(result.success), str(result.status)[:200]
     except (TypeError, ValueError, AttributeError) as error:
         unused.status = f"unreadable result: {error_summary(error)}"
-        return unused, elapsed, "solver_error"
+        return unused, spent, "solver_error"
     if not shapes_ok:
         unused.status = "result of the wrong size"
-        return unused, elapsed, "solver_error"
+        return unused, spent, "solver_error"
     checked = SolveResult(w, lam_x, lam_a, success, status, int(result.iterations))
     if not success:
-        return checked, elapsed, "solver_failed"
+        return checked, spent, "solver_failed"
     if not (np.isfinite(w).all() and np.isfinite(lam_x).all() and np.isfinite(lam_a).all()):
         checked.success, checked.status = False, f"{status}; non-finite result"
-        return checked, elapsed, "non_finite"
+        return checked, spent, "non_finite"
     if start + elapsed > deadline_s:
         checked.success = False
         checked.status = f"{status}; late by {1e3 * (start + elapsed - deadline_s):.1f} ms"
-        return checked, elapsed, "deadline"
-    return checked, elapsed, None
+        return checked, spent, "deadline"
+    return checked, spent, None
 
 
 def finite_action(action: np.ndarray) -> tuple[np.ndarray, bool]:

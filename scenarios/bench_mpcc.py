@@ -25,8 +25,9 @@ from scenarios.cli_options import (
 )
 
 COLUMNS = ("drones", "solver", "solve_ms_median", "solve_ms_p95", "solve_ms_max",
-           "step_ms_median", "collisions", "min_separation_m", "framing_error_px_median",
-           "contour_error_m_rms", "closed_loop_cost", "fallbacks")
+           "solve_cpu_ms_median", "step_ms_median", "step_cpu_ms_median", "collisions",
+           "min_separation_m", "framing_error_px_median", "contour_error_m_rms",
+           "closed_loop_cost", "fallbacks")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

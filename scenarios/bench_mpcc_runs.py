@@ -6,10 +6,13 @@ pairs of rails that cross and force avoidance, cranes above; N = 20) and each so
 the env runs `steps` control steps under `MPCCPolicy`. Reported per run:
 solve_ms_* over every drone solve that ran (median, p95, max; a turn the solve-time budget
 skipped is none), step_ms_median for one whole control
-step of Algorithm 2 (all drones planning in sequence), collisions (steps with a physical
+step of Algorithm 2 (all drones planning in sequence), solve_cpu_ms_median and
+step_cpu_ms_median the same in the calling thread's CPU time (on a shared machine the load
+inflates wall time far more than CPU time), collisions (steps with a physical
 contact), min_separation_m between drone centres, framing_error_px_median over framed
 subjects, contour_error_m_rms, closed_loop_cost (sum over steps and drones of the env's cost
-total) and fallbacks (drone steps that did not apply a fresh plan).
+total), fallbacks (drone steps that did not apply a fresh plan) and fallback_reasons (their
+count per `controllers.base.FaultReason`).
 
 ``--scenario NAME`` benchmarks another library shot (or YAML path) instead, for instance
 ``house`` or ``clutter`` with their static obstacles and occlusion terms;
@@ -66,19 +69,26 @@ def run_one(
     env = CinemaParallelEnv(scenario)
     observations, _ = env.reset(seed=seed)
     policy.reset(seed)
-    solve_ms, step_ms, framing, contour = [], [], [], []
+    solve_ms, solve_cpu_ms, step_ms, step_cpu_ms, framing, contour = [], [], [], [], [], []
     per_drone: dict[str, list[float]] = {a: [] for a in env.possible_agents}
+    per_drone_cpu: dict[str, list[float]] = {a: [] for a in env.possible_agents}
     collisions, fallbacks, cost = 0, 0, 0.0
+    reasons: dict[str, int] = {}
     min_separation = np.inf
     for _ in range(steps):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.thread_time()
         actions = policy.act(observations)
         step_ms.append(1e3 * (time.perf_counter() - start))
+        step_cpu_ms.append(1e3 * (time.thread_time() - cpu_start))
         for agent, stats in policy.last_stats.items():
             if stats.solve_time_s > 0:  # (a turn the solve-time budget skipped solved nothing)
                 solve_ms.append(1e3 * stats.solve_time_s)
+                solve_cpu_ms.append(1e3 * stats.solve_cpu_s)
                 per_drone[agent].append(1e3 * stats.solve_time_s)
+                per_drone_cpu[agent].append(1e3 * stats.solve_cpu_s)
             fallbacks += stats.fallback != "none"
+            if stats.fallback_reason:
+                reasons[stats.fallback_reason] = reasons.get(stats.fallback_reason, 0) + 1
         observations, _, terminations, truncations, infos = env.step(actions)
         positions = np.array([info["true_state"][:3] for info in infos.values()])
         for i in range(len(positions)):
@@ -105,17 +115,24 @@ def run_one(
         "solve_ms_median": float(np.median(solve_ms)),
         "solve_ms_p95": float(np.percentile(solve_ms, 95)),
         "solve_ms_max": float(np.max(solve_ms)),
-        "solve_ms_median_per_drone": {
-            a: float(np.median(t)) if t else float("nan") for a, t in per_drone.items()
-        },
+        "solve_ms_median_per_drone": _medians(per_drone),
+        "solve_cpu_ms_median": float(np.median(solve_cpu_ms)),
+        "solve_cpu_ms_median_per_drone": _medians(per_drone_cpu),
         "step_ms_median": float(np.median(step_ms)),
+        "step_cpu_ms_median": float(np.median(step_cpu_ms)),
         "collisions": int(collisions),
         "min_separation_m": float(min_separation) if n_drones > 1 else None,
         "framing_error_px_median": float(np.median(framing)) if framing else None,
         "contour_error_m_rms": float(np.sqrt(np.mean(np.square(contour)))),
         "closed_loop_cost": float(cost),
         "fallbacks": int(fallbacks),
+        "fallback_reasons": reasons,
     }
+
+
+def _medians(times: dict[str, list[float]]) -> dict[str, float]:
+    """Each agent's median (nan where it has none)."""
+    return {a: float(np.median(t)) if t else float("nan") for a, t in times.items()}
 
 
 def benchmark_runs(drones: Sequence[int], solvers: Sequence[SolverName], nlp_max_drones: int

@@ -414,6 +414,8 @@ def test_bench_mpcc_prints_only_json_on_stdout_and_writes_its_plot(
     assert runs == [(1, "rti", 10), (2, "rti", 10)]
     for row in rows:
         assert 0 < row["solve_ms_median"] <= row["solve_ms_p95"] <= row["solve_ms_max"]
+        assert row["solve_cpu_ms_median"] > 0 and row["step_cpu_ms_median"] > 0
+        assert sum(row["fallback_reasons"].values()) == row["fallbacks"]
         assert row["collisions"] == 0 and row["cooperation"] == "sequential"
     assert plot.stat().st_size > 10_000
 
