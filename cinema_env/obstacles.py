@@ -99,14 +99,13 @@ def _outside_norm(a: ca.SX, b: ca.SX) -> ca.SX:
 
 
 class MappedEvaluator:
-    """A one-column CasADi Function mapped over `count` columns, compiled
+    """A CasADi Function mapped over columns (`casadi.Function.map`), compiled
     (`cinema_env.symbolic.native`, CasADi's virtual machine without a compiler) and evaluated
     through CasADi's buffer API (`cinema_env.symbolic.array_buffer`: no per-call SWIG
     conversion)."""
 
-    def __init__(self, single: ca.Function, count: int) -> None:
-        mapped = native(single.map(count))
-        self._inputs, self._outputs, self._buffer, self._run = array_buffer(mapped)
+    def __init__(self, mapped: ca.Function) -> None:
+        self._inputs, self._outputs, self._buffer, self._run = array_buffer(native(mapped))
 
     def __call__(self, *columns: np.ndarray) -> np.ndarray:
         """The outputs (count,) for inputs given as (count, size) rows, one array per input."""
@@ -117,11 +116,13 @@ class MappedEvaluator:
 
 
 @functools.cache
-def _distance_map(pairs: int) -> MappedEvaluator:
-    """`signed_distance` over `pairs` (point, row) columns, built once per count."""
+def _distance_map(points: int, count: int) -> MappedEvaluator:
+    """`signed_distance` of `points` point columns to each of `count` row columns (point i,
+    row j at output i count + j), built once per size."""
     point, row = ca.SX.sym("point", 3), ca.SX.sym("row", OBSTACLE_SIZE)
     single = ca.Function("obstacle_signed_distance", [point, row], [signed_distance(point, row)])
-    return MappedEvaluator(single, pairs)
+    to_rows = single.map(count, [True, False], [False])
+    return MappedEvaluator(to_rows.map(points, [False, True], [False]))
 
 
 def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -132,8 +133,7 @@ def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
     n, p = len(points), len(rows)
     if n == 0 or p == 0:
         return np.zeros((n, p))
-    values = _distance_map(n * p)(np.repeat(points, p, axis=0), np.tile(rows, (n, 1)))
-    return np.asarray(values).reshape(n, p)
+    return _distance_map(n, p)(points, rows).reshape(n, p)
 
 
 def nearest_slots(distances: np.ndarray, rows: np.ndarray, slots: int,

@@ -105,14 +105,18 @@ def occlusion_cost(camera: ca.SX, subjects: ca.SX, image_weights: ca.SX, rows: c
 
 
 @functools.cache
-def _fraction_map(count: int) -> MappedEvaluator:
-    """`sight_fraction` over `count` (camera, subject, row) columns, built once per count."""
+def _fraction_map(cameras: int, subjects: int, count: int) -> MappedEvaluator:
+    """`sight_fraction` for `cameras` camera columns, each with its own `subjects` subject
+    columns, to each of `count` row columns (camera i, subject k, row s at output
+    (i subjects + k) count + s), built once per size."""
     camera, subject = ca.SX.sym("camera", 3), ca.SX.sym("subject", 3)
     row = ca.SX.sym("row", OBSTACLE_SIZE)
     single = ca.Function(
         "sight_fraction", [camera, subject, row], [sight_fraction(camera, subject, row)]
     )
-    return MappedEvaluator(single, count)
+    to_rows = single.map(count, [True, True, False], [False])
+    to_subjects = to_rows.map(subjects, [True, False, True], [False])
+    return MappedEvaluator(to_subjects.map(cameras, [False, False, True], [False]))
 
 
 def sight_fraction_values(cameras: np.ndarray, subjects: np.ndarray, rows: np.ndarray
@@ -124,12 +128,8 @@ def sight_fraction_values(cameras: np.ndarray, subjects: np.ndarray, rows: np.nd
     n, k, s = len(cameras), subjects.shape[1], len(rows)
     if n * k * s == 0:
         return np.zeros((n, s, k))
-    shape = (n, s, k)
-    camera_args = np.broadcast_to(cameras[:, None, None, :], (*shape, 3)).reshape(-1, 3)
-    subject_args = np.broadcast_to(subjects[:, None, :, :], (*shape, 3)).reshape(-1, 3)
-    row_args = np.broadcast_to(rows[None, :, None, :], (*shape, OBSTACLE_SIZE))
-    values = _fraction_map(n * s * k)(camera_args, subject_args, row_args)
-    return np.asarray(values).reshape(shape)
+    values = _fraction_map(n, k, s)(cameras, subjects, rows)
+    return values.reshape(n, k, s).transpose(0, 2, 1)
 
 
 def sight_blocked(camera: np.ndarray, subject: np.ndarray, rows: np.ndarray) -> bool:
