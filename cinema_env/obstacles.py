@@ -140,11 +140,12 @@ def nearest_slots(distances: np.ndarray, rows: np.ndarray, slots: int,
                   reach_m: float) -> np.ndarray:
     """(slots, OBSTACLE_SIZE): the rows whose smallest distance (over the n points of
     `distances` (n, P)) is within `reach_m`, nearest first, padded with FAR_OBSTACLE."""
-    out = np.tile(FAR_OBSTACLE, (slots, 1))
+    out = np.empty((slots, OBSTACLE_SIZE))
+    out[:] = FAR_OBSTACLE
     if slots == 0 or rows.shape[0] == 0:
         return out
     closest = distances.min(axis=0)
-    order = np.argsort(closest, kind="stable")
-    order = order[closest[order] <= reach_m][:slots]
+    order = np.argsort(closest, kind="stable")[:slots]  # (those within reach come first)
+    order = order[closest[order] <= reach_m]
     out[: len(order)] = rows[order]
     return out

@@ -38,8 +38,8 @@ OBSTACLE_SLACK_SCALE_M = 0.5
 about what it means inside a drone-drone ellipsoid."""
 DEFAULT_OBSTACLE_SLOTS = 4
 DEFAULT_OCCLUDER_SLOTS = 3
-_SIGHT_SAMPLES = 8
-"""Points per sight segment used to rank occluders."""
+_SIGHT_FRACTIONS = np.linspace(0.05, 0.9, 8)[None, None, :, None]
+"""Where on each sight segment (fractions of camera to subject) occluders are ranked."""
 
 
 def clearance_m(params: QuadrotorParams) -> float:
@@ -94,9 +94,8 @@ class ObstacleSlots:
         framed = np.flatnonzero(np.asarray(image_weights) > 0)
         if framed.size == 0:
             return np.tile(FAR_OBSTACLE, (self.n_occluders, 1))
-        fractions = np.linspace(0.05, 0.9, _SIGHT_SAMPLES)[None, None, :, None]
         start = np.asarray(cameras, float)[:, None, None, :]
         end = np.asarray(subjects, float)[:, framed, None, :]
-        points = start + fractions * (end - start)
+        points = start + _SIGHT_FRACTIONS * (end - start)
         distances = signed_distances(points.reshape(-1, 3), self.rows)
         return nearest_slots(distances, self.rows, self.n_occluders, np.inf)
