@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,6 +116,35 @@ def expand_names(names: str) -> tuple[str, ...]:
         suffix = f":{drones}" if drones else ""
         result += [f"{GENERATED_PREFIX}{seed}{suffix}" for seed in range(int(first), int(last) + 1)]
     return tuple(result)
+
+
+def compact_names(names: Sequence[str]) -> str:
+    """The inverse of `expand_names`: shot names, comma-separated, with each run of
+    consecutive ``generated:SEED[:DRONES]`` seeds (same DRONES) written as a range."""
+    parts: list[str] = []
+    run: list[int] = []
+    suffix = ""
+
+    def close() -> None:
+        if run:
+            parts.append(f"{GENERATED_PREFIX}{run[0]}{suffix}" if len(run) == 1
+                         else f"{GENERATED_PREFIX}{run[0]}-{run[-1]}{suffix}")
+            run.clear()
+
+    for name in names:
+        head, _, rest = name.partition(GENERATED_PREFIX)
+        seed, _, drones = rest.partition(":")
+        if head or not seed.isdigit():
+            close()
+            parts.append(name)
+            continue
+        tail = f":{drones}" if drones else ""
+        if run and (tail != suffix or int(seed) != run[-1] + 1):
+            close()
+        suffix = tail
+        run.append(int(seed))
+    close()
+    return ",".join(parts)
 
 
 def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:

@@ -37,6 +37,7 @@ from tqdm import tqdm
 
 from cinema_env.env import CinemaParallelEnv, resolve_scenario
 from cinema_env.observation import ObservationLayout
+from cinema_env.procedural import compact_names
 from controllers.checkpoints import MODEL_FILE, NORMALIZE_FILE, RUN_FILE
 from controllers.mpcc import MPCCPolicy
 from controllers.vec_adapter import SeedStream, held_out_seeds
@@ -90,12 +91,13 @@ class ImitationConfig:
 
     def command(self) -> str:
         """The ``cinema imitate`` command line that reproduces this run."""
-        parts = ["cinema", "imitate", "--scenarios", ",".join(self.scenarios),
+        parts = ["cinema", "imitate", "--scenarios", compact_names(self.scenarios),
                  "--learner", self.learner, "--rounds", str(self.rounds),
                  "--episodes-per-round", str(self.episodes_per_round), "--epochs",
                  str(self.epochs), "--seed", str(self.seed), "--out", str(self.out)]
         if self.eval_scenario:
             parts += ["--eval-scenario", self.eval_scenario]
+        parts += ["--eval-episodes", str(self.eval_episodes)]
         return " ".join(parts)
 
 
@@ -243,6 +245,7 @@ def imitate(config: ImitationConfig) -> dict[str, Any]:
     from controllers.rl_train import code_version
 
     torch.set_num_threads(config.torch_threads)
+    code = code_version()  # the code this run starts on (the tree may change while it runs)
     common_layout(config.scenarios)
     out = config.out
     out.mkdir(parents=True, exist_ok=True)
@@ -291,7 +294,7 @@ def imitate(config: ImitationConfig) -> dict[str, Any]:
     record = {
         "algo": config.learner, "method": "imitation (behaviour cloning + DAgger, MPCC expert)",
         "scenario": config.scenarios[0], "scenarios": list(config.scenarios),
-        "seed": config.seed, "command": config.command(), "code": code_version(),
+        "seed": config.seed, "command": config.command(), "code": code,
         "observation_layout": [[name, list(shape)] for name, shape in layout.fields],
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(config).items()},
         "rounds": [asdict(r) for r in rounds], "samples": len(data),

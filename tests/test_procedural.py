@@ -107,3 +107,12 @@ def test_a_generated_shot_runs_in_the_env_by_name() -> None:
         assert not any(terminations.values())
     finally:
         env.close()
+
+
+def test_compact_names_inverts_expand_names() -> None:
+    """Runs of consecutive seeds with the same drone count become ranges; other names stay."""
+    from cinema_env.procedural import compact_names, expand_names
+
+    spec = "dolly,generated:0-127:1,generated:200:1,generated:3-4:2,generated:5:1,house"
+    assert compact_names(expand_names(spec)) == spec
+    assert expand_names(compact_names(expand_names(spec))) == expand_names(spec)
