@@ -66,11 +66,6 @@ class CostWeights:
     image_y: float = 100.0
     image_z: float = 100.0
     distance_per_m2: float = 2.0
-    distance_scale_m: float = 1.0
-    """delta of the distance term's robust residual (`distance_residual`, m): quadratic in the
-    distance error e within about delta of the requested distance, growing like delta |e|
-    beyond, so that a distance the rail cannot reach does not outweigh framing, visibility and
-    occlusion (inf: the paper's quadratic eq. 2)."""
     lag_per_m2: float = 2.0
     contour_per_m2: float = 10.0
     visibility_per_m2: float = 2.0
@@ -208,26 +203,16 @@ def image_position_cost(
 
 
 def distance_error(camera_position: ca.SX, subject: ca.SX, distance_m: ca.SX) -> ca.SX:
-    """||p_s - p_c|| - sigma_d (m), the error of eq. 2."""
+    """||p_s - p_c|| - sigma_d (m), the residual of eq. 2."""
     return ca.norm_2(subject - camera_position) - distance_m
-
-
-def distance_residual(camera_position: ca.SX, subject: ca.SX, distance_m: ca.SX,
-                      scale_m: ca.SX) -> ca.SX:
-    """r_d = e / (1 + (e / delta)^2)^(1/4) (m), e the `distance_error` and delta `scale_m`:
-    r_d^2 = e^2 / sqrt(1 + (e / delta)^2) is e^2 for |e| << delta and about delta |e| for
-    |e| >> delta; r_d is smooth and increasing in e, and equals e for delta = inf."""
-    error = distance_error(camera_position, subject, distance_m)
-    return error / (1 + (error / scale_m) ** 2) ** 0.25
 
 
 @dual
 def distance_cost(
-    camera_position: ca.SX, subject: ca.SX, distance_m: ca.SX, q_sigma: ca.SX,
-    scale_m: ca.SX,
+    camera_position: ca.SX, subject: ca.SX, distance_m: ca.SX, q_sigma: ca.SX
 ) -> ca.SX:
-    """c_d of eq. 2 with the robust residual: Q_sigma r_d^2 (`distance_residual`)."""
-    return q_sigma * distance_residual(camera_position, subject, distance_m, scale_m) ** 2
+    """c_d of eq. 2: Q_sigma (||p_s - p_c|| - sigma_d)^2."""
+    return q_sigma * distance_error(camera_position, subject, distance_m) ** 2
 
 
 @dual
@@ -339,8 +324,7 @@ def stage_cost_terms(
             rotation, position, subject, targets[0:2, k], q_m, intrinsics
         )
         distance += targets[4, k] * distance_cost(
-            position, subject, targets[2, k], _w(weights, "distance_per_m2"),
-            _w(weights, "distance_scale_m"),
+            position, subject, targets[2, k], _w(weights, "distance_per_m2")
         )
     image = _w(weights, "a_image") * image
     distance = _w(weights, "a_distance") * distance
@@ -402,7 +386,7 @@ def stage_residuals(
         residuals.append(ca.sqrt(a_image * targets[3, k] * q_m) * eps)
         residuals.append(
             ca.sqrt(a_distance * targets[4, k] * _w(weights, "distance_per_m2"))
-            * distance_residual(position, subject, targets[2, k], _w(weights, "distance_scale_m"))
+            * distance_error(position, subject, targets[2, k])
         )
     lag, contour_vector = lag_contour_vector(rail_point, rail_tangent, position)
     residuals.append(ca.sqrt(a_rail * _w(weights, "lag_per_m2")) * lag)

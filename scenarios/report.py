@@ -166,6 +166,41 @@ def worst_drone_table(records: list[dict[str, Any]]) -> str:
     return "\n".join(rows) + "\n"
 
 
+PER_SEED_METRICS = (
+    ("framing_error_px_median", "framing px (median)", 1.0, 1),
+    ("in_frame_fraction", "in frame %", 100.0, 0),
+    ("other_drone_in_image_fraction", "other drone in image %", 100.0, 1),
+    ("subject_unoccluded_fraction", "unoccluded", 1.0, 2),
+    ("collisions", "collisions", 1.0, 0),
+    ("fallbacks", "fallbacks", 1.0, 0),
+    ("alarms", "alarms", 1.0, 0),
+)
+"""Per-drone metrics that `per_seed_table` lists seed by seed (name, title, scale, digits)."""
+
+
+def per_seed_table(records: list[dict[str, Any]]) -> str:
+    """One row per scenario, policy and drone: each of `PER_SEED_METRICS` for every seed in
+    seed order (comma-separated), and the seeds whose episode ended early."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for record in records:
+        groups[(record["scenario"], record["policy"])].append(record)
+    header = ("| scenario | policy | drone | " + " | ".join(t for _, t, _, _ in PER_SEED_METRICS)
+              + " | early ends |")
+    rows = [header, "|" + "---|" * (4 + len(PER_SEED_METRICS))]
+    for key in sorted(groups):
+        group = sorted(groups[key], key=lambda r: r["seed"])
+        early = [str(r["seed"]) for r in group if r["team"].get("terminated", 0.0)]
+        for drone in sorted(group[0]["drones"]):
+            cells = []
+            for name, _, scale, digits in PER_SEED_METRICS:
+                values = [r["drones"].get(drone, {}).get(name, float("nan")) for r in group]
+                cells.append(", ".join("–" if not np.isfinite(v) else f"{v * scale:.{digits}f}"
+                                       for v in values))
+            rows.append(f"| {key[0]} | {key[1]} | {drone} | " + " | ".join(cells)
+                        + f" | {', '.join(early) or 'none'} |")
+    return "\n".join(rows) + "\n"
+
+
 def _format(mean: float, half: float) -> str:
     digits = 0 if abs(mean) >= 100 else 1 if abs(mean) >= 10 else 2
     return f"{mean:.{digits}f} ± {half:.{digits}f}"
@@ -179,7 +214,9 @@ def write_markdown(records: list[dict[str, Any]], path: Path, plots: list[str]) 
              markdown_table(records), "",
              "Worst drone per scenario and policy (per-drone means over seeds), steps flown "
              "and episodes that ended early (a collision or leaving the flight volume):", "",
-             worst_drone_table(records), ""]
+             worst_drone_table(records), "",
+             "Every drone, seed by seed (seeds in order):", "",
+             per_seed_table(records), ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})" for p in plots]
     path.write_text("\n".join(lines) + "\n")
 

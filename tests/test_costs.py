@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -73,23 +71,10 @@ def test_image_cost_matches_math_and_symbols(rng: np.random.Generator) -> None:
 def test_distance_cost_is_exact(rng: np.random.Generator) -> None:
     pc = np.array([1.0, 2.0, 3.0])
     ps = pc + np.array([3.0, 4.0, 0.0])
-    # delta = inf: the paper's quadratic eq. 2
-    assert costs.distance_cost(pc, ps, 4.0, 2.0, math.inf) == pytest.approx(2.0 * 1.0**2)
-    assert costs.distance_cost(pc, ps, 5.0, 2.0, 1.0) == 0.0
-    (sym,) = symbolic_value(costs.distance_cost, pc, ps, 3.2, 1.5, math.inf)
+    assert costs.distance_cost(pc, ps, 4.0, 2.0) == pytest.approx(2.0 * 1.0**2)
+    assert costs.distance_cost(pc, ps, 5.0, 2.0) == 0.0
+    (sym,) = symbolic_value(costs.distance_cost, pc, ps, 3.2, 1.5)
     assert float(sym) == pytest.approx(1.5 * 1.8**2, abs=1e-9)
-    # robust: e = 1.8 m, delta = 0.6 m: e^2 / sqrt(1 + 3^2)
-    assert costs.distance_cost(pc, ps, 3.2, 1.5, 0.6) == pytest.approx(
-        1.5 * 1.8**2 / math.sqrt(10.0))
-
-
-def test_robust_distance_is_quadratic_near_and_linear_far() -> None:
-    pc = np.zeros(3)
-    cost = [costs.distance_cost(pc, np.array([d, 0.0, 0.0]), 5.0, 1.0, 1.0)
-            for d in (5.01, 5.02, 25.0, 45.0)]
-    assert cost[1] / cost[0] == pytest.approx(4.0, rel=1e-3)  # e^2 within delta
-    assert cost[3] / cost[2] == pytest.approx(2.0, rel=1e-3)  # about delta |e| far away
-    assert cost[3] - cost[2] == pytest.approx(20.0, rel=2e-3)  # slope delta Q per metre
 
 
 def test_ellipsoid_value_is_one_on_the_surface() -> None:
@@ -168,10 +153,8 @@ def test_stage_cost_is_the_weighted_sum(rng: np.random.Generator) -> None:
     q_m = np.array([weights.image_x, weights.image_y, weights.image_z])
     image = 2.0 * sum(t.image_weight * reference.image_cost(
         rc, x[:3], subjects[:, t.subject], t.pixel, q_m, K.fx, K.fy, K.cx, K.cy) for t in framing)
-    errors = [np.linalg.norm(subjects[:, t.subject] - x[:3]) - t.distance_m for t in framing]
-    distance = sum(t.distance_weight * weights.distance_per_m2 * e**2
-                   / math.sqrt(1 + (e / weights.distance_scale_m) ** 2)
-                   for t, e in zip(framing, errors, strict=True))
+    distance = sum(t.distance_weight * weights.distance_per_m2 * (
+        np.linalg.norm(subjects[:, t.subject] - x[:3]) - t.distance_m) ** 2 for t in framing)
     rail = costs.rail_cost(s, ds, x[:3], 0.7, weights.lag_per_m2, weights.contour_per_m2, 0.4)
     visibility = reference.visibility_cost(rc, x[:3], other, 7.0, cone_slope(K),
                                            DEFAULT_PARAMS.bounding_radius_m)

@@ -22,7 +22,13 @@ from cinema_env.scene import (
 from cinema_env.shotfile import names
 from scenarios.metrics import TIMING_METRICS, EpisodeRecorder
 from scenarios.policies import make_policy
-from scenarios.report import markdown_table, mean_interval, worst_drone_table, write_report
+from scenarios.report import (
+    markdown_table,
+    mean_interval,
+    per_seed_table,
+    worst_drone_table,
+    write_report,
+)
 from scenarios.suite import EpisodeSpec, episode_specs, run_episode, run_suite
 
 CONE_STUDY = str(
@@ -249,3 +255,8 @@ def test_worst_drone_table_names_the_worst_drone_and_early_ends() -> None:
     table = worst_drone_table([record(0, 4.0, 2.0, 0.0), record(1, 6.0, 2.0, 1.0)])
     row = table.strip().splitlines()[-1]
     assert row == ("| s | p | 5.0 (drone_0) | 50.0 (drone_1) | 25.0 (drone_1) | 75 | 1 of 2 |")
+    # every drone seed by seed, in seed order whatever the records' order; missing: a dash
+    rows = per_seed_table([record(1, 6.0, 2.0, 1.0), record(0, 4.0, 2.0, 0.0)]).splitlines()
+    assert rows[2] == ("| s | p | drone_0 | 4.0, 6.0 | 100, 100 | 0.0, 0.0 | –, – | –, – | –, – "
+                       "| –, – | 1 |")
+    assert rows[3].startswith("| s | p | drone_1 | 2.0, 2.0 | 50, 50 | 25.0, 25.0 |")
