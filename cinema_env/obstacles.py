@@ -67,15 +67,11 @@ def obstacle_rows(obstacles: tuple[Obstacle, ...]) -> np.ndarray:
     return np.array(rows).reshape(len(rows), OBSTACLE_SIZE)
 
 
-def _rotate_in(vector: ca.SX, row: ca.SX) -> ca.SX:
-    """A world vector (3,) in the primitive's axes (rotated by -yaw)."""
-    c, s = row[6], row[7]
-    return ca.vertcat(c * vector[0] + s * vector[1], -s * vector[0] + c * vector[1], vector[2])
-
-
 def _local(point: ca.SX, row: ca.SX) -> ca.SX:
     """A world point (3,) in the primitive's frame (centred, rotated by -yaw)."""
-    return _rotate_in(point - row[0:3], row)
+    d = point - row[0:3]
+    c, s = row[6], row[7]
+    return ca.vertcat(c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2])
 
 
 @dual
@@ -95,38 +91,6 @@ def signed_distance(point: ca.SX, row: ca.SX) -> ca.SX:
     footprint = _outside_norm(q_x, q_y) + ca.fmin(ca.fmax(q_x, q_y), 0) - rho
     q_z = ca.fabs(local[2]) - row[5]
     return _outside_norm(footprint, q_z) + ca.fmin(ca.fmax(footprint, q_z), 0)
-
-
-def cross_section_distance(point: ca.SX, direction: ca.SX, row: ca.SX) -> ca.SX:
-    """Signed distance (m; negative inside) of a line through the world `point` (3,) with the
-    horizontal ground direction of `direction` (3,; its z is ignored) from the primitive of
-    `row`, measured across the line: how far the line must move sideways or vertically to
-    clear the primitive, not through its thin side.
-
-    With u the line's unit ground direction and n = (-u_y, u_x) in the primitive's frame, the
-    footprint's half widths across and along the line are its support values
-    w_n = (h_x - rho)|n_x| + (h_y - rho)|n_y| + rho and w_u likewise; with the point's local
-    coordinates l, q = (|l.n| - w_n, |l.u| - w_u, |l_z| - h_z) and
-    d = ||max(q, 0)|| + min(max(q_n, q_z), 0): positive where the point lies beside, above or
-    beyond the primitive's extent along the line, else minus the nearest sideways or vertical
-    exit. Exact for a vertical cylinder (|l.n| - r, the axis's distance from the line); for a
-    box it measures against the box's extent as seen along the line (a wall crossed obliquely
-    is as wide as it looks).
-    """
-    local = _local(point, row)
-    ground = _rotate_in(direction, row)
-    length = ca.sqrt(ground[0] ** 2 + ground[1] ** 2 + _EPS2)
-    u_x, u_y = ground[0] / length, ground[1] / length
-    rho = row[8]
-    core_x, core_y = row[3] - rho, row[4] - rho
-    across_half = core_x * ca.fabs(u_y) + core_y * ca.fabs(u_x) + rho
-    along_half = core_x * ca.fabs(u_x) + core_y * ca.fabs(u_y) + rho
-    q_across = ca.fabs(-u_y * local[0] + u_x * local[1]) - across_half
-    q_along = ca.fabs(u_x * local[0] + u_y * local[1]) - along_half
-    q_z = ca.fabs(local[2]) - row[5]
-    outside = ca.sqrt(ca.fmax(q_across, 0) ** 2 + ca.fmax(q_along, 0) ** 2
-                      + ca.fmax(q_z, 0) ** 2 + _EPS2) - math.sqrt(_EPS2)
-    return outside + ca.fmin(ca.fmax(q_across, q_z), 0)
 
 
 def _outside_norm(a: ca.SX, b: ca.SX) -> ca.SX:

@@ -4,12 +4,9 @@ The cost (`occlusion_cost`, CasADi, numeric through `dual`; the env's reward and
 call it) penalises the camera-to-subject sight segment coming closer than OCCLUSION_MARGIN_M
 to an obstacle (`cinema_env.obstacles` rows) or passing through it. Per obstacle it takes the
 sight segment's point nearest (in the ground plane) to the obstacle's long horizontal axis
-(a pillar's axis is its centre; a wall's runs along its length), measures there the
-obstacle's distance d across the sight line (`cinema_env.obstacles.cross_section_distance`:
-how far the line must move sideways, up or down to clear it, so that a wall's gradient leads
-round its end or over its top rather than through its thin side), and costs
-``Q_o w_img max(0, margin - d)^2`` (m^2 times Q_o), with w_img the subject's image weight, so
-unframed subjects cost nothing. Frames: world ENU (m).
+(a pillar's axis is its centre; a wall's runs along its length), measures the obstacle's
+signed distance d there, and costs ``Q_o w_img max(0, margin - d)^2`` (m^2 times Q_o), with
+w_img the subject's image weight, so unframed subjects cost nothing. Frames: world ENU (m).
 
 `sight_blocked` is the exact test of the metric `subject_unoccluded_fraction`: whether the
 segment from the camera to the subject's centre meets an obstacle.
@@ -22,7 +19,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from cinema_env.obstacles import OBSTACLE_SIZE, MappedEvaluator, cross_section_distance
+from cinema_env.obstacles import OBSTACLE_SIZE, MappedEvaluator, signed_distance
 from cinema_env.symbolic import dual
 
 OCCLUSION_MARGIN_M = 0.2
@@ -65,12 +62,11 @@ def sight_fraction(camera: ca.SX, subject: ca.SX, row: ca.SX) -> ca.SX:
 
 
 def occlusion_depth(camera: ca.SX, subject: ca.SX, row: ca.SX, fraction: ca.SX) -> ca.SX:
-    """margin - d (m), d the obstacle's `cross_section_distance` from the sight line at the
-    point `fraction` of the way from the camera to the subject: positive when the sight
-    passes within the margin of the obstacle or through it, by how far the line must move
-    sideways or up (or down) to clear it."""
-    sight = subject - camera
-    return OCCLUSION_MARGIN_M - cross_section_distance(camera + fraction * sight, sight, row)
+    """margin - d (m) at the point `fraction` of the way along the sight segment from the
+    camera to the subject: positive when it passes within the margin of the obstacle or
+    through it."""
+    point = camera + fraction * (subject - camera)
+    return OCCLUSION_MARGIN_M - signed_distance(point, row)
 
 
 def occlusion_residuals(camera: ca.SX, subjects: ca.SX, image_weights: ca.SX, rows: ca.SX,

@@ -161,31 +161,6 @@ def test_occlusion_cost_hand_computed_cases() -> None:
     assert clear == 0.0 and unframed == 0.0 and over == 0.0
 
 
-def test_wall_occlusion_is_measured_across_the_sight_line() -> None:
-    """A 6 m wall (0.2 m thick, 2.6 m high) along x: a sight line along +y crossing it is as
-    deep as its nearest exit round the wall's end or over its top, not its half thickness."""
-    wall = obstacle_rows((Box((0.0, 0.0, 1.3), (3.0, 0.1, 1.3)),)).T
-    q_o, one = 10.0, np.array([1.0])
-
-    def cost(x: float, z: float) -> float:
-        return float(occlusion_cost(np.array([x, -4.0, z]), np.array([[x], [4.0], [z]]), one,
-                                    wall, q_o))
-
-    # crossing at x = 2, z = 1.0: 1 m to the east end, 1.6 m to the top: depth 1 + margin
-    assert cost(2.0, 1.0) == pytest.approx(q_o * (1.0 + OCCLUSION_MARGIN_M) ** 2, rel=1e-5)
-    # at x = 0, z = 2.3: the top (0.3 m above) is the nearest exit
-    assert cost(0.0, 2.3) == pytest.approx(q_o * (0.3 + OCCLUSION_MARGIN_M) ** 2, rel=1e-5)
-    # 0.1 m past the end: within the margin only
-    assert cost(3.1, 1.0) == pytest.approx(q_o * (OCCLUSION_MARGIN_M - 0.1) ** 2, rel=1e-4)
-    assert cost(3.5, 1.0) == 0.0 and cost(0.0, 2.9) == 0.0
-    # the gradient at a crossing leads round the nearer end (+x), not through the wall (y)
-    camera = ca.SX.sym("camera", 3)
-    symbolic = occlusion_cost(camera, np.array([[2.0], [4.0], [1.0]]), one, wall, q_o)
-    gradient = np.asarray(ca.Function("g", [camera], [ca.gradient(symbolic, camera)])(
-        np.array([2.0, -4.0, 1.0]))).ravel()
-    assert gradient[0] < 0 and abs(gradient[0]) > 10 * abs(gradient[1])
-
-
 def test_occlusion_cost_gradient_matches_finite_differences() -> None:
     rows = obstacle_rows(PRIMITIVES).T
     subjects = np.array([[1.2, -3.5, 0.9], [-1.0, 3.0, 0.9]]).T
