@@ -3,13 +3,14 @@
 # west of the pillar field follow them (beta = 0), their rails >= 3 m from every pillar.
 # Both drones fly at the same height, 6.5 m, a quarter turn apart, and look down at their
 # walkers (about 38 degrees at the requested 9 m): another drone at the camera's own height
-# lies above the top edge of its image (25 degrees above the optical axis) at the 28-70
-# degrees the walkers' area asks for. With the west drone 2 m above the south one (6.5 and 4.5 m) and 6 m asked
-# of both rails, the south drone stood just inside the top of the west drone's image whenever
-# it followed its walker east, and the west drone tilted 20-60 px off its walker to keep it
-# out (13.5 and 14.1 px median in two of three seeds); `cinema check` found clear poses only
-# with the south drone 6 m along its rail from its walker, which its distance term never
-# allowed (`cinema check clutter --distance-tolerance-m 0.5` on that design flags it).
+# lies above the top edge of its image (25 degrees above the optical axis) whenever the camera
+# looks down more steeply than about 27 degrees, i.e. unless its walker is more than 11 m
+# away across the field. With the west drone 2 m above the south one (6.5 and 4.5 m) and 6 m
+# asked of both rails, the south drone stood just inside the top of the west drone's image
+# whenever it followed its walker east, and the west drone tilted 20-60 px off its walker to
+# keep it out (13.5 and 14.1 px median in two of three seeds); `cinema check` found clear
+# poses only with the south drone 6 m along its rail from its walker, which its distance term
+# never allowed (`cinema check --distance-tolerance-m 0.5` on that design flags it).
 name: clutter
 description: >-
   Two random-walking actors in a 10 x 9 m area among eight pillars, filmed from above the
