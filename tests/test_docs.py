@@ -14,7 +14,10 @@ from cinema_env.shotfile import ScenarioError, loads
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted([ROOT / "README.md", *(ROOT / "docs").rglob("*.md")])
-TOP_LEVEL = {p.name for p in ROOT.iterdir() if not p.name.startswith(".")} | {".ci"}
+_SKIPPED = {"build", "dist", "runs", "out", "__pycache__"}
+TOP_LEVEL = {p.name for p in ROOT.iterdir() if not p.name.startswith(".")} - _SKIPPED | {".ci"}
+"""Top-level names of the checkout; output folders (`runs/` after a demo or a bench) are
+not the repository's, so the docs' output paths under them are not checked."""
 _LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 _CODE_SPAN = re.compile(r"`([^`\n]+)`")
 _FENCE = re.compile(r"^```.*?^```", re.S | re.M)
@@ -27,7 +30,6 @@ NOT_IN_THE_REPOSITORY = {
 """File names the docs mention that are outputs or other projects' files, not ours."""
 
 
-_SKIPPED = {"build", "dist", "runs", "out", "__pycache__"}
 
 
 @functools.cache
