@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from cinema_env.scene import Box, Cylinder, Obstacle, primitive_obstacles
-from cinema_env.symbolic import array_buffer, dual
+from cinema_env.symbolic import array_buffer, dual, native
 
 OBSTACLE_SIZE = 9
 """Numbers per obstacle row: centre (3), half extents (3), cos yaw, sin yaw, rounding radius."""
@@ -99,11 +99,13 @@ def _outside_norm(a: ca.SX, b: ca.SX) -> ca.SX:
 
 
 class MappedEvaluator:
-    """A one-column CasADi Function mapped over `count` columns, evaluated through CasADi's
-    buffer API (`cinema_env.symbolic.array_buffer`: no per-call SWIG conversion)."""
+    """A CasADi Function mapped over columns (`casadi.Function.map`), compiled
+    (`cinema_env.symbolic.native`, CasADi's virtual machine without a compiler) and evaluated
+    through CasADi's buffer API (`cinema_env.symbolic.array_buffer`: no per-call SWIG
+    conversion)."""
 
-    def __init__(self, single: ca.Function, count: int) -> None:
-        self._inputs, self._outputs, self._buffer, self._run = array_buffer(single.map(count))
+    def __init__(self, mapped: ca.Function) -> None:
+        self._inputs, self._outputs, self._buffer, self._run = array_buffer(native(mapped))
 
     def __call__(self, *columns: np.ndarray) -> np.ndarray:
         """The outputs (count,) for inputs given as (count, size) rows, one array per input."""
@@ -114,11 +116,13 @@ class MappedEvaluator:
 
 
 @functools.cache
-def _distance_map(pairs: int) -> MappedEvaluator:
-    """`signed_distance` over `pairs` (point, row) columns, built once per count."""
+def _distance_map(points: int, count: int) -> MappedEvaluator:
+    """`signed_distance` of `points` point columns to each of `count` row columns (point i,
+    row j at output i count + j), built once per size."""
     point, row = ca.SX.sym("point", 3), ca.SX.sym("row", OBSTACLE_SIZE)
     single = ca.Function("obstacle_signed_distance", [point, row], [signed_distance(point, row)])
-    return MappedEvaluator(single, pairs)
+    to_rows = single.map(count, [True, False], [False])
+    return MappedEvaluator(to_rows.map(points, [False, True], [False]))
 
 
 def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -129,18 +133,19 @@ def signed_distances(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
     n, p = len(points), len(rows)
     if n == 0 or p == 0:
         return np.zeros((n, p))
-    values = _distance_map(n * p)(np.repeat(points, p, axis=0), np.tile(rows, (n, 1)))
-    return np.asarray(values).reshape(n, p)
+    return _distance_map(n, p)(points, rows).reshape(n, p)
 
 
 def nearest_slots(distances: np.ndarray, rows: np.ndarray, slots: int,
                   reach_m: float) -> np.ndarray:
     """(slots, OBSTACLE_SIZE): the rows whose smallest distance (over the n points of
     `distances` (n, P)) is within `reach_m`, nearest first, padded with FAR_OBSTACLE."""
-    out = np.tile(FAR_OBSTACLE, (slots, 1))
+    out = np.empty((slots, OBSTACLE_SIZE))
+    out[:] = FAR_OBSTACLE
     if slots == 0 or rows.shape[0] == 0:
         return out
     closest = distances.min(axis=0)
-    order = [i for i in np.argsort(closest, kind="stable") if closest[i] <= reach_m][:slots]
+    order = np.argsort(closest, kind="stable")[:slots]  # (those within reach come first)
+    order = order[closest[order] <= reach_m]
     out[: len(order)] = rows[order]
     return out
