@@ -27,6 +27,11 @@ from stable_baselines3.sac.policies import SACPolicy
 Layer = Callable[[np.ndarray], np.ndarray]
 
 
+def _affine(weight: np.ndarray, bias: np.ndarray) -> Layer:
+    """x -> x W + b for a Linear layer's transposed weight W and bias b."""
+    return lambda x: x @ weight + bias
+
+
 def _layers(modules: Sequence[torch.nn.Module]) -> list[Layer] | None:
     """Each module as a numpy function (Linear, Tanh, ReLU; Flatten of a vector); None when
     one is of another kind."""
@@ -35,7 +40,7 @@ def _layers(modules: Sequence[torch.nn.Module]) -> list[Layer] | None:
         if isinstance(module, torch.nn.Linear):
             weight = module.weight.detach().numpy().astype(np.float32).T.copy()
             bias = module.bias.detach().numpy().astype(np.float32).copy()
-            layers.append(lambda x, w=weight, b=bias: x @ w + b)
+            layers.append(_affine(weight, bias))
         elif isinstance(module, torch.nn.Tanh):
             layers.append(np.tanh)
         elif isinstance(module, torch.nn.ReLU):

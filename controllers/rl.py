@@ -70,7 +70,7 @@ class RLPolicy:
         batch = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
         normalised = self.normalizer.normalize_obs(batch)
         if self.numpy_actor is not None:
-            actions = self.numpy_actor(normalised)
+            actions = self.numpy_actor(np.asarray(normalised))
         else:
             actions, _ = self.model.predict(normalised, deterministic=self.deterministic)
         actions = np.clip(actions, -1.0, 1.0).astype(np.float32)

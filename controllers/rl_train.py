@@ -38,6 +38,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 import torch
+from pettingzoo import ParallelEnv
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import (
     BaseCallback,
@@ -61,7 +62,7 @@ import cinema_env
 from cinema_env.env import resolve_scenario
 from cinema_env.observation import ObservationLayout
 from cinema_env.procedural import expand_names
-from cinema_env.shot_mixture import ShotMixture
+from cinema_env.shot_mixture import ShotMixture, TeamShotMixture
 from controllers.checkpoints import (
     CHECKPOINTS_DIR,
     MODEL_FILE,
@@ -217,16 +218,15 @@ def make_vec_env(
     One drone: copies of `cinema_env/SingleDrone-v0` in a Dummy/SubprocVecEnv, or of a
     `cinema_env.shot_mixture.ShotMixture` where `scenario` names several one-drone shots
     (comma-separated, ``generated:A-B:1`` ranges: `cinema_env.procedural.expand_names`);
-    several drones: a `ParallelVecEnv` with one slot per drone. held_out = n > 0: episodes
-    cycle over the n held-out seeds (evaluation); 0: training seed streams (restarted by
+    several drones: a `ParallelVecEnv` with one slot per drone, over copies of the shot or of a
+    `cinema_env.shot_mixture.TeamShotMixture` where `scenario` names several. held_out = n > 0:
+    episodes cycle over the n held-out seeds (evaluation); 0: training seed streams (restarted by
     ``VecEnv.seed``). lean_infos: one-drone infos trimmed to
     `controllers.vec_adapter.TRAINING_INFO_KEYS` (a team's always are).
     """
     shots = expand_names(scenario)
     n_drones = len(resolve_scenario(shots[0]).drones)
     first = HELD_OUT_SEED_BASE if held_out else 0
-    if n_drones > 1 and len(shots) > 1:
-        raise ValueError(f"scenario {scenario!r}: a team trains on one shot, not a mixture")
     if n_drones == 1:
         factories: list[Callable[[], gymnasium.Env]] = [
             functools.partial(_single_env, shots, SeedStream(first + j, held_out), lean_infos)
@@ -234,7 +234,10 @@ def make_vec_env(
         ]
         venv: VecEnv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
     else:
-        team = [functools.partial(cinema_env.parallel_env, scenario)] * n_envs
+        make_team: Callable[[], ParallelEnv] = (
+            functools.partial(TeamShotMixture, shots) if len(shots) > 1
+            else functools.partial(cinema_env.parallel_env, shots[0]))
+        team = [make_team] * n_envs
         venv = ParallelVecEnv(team, subprocess=subprocess, seed=first, stream_cycle=held_out)
     return VecMonitor(venv)
 

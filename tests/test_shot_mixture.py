@@ -40,7 +40,7 @@ def test_a_seed_always_flies_the_same_shot_and_episode() -> None:
             assert info["scenario"] == name
             assert np.array_equal(observation, first) and np.array_equal(step, second)
         assert {flown[s][0] for s in (0, 1, 2)} == set(SHOTS)
-        assert len(env._envs) == 1  # the least recently used envs were closed
+        assert len(env._cache._envs) == 1  # the least recently used envs were closed
     finally:
         env.close()
 
@@ -81,3 +81,57 @@ def test_learner_infos_keep_only_what_training_reads() -> None:
         assert info["TimeLimit.truncated"] is False
     finally:
         env.close()
+
+
+TEAM_SHOTS = ("generated:1:2", "generated:6:2")
+"""Two generated two-drone shots with one subject each (one observation layout)."""
+
+
+def test_the_team_mixture_passes_pettingzoos_parallel_api_test() -> None:
+    from pettingzoo.test import parallel_api_test
+
+    from cinema_env.shot_mixture import TeamShotMixture
+
+    env = TeamShotMixture(TEAM_SHOTS)
+    try:
+        parallel_api_test(env, num_cycles=20)
+    finally:
+        env.close()
+
+
+def test_a_team_seed_always_flies_the_same_shot_and_another_layout_is_refused() -> None:
+    from cinema_env.shot_mixture import TeamShotMixture
+
+    env = TeamShotMixture(TEAM_SHOTS)
+    try:
+        seen = {}
+        for seed in (0, 1, 0):
+            observations, infos = env.reset(seed=seed)
+            name = infos["drone_0"]["scenario"]
+            assert name == TEAM_SHOTS[env.shot_of(seed)]
+            assert seen.setdefault(seed, (name, observations["drone_1"].tobytes())) == (
+                name, observations["drone_1"].tobytes())
+        assert {seen[0][0], seen[1][0]} == set(TEAM_SHOTS)
+    finally:
+        env.close()
+    mixed = TeamShotMixture(("generated:1:2", "generated:0:2"))  # one subject, then two
+    try:
+        with pytest.raises(ValueError, match="'generated:0:2'.*one layout"):
+            for seed in range(4):
+                mixed.reset(seed=seed)
+    finally:
+        mixed.close()
+
+
+def test_a_shared_team_policy_trains_on_a_mixture(tmp_path) -> None:  # noqa: ANN001
+    pytest.importorskip("stable_baselines3")
+    from controllers.rl_train import TrainConfig, train
+
+    record = train(TrainConfig(
+        algo="ppo", out=tmp_path / "team", scenario=",".join(TEAM_SHOTS),
+        eval_scenario="two_drone_visibility", steps=128, n_envs=1, dummy=True, eval_freq=10**6,
+        eval_episodes=1, checkpoint_freq=10**6, progress_bar=False,
+        overrides=(("batch_size", 32), ("n_steps", 64)),
+    ))
+    assert record["slots_per_env"] == 2 and record["num_timesteps"] == 128
+    assert record["final_eval"]["episodes"] == 1
