@@ -62,22 +62,17 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from cinema_env.actors import ActorMotion, make_actor_motion
+from cinema_env.actors import make_actor_motion
 from cinema_env.camera import BEBOP2_INTRINSICS, Intrinsics
 from cinema_env.costs import DEFAULT_WEIGHTS, CostWeights
-from cinema_env.drone_estimator import SimulatedDronePoses
-from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams, hover_state
+from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams
 from cinema_env.observation import ObservationLayout, agent_names
-from cinema_env.obstacles import obstacle_rows
-from cinema_env.occlusion import TeamOcclusion
 from cinema_env.scene import FramingTarget, Scenario
-from cinema_env.shot_tracker import ShotState, ShotTracker
+from cinema_env.shot_tracker import ShotState
 from cinema_env.sim import World
 from cinema_env.sim.contacts import CollisionEvent
-from cinema_env.step_kernel import KernelInputs
-from cinema_env.team_inputs import ActionWriter, ActorReader
-from cinema_env.team_reward import TeamReward, add_occlusion, add_zoom, step_infos, take_rewards
-from cinema_env.zoom import ZoomBank
+from cinema_env.team_reward import take_rewards
+from cinema_env.team_step import TeamStep
 
 _LOG = logging.getLogger(__name__)
 
@@ -116,13 +111,10 @@ class CinemaParallelEnv(ParallelEnv):
     (PyBullet's GUI). weights: the cost weights of reward and planner. render_width_px: the
     width of each onboard view in rendered frames.
 
-    One control step runs these stages in order, each on named arrays: `_write_actions`
-    (the actions, clipped and scaled, into the World's inputs), `_move_actors` (the actors'
-    true positions into the World's actor targets), the World's physics (`World.advance`),
-    the shot tracker's due events, `_observe` (the step kernel: sensor noise, the subjects'
-    filters, theta*, the flight-volume test, the observation rows) and `_reward` (the compiled
-    reward on the World's and the kernel's arrays, then the infos). docs/design/architecture.md
-    draws the data path.
+    The stages of a control step (actions into the World's inputs, the actors, the physics,
+    the shot tracker's events, the step kernel's observation, the compiled reward and the
+    infos) run in `cinema_env.team_step.TeamStep`; this class gives them the PettingZoo API.
+    docs/design/architecture.md draws the data path.
     """
 
     metadata: dict[str, Any] = {
@@ -154,55 +146,24 @@ class CinemaParallelEnv(ParallelEnv):
         self.possible_agents = agent_names(n_drones)
         self.agents: list[str] = []
         self.layout = ObservationLayout(len(self.scenario.actors), n_drones)
-        self._zoom = ZoomBank([d.zoom for d in self.scenario.drones], self.possible_agents)
-        """Every camera's zoom factor and zoom action (`cinema_env.zoom`)."""
+        self._team = TeamStep(self.scenario, weights, intrinsics, params,
+                              gui=render_mode == "human" and _has_display())
+        """The stages of a control step on the World's, the tracker's and the reward's arrays."""
+        zoom = self._team.zoom
         self.agent_layouts = {
-            a: ObservationLayout(len(self.scenario.actors), n_drones, zoom)
-            for a, zoom in zip(self.possible_agents, self._zoom.enabled, strict=True)
+            a: ObservationLayout(len(self.scenario.actors), n_drones, enabled)
+            for a, enabled in zip(self.possible_agents, zoom.enabled, strict=True)
         }
         """Each agent's observation layout: `layout`, with the zoom field where it zooms."""
         self._observation_spaces = {a: lay.space() for a, lay in self.agent_layouts.items()}
         self._action_spaces = {
-            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(self._zoom.action_size(i),),
-                                    dtype=np.float32)
+            a: gymnasium.spaces.Box(-1.0, 1.0, shape=(zoom.action_size(i),), dtype=np.float32)
             for i, a in enumerate(self.possible_agents)
         }
         self.control_dt_s = 1.0 / self.scenario.control_hz
-        self._world = World(self.scenario, params, gui=render_mode == "human" and _has_display())
         self._rng = np.random.default_rng()
-        self._motions: list[ActorMotion] = []
-        self._tracker = ShotTracker(self.scenario, weights)
-        """Live shots, events, edits, the subjects' filters, theta*, observation rows."""
-        noise = self.scenario.sensor_noise
-        self._drone_poses = (
-            SimulatedDronePoses(n_drones, noise) if noise.drone_poses_noisy else None
-        )
-        """Noisy poses and the drone-state estimate the step kernel reads as the drones'
-        states (`cinema_env.drone_estimator`); None for noise-free poses (the true states)."""
         self._step_count = 0
-        self._states = np.zeros((n_drones, 10))
-        """(M, 10) a fresh copy of the drones' true states after the last step."""
-        self._velocities = np.zeros((n_drones, 3))
-        """(M, 3) a fresh copy of the drones' true linear velocities (m/s, world)."""
-        self._raw_actions = np.zeros((n_drones, 6))
-        """The actions as given (M,6), stacked for the action writer."""
-        self._actions = np.zeros((n_drones, 6))
-        """The clipped normalised actions (M,6) of the last step (read by the reward)."""
-        self._action_writer: ActionWriter | None = None
-        """Clips `_raw_actions` into `_actions` and the World's inputs (made on reset)."""
-        self._actor_reader: ActorReader | None = None
-        """Writes the actors' positions and velocities into the World's actor targets (made
-        with the motions; not pickled)."""
-        self._reward: TeamReward | None = None
-        """The compiled reward bound to the World's and the kernel's arrays (made on reset)."""
         self._renderer: Any = None
-        self._occlusion = TeamOcclusion(obstacle_rows(self.scenario.obstacles))
-        """The occlusion cost and test against every obstacle (`cinema_env.occlusion`)."""
-        self._other_names = [
-            [agent for j, agent in enumerate(self.possible_agents) if j != i]
-            for i in range(n_drones)
-        ]
-        """Row i: the agent names of the drones other than i, in order."""
         self._copied_note = ""
         """Why `step` needs a reset besides a finished episode (a mid-episode copy)."""
 
@@ -226,64 +187,10 @@ class CinemaParallelEnv(ParallelEnv):
         """Start the shot again; `seed` fixes sensor noise and random actors."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        scenario = self.scenario
-        actor_seeds = self._rng.integers(0, 2**31 - 1, size=len(scenario.actors)).tolist()
-        if self._motions:
-            for motion, s in zip(self._motions, actor_seeds, strict=True):
-                motion.reset(s)
-        else:
-            self._motions = [
-                make_actor_motion(spec, scenario, s)
-                for spec, s in zip(scenario.actors, actor_seeds, strict=True)
-            ]
-            self._actor_reader = None
-        world, tracker = self._world, self._tracker
-        if not tracker.bound:
-            poses = self._drone_poses
-            tracker.bind(KernelInputs(
-                world.live_states if poses is None else poses.states,
-                world.live_velocities if poses is None else poses.velocities,
-                world.actor_targets,
-            ))
-            self._reward = None  # it reads the kernel's arrays: bind it to the new one
-        if self._action_writer is None:
-            self._action_writer = ActionWriter(
-                self._raw_actions, self._actions, world.inputs, self.params
-            )
-        kernel = tracker.kernel
-        kernel.set_noise_source(self._rng)
-        tracker.start(self.weights)
-        self._zoom.reset()
-        starts = np.array(
-            [
-                hover_state(np.asarray(d.start_position), d.start_yaw_rad, d.start_gimbal_pitch_rad)
-                for d in scenario.drones
-            ]
-        )
-        self._move_actors()
-        world.reset(starts, world.actor_targets)
+        observations, progress = self._team.reset(self._rng)
         self._step_count = 0
         self.agents = list(self.possible_agents)
         self._copied_note = ""
-        kernel.draw_noise()
-        kernel.reset_filters()
-        self._read_drones()
-        if self._drone_poses is not None:
-            self._drone_poses.reset(self._states, self._rng)
-        tracker.locate(kernel.states[:, :3])
-        observations = tracker.start_following()
-        progress = kernel.thetas.tolist()
-        observations = self._zoom.extend(observations)
-        if self._reward is None:
-            # Build (and compile) the reward's evaluator here rather than in the first step.
-            self._reward = TeamReward(
-                len(self.possible_agents), len(scenario.actors), self.intrinsics, self.params,
-                {"states": world.live_states, "actions": self._actions,
-                 "theta_dots": kernel.theta_dots, "subjects": world.actor_targets,
-                 "rail_points": kernel.points, "rail_tangents": kernel.tangents,
-                 "zooms": self._zoom.factors, "zoom_actions": self._zoom.actions},
-            )
-            self._reward.evaluate(tracker.shots, tracker.revision)
         infos = {a: {"progress_m": progress[i]} for i, a in enumerate(self.agents)}
         return observations, infos
 
@@ -296,38 +203,14 @@ class CinemaParallelEnv(ParallelEnv):
             raise RuntimeError(
                 self._copied_note or "step() called on a finished episode: call reset() first"
             )
-        if self._zoom.any:
-            actions = self._zoom.take(actions)
-        self._write_actions(actions)
-        dt = self.control_dt_s
-        for motion in self._motions:
-            motion.step(dt)
-        self._move_actors()
-        contacts = self._world.advance()
-        if self._zoom.any:
-            self._zoom.advance(dt)
+        agents = self.agents
+        time_s = (self._step_count + 1) * self.control_dt_s
+        observations, contacts, left_volume = self._team.advance(actions, agents, time_s)
         self._step_count += 1
-        time_s = self._step_count * dt
-        tracker = self._tracker
-        tracker.time_s = time_s
-        if tracker.pending_events:
-            observed = self._states if self._drone_poses is None else self._drone_poses.states
-            tracker.apply_due_events(time_s, observed[:, :3])
-        observations = self._observe()
-        kernel = tracker.kernel
-        left_volume = (
-            [flag != 0.0 for flag in kernel.left_volume.tolist()] if self._drone_poses is None
-            else [not self.scenario.flight_volume.contains(p) for p in self._states[:, :3]]
-        )
         crashed = bool(contacts.events) or any(left_volume)
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         truncated = out_of_time and not crashed
-        agents = self.agents
-        events = (
-            [contacts.for_drone(i) for i in range(len(agents))]
-            if contacts.events else [()] * len(agents)
-        )
-        infos = self._infos(events, left_volume, time_s, truncated)
+        infos = self._team.infos(contacts, left_volume, agents, time_s, truncated)
         rewards = take_rewards(
             infos, ended_early=crashed, steps_left=self._steps_left(),
             collision_penalty=self.weights.collision_penalty,
@@ -341,7 +224,7 @@ class CinemaParallelEnv(ParallelEnv):
 
     def close(self) -> None:
         """Release the PyBullet client (a later reset creates a new one)."""
-        self._world.close()
+        self._team.close()
 
     def __getstate__(self) -> dict[str, Any]:
         """Everything but the simulation's live state: a copy (pickle, deepcopy) is an env
@@ -351,9 +234,6 @@ class CinemaParallelEnv(ParallelEnv):
             state["agents"] = []
             state["_copied_note"] = _COPIED_MID_EPISODE
         state["_renderer"] = None
-        state["_reward"] = None
-        state["_actor_reader"] = None
-        state["_action_writer"] = None
         return state
 
     # -- live edits (the director's handles) ---------------------------------------------------
@@ -362,23 +242,24 @@ class CinemaParallelEnv(ParallelEnv):
         """Replace a drone's rail (world points, m); theta* is re-projected onto the new rail.
         A subject-relative rail becomes this world rail until the next reset."""
         i = self._index(agent)
-        self._tracker.set_rail(i, points, self._tracker.kernel.states[i, :3])
+        tracker = self._team.tracker
+        tracker.set_rail(i, points, tracker.kernel.states[i, :3])
 
     def set_framing(self, agent: str, framing: Sequence[FramingTarget]) -> None:
         """Replace a drone's framing targets (pixel, distance, subjects, weights)."""
-        self._tracker.set_framing(self._index(agent), framing)
+        self._team.tracker.set_framing(self._index(agent), framing)
 
     def set_beta(self, agent: str, beta: float) -> None:
         """Switch a drone's rail progress weight beta (0: subject-driven, > 0: advance)."""
-        self._tracker.set_beta(self._index(agent), beta)
+        self._team.tracker.set_beta(self._index(agent), beta)
 
     def set_weights(self, agent: str, weights: CostWeights) -> None:
         """Replace a drone's cost weights (reward and, through the policy, the planner)."""
-        self._tracker.set_weights(self._index(agent), weights)
+        self._team.tracker.set_weights(self._index(agent), weights)
 
     def shot(self, agent: str) -> ShotState:
         """A copy of a drone's live shot (rail, beta, framing, weights)."""
-        return copy.copy(self._tracker.shots[self._index(agent)])
+        return copy.copy(self._team.tracker.shots[self._index(agent)])
 
     # -- rendering -----------------------------------------------------------------------------
 
@@ -392,87 +273,28 @@ class CinemaParallelEnv(ParallelEnv):
         from cinema_env.render import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self._world, self.intrinsics, self.render_width_px)
-        return self._renderer.frame(self._states, self._world.actor_targets, self._zoom.factors)
+            self._renderer = Renderer(self._team.world, self.intrinsics, self.render_width_px)
+        team = self._team
+        return self._renderer.frame(team.states, team.world.actor_targets, team.zoom.factors)
 
     @property
     def zoom_factors(self) -> np.ndarray:
         """(M,) every camera's zoom factor now (`cinema_env.zoom`; 1 for a fixed lens), a copy."""
-        return self._zoom.factors.copy()
+        return self._team.zoom.factors.copy()
 
     @property
     def world(self) -> World:
         """The PyBullet world (for renderers and metrics; policies must not read it)."""
-        return self._world
+        return self._team.world
 
-    # -- the stages of a step ------------------------------------------------------------------
+    # -- bookkeeping ----------------------------------------------------------------------------
 
     def _index(self, agent: str) -> int:
         if agent not in self.possible_agents:
             raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
-        if not self._tracker.shots or not self._tracker.bound:
+        if not self._team.tracker.shots or not self._team.tracker.bound:
             raise RuntimeError(self._copied_note or "live edits need a reset() first")
         return self.possible_agents.index(agent)
-
-    def _write_actions(self, actions: dict[str, np.ndarray]) -> None:
-        """Every live agent's action, clipped, into `_actions` and (scaled) the World's inputs
-        (`ActionWriter.write_actions`: a refused step writes nothing the episode reads)."""
-        writer = self._action_writer
-        assert writer is not None
-        writer.write_actions(actions, self.agents, self.possible_agents)
-
-    def _move_actors(self) -> None:
-        """The actors' true positions and velocities at their current time, into the World's
-        actor targets (which hold the actors' current positions after the physics)."""
-        if self._actor_reader is None:
-            world = self._world
-            self._actor_reader = ActorReader(
-                self._motions, world.actor_targets, world.actor_target_velocities
-            )
-        self._actor_reader.read()
-
-    def _read_drones(self) -> None:
-        """Fresh copies of the drones' true states and velocities (the step kernel and the
-        reward read the World's live arrays in place)."""
-        self._states = self._world.drone_states()
-        self._velocities = self._world.drone_velocities()
-
-    def _observe(self) -> dict[str, np.ndarray]:
-        """The drones' pose estimate (with pose noise) and the moved subject-relative rails,
-        then the step kernel's control step (the step's sensor noise
-        from the env's generator: mocap-like noise on the actors' true positions; filters,
-        theta*, volume test) and every drone's observation at its theta*."""
-        self._read_drones()
-        tracker = self._tracker
-        if self._drone_poses is not None:
-            self._drone_poses.step(tracker.time_s, self._states)
-        tracker.follow_subjects(self.control_dt_s)
-        observations = tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
-        tracker.remember(observations)
-        return self._zoom.extend(observations) if self._zoom.any else observations
-
-    def _infos(
-        self, events: list[Any], left_volume: list[bool], time_s: float, truncated: bool
-    ) -> dict[str, dict[str, Any]]:
-        """Every drone's infos: the compiled reward terms on the bound arrays, then the
-        occlusion cost."""
-        reward, tracker = self._reward, self._tracker
-        assert reward is not None
-        kernel, shots = tracker.kernel, tracker.shots
-        outputs = reward.evaluate(shots, tracker.revision)
-        subjects = self._world.actor_targets
-        infos = step_infos(
-            reward, outputs, agents=self.agents, other_names=self._other_names, shots=shots,
-            events=events, left_volume=left_volume, states=self._states,
-            velocities=self._velocities, subjects=subjects.tolist(),
-            progress=kernel.thetas.tolist(), points=kernel.points, tangents=kernel.tangents,
-            theta_dots=kernel.theta_dots, actions=self._actions,
-            time_s=time_s, truncated=truncated,
-        )
-        add_occlusion(self._occlusion, self.possible_agents, len(self.scenario.actors),
-                      self._states[:, :3], subjects, shots, infos)
-        add_zoom(self._zoom, self.agents, infos)
-        return infos
 
     def _steps_left(self) -> int:
         """Control steps of the take after the current one."""
