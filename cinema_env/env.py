@@ -161,6 +161,8 @@ class CinemaParallelEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents)
         }
         self.control_dt_s = 1.0 / self.scenario.control_hz
+        self._take_steps = math.ceil((self.scenario.duration_s - 1e-9) / self.control_dt_s)
+        """The control steps of a whole take."""
         self._rng = np.random.default_rng()
         self._step_count = 0
         self._renderer: Any = None
@@ -298,8 +300,7 @@ class CinemaParallelEnv(ParallelEnv):
 
     def _steps_left(self) -> int:
         """Control steps of the take after the current one."""
-        total = math.ceil((self.scenario.duration_s - 1e-9) / self.control_dt_s)
-        return max(0, total - self._step_count)
+        return max(0, self._take_steps - self._step_count)
 
 
 _COPIED_MID_EPISODE = (

@@ -3,9 +3,9 @@
 `TeamReward` binds `cinema_env.reward.team_step_terms` (compiled CasADi) by input name to the
 team's arrays (the World's live states, the clipped actions, the step kernel's theta* rates and
 rail frames, the subjects' true positions), writes the shots' constants (targets, weights,
-betas) after an edit, and turns the outputs into every drone's infos (the layout is
-documented in `cinema_env.env`), the occlusion cost (`cinema_env.occlusion`) included;
-`take_rewards` gives the rewards from them.
+betas) after an edit; `step_infos` turns the outputs into every drone's infos (the layout is
+documented in `cinema_env.env`), the occlusion cost (`occlusion_terms`, `cinema_env.occlusion`)
+and the zoom included; `take_rewards` gives the rewards from them.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ class TeamReward:
                  params: QuadrotorParams, arrays: Mapping[str, np.ndarray]) -> None:
         m, k = n_drones, n_subjects
         self._m, self._k = m, k
+        self.n_subjects = k
         evaluator = team_step_terms.evaluator(
             np.zeros((STATE_DIM, m)), np.zeros((6, m)), np.zeros(m), np.zeros((3, k)),
             np.zeros((TARGET_SIZE * k, m)), np.zeros((3, m)), np.zeros((3, m)),
@@ -100,36 +101,20 @@ class TeamReward:
         return np.where(self._kept, self.outputs["subject_metrics"], 0.0)
 
 
-def add_occlusion(occlusion: TeamOcclusion, agents: Sequence[str], n_subjects: int,
-                  cameras: np.ndarray, subjects: np.ndarray, shots: Sequence[ShotState],
-                  infos: dict[str, dict[str, Any]]) -> None:
-    """Each drone's occlusion cost (`costs["occlusion"]`, in its total) and per subject
-    whether an obstacle cuts its sight line (`metrics["subject_occluded"]`), for cameras
-    (M, 3) and subjects (K, 3) (m, world)."""
-    if not occlusion.rows.shape[0]:  # no obstacle: nothing to cost or to test
-        for agent in agents:
-            infos[agent]["costs"]["occlusion"] = 0.0
-            infos[agent]["metrics"]["subject_occluded"] = np.zeros(n_subjects, dtype=bool)
-        return
+def occlusion_terms(occlusion: TeamOcclusion, n_subjects: int, cameras: np.ndarray,
+                    subjects: np.ndarray, shots: Sequence[ShotState]
+                    ) -> tuple[list[float], np.ndarray] | None:
+    """Each drone's occlusion cost (M,) and per subject whether an obstacle cuts its sight
+    line (M, K) bool, for cameras (M, 3) and subjects (K, 3) (m, world); None without
+    obstacles (nothing to cost or to test)."""
+    if not occlusion.rows.shape[0]:
+        return None
     costs, occluded = occlusion.evaluate(
         cameras, subjects,
         np.array([shot.targets[3] for shot in shots]),
         np.array([shot.weights.occlusion_per_m2 for shot in shots]),
     )
-    for agent, cost, blocked in zip(agents, costs.tolist(), occluded, strict=True):
-        terms = infos[agent]["costs"]
-        terms["occlusion"] = cost
-        terms["total"] += cost
-        infos[agent]["metrics"]["subject_occluded"] = blocked
-
-
-def add_zoom(zoom: ZoomBank, agents: Sequence[str], infos: dict[str, dict[str, Any]]) -> None:
-    """Each drone's zoom factor (``zoom``) and clipped zoom action (``truth["zoom_action"]``)
-    in its infos (1.0 and 0.0 for a fixed lens)."""
-    for agent, factor, rate in zip(agents, zoom.factors.tolist(), zoom.actions.tolist(),
-                                   strict=False):
-        infos[agent]["zoom"] = factor
-        infos[agent]["truth"]["zoom_action"] = rate
+    return costs.tolist(), occluded
 
 
 def step_infos(
@@ -138,31 +123,45 @@ def step_infos(
     events: Sequence[tuple[CollisionEvent, ...]], left_volume: Sequence[bool],
     states: np.ndarray, velocities: np.ndarray, subjects: list[list[float]],
     progress: Sequence[float], points: np.ndarray, tangents: np.ndarray,
-    theta_dots: np.ndarray, actions: np.ndarray, time_s: float, truncated: bool,
+    theta_dots: np.ndarray, actions: np.ndarray, occlusion: tuple[list[float], np.ndarray] | None,
+    zoom: ZoomBank, time_s: float, truncated: bool,
 ) -> dict[str, dict[str, Any]]:
-    """Every drone's infos (without occlusion: `add_occlusion`) from `outputs`.
+    """Every drone's infos from `outputs` (the layout `cinema_env.env` documents).
 
     states (M, 10) and velocities (M, 3) are fresh arrays whose rows go into the infos;
-    subjects the subjects' true positions as one list shared by every agent's infos.
+    subjects the subjects' true positions as one list shared by every agent's infos;
+    occlusion `occlusion_terms`' costs (added to each drone's total) and sight tests (None:
+    no obstacle, cost 0.0 and no subject occluded); zoom the cameras' factors and clipped
+    zoom actions (1.0 and 0.0 for a fixed lens).
     """
     metrics = reward.kept_metrics()
     framing_errors, distance_errors, subject_distances = (
         metrics[:, 0], metrics[:, 1], metrics[:, 2]
     )
+    m = len(agents)
+    occluded_costs, occluded = (
+        ([0.0] * m, np.zeros((m, reward.n_subjects), dtype=bool)) if occlusion is None
+        else occlusion
+    )
+    add_occlusion = occlusion is not None
     infos: dict[str, dict[str, Any]] = {}
     # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
     for (
         agent, costs, hits, left, state, velocity, framing_error, visible, distance_error,
         distance, (lag, contour), theta, shot, names, view, point, tangent, theta_dot,
-        action, target, framed,
+        action, target, framed, occlusion_cost, blocked, factor, zoom_action,
     ) in zip(
         agents, starmap(cost_terms_dict, outputs["terms"].tolist()), events, left_volume,
         states, velocities, framing_errors, outputs["in_frame"] != 0, distance_errors,
         subject_distances, outputs["rail_errors"].tolist(), progress, shots, other_names,
         outputs["in_view"].tolist(), points.tolist(), tangents.tolist(), theta_dots.tolist(),
-        actions.tolist(), reward.target_rows, reward.framed.copy(),
+        actions.tolist(), reward.target_rows, reward.framed.copy(), occluded_costs, occluded,
+        zoom.factors.tolist(), zoom.actions.tolist(),
         strict=False,
     ):
+        costs["occlusion"] = occlusion_cost
+        if add_occlusion:
+            costs["total"] += occlusion_cost
         infos[agent] = {
             "progress_m": theta,
             "costs": costs,
@@ -176,6 +175,7 @@ def step_infos(
                 "lag_error_m": lag,
                 "rail_length_m": shot.rail.length,
                 "drones_in_view": list(compress(names, view)),
+                "subject_occluded": blocked,
             },
             "collisions": hits,
             "left_volume": left,
@@ -192,7 +192,9 @@ def step_infos(
                 "weights": shot.weights,
                 "beta": shot.beta,
                 "action": action,
+                "zoom_action": zoom_action,
             },
+            "zoom": factor,
         }
     return infos
 

@@ -29,7 +29,7 @@ from cinema_env.sim import World
 from cinema_env.sim.contacts import StepContacts
 from cinema_env.step_kernel import KernelInputs
 from cinema_env.team_inputs import ActionWriter, ActorReader
-from cinema_env.team_reward import TeamReward, add_occlusion, add_zoom, step_infos
+from cinema_env.team_reward import TeamReward, occlusion_terms, step_infos
 from cinema_env.zoom import ZoomBank
 
 
@@ -153,32 +153,46 @@ class TeamStep:
                 time_s: float) -> tuple[dict[str, np.ndarray], StepContacts, list[bool]]:
         """One control step ending at `time_s` (s since the start) with the live agents'
         normalised actions: every drone's observation, the step's contacts and, per drone,
-        whether it left the flight volume. Bad actions raise before anything moves."""
-        zoom = self.zoom
+        whether it left the flight volume. Bad actions raise before anything moves.
+
+        The stages, in order: the actions (clipped, scaled) into the World's inputs, the
+        actors' motions into its actor targets, the physics, the zoom, the shot's due events,
+        fresh copies of the drones' states, the drone-pose estimate (with pose noise), the
+        subject-relative rails, the step kernel's control step (sensor noise from the
+        generator, filters, theta*, volume test) and every drone's observation at theta*.
+        """
+        zoom, world, tracker = self.zoom, self.world, self.tracker
         if zoom.any:
             actions = zoom.take(actions)
-        writer = self._action_writer
-        assert writer is not None
+        writer, reader = self._action_writer, self._actor_reader
+        assert writer is not None and reader is not None  # made by reset
         writer.write_actions(actions, live_agents, self.agents)
         dt = self.control_dt_s
         for motion in self._motions:
             motion.step(dt)
-        self._move_actors()
-        contacts = self.world.advance()
+        reader.read()
+        contacts = world.advance()
         if zoom.any:
             zoom.advance(dt)
-        tracker = self.tracker
         tracker.time_s = time_s
+        poses = self._drone_poses
         if tracker.pending_events:
-            observed = self.states if self._drone_poses is None else self._drone_poses.states
+            observed = self.states if poses is None else poses.states
             tracker.apply_due_events(time_s, observed[:, :3])
-        observations = self._observe()
-        left_volume = (
-            [flag != 0.0 for flag in tracker.kernel.left_volume.tolist()]
-            if self._drone_poses is None
-            else [not self.scenario.flight_volume.contains(p) for p in self.states[:, :3]]
-        )
-        return observations, contacts, left_volume
+        self.states = states = world.drone_states()
+        self.velocities = world.drone_velocities()
+        if poses is not None:
+            poses.step(time_s, states)
+        tracker.follow_subjects(dt)
+        kernel = tracker.kernel
+        observations = tracker.observations(kernel.step(tracker.time_remaining_s))
+        tracker.remember(observations)
+        if zoom.any:
+            observations = zoom.extend(observations)
+        if poses is None:
+            return observations, contacts, [flag != 0.0 for flag in kernel.left_volume.tolist()]
+        volume = self.scenario.flight_volume
+        return observations, contacts, [not volume.contains(p) for p in states[:, :3]]
 
     def infos(self, contacts: StepContacts, left_volume: list[bool], live_agents: list[str],
               time_s: float, truncated: bool) -> dict[str, dict[str, Any]]:
@@ -193,18 +207,17 @@ class TeamStep:
         )
         outputs = reward.evaluate(shots, tracker.revision)
         subjects = self.world.actor_targets
-        infos = step_infos(
+        states = self.states
+        return step_infos(
             reward, outputs, agents=live_agents, other_names=self._other_names, shots=shots,
-            events=events, left_volume=left_volume, states=self.states,
+            events=events, left_volume=left_volume, states=states,
             velocities=self.velocities, subjects=subjects.tolist(),
             progress=kernel.thetas.tolist(), points=kernel.points, tangents=kernel.tangents,
             theta_dots=kernel.theta_dots, actions=self.actions,
-            time_s=time_s, truncated=truncated,
+            occlusion=occlusion_terms(self._occlusion, len(self.scenario.actors),
+                                      states[:, :3], subjects, shots),
+            zoom=self.zoom, time_s=time_s, truncated=truncated,
         )
-        add_occlusion(self._occlusion, self.agents, len(self.scenario.actors),
-                      self.states[:, :3], subjects, shots, infos)
-        add_zoom(self.zoom, live_agents, infos)
-        return infos
 
     def close(self) -> None:
         """Release the PyBullet client (a later reset creates a new one)."""
@@ -225,17 +238,3 @@ class TeamStep:
         reward read the World's live arrays in place)."""
         self.states = self.world.drone_states()
         self.velocities = self.world.drone_velocities()
-
-    def _observe(self) -> dict[str, np.ndarray]:
-        """The drones' pose estimate (with pose noise) and the moved subject-relative rails,
-        then the step kernel's control step (the step's sensor noise from the generator:
-        mocap-like noise on the actors' true positions; filters, theta*, volume test) and
-        every drone's observation at its theta*."""
-        self._read_drones()
-        tracker = self.tracker
-        if self._drone_poses is not None:
-            self._drone_poses.step(tracker.time_s, self.states)
-        tracker.follow_subjects(self.control_dt_s)
-        observations = tracker.observations(tracker.kernel.step(tracker.time_remaining_s))
-        tracker.remember(observations)
-        return self.zoom.extend(observations) if self.zoom.any else observations
