@@ -11,7 +11,10 @@ radians in the scene. Positions are world ENU (m); pixels are in the Bebop 2 ima
 down, px).
 
 Polymorphic entries (obstacles, actor motions, events) carry a ``type`` key; error paths leave
-it out (``obstacles[0].radius_m``, not ``obstacles[0].cylinder.radius_m``).
+it out (``obstacles[0].radius_m``, not ``obstacles[0].cylinder.radius_m``). This module holds
+the file, its drones, shots, rails, zoom, events, flight volume and sensor noise; the
+obstacles and actors are in `cinema_env.shotfile.schema_bodies`, the bounded value types in
+`cinema_env.shotfile.fields`.
 """
 
 from __future__ import annotations
@@ -19,217 +22,38 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    Strict,
-    StrictBool,
-    field_validator,
-    model_validator,
-)
+from pydantic import Field, Strict, field_validator, model_validator
 
 from cinema_env import scene
 from cinema_env.camera import BEBOP2_INTRINSICS
 from cinema_env.model import DEFAULT_PARAMS
 from cinema_env.shotfile import limits
+from cinema_env.shotfile.fields import (
+    Index,
+    Name,
+    NonNegative,
+    Positive,
+    Rail,
+    Real,
+    StrictModel,
+    Vec2,
+    Vec3,
+)
+from cinema_env.shotfile.schema_bodies import (
+    ActorModel,
+    BoxModel,
+    CylinderModel,
+    HouseModel,
+    Motion,
+    Obstacle,
+    RandomModel,
+    WaypointsModel,
+)
 from cinema_env.subject_rails import initial_rail_points, reference_point
 from cinema_env.zoom import BEBOP2_ZOOM, ZoomSpec
 
-_BOUND = limits.MAX_MAGNITUDE
-Real = Annotated[float, Strict(), Field(ge=-_BOUND, le=_BOUND)]
-Positive = Annotated[float, Strict(), Field(gt=0, le=_BOUND)]
-NonNegative = Annotated[float, Strict(), Field(ge=0, le=_BOUND)]
-Unit = Annotated[float, Strict(), Field(ge=0, le=1)]
-Index = Annotated[int, Strict(), Field(ge=0, le=_BOUND)]
-Name = Annotated[str, Strict(), Field(max_length=limits.MAX_NAME_CHARS)]
-Vec2 = tuple[Real, Real]
-Vec3 = tuple[Real, Real, Real]
-PositiveVec2 = tuple[Positive, Positive]
-PositiveVec3 = tuple[Positive, Positive, Positive]
-Rgba = tuple[Unit, Unit, Unit, Unit]
-Rail = Annotated[list[Vec3], Field(min_length=2, max_length=limits.MAX_RAIL_POINTS)]
-"""Virtual-rail points (world ENU, m); that >= 2 of them are distinct is checked by the loader
-through `cinema_env.rails.VirtualRail`."""
-Speed = Annotated[float, Strict(), Field(gt=0, le=limits.MAX_ACTOR_SPEED_M_S)]
-SpeedList = Annotated[list[Speed], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)]
-NonNegativeList = Annotated[
-    list[NonNegative], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)
-]
-GroundOrBody = Annotated[list[Real], Field(min_length=2, max_length=3)]
-"""A waypoint: (x, y) on the ground, or (x, y, z) of the body centre (world ENU, m)."""
 
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class BoxModel(_Model):
-    """`scene.Box`: centre (m), half extents (m, > 0), yaw about z (degrees)."""
-
-    type: Literal["box"]
-    center: Vec3
-    half_extents: PositiveVec3
-    yaw_deg: Real = 0.0
-    name: Name = scene.Box.name
-    color: Rgba = scene.Box.color
-
-    def to_scene(self) -> scene.Box:
-        return scene.Box(
-            center=self.center, half_extents=self.half_extents,
-            yaw_rad=math.radians(self.yaw_deg), name=self.name, color=self.color,
-        )
-
-
-class CylinderModel(_Model):
-    """`scene.Cylinder`: a pillar with base centre (m), radius (m, > 0), height (m, > 0)."""
-
-    type: Literal["cylinder"]
-    base_center: Vec3
-    radius_m: Positive
-    height_m: Positive
-    name: Name = scene.Cylinder.name
-    color: Rgba = scene.Cylinder.color
-
-    def to_scene(self) -> scene.Cylinder:
-        return scene.Cylinder(
-            base_center=self.base_center, radius_m=self.radius_m, height_m=self.height_m,
-            name=self.name, color=self.color,
-        )
-
-
-class HouseModel(_Model):
-    """`scene.House`: floor centre (x, y, m), outer footprint (m), walls and a door (m)."""
-
-    type: Literal["house"]
-    origin: Vec2
-    size: PositiveVec2
-    height_m: Positive = scene.House.height_m
-    wall_thickness_m: Positive = scene.House.wall_thickness_m
-    door_width_m: Positive = scene.House.door_width_m
-    door_height_m: Positive = scene.House.door_height_m
-    door_side: Literal["south", "north", "east", "west"] = scene.House.door_side
-    name: Name = scene.House.name
-
-    @model_validator(mode="after")
-    def _door_fits(self) -> HouseModel:
-        if 2 * self.wall_thickness_m >= min(self.size):
-            raise ValueError(
-                f"walls {self.wall_thickness_m} m thick do not fit a {self.size} m footprint"
-            )
-        wall = self.size[0] if self.door_side in ("south", "north") else self.size[1]
-        if self.door_width_m >= wall:
-            raise ValueError(
-                f"door_width_m {self.door_width_m} must be < the {self.door_side} wall's "
-                f"length {wall} m"
-            )
-        if self.door_height_m >= self.height_m:
-            raise ValueError(
-                f"door_height_m {self.door_height_m} must be < height_m {self.height_m}"
-            )
-        return self
-
-    def to_scene(self) -> scene.House:
-        return scene.House(
-            origin=self.origin, size=self.size, height_m=self.height_m,
-            wall_thickness_m=self.wall_thickness_m, door_width_m=self.door_width_m,
-            door_height_m=self.door_height_m, door_side=self.door_side, name=self.name,
-        )
-
-
-Obstacle = Annotated[BoxModel | CylinderModel | HouseModel, Field(discriminator="type")]
-
-
-class WaypointsModel(_Model):
-    """`scene.WaypointMotion`: a scripted walk; 2-D waypoints get z = half the actor height."""
-
-    type: Literal["waypoints"]
-    waypoints: Annotated[
-        list[GroundOrBody], Field(min_length=1, max_length=limits.MAX_WAYPOINTS)
-    ]
-    speeds_m_s: SpeedList = list(scene.WaypointMotion.speeds_m_s)
-    """Cruise speed per leg (m/s); one number (or a list of one) for every leg."""
-    pauses_s: NonNegativeList = list(scene.WaypointMotion.pauses_s)
-    """Wait at each waypoint (s); one number (or a list of one) for every waypoint."""
-    loop: StrictBool = scene.WaypointMotion.loop
-    start_time_s: NonNegative = scene.WaypointMotion.start_time_s
-
-    @model_validator(mode="before")
-    @classmethod
-    def _scalars_as_lists(cls, data: object) -> object:
-        if not isinstance(data, dict):
-            return data
-        return {
-            key: [value] if key in ("speeds_m_s", "pauses_s") and not isinstance(value, list)
-            else value
-            for key, value in data.items()
-        }
-
-    def to_scene(self, actor_height_m: float) -> scene.WaypointMotion:
-        points = tuple(
-            (p[0], p[1], p[2] if len(p) == 3 else actor_height_m / 2) for p in self.waypoints
-        )
-        return scene.WaypointMotion(
-            waypoints=points, speeds_m_s=tuple(self.speeds_m_s), pauses_s=tuple(self.pauses_s),
-            loop=self.loop, start_time_s=self.start_time_s,
-        )
-
-
-class RandomModel(_Model):
-    """`scene.RandomMotion`: a seeded random walk in a ground rectangle (m) at a speed (m/s)."""
-
-    type: Literal["random"]
-    region_min_xy: Vec2
-    region_max_xy: Vec2
-    speed_m_s: Speed = scene.RandomMotion.speed_m_s
-    start_xy: Vec2 | None = None
-
-    @model_validator(mode="after")
-    def _region(self) -> RandomModel:
-        if not all(lo < hi for lo, hi in zip(self.region_min_xy, self.region_max_xy, strict=True)):
-            raise ValueError(
-                f"region_min_xy {self.region_min_xy} must lie below region_max_xy "
-                f"{self.region_max_xy} in x and y"
-            )
-        if self.start_xy is not None and not all(
-            lo <= v <= hi
-            for lo, v, hi in zip(self.region_min_xy, self.start_xy, self.region_max_xy, strict=True)
-        ):
-            raise ValueError(f"start_xy {self.start_xy} is outside the region")
-        return self
-
-    def to_scene(self) -> scene.RandomMotion:
-        return scene.RandomMotion(
-            region_min_xy=self.region_min_xy, region_max_xy=self.region_max_xy,
-            speed_m_s=self.speed_m_s, start_xy=self.start_xy,
-        )
-
-
-Motion = Annotated[WaypointsModel | RandomModel, Field(discriminator="type")]
-
-
-class ActorModel(_Model):
-    """`scene.ActorSpec`: a subject's name, motion, body radius and height (m)."""
-
-    name: Name
-    motion: Motion
-    radius_m: Positive = scene.ActorSpec.radius_m
-    height_m: Positive = scene.ActorSpec.height_m
-    color: Rgba = scene.ActorSpec.color
-
-    def to_scene(self) -> scene.ActorSpec:
-        motion = (
-            self.motion.to_scene(self.height_m)
-            if isinstance(self.motion, WaypointsModel)
-            else self.motion.to_scene()
-        )
-        return scene.ActorSpec(
-            name=self.name, motion=motion, radius_m=self.radius_m, height_m=self.height_m,
-            color=self.color,
-        )
-
-
-class FramingModel(_Model):
+class FramingModel(StrictModel):
     """`scene.FramingTarget`: subject index, image pixel (u, v, px), distance (m), weights."""
 
     subject: Index
@@ -256,7 +80,7 @@ class FramingModel(_Model):
 Framing = Annotated[list[FramingModel], Field(max_length=limits.MAX_FRAMING_TARGETS)]
 
 
-class _SubjectRailModel(_Model):
+class _SubjectRailModel(StrictModel):
     """A subject-relative rail (`scene.SubjectRail`): the subject's index, its frame's axes
     ("heading": x along the smoothed walking direction; "world": x east) and the heading
     (degrees, world yaw) until the subject has walked."""
@@ -344,7 +168,7 @@ SubjectRailEntry = Annotated[
 ]
 
 
-class ShotModel(_Model):
+class ShotModel(StrictModel):
     """`scene.Shot`: the virtual rail (world points, m) or a subject-relative rail, framing
     targets, progress weight, visibility cost form."""
 
@@ -384,7 +208,7 @@ class ShotModel(_Model):
         )
 
 
-class ZoomModel(_Model):
+class ZoomModel(StrictModel):
     """`cinema_env.zoom.ZoomSpec`: the zoom factors the drone may use (1 = the widest crop),
     the rate of a full zoom input (zoom factor per second) and the start factor. That they
     lie within the camera's is checked by the loader (`ZoomSpec.check`)."""
@@ -403,7 +227,7 @@ class ZoomModel(_Model):
 _GIMBAL_PITCH_RANGE_DEG = tuple(math.degrees(a) for a in DEFAULT_PARAMS.gimbal_pitch_range_rad)
 
 
-class DroneModel(_Model):
+class DroneModel(StrictModel):
     """`scene.DroneSpec`: start position (m; default the rail's first point), yaw and gimbal
     pitch (degrees; pitch positive down, within the gimbal's range), and the shot."""
 
@@ -448,7 +272,7 @@ class DroneModel(_Model):
         )
 
 
-class RailChangeModel(_Model):
+class RailChangeModel(StrictModel):
     """`scene.RailChange`: at `time_s` (s) drone `drone` gets a new rail (world points, m)."""
 
     type: Literal["rail_change"]
@@ -460,7 +284,7 @@ class RailChangeModel(_Model):
         return scene.RailChange(time_s=self.time_s, drone=self.drone, rail_points=tuple(self.rail))
 
 
-class FramingChangeModel(_Model):
+class FramingChangeModel(StrictModel):
     """`scene.FramingChange`: at `time_s` (s) drone `drone` gets new framing targets."""
 
     type: Literal["framing_change"]
@@ -475,7 +299,7 @@ class FramingChangeModel(_Model):
         )
 
 
-class BetaChangeModel(_Model):
+class BetaChangeModel(StrictModel):
     """`scene.BetaChange`: at `time_s` (s) drone `drone` switches its progress weight beta."""
 
     type: Literal["beta_change"]
@@ -492,7 +316,7 @@ Event = Annotated[
 ]
 
 
-class FlightVolumeModel(_Model):
+class FlightVolumeModel(StrictModel):
     """`scene.FlightVolume`: the box (world, m) a drone must stay in."""
 
     min_corner: Vec3 = scene.FlightVolume.min_corner
@@ -511,7 +335,7 @@ class FlightVolumeModel(_Model):
         return scene.FlightVolume(min_corner=self.min_corner, max_corner=self.max_corner)
 
 
-class SensorNoiseModel(_Model):
+class SensorNoiseModel(StrictModel):
     """`scene.SensorNoise`: standard deviations of the measurements (m; the drones' attitude
     in degrees) and the drones' pose rate (Hz)."""
 
@@ -531,7 +355,7 @@ class SensorNoiseModel(_Model):
         )
 
 
-class ScenarioFile(_Model):
+class ScenarioFile(StrictModel):
     """A whole scenario file; `to_scene` gives the `scene.Scenario`."""
 
     name: Name
@@ -570,3 +394,9 @@ class ScenarioFile(_Model):
             events=tuple(e.to_scene() for e in self.events),
             description=self.description,
         )
+
+
+__all__ = [
+    "ActorModel", "BoxModel", "CylinderModel", "HouseModel", "Motion", "Obstacle", "RandomModel",
+    "ScenarioFile", "WaypointsModel",
+]
