@@ -11,8 +11,10 @@ Frames and units: world ENU, body FLU, SI units. Drone states use model.py's lay
 ``[vz, roll_cmd, pitch_cmd, yaw_rate, gimbal_pitch_rate, gimbal_yaw_rate]``. Actor positions
 are body centres (as `cinema_env.actors` reports them), world ENU (m).
 
-The hot path calls pybullet's module functions with ``physicsClientId`` rather than going
-through `BulletClient`'s attribute wrapper, which costs about 2 microseconds per call.
+Each control step's physics steps run in PyBullet's tick (`cinema_env.sim.tick_plugin`) or,
+where the plugin is not used, in `cinema_env.sim.python_loop.PythonPhysicsLoop`, its Python
+reference; both call pybullet's module functions with the physics client id rather than
+going through `BulletClient`'s attribute wrapper.
 """
 
 from __future__ import annotations
@@ -40,8 +42,6 @@ from cinema_env.model import (
     PZ,
     ROLL,
     STATE_DIM,
-    U_GIMBAL_PITCH_RATE,
-    U_GIMBAL_YAW_RATE,
     VX,
     VY,
     YAW,
@@ -66,15 +66,12 @@ from cinema_env.sim.contacts import (
 )
 from cinema_env.sim.gimbal import Gimbals
 from cinema_env.sim.inner_loop import (
-    COMMAND_SIZE,
     MEASUREMENT_SIZE,
-    WRENCH_SIZE,
     InnerLoops,
 )
+from cinema_env.sim.python_loop import IDENTITY_QUATERNION, ZERO3, PythonPhysicsLoop
 from cinema_env.sim.tick_plugin import TickPlugin
 
-_IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
-_ZERO3 = (0.0, 0.0, 0.0)
 _MEASUREMENT = struct.Struct(f"{MEASUREMENT_SIZE}d")
 """One drone's `InnerLoops.measurements` row, packed straight from PyBullet's tuples."""
 
@@ -151,15 +148,13 @@ class World:
         self._tick: TickPlugin | None = None
         """The physics-step loop in PyBullet's tick, where it builds and loads (else Python)."""
         self._loops = InnerLoops(params, self._dt, len(scenario.drones))
-        self._pack_measurements = struct.Struct(
-            f"{MEASUREMENT_SIZE * len(scenario.drones)}d"
-        ).pack_into
-        """Packs every drone's read-out (`InnerLoops.measurements`) at once."""
         self._gimbals = Gimbals(params, len(scenario.drones))
         self._positions: list[Sequence[float]] = []
         """Drone centres of mass (m, world) at the last reset or Python-loop read-out (the tick
         plugin keeps its own, in `states`); their orientations and velocities are the rows of
-        `self._loops.measurements`."""
+        `self._loops.measurements`. One list, updated in place."""
+        self._python_loop: PythonPhysicsLoop | None = None
+        """The physics-step loop in Python, where the tick plugin is not used."""
         m, k = len(scenario.drones), len(scenario.actors)
         self.inputs = np.zeros((m, INPUT_DIM))
         """(M,6) the physical inputs u of the next `advance()` (clipped to the model's limits
@@ -176,9 +171,6 @@ class World:
         """(M,3) the drones' linear velocities (m/s, world), as `live_states`."""
         self._actor_positions = np.zeros((k, 3))
         """Actor body centres (m, world) at the end of the last step (updated in place)."""
-        self._path_fractions = np.arange(1, self._substeps + 1)[:, None, None] / self._substeps
-        """(substeps, 1, 1): the fraction of a control step done at the end of each physics
-        step, at which the actors' linear motion is sampled."""
         self._physics_steps = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -205,6 +197,7 @@ class World:
         self._drone_ids = self._actor_ids = ()
         self._bodies = {}
         self._collector = None
+        self._python_loop = None
 
     def __enter__(self) -> World:
         return self
@@ -257,6 +250,13 @@ class World:
                     self._cid, obstacle_ids, self._actor_ids,
                     drone_bounding_radius_m(self.params), GROUND_HEIGHT_M,
                 ))
+        if self._tick is None:
+            self._python_loop = PythonPhysicsLoop(
+                self._cid, self._drone_ids, self._actor_ids, self._loops, self._gimbals,
+                self._collector, self._u_max, self._dt, self._substeps, self.inputs,
+                self.actor_targets, self.actor_target_velocities, self._actor_positions,
+                self._positions,
+            )
 
     def reset(self, drone_states: np.ndarray, actor_positions: np.ndarray) -> None:
         """Pose the drones (M,10 model-layout states, at rest vertically and in rotation) and
@@ -274,25 +274,25 @@ class World:
         if self._client is None:
             self._build()
         cid = self._cid
-        self._positions = []
+        self._positions.clear()
         loops = self._loops
         for j, (uid, x) in enumerate(zip(self._drone_ids, states.tolist(), strict=True)):
             orientation = pb.getQuaternionFromEuler(x[ROLL:YAW + 1])
             position = tuple(x[PX:PZ + 1])
             velocity = (x[VX], x[VY], 0.0)
             pb.resetBasePositionAndOrientation(uid, position, orientation, physicsClientId=cid)
-            pb.resetBaseVelocity(uid, velocity, _ZERO3, physicsClientId=cid)
+            pb.resetBaseVelocity(uid, velocity, ZERO3, physicsClientId=cid)
             self._positions.append(position)
             _MEASUREMENT.pack_into(
                 loops.measurements.data, 8 * MEASUREMENT_SIZE * j,
-                *orientation, *velocity, *_ZERO3,
+                *orientation, *velocity, *ZERO3,
             )
             loops.reset(j, x[ROLL], x[PITCH])
             self._gimbals.reset(j, x[GIMBAL_PITCH], x[GIMBAL_YAW])
         self._actor_positions[:] = actors
         for uid, p in zip(self._actor_ids, actors.tolist(), strict=True):
-            pb.resetBasePositionAndOrientation(uid, p, _IDENTITY_QUATERNION, physicsClientId=cid)
-            pb.resetBaseVelocity(uid, _ZERO3, _ZERO3, physicsClientId=cid)
+            pb.resetBasePositionAndOrientation(uid, p, IDENTITY_QUATERNION, physicsClientId=cid)
+            pb.resetBaseVelocity(uid, ZERO3, ZERO3, physicsClientId=cid)
         if self._tick is not None:
             self._tick.positions[:] = self._positions
         self._physics_steps = 0
@@ -331,73 +331,12 @@ class World:
         tick = self._tick
         if tick is not None:
             return self._step_in_plugin(tick)
-        actor_ids = self._actor_ids
-        end = self.actor_targets
-        velocities = self.actor_target_velocities
-        raw = self.inputs
-        u_max = self._u_max
-        u = np.minimum(np.maximum(raw, -u_max), u_max)
-        cid = self._cid
-        dt = self._dt
-        loops = self._loops
-        loops.commands[:] = u[:, :COMMAND_SIZE].ravel()
-        self._gimbals.advance(
-            u[:, U_GIMBAL_PITCH_RATE : U_GIMBAL_YAW_RATE + 1], self._substeps * dt
-        )
-        start = self._actor_positions
-        # Actor positions at the end of every physics step, (substeps, K, 3).
-        path = start + self._path_fractions * (end - start)
-        self._actor_positions[:] = end
-        reset_velocity = pb.resetBaseVelocity
-        for uid, v in zip(actor_ids, velocities.tolist(), strict=True):
-            reset_velocity(uid, v, _ZERO3, cid)
-        actor_path = path.tolist()
-
-        # Hot loop: pybullet functions with positional arguments (no keyword parsing); the
-        # last argument is always the physicsClientId. The
-        # read-out of every drone is packed at once into the inner loops' measurement buffer
-        # for the next step.
-        uids = self._drone_ids
-        drone_rows = [(uid, WRENCH_SIZE * j) for j, uid in enumerate(uids)]
-        positions = self._positions
-        advance = loops.advance
-        wrenches = loops.wrenches
-        measurements = loops.measurements.data
-        pack = self._pack_measurements
-        collector = self._collector
-        get_pose = pb.getBasePositionAndOrientation
-        get_velocity = pb.getBaseVelocity
-        apply_force = pb.applyExternalForce
-        apply_torque = pb.applyExternalTorque
-        reset_pose = pb.resetBasePositionAndOrientation
-        step_simulation = pb.stepSimulation
-        get_contacts = pb.getContactPoints
-        world_frame = pb.WORLD_FRAME
-        steps = self._physics_steps
-        for actor_positions_now in actor_path:
-            for uid, p in zip(actor_ids, actor_positions_now, strict=True):
-                reset_pose(uid, p, _IDENTITY_QUATERNION, cid)
-            advance()
-            w = wrenches.tolist()
-            for (uid, k), centre in zip(drone_rows, positions, strict=True):
-                apply_force(uid, -1, w[k : k + 3], centre, world_frame, cid)
-                apply_torque(uid, -1, w[k + 3 : k + 6], world_frame, cid)
-            step_simulation(cid)
-            steps += 1
-            read: list[float] = []
-            for j, uid in enumerate(uids):
-                positions[j], orientation = get_pose(uid, cid)
-                linear, angular = get_velocity(uid, cid)
-                read += orientation
-                read += linear
-                read += angular
-            pack(measurements, 0, *read)
-            contacts = get_contacts(physicsClientId=cid)
-            if contacts:
-                collector.add(contacts, steps * dt)
-        self._physics_steps = steps
+        loop = self._python_loop
+        assert loop is not None  # made with the bodies where the tick plugin is not used
+        loop.step(self._physics_steps)
+        self._physics_steps += self._substeps
         self._write_live_states()
-        return collector.pop()
+        return self._collector.pop()
 
     def _step_in_plugin(self, tick: TickPlugin) -> StepContacts:
         """`step` run by the tick plugin from its filled inputs: the same calls, in the same
