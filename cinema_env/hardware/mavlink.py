@@ -3,14 +3,12 @@
 What goes out (MAVLink 2, from `MavlinkConfig.system_id` / ``component_id``):
 
 - HEARTBEAT at 1 Hz (type ONBOARD_CONTROLLER).
-- While this link is flying the drone, at `MavlinkConfig.setpoint_hz`: SET_ATTITUDE_TARGET
-  with the attitude quaternion (roll and pitch commands of u, and a yaw setpoint integrated
-  from u's yaw rate, kept within `yaw_lead_max_rad` of the measured yaw), the yaw rate as
-  ``body_yaw_rate`` feed-forward (roll and pitch rates ignored) and a collective ``thrust``:
-  PX4 takes thrust, which `ThrustMap.px4_thrust` computes from u's climb rate with a P-law
-  around the hover thrust, divided by cos(roll) cos(pitch); ArduPilot reads the same field as a
-  climb rate (0.5 = hold, `ThrustMap.ardupilot_thrust`). Then GIMBAL_MANAGER_SET_PITCHYAW with
-  the gimbal rates (angles NaN, yaw in the vehicle frame).
+- While this link is flying the drone, at `MavlinkConfig.setpoint_hz`:
+  GIMBAL_MANAGER_SET_PITCHYAW with the gimbal rates (angles NaN, yaw in the vehicle frame),
+  then SET_ATTITUDE_TARGET with the attitude quaternion, the yaw rate as ``body_yaw_rate``
+  feed-forward (roll and pitch rates ignored) and a collective ``thrust``, all made from u as
+  `cinema_env.hardware.mavlink_setpoint` says (the yaw setpoint kept within
+  `yaw_lead_max_rad` of the measured yaw).
 - COMMAND_LONG, each retried until its COMMAND_ACK: DO_SET_MODE, COMPONENT_ARM_DISARM,
   DO_GIMBAL_MANAGER_CONFIGURE, NAV_LAND; and (`send_zoom`, not waiting for an ack) a zooming
   drone's SET_CAMERA_ZOOM to the camera component (`cinema_env.hardware.camera_zoom`).
@@ -46,13 +44,9 @@ from cinema_env.hardware.autopilot import PX4, AutopilotFlavor, ThrustMap
 from cinema_env.hardware.camera_zoom import ZOOM_PERCENT_QUANTUM, ZoomDeduplicator, zoom_percent
 from cinema_env.hardware.link import DroneTelemetry, LinkError, LinkLostError, LinkStatus
 from cinema_env.hardware.mavlink_inbound import InboundFilter
+from cinema_env.hardware.mavlink_setpoint import next_yaw_setpoint, setpoint
 from cinema_env.hardware.mavlink_signing import Codec, enable_signing
 from cinema_env.model import (
-    U_GIMBAL_PITCH_RATE,
-    U_GIMBAL_YAW_RATE,
-    U_PITCH,
-    U_ROLL,
-    U_VZ,
     U_YAW_RATE,
 )
 from cinema_env.zoom import BEBOP2_ZOOM, ZoomLimits
@@ -429,38 +423,26 @@ class MavlinkLink:
             u = self._input if (status.in_control and self._input is not None) else np.zeros(6)
             last, self._last_setpoint_s = self._last_setpoint_s, stamp_s
             dt = 1.0 / self.config.setpoint_hz if last is None else stamp_s - last
-            yaw = float(telemetry.attitude[2])
-            if not math.isfinite(self._yaw_setpoint):
-                self._yaw_setpoint = yaw
-            error = frames.wrap_angle(self._yaw_setpoint + u[U_YAW_RATE] * dt - yaw)
-            lead = self.config.yaw_lead_max_rad
-            self._yaw_setpoint = yaw + float(np.clip(error, -lead, lead))
+            self._yaw_setpoint = next_yaw_setpoint(
+                self._yaw_setpoint, u[U_YAW_RATE], dt, float(telemetry.attitude[2]),
+                self.config.yaw_lead_max_rad,
+            )
             yaw_setpoint = self._yaw_setpoint
-        roll_cmd, pitch_cmd = float(u[U_ROLL]), float(u[U_PITCH])
-        thrust_map = self.config.thrust
-        if self.config.flavor.thrust_is_climb_rate:
-            thrust = thrust_map.ardupilot_thrust(float(u[U_VZ]))
-        else:
-            roll, pitch = float(telemetry.attitude[0]), float(telemetry.attitude[1])
-            vz = float(telemetry.velocity[2])
-            thrust = thrust_map.px4_thrust(float(u[U_VZ]), vz, roll, pitch)
-        body_rates = frames.flu_frd([0.0, 0.0, float(u[U_YAW_RATE])])
-        q = frames.attitude_quaternion_ned(roll_cmd, pitch_cmd, yaw_setpoint)
+        target_setpoint = setpoint(u, telemetry, yaw_setpoint, self.config.flavor,
+                                   self.config.thrust)
         with self._lock:
             target, component = self._target
         ignore = (
             mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
             | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
         )
-        pitch_rate, yaw_rate = frames.gimbal_mavlink(
-            float(u[U_GIMBAL_PITCH_RATE]), float(u[U_GIMBAL_YAW_RATE])
-        )
         self._write(self._mav.gimbal_manager_set_pitchyaw_encode(
             target, component, mavlink.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
-            self.config.gimbal_device_id, math.nan, math.nan, pitch_rate, yaw_rate,
+            self.config.gimbal_device_id, math.nan, math.nan, target_setpoint.gimbal_pitch_rate,
+            target_setpoint.gimbal_yaw_rate,
         ))
         self._write(self._mav.set_attitude_target_encode(
             round(stamp_s * 1000) & 0xFFFFFFFF, target, component, ignore,
-            q.tolist(), 0.0, 0.0, float(body_rates[2]), thrust,
+            target_setpoint.quaternion.tolist(), 0.0, 0.0, target_setpoint.body_yaw_rate,
+            target_setpoint.thrust,
         ))
-
