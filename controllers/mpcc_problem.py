@@ -28,7 +28,8 @@ all stages through one extra variable and breaks the block structure that fatrop
 exploit), and one slack instead of one per ellipsoid keeps the QP's input dimension at 8 for
 any number of drones, which is what the structured solvers' cost grows with.
 
-The objective calls `cinema_env.costs.stage_cost_terms`, the function the env's reward uses:
+The parameter vector's layout is `controllers.mpcc_parameters.ParameterLayout`. The objective
+calls `cinema_env.costs.stage_cost_terms`, the function the env's reward uses:
 stage cost ``J_k + u_k^T R u_k`` for k < N and terminal cost ``a_N J_N`` (zero action and rail
 speed). For Gauss-Newton, `cinema_env.costs.stage_residuals` gives the same cost as a sum of
 squares plus a linear part (``-a_p beta theta_dot``), built from the same blocks; tests check
@@ -38,7 +39,6 @@ that both agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -49,11 +49,8 @@ from cinema_env.camera import (
 )
 from cinema_env.costs import (
     DRONE_ELLIPSOID,
-    OTHER_ROWS,
     SUBJECT_ELLIPSOID,
-    TARGET_SIZE,
     WEIGHT_NAMES,
-    WEIGHT_SIZE,
     ellipsoid_value,
     stage_cost_terms,
     stage_residuals,
@@ -68,12 +65,12 @@ from cinema_env.model import (
     action_to_input,
     discrete_step,
 )
-from cinema_env.obstacles import OBSTACLE_SIZE
 from cinema_env.occlusion import occlusion_residuals
-from cinema_env.rails import RAIL_PARAM_SIZE, local_rail
+from cinema_env.rails import local_rail
 from cinema_env.symbolic import dual
 from cinema_env.zoom import ZoomSpec, zoom_rate
 from controllers.mpcc_obstacles import keep_out_rows
+from controllers.mpcc_parameters import ParameterLayout
 
 THETA = STATE_DIM
 """Index of theta (m along the rail) in the augmented state."""
@@ -153,107 +150,6 @@ class ProblemConfig:
     def nv(self) -> int:
         """Augmented input size: action, theta_dot, (zooming) zoom rate, the stage's slack."""
         return self.n_controls + self.n_slacks
-
-
-@dataclass(frozen=True)
-class ParameterLayout:
-    """Named slices of the solver's parameter vector (all world ENU, SI units).
-
-    x0 (10,) drone state; theta0 (m); zoom0 (1 for a zooming drone, else 0 entries) its
-    camera's zoom factor; subjects (6, K) columns [position, velocity] (constant
-    velocity prediction p + k Ts v inside the problem); rail (RAIL_PARAM_SIZE,) local rail
-    vector; targets (TARGET_SIZE, K); weights (WEIGHT_SIZE,); beta; others (3, (N+1) J) other
-    drones' planned positions, column k J + j = drone j at stage k; other_views (3, (N+1) J)
-    in the same columns: their planned camera yaw and pitch (rad), the cooperative factor and
-    their zoom factor (rows 3..6 of `cinema_env.costs.OTHER_ROWS`); obstacles and occluders
-    (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`); sight (occluders, (N+1) K)
-    the sight fractions (`cinema_env.occlusion.sight_fraction`), column k K + s = subject s at
-    stage k. Matrices are column-major.
-    """
-
-    n_subjects: int
-    n_others: int
-    horizon: int
-    n_obstacles: int = 0
-    n_occluders: int = 0
-    zoom: bool = False
-
-    @property
-    def fields(self) -> tuple[tuple[str, tuple[int, int]], ...]:
-        k, j, n = self.n_subjects, self.n_others, self.horizon
-        return (
-            ("x0", (STATE_DIM, 1)),
-            ("theta0", (1, 1)),
-            ("zoom0", (int(self.zoom), 1)),
-            ("subjects", (6, k)),
-            ("rail", (RAIL_PARAM_SIZE, 1)),
-            ("targets", (TARGET_SIZE, k)),
-            ("weights", (WEIGHT_SIZE, 1)),
-            ("beta", (1, 1)),
-            ("others", (3, (n + 1) * j)),
-            ("other_views", (OTHER_ROWS - 3, (n + 1) * j)),
-            ("obstacles", (OBSTACLE_SIZE, self.n_obstacles)),
-            ("occluders", (OBSTACLE_SIZE, self.n_occluders)),
-            ("sight", (self.n_occluders, (n + 1) * k)),
-        )
-
-    @cached_property
-    def slices(self) -> dict[str, slice]:
-        result, start = {}, 0
-        for name, (rows, cols) in self.fields:
-            result[name] = slice(start, start + rows * cols)
-            start += rows * cols
-        return result
-
-    @property
-    def size(self) -> int:
-        return sum(rows * cols for _, (rows, cols) in self.fields)
-
-    def pack(
-        self, x0: np.ndarray, theta0: float, subjects: np.ndarray, rail: np.ndarray,
-        targets: np.ndarray, weights: np.ndarray, beta: float, others: np.ndarray,
-        other_views: np.ndarray | None = None, out: np.ndarray | None = None,
-        obstacles: np.ndarray | None = None, occluders: np.ndarray | None = None,
-        sight: np.ndarray | None = None, zoom0: float = 1.0,
-    ) -> np.ndarray:
-        """The parameter vector (size,).
-
-        subjects (K, 6) world [position, velocity] rows; targets (K, TARGET_SIZE) rows (the
-        observation's framing layout); others (N+1, J, 3) world positions per stage;
-        other_views (N+1, J, 4) [camera yaw, camera pitch, cooperative factor, zoom factor]
-        per stage (None: no cooperative term, zoom 1); zoom0 the drone's zoom factor (used
-        where the layout zooms); obstacles and occluders (slots, OBSTACLE_SIZE) rows
-        and sight (N+1, occluders, K) fractions (required when there are slots).
-        """
-        p = np.empty(self.size) if out is None else out
-        s = self.slices
-        p[s["x0"]] = x0
-        p[s["theta0"]] = theta0
-        p[s["zoom0"]] = zoom0
-        p[s["subjects"]] = np.ravel(subjects)
-        p[s["rail"]] = rail
-        p[s["targets"]] = np.ravel(targets)
-        p[s["weights"]] = weights
-        p[s["beta"]] = beta
-        p[s["others"]] = np.ravel(others)
-        if other_views is None:  # no cooperative term, zoom 1
-            other_views = np.zeros((self.horizon + 1, self.n_others, OTHER_ROWS - 3)) + [0, 0, 0, 1]
-        p[s["other_views"]] = np.ravel(other_views)
-        ordered = None if sight is None else np.transpose(sight, (0, 2, 1))
-        for name, rows in (("obstacles", obstacles), ("occluders", occluders),
-                           ("sight", ordered)):
-            if s[name].stop > s[name].start:
-                if rows is None:
-                    raise ValueError(f"the layout has {name} slots: pass their values")
-                p[s[name]] = np.ravel(rows)
-        return p
-
-    def unpack_symbols(self, p: ca.SX) -> dict[str, ca.SX]:
-        """Each field of a symbolic parameter vector at its documented shape."""
-        return {
-            name: ca.reshape(p[self.slices[name]], rows, cols)
-            for name, (rows, cols) in self.fields
-        }
 
 
 @dual
