@@ -19,13 +19,19 @@
 // context->m_userPointer. Libraries built for other team sizes are loaded into the same
 // process: everything but the exported API is hidden and the library binds its own symbols
 // (-fvisibility=hidden, -Bsymbolic), or one library's code would use another's globals.
+// Python owns every buffer; the tables that index them (sizes N_*, config C_*, buffer
+// addresses B_*, limits L_*, clearance R_*) come from tick_plugin.py, which writes them into
+// tick_plugin_tables.h.
 //
 // The declarations below restate the few parts of PyBullet's C API (examples/SharedMemory/
 // PhysicsClientC_API.h and SharedMemoryPublic.h of pybullet 3.2.7) that are used; pybullet's
 // extension module exports these functions and the library links against it.
 
 #include <cmath>
+#include <cstdint>
 #include <cstring>
+
+#include "tick_plugin_tables.h"
 
 extern "C" {
 #include INNER_LOOP_SOURCE
@@ -86,55 +92,22 @@ void b3GetContactPointInformation(b3PhysicsClientHandle, struct b3ContactInforma
 namespace {
 
 const int kMagicNumber = 202010061;  // SHARED_MEMORY_MAGIC_NUMBER of pybullet 3.2.7
-const int kWorldFrame = 2;           // EF_WORLD_FRAME
 const int kMaxSlots = 64;
-const int kMaxBodies = 64;
-const int kMaxContacts = 4096;
-const int kMeasurement = 10;  // quaternion xyzw, linear velocity, angular velocity
-const int kWrench = 6;
-const int kInput = 6;      // vz, roll, pitch, yaw rate, gimbal pitch rate, gimbal yaw rate
-const int kCommand = 4;    // the inner loop's part of the input
-const int kState = 10;     // the model's state: position, vx, vy, roll, pitch, yaw, gimbal
 
 struct Slot {
     int in_use;
     b3PhysicsClientHandle client;  // the plugin's handle on the client that loaded it
-    int n_drones, n_actors;
-    int drone_ids[kMaxBodies];
-    int actor_ids[kMaxBodies];
-    double* measurements;  // M x 10, the inner loops' input
-    double* commands;      // M x 4
-    double* states[2];     // M x 6 each: loop state read from [current], written to the other
-    int current;
-    double* wrenches;   // M x 6
-    double* positions;  // M x 3, each drone's base position: where its force is applied
-    double* gimbals;    // M x 2, gimbal pitch and yaw (rad)
-    double* model_states;  // M x 10, written after a control step
-    double* velocities;    // M x 3, world linear velocities after a control step
-    double* actor_start;   // K x 3, actor centres at the start of the control step
-    double actor_now[3 * kMaxBodies];  // K x 3, actor centres in the current physics step
-    const double* inputs;  // M x 6, the control step's physical inputs (before clipping)
-    const double* actor_end;         // K x 3, actor centres at the end of the control step
-    const double* actor_velocities;  // K x 3, their base velocities during it
-    double u_max[kInput];
-    double gimbal_low[2], gimbal_high[2], gimbal_rate, dt;
-    // Clearance geometry (cinema_tick_bind_clearance; without it every step is queried).
-    int has_clearance;
-    int n_static;
-    const double* static_boxes;  // n_static x 6, world AABBs (min xyz, max xyz) of the obstacles
-    const double* actor_boxes;   // K x 6, each actor's AABB about its centre
-    double drone_radius;         // m, bounds each drone's collision shape about its centre
-    double floor_z;              // m, the ground plane's height
-    double clearance;            // m, the margin kept beyond Bullet's contact thresholds
-    long long contact_queries;   // physics steps whose contacts were queried, since the claim
+    int64_t* config;               // C_*
+    double* const* b;              // B_*
+    const int64_t* ids;            // the drones' body ids, then the actors'
+    int64_t* contacts;             // N_MAX_CONTACTS x 3: physics step, body A, body B
+    int current;  // the loop state is read from B_STATE0 + current, written to the other
+    double actor_now[3 * N_MAX_BODIES];  // K x 3, actor centres in the current physics step
     int running;   // inside cinema_tick_run: the callbacks act
     int substeps;  // physics steps of the current control step
     int substep;
     int n_contacts;
-    int n_dropped;  // contact points beyond kMaxContacts in this control step
-    int contact_substep[kMaxContacts];
-    int contact_bodies[2 * kMaxContacts];
-    double contact_positions[6 * kMaxContacts];
+    int n_dropped;  // contact points beyond N_MAX_CONTACTS in this control step
 };
 
 Slot g_slots[kMaxSlots];
@@ -202,30 +175,35 @@ double box_distance_squared(const double* p, const double* box, const double* of
 // closer than those, so then the step has no contact point that involves a drone and the
 // contact query can be skipped (pairs without a drone are filtered out of the collisions).
 bool drones_clear(const Slot& s, const double* before, const double* after) {
-    if (!s.has_clearance) return false;
-    double reach[kMaxBodies];
-    for (int j = 0; j < s.n_drones; ++j) {
+    if (!s.config[C_CLEARANCE]) return false;
+    const double* clearance = s.b[B_CLEARANCE];
+    int n_drones = static_cast<int>(s.config[C_DRONES]);
+    double reach[N_MAX_BODIES];
+    for (int j = 0; j < n_drones; ++j) {
         double moved = 0.0;
         for (int c = 0; c < 3; ++c) {
             double d = after[3 * j + c] - before[3 * j + c];
             moved += d * d;
         }
         // (NaN fails every comparison below, so it counts as not clear.)
-        reach[j] = s.drone_radius + std::sqrt(moved) + s.clearance;
+        reach[j] = clearance[R_DRONE_RADIUS] + std::sqrt(moved) + clearance[R_MARGIN];
     }
-    for (int j = 0; j < s.n_drones; ++j) {
+    for (int j = 0; j < n_drones; ++j) {
         const double* p = after + 3 * j;
         double r2 = reach[j] * reach[j];
-        if (!(p[2] - reach[j] > s.floor_z)) return false;
-        for (int b = 0; b < s.n_static; ++b) {
-            if (!(box_distance_squared(p, s.static_boxes + 6 * b, nullptr) > r2)) return false;
-        }
-        for (int k = 0; k < s.n_actors; ++k) {
-            if (!(box_distance_squared(p, s.actor_boxes + 6 * k, s.actor_now + 3 * k) > r2)) {
+        if (!(p[2] - reach[j] > clearance[R_GROUND_Z])) return false;
+        for (int o = 0; o < s.config[C_OBSTACLES]; ++o) {
+            if (!(box_distance_squared(p, s.b[B_OBSTACLE_BOXES] + 6 * o, nullptr) > r2)) {
                 return false;
             }
         }
-        for (int i = j + 1; i < s.n_drones; ++i) {
+        for (int k = 0; k < s.config[C_ACTORS]; ++k) {
+            if (!(box_distance_squared(p, s.b[B_ACTOR_BOXES] + 6 * k, s.actor_now + 3 * k) >
+                  r2)) {
+                return false;
+            }
+        }
+        for (int i = j + 1; i < n_drones; ++i) {
             double d2 = 0.0;
             for (int c = 0; c < 3; ++c) {
                 double d = p[c] - after[3 * i + c];
@@ -244,13 +222,11 @@ Slot* slot_of(struct b3PluginContext* context) {
     return &g_slots[index];
 }
 
+int g_slot_to_bind = -1;
+
 }  // namespace
 
 #define EXPORT __attribute__((visibility("default")))
-
-namespace {
-int g_slot_to_bind = -1;
-}
 
 extern "C" {
 
@@ -271,56 +247,21 @@ EXPORT void cinema_tick_release(int slot) {
     if (slot >= 0 && slot < kMaxSlots) g_slots[slot].in_use = 0;
 }
 
-EXPORT int cinema_tick_bind(int slot, int n_drones, const int* drone_ids, int n_actors,
-                     const int* actor_ids, double* measurements, double* commands,
-                     double* state0, double* state1, double* wrenches, double* positions,
-                     double* gimbals, double* model_states, double* velocities,
-                     double* actor_start, const double* limits, const double* inputs,
-                     const double* actor_end, const double* actor_velocities) {
-    if (slot < 0 || slot >= kMaxSlots || n_drones > kMaxBodies || n_actors > kMaxBodies) return 0;
+// Point a slot at Python's tables (kept alive and in place while bound): the config C_*, the
+// buffer addresses B_*, the body ids (drones, then actors) and the contact table.
+EXPORT int cinema_tick_bind(int slot, int64_t* config, double* const* buffers,
+                            const int64_t* ids, int64_t* contacts) {
+    if (slot < 0 || slot >= kMaxSlots || config[C_DRONES] > N_MAX_BODIES ||
+        config[C_ACTORS] > N_MAX_BODIES) {
+        return 0;
+    }
     Slot& s = g_slots[slot];
-    s.n_drones = n_drones;
-    s.n_actors = n_actors;
-    std::memcpy(s.drone_ids, drone_ids, n_drones * sizeof(int));
-    std::memcpy(s.actor_ids, actor_ids, n_actors * sizeof(int));
-    s.measurements = measurements;
-    s.commands = commands;
-    s.states[0] = state0;
-    s.states[1] = state1;
-    s.wrenches = wrenches;
-    s.positions = positions;
-    s.gimbals = gimbals;
-    s.model_states = model_states;
-    s.velocities = velocities;
-    s.actor_start = actor_start;
-    s.inputs = inputs;
-    s.actor_end = actor_end;
-    s.actor_velocities = actor_velocities;
-    // limits: u_max (6), gimbal low (2), high (2), gimbal rate limit, physics step (s)
-    std::memcpy(s.u_max, limits, kInput * sizeof(double));
-    std::memcpy(s.gimbal_low, limits + kInput, 2 * sizeof(double));
-    std::memcpy(s.gimbal_high, limits + kInput + 2, 2 * sizeof(double));
-    s.gimbal_rate = limits[kInput + 4];
-    s.dt = limits[kInput + 5];
+    s.config = config;
+    s.b = buffers;
+    s.ids = ids;
+    s.contacts = contacts;
     s.running = 0;
     return 1;
-}
-
-// The geometry drones_clear tests against: `n_static` obstacle AABBs (n_static x 6, world),
-// the actors' AABBs about their centres (K x 6), the drones' bounding radius, the ground's
-// height and the clearance margin (m). The arrays must stay alive and in place while bound.
-EXPORT void cinema_tick_bind_clearance(int slot, int n_static, const double* static_boxes,
-                                       const double* actor_boxes, double drone_radius,
-                                       double floor_z, double clearance) {
-    if (slot < 0 || slot >= kMaxSlots) return;
-    Slot& s = g_slots[slot];
-    s.n_static = n_static;
-    s.static_boxes = static_boxes;
-    s.actor_boxes = actor_boxes;
-    s.drone_radius = drone_radius;
-    s.floor_z = floor_z;
-    s.clearance = clearance;
-    s.has_clearance = 1;
 }
 
 // One control step, as World.step, from the bound inputs: the physical inputs (M x 6) clipped
@@ -331,30 +272,35 @@ EXPORT void cinema_tick_bind_clearance(int slot, int n_static, const double* sta
 // the loop state in state array `current`. Writes the state array now holding the loop state
 // and the number of contact points that did not fit; fills every drone's model-layout state
 // (its Euler angles as pybullet's getEulerFromQuaternion gives them) and velocity; returns the
-// contact points recorded.
+// contact points recorded (in the contact table and B_CONTACT_POSITIONS).
 EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current, int* dropped) {
     Slot& s = g_slots[slot];
-    const double* inputs = s.inputs;
-    const double* actor_end = s.actor_end;
-    const double* actor_velocities = s.actor_velocities;
+    double* const* b = s.b;
+    const double* limits = b[B_LIMITS];
+    int n_drones = static_cast<int>(s.config[C_DRONES]);
+    int n_actors = static_cast<int>(s.config[C_ACTORS]);
     b3PhysicsClientHandle client = s.client;
-    double duration = substeps * s.dt;
-    for (int j = 0; j < s.n_drones; ++j) {
-        double u[kInput];
-        for (int c = 0; c < kInput; ++c) {
-            u[c] = np_min(np_max(inputs[kInput * j + c], -s.u_max[c]), s.u_max[c]);
+    double duration = substeps * limits[L_DT];
+    for (int j = 0; j < n_drones; ++j) {
+        double u[N_INPUT];
+        for (int c = 0; c < N_INPUT; ++c) {
+            double bound = limits[L_U_MAX + c];
+            u[c] = np_min(np_max(b[B_INPUTS][N_INPUT * j + c], -bound), bound);
         }
-        std::memcpy(s.commands + kCommand * j, u, kCommand * sizeof(double));
+        std::memcpy(b[B_COMMANDS] + N_COMMAND * j, u, N_COMMAND * sizeof(double));
         for (int a = 0; a < 2; ++a) {
-            double rate = np_min(np_max(u[kCommand + a], -s.gimbal_rate), s.gimbal_rate);
-            double* angle = s.gimbals + 2 * j + a;
-            *angle = np_min(np_max(*angle + rate * duration, s.gimbal_low[a]), s.gimbal_high[a]);
+            double limit = limits[L_GIMBAL_RATE];
+            double rate = np_min(np_max(u[N_COMMAND + a], -limit), limit);
+            double* angle = b[B_GIMBALS] + 2 * j + a;
+            *angle = np_min(np_max(*angle + rate * duration, limits[L_GIMBAL_LOW + a]),
+                            limits[L_GIMBAL_HIGH + a]);
         }
     }
     const double zero[3] = {0.0, 0.0, 0.0};
-    for (int k = 0; k < s.n_actors; ++k) {
-        b3SharedMemoryCommandHandle velocity = b3CreatePoseCommandInit(client, s.actor_ids[k]);
-        b3CreatePoseCommandSetBaseLinearVelocity(velocity, actor_velocities + 3 * k);
+    for (int k = 0; k < n_actors; ++k) {
+        b3SharedMemoryCommandHandle velocity =
+            b3CreatePoseCommandInit(client, static_cast<int>(s.ids[n_drones + k]));
+        b3CreatePoseCommandSetBaseLinearVelocity(velocity, b[B_ACTOR_VELOCITIES] + 3 * k);
         b3CreatePoseCommandSetBaseAngularVelocity(velocity, zero);
         submit(client, velocity);
     }
@@ -368,36 +314,23 @@ EXPORT int cinema_tick_run(int slot, int substeps, int current, int* now_current
         submit(client, b3InitStepSimulationCommand(client));
     }
     s.running = 0;
-    std::memcpy(s.actor_start, actor_end, 3 * s.n_actors * sizeof(double));
-    for (int j = 0; j < s.n_drones; ++j) {
-        const double* row = s.measurements + kMeasurement * j;
-        double* x = s.model_states + kState * j;
-        std::memcpy(x, s.positions + 3 * j, 3 * sizeof(double));
+    std::memcpy(b[B_ACTOR_START], b[B_ACTOR_END], 3 * n_actors * sizeof(double));
+    for (int j = 0; j < n_drones; ++j) {
+        const double* row = b[B_MEASUREMENTS] + N_MEASUREMENT * j;
+        double* x = b[B_MODEL_STATES] + N_STATE * j;
+        std::memcpy(x, b[B_POSITIONS] + 3 * j, 3 * sizeof(double));
         x[3] = row[4];
         x[4] = row[5];
         euler_from_quaternion(row, x + 5);
-        std::memcpy(x + 8, s.gimbals + 2 * j, 2 * sizeof(double));
-        std::memcpy(s.velocities + 3 * j, row + 4, 3 * sizeof(double));
+        std::memcpy(x + 8, b[B_GIMBALS] + 2 * j, 2 * sizeof(double));
+        std::memcpy(b[B_VELOCITIES] + 3 * j, row + 4, 3 * sizeof(double));
     }
     *now_current = s.current;
     *dropped = s.n_dropped;
     return s.n_contacts;
 }
 
-// How many physics steps had their contacts queried since the slot was claimed.
-EXPORT long long cinema_tick_contact_queries(int slot) { return g_slots[slot].contact_queries; }
-
-// Contact i of the last control step: physics step index, bodies A and B, positions on each.
-EXPORT void cinema_tick_contact(int slot, int i, int* substep, int* bodies, double* positions) {
-    Slot& s = g_slots[slot];
-    *substep = s.contact_substep[i];
-    bodies[0] = s.contact_bodies[2 * i];
-    bodies[1] = s.contact_bodies[2 * i + 1];
-    std::memcpy(positions, &s.contact_positions[6 * i], 6 * sizeof(double));
-}
-
-EXPORT int initPlugin_cinema_tick(
-        struct b3PluginContext* context) {
+EXPORT int initPlugin_cinema_tick(struct b3PluginContext* context) {
     context->m_userPointer = reinterpret_cast<void*>(static_cast<long>(g_slot_to_bind + 1));
     if (g_slot_to_bind >= 0 && g_slot_to_bind < kMaxSlots) {
         g_slots[g_slot_to_bind].client = context->m_physClient;
@@ -406,94 +339,95 @@ EXPORT int initPlugin_cinema_tick(
     return kMagicNumber;
 }
 
-EXPORT void exitPlugin_cinema_tick(
-        struct b3PluginContext* context) {
+EXPORT void exitPlugin_cinema_tick(struct b3PluginContext* context) {
     context->m_userPointer = nullptr;
 }
 
-EXPORT int executePluginCommand_cinema_tick(
-        struct b3PluginContext*, const void*) {
-    return 0;
-}
+EXPORT int executePluginCommand_cinema_tick(struct b3PluginContext*, const void*) { return 0; }
 
-EXPORT int preTickPluginCallback_cinema_tick(
-        struct b3PluginContext* context) {
+EXPORT int preTickPluginCallback_cinema_tick(struct b3PluginContext* context) {
     Slot* s = slot_of(context);
     if (s == nullptr || !s->running) return 0;
     b3PhysicsClientHandle client = context->m_physClient;
+    double* const* b = s->b;
+    int n_drones = static_cast<int>(s->config[C_DRONES]);
     // The fraction of the control step done at the end of this physics step, as numpy's
     // arange(1, substeps + 1) / substeps.
     double fraction = static_cast<double>(s->substep + 1) / static_cast<double>(s->substeps);
-    for (int k = 0; k < s->n_actors; ++k) {
-        const double* start = s->actor_start + 3 * k;
-        const double* end = s->actor_end + 3 * k;
+    for (int k = 0; k < s->config[C_ACTORS]; ++k) {
+        const double* start = b[B_ACTOR_START] + 3 * k;
+        const double* end = b[B_ACTOR_END] + 3 * k;
         double* p = s->actor_now + 3 * k;
         for (int c = 0; c < 3; ++c) p[c] = start[c] + fraction * (end[c] - start[c]);
-        b3SharedMemoryCommandHandle pose = b3CreatePoseCommandInit(client, s->actor_ids[k]);
+        b3SharedMemoryCommandHandle pose =
+            b3CreatePoseCommandInit(client, static_cast<int>(s->ids[n_drones + k]));
         b3CreatePoseCommandSetBasePosition(pose, p[0], p[1], p[2]);
         b3CreatePoseCommandSetBaseOrientation(pose, 0.0, 0.0, 0.0, 1.0);
         submit(client, pose);
     }
-    const double* arg[3] = {s->measurements, s->commands, s->states[s->current]};
-    double* res[2] = {s->wrenches, s->states[1 - s->current]};
+    const double* arg[3] = {b[B_MEASUREMENTS], b[B_COMMANDS], b[B_STATE0 + s->current]};
+    double* res[2] = {b[B_WRENCHES], b[B_STATE0 + 1 - s->current]};
     INNER_LOOP(arg, res, g_iw, g_w, 0);
     s->current = 1 - s->current;
-    for (int j = 0; j < s->n_drones; ++j) {
+    for (int j = 0; j < n_drones; ++j) {
         // One command per force and per torque: b3ApplyExternalForce/Torque index their
         // vectors with index + i, not 3 index + i, so a second entry would overwrite the first.
-        const double* wrench = s->wrenches + kWrench * j;
+        const double* wrench = b[B_WRENCHES] + N_WRENCH * j;
+        int body = static_cast<int>(s->ids[j]);
         b3SharedMemoryCommandHandle force = b3ApplyExternalForceCommandInit(client);
-        b3ApplyExternalForce(force, s->drone_ids[j], -1, wrench, s->positions + 3 * j,
-                             kWorldFrame);
+        b3ApplyExternalForce(force, body, -1, wrench, b[B_POSITIONS] + 3 * j, N_WORLD_FRAME);
         submit(client, force);
         b3SharedMemoryCommandHandle torque = b3ApplyExternalForceCommandInit(client);
-        b3ApplyExternalTorque(torque, s->drone_ids[j], -1, wrench + 3, kWorldFrame);
+        b3ApplyExternalTorque(torque, body, -1, wrench + 3, N_WORLD_FRAME);
         submit(client, torque);
     }
     return 0;
 }
 
-EXPORT int postTickPluginCallback_cinema_tick(
-        struct b3PluginContext* context) {
+EXPORT int postTickPluginCallback_cinema_tick(struct b3PluginContext* context) {
     Slot* s = slot_of(context);
     if (s == nullptr || !s->running) return 0;
     b3PhysicsClientHandle client = context->m_physClient;
-    double before[3 * kMaxBodies];
-    std::memcpy(before, s->positions, 3 * s->n_drones * sizeof(double));
-    for (int j = 0; j < s->n_drones; ++j) {
+    double* const* b = s->b;
+    double* positions = b[B_POSITIONS];
+    int n_drones = static_cast<int>(s->config[C_DRONES]);
+    double before[3 * N_MAX_BODIES];
+    std::memcpy(before, positions, 3 * n_drones * sizeof(double));
+    for (int j = 0; j < n_drones; ++j) {
         b3SharedMemoryStatusHandle status = submit(
-            client, b3RequestActualStateCommandInit(client, s->drone_ids[j]));
+            client, b3RequestActualStateCommandInit(client, static_cast<int>(s->ids[j])));
         int body, nq, nu;
         const double *frame, *q, *qdot, *forces;
         if (status == nullptr ||
             !b3GetStatusActualState(status, &body, &nq, &nu, &frame, &q, &qdot, &forces)) {
             continue;  // (no status: a disconnected client; the last reading stays)
         }
-        std::memcpy(s->positions + 3 * j, q, 3 * sizeof(double));
-        double* row = s->measurements + kMeasurement * j;
+        std::memcpy(positions + 3 * j, q, 3 * sizeof(double));
+        double* row = b[B_MEASUREMENTS] + N_MEASUREMENT * j;
         std::memcpy(row, q + 3, 4 * sizeof(double));
         std::memcpy(row + 4, qdot, 6 * sizeof(double));
     }
     struct b3ContactInformation info;
     info.m_numContactPoints = 0;
-    if (!drones_clear(*s, before, s->positions)) {
-        s->contact_queries += 1;
+    if (!drones_clear(*s, before, positions)) {
+        s->config[C_CONTACT_QUERIES] += 1;
         submit(client, b3InitRequestContactPointInformation(client));
         b3GetContactPointInformation(client, &info);
     }
     for (int i = 0; i < info.m_numContactPoints; ++i) {
-        if (s->n_contacts == kMaxContacts) {
+        if (s->n_contacts == N_MAX_CONTACTS) {
             s->n_dropped += info.m_numContactPoints - i;
             break;
         }
         const struct b3ContactPointData& point = info.m_contactPointData[i];
         int n = s->n_contacts++;
-        s->contact_substep[n] = s->substep;
-        s->contact_bodies[2 * n] = point.m_bodyUniqueIdA;
-        s->contact_bodies[2 * n + 1] = point.m_bodyUniqueIdB;
-        std::memcpy(&s->contact_positions[6 * n], point.m_positionOnAInWS, 3 * sizeof(double));
-        std::memcpy(&s->contact_positions[6 * n + 3], point.m_positionOnBInWS,
-                    3 * sizeof(double));
+        int64_t* row = s->contacts + 3 * n;
+        row[0] = s->substep;
+        row[1] = point.m_bodyUniqueIdA;
+        row[2] = point.m_bodyUniqueIdB;
+        double* on = b[B_CONTACT_POSITIONS] + 6 * n;
+        std::memcpy(on, point.m_positionOnAInWS, 3 * sizeof(double));
+        std::memcpy(on + 3, point.m_positionOnBInWS, 3 * sizeof(double));
     }
     s->substep += 1;
     return 0;

@@ -61,6 +61,47 @@ SUPPORTED_PYBULLET = "3.2.7"
 _SOURCE = Path(__file__).with_name("tick_plugin.cpp")
 _MAX_IW, _MAX_W = 1024, 65536
 """Work vector sizes compiled into the plugin (CasADi integers and doubles)."""
+MAX_BODIES = 64
+"""The most drones, and the most actors, a slot takes."""
+MAX_CONTACTS = 4096
+"""The most contact points recorded per control step (the rest are counted as dropped)."""
+TICK_CONFIG = ("drones", "actors", "obstacles", "clearance", "contact_queries")
+"""The integer table: drone count M, actor count K, obstacle box count, whether the clearance
+geometry is bound (1) or not (0), and the physics steps whose contacts were queried (counted
+by the plugin)."""
+TICK_BUFFERS = (
+    "measurements", "commands", "state0", "state1", "wrenches", "positions", "gimbals",
+    "model_states", "velocities", "actor_start", "limits", "inputs", "actor_end",
+    "actor_velocities", "obstacle_boxes", "actor_boxes", "clearance", "contact_positions",
+)
+"""The address table: the arrays `TickPlugin.bind` and `bind_clearance` take, by name."""
+TICK_LIMITS = (("u_max", INPUT_DIM), ("gimbal_low", 2), ("gimbal_high", 2), ("gimbal_rate", 1),
+               ("dt", 1))
+"""The ``limits`` array: u_max (6), the gimbals' low and high bounds (2 each, rad), their rate
+limit (rad/s) and the physics step (s)."""
+TICK_CLEARANCE = ("drone_radius", "ground_z", "margin")
+"""The ``clearance`` array: `ClearanceGeometry`'s drone radius, ground height and margin (m)."""
+
+
+def tables_header() -> str:
+    """The C enums of the plugin's sizes (N_*) and tables (C_*, B_*, L_*, R_* with a *_SIZE
+    each), from the Python definitions."""
+    sizes = {"input": INPUT_DIM, "command": COMMAND_SIZE, "measurement": MEASUREMENT_SIZE,
+             "wrench": WRENCH_SIZE, "state": STATE_DIM, "max_bodies": MAX_BODIES,
+             "max_contacts": MAX_CONTACTS, "world_frame": pb.WORLD_FRAME}
+    lines = [
+        "enum { " + ", ".join(f"N_{name.upper()} = {value}" for name, value in sizes.items())
+        + " };"
+    ]
+    for prefix, names in (("C", TICK_CONFIG), ("B", TICK_BUFFERS), ("R", TICK_CLEARANCE)):
+        entries = ", ".join(f"{prefix}_{name.upper()}" for name in (*names, "size"))
+        lines.append(f"enum {{ {entries} }};")
+    offsets, start = [], 0
+    for name, size in TICK_LIMITS:
+        offsets.append(f"L_{name.upper()} = {start}")
+        start += size
+    lines.append("enum { " + ", ".join([*offsets, f"L_SIZE = {start}"]) + " };")
+    return "\n".join(lines) + "\n"
 
 
 @functools.lru_cache(maxsize=32)
@@ -85,21 +126,17 @@ def _plugin_library(
              '-DINNER_LOOP_SOURCE="inner_loop.c"')
     path = compiled_library(
         f"cinema_tick_{inner_loop.name()}",
-        {"tick_plugin.cpp": _SOURCE.read_text(), "inner_loop.c": generator.dump()},
+        {"tick_plugin.cpp": _SOURCE.read_text(), "inner_loop.c": generator.dump(),
+         "tick_plugin_tables.h": tables_header()},
         "tick_plugin.cpp", flags,
         libraries=(str(pybullet_library), f"-Wl,-rpath,{pybullet_library.parent}"),
         compiler_variable="CXX", default_compiler="c++",
     )
     library = open_library(path, {
         "cinema_tick_claim": (ctypes.c_int, None),
-        "cinema_tick_bind": (ctypes.c_int, None),
+        "cinema_tick_bind": (ctypes.c_int, [ctypes.c_int, *[ctypes.c_void_p] * 4]),
         "cinema_tick_run": (ctypes.c_int, [
             ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
-        ]),
-        "cinema_tick_contact_queries": (ctypes.c_longlong, [ctypes.c_int]),
-        "cinema_tick_bind_clearance": (None, [
-            ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
-            ctypes.c_double, ctypes.c_double,
         ]),
     })
     if path is None or library is None:
@@ -134,15 +171,19 @@ class TickPlugin:
             (slot, 0, 0, ctypes.addressof(self._current), ctypes.addressof(self._dropped)),
         )
         self._slot_argument, self._outputs = converted[0], converted[3:]
-        self._substep = ctypes.c_int(0)
-        self._bodies = (ctypes.c_int * 2)()
-        self._points = (ctypes.c_double * 6)()
+        self._config = np.zeros(len(TICK_CONFIG), dtype=np.int64)
+        """`TICK_CONFIG` (the plugin counts its contact queries here)."""
+        self._buffers = np.zeros(len(TICK_BUFFERS), dtype=np.uintp)
+        """`TICK_BUFFERS`' addresses."""
+        self._ids = np.zeros(0, dtype=np.int64)
+        """The drones' body ids, then the actors'."""
+        self._contacts = np.zeros((MAX_CONTACTS, 3), dtype=np.int64)
+        """Per contact point of the last step: physics step index, body A, body B."""
+        self._contact_positions = np.zeros((MAX_CONTACTS, 6))
+        """Per contact point of the last step: its positions on A and on B (m, world)."""
         self.positions = np.zeros((0, 3))
-        self._bound: tuple[np.ndarray, ...] = ()
-        """The World's arrays the plugin writes into, kept alive with it."""
-        self._n_actors = 0
-        self._clearance: tuple[np.ndarray, ...] = ()
-        """The clearance boxes the plugin reads, kept alive with it."""
+        self._bound: dict[str, np.ndarray] = {}
+        """The arrays the plugin reads and writes, by `TICK_BUFFERS` name, kept alive here."""
 
     @classmethod
     def load(cls, client_id: int, params: QuadrotorParams, dt_s: float, n_drones: int
@@ -172,60 +213,64 @@ class TickPlugin:
              step_inputs: tuple[np.ndarray, np.ndarray, np.ndarray],
              outputs: tuple[np.ndarray, np.ndarray]) -> None:
         """Point the plugin at a World's bodies, InnerLoops arrays, gimbal angles and actor
-        start positions; `limits` holds u_max (6), the gimbals' low and high bounds (2 each,
-        rad), their rate limit (rad/s) and the physics step (s); `step_inputs` are `inputs`,
+        start positions; `limits` is laid out as `TICK_LIMITS`; `step_inputs` are `inputs`,
         `actor_end` and `actor_velocities`, `outputs` `states` and `velocities`."""
         m, k = len(drone_ids), len(actor_ids)
-        self._n_actors = k
+        if m > MAX_BODIES or k > MAX_BODIES:
+            raise ValueError(f"the tick plugin takes at most {MAX_BODIES} drones and actors")
         self.positions = np.zeros((m, 3))
         inputs, actor_end, actor_velocities = step_inputs
         model_states, velocities = outputs
-        drones = (ctypes.c_int * max(1, m))(*drone_ids)
-        actors = (ctypes.c_int * max(1, k))(*actor_ids)
-        arrays = [
-            bound_array(array, shape, name) for array, shape, name in (
-                (measurements, (MEASUREMENT_SIZE * m,), "measurements"),
-                (commands, (COMMAND_SIZE * m,), "commands"),
-                (states[0], (LOOP_STATE_SIZE * m,), "loop states"),
-                (states[1], (LOOP_STATE_SIZE * m,), "loop states"),
-                (wrenches, (WRENCH_SIZE * m,), "wrenches"),
-                (self.positions, (m, 3), "positions"),
-                (gimbals, (m, 2), "gimbal angles"),
-                (model_states, (m, STATE_DIM), "model states"),
-                (velocities, (m, 3), "velocities"),
-                (actor_start, (k, 3), "actor starts"),
-                (limits, (INPUT_DIM + 6,), "limits"),
-                (inputs, (m, INPUT_DIM), "inputs"),
-                (actor_end, (k, 3), "actor ends"),
-                (actor_velocities, (k, 3), "actor velocities"),
-            )
-        ]
-        self._bound = tuple(arrays)
-        ok = self._library.cinema_tick_bind(
-            self.slot, m, drones, len(actor_ids), actors,
-            *[a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in arrays],
+        for name, array, shape in (
+            ("measurements", measurements, (MEASUREMENT_SIZE * m,)),
+            ("commands", commands, (COMMAND_SIZE * m,)),
+            ("state0", states[0], (LOOP_STATE_SIZE * m,)),
+            ("state1", states[1], (LOOP_STATE_SIZE * m,)),
+            ("wrenches", wrenches, (WRENCH_SIZE * m,)),
+            ("positions", self.positions, (m, 3)),
+            ("gimbals", gimbals, (m, 2)),
+            ("model_states", model_states, (m, STATE_DIM)),
+            ("velocities", velocities, (m, 3)),
+            ("actor_start", actor_start, (k, 3)),
+            ("limits", limits, (sum(size for _, size in TICK_LIMITS),)),
+            ("inputs", inputs, (m, INPUT_DIM)),
+            ("actor_end", actor_end, (k, 3)),
+            ("actor_velocities", actor_velocities, (k, 3)),
+            ("contact_positions", self._contact_positions, (MAX_CONTACTS, 6)),
+        ):
+            self._set_buffer(name, bound_array(array, shape, name.replace("_", " ")))
+        self._config[TICK_CONFIG.index("drones")] = m
+        self._config[TICK_CONFIG.index("actors")] = k
+        self._ids = np.array([*drone_ids, *actor_ids], dtype=np.int64)
+        self._library.cinema_tick_bind(
+            self.slot, self._config.ctypes.data, self._buffers.ctypes.data,
+            self._ids.ctypes.data, self._contacts.ctypes.data,
         )
-        if not ok:
-            raise ValueError("too many bodies for the tick plugin")
+
+    def _set_buffer(self, name: str, array: np.ndarray) -> None:
+        self._bound[name] = array
+        self._buffers[TICK_BUFFERS.index(name)] = array.ctypes.data
 
     def bind_clearance(self, geometry: ClearanceGeometry) -> None:
         """Skip the contact query in physics steps where every drone is clear of `geometry`
         (see `ClearanceGeometry`); without it every physics step is queried."""
         obstacles = np.ascontiguousarray(geometry.obstacle_boxes, dtype=float)
         actors = np.ascontiguousarray(geometry.actor_boxes, dtype=float)
-        bound_array(obstacles, (obstacles.size // 6, 6), "obstacle boxes")
-        bound_array(actors, (self._n_actors, 6), "actor boxes")
-        self._clearance = (obstacles, actors)
-        self._library.cinema_tick_bind_clearance(
-            self.slot, len(obstacles), obstacles.ctypes.data, actors.ctypes.data,
-            geometry.drone_radius_m, geometry.ground_z_m, geometry.clearance_m,
-        )
+        n_actors = int(self._config[TICK_CONFIG.index("actors")])
+        self._set_buffer("obstacle_boxes",
+                         bound_array(obstacles, (obstacles.size // 6, 6), "obstacle boxes"))
+        self._set_buffer("actor_boxes", bound_array(actors, (n_actors, 6), "actor boxes"))
+        scalars = {"drone_radius": geometry.drone_radius_m, "ground_z": geometry.ground_z_m,
+                   "margin": geometry.clearance_m}
+        self._set_buffer("clearance", np.array([scalars[name] for name in TICK_CLEARANCE]))
+        self._config[TICK_CONFIG.index("obstacles")] = len(obstacles)
+        self._config[TICK_CONFIG.index("clearance")] = 1
 
     @property
     def contact_queries(self) -> int:
         """How many physics steps had their contacts queried (the others had every drone
         clear of everything) since the plugin was loaded."""
-        return int(self._library.cinema_tick_contact_queries(self.slot))
+        return int(self._config[TICK_CONFIG.index("contact_queries")])
 
     def step(self, substeps: int, current: int
              ) -> tuple[int, list[tuple[int, int, int, tuple[float, ...], tuple[float, ...]]]]:
@@ -233,22 +278,19 @@ class TickPlugin:
         inputs, actor ends and velocities, the actors moving linearly from the bound start,
         with the loop state in array `current`. Returns the array now holding it and the
         contacts as (physics step index, body A, body B, point on A, point on B)."""
-        library = self._library
         n_contacts = self._run(
             self._slot_argument, ctypes.c_int(substeps), ctypes.c_int(current), *self._outputs
         )
         if self._dropped.value:
             _LOG.warning("tick plugin: %d contact points of this control step did not fit its "
                          "buffer and were not examined", self._dropped.value)
-        contacts = []
-        for i in range(n_contacts):
-            library.cinema_tick_contact(
-                self.slot, i, ctypes.byref(self._substep), self._bodies, self._points
+        contacts = [
+            (substep, a, b, tuple(points[:3]), tuple(points[3:]))
+            for (substep, a, b), points in zip(
+                self._contacts[:n_contacts].tolist(),
+                self._contact_positions[:n_contacts].tolist(), strict=True,
             )
-            points = tuple(self._points)
-            contacts.append(
-                (self._substep.value, self._bodies[0], self._bodies[1], points[:3], points[3:])
-            )
+        ]
         return self._current.value, contacts
 
     def release(self) -> None:
