@@ -44,7 +44,12 @@ from cinema_env.camera import (
     project,
 )
 from cinema_env.costs import TARGET_SIZE, targets_array
-from cinema_env.feasibility_report import DroneFeasibility, FeasibilityReport, merge_conflicts
+from cinema_env.feasibility_report import (
+    Conflict,
+    DroneFeasibility,
+    FeasibilityReport,
+    merge_conflicts,
+)
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingChange, FramingTarget, RailChange, Scenario
@@ -390,4 +395,6 @@ class _Search:
         return others[int(np.argmax(theirs[:, best]))], "in_their_image"
 
 
-__all__ = ["BEHIND_PX", "DroneFeasibility", "FeasibilityReport", "aim", "check_feasibility"]
+__all__ = [
+    "BEHIND_PX", "Conflict", "DroneFeasibility", "FeasibilityReport", "aim", "check_feasibility",
+]
