@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,4 +95,32 @@ def test_env_observations_carry_the_features_of_the_true_geometry() -> None:
         assert math.hypot(image[2], image[3]) == pytest.approx(
             metrics["framing_error_px"][0], abs=5.0)
         assert image[5] == pytest.approx(metrics["distance_error_m"][0], abs=0.05)
+    env.close()
+
+
+def test_a_zooming_drone_sees_its_subject_through_the_live_zoom() -> None:
+    """zoom_coverage's front drone zooms in at full rate for 20 steps: its observation's subject
+    pixel is the projection of its subject estimate through the camera at the zoom factor the
+    env reports (`metrics.framing_geometry` with `Intrinsics.at_zoom`), not at the widest."""
+    from cinema_env.metrics import framing_geometry
+
+    study = Path(__file__).resolve().parents[1] / "scenarios" / "studies" / "zoom_coverage.yaml"
+    env = CinemaParallelEnv(study)
+    env.reset(seed=0)
+    zooming = next(a for a in env.agents if env.agent_layouts[a].zoom)
+    layout = env.agent_layouts[zooming]
+    for _ in range(20):
+        actions = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
+        actions[zooming][-1] = 1.0
+        observations, _, _, _, infos = env.step(actions)
+    zoom = infos[zooming]["zoom"]
+    fields = layout.split(observations[zooming])
+    assert zoom > 1.3 and fields["zoom"][0] == pytest.approx(zoom)
+    state = np.concatenate([fields["position"], fields["velocity"][:2], fields["attitude"],
+                            fields["gimbal"]])
+    estimate = (fields["position"] + fields["subjects"][0, :3]).reshape(3, 1)
+    pixel = np.ravel(framing_geometry(state, estimate, np.zeros((3, 0)), CAMERA.at_zoom(zoom))[0])
+    wide = np.ravel(framing_geometry(state, estimate, np.zeros((3, 0)), CAMERA)[0])
+    np.testing.assert_allclose(fields["subject_image"][0][0:2], pixel, atol=0.05)
+    assert np.linalg.norm(pixel - wide) > 1.0
     env.close()
