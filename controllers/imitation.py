@@ -161,7 +161,8 @@ class _Learner:
 
     def __init__(self, config: ImitationConfig) -> None:
         from controllers.rl import ALGORITHMS
-        from controllers.rl_train import hyperparameters, make_vec_env
+        from controllers.rl_envs import make_vec_env
+        from controllers.rl_train import hyperparameters
 
         self.venv = VecNormalize(make_vec_env(config.scenarios[0], 1, subprocess=False),
                                  training=False, norm_reward=False)
