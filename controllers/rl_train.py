@@ -25,7 +25,9 @@ A run directory (``--out``) holds::
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
+import platform
 import shlex
 import subprocess as sp
 import time
@@ -181,9 +183,26 @@ def code_version() -> dict[str, Any]:
 
     try:
         dirty = git("status", "--porcelain", "--", "cinema_env", "controllers", "scenarios")
-        return {"commit": git("rev-parse", "HEAD"), "dirty": dirty.splitlines()}
+        return {"commit": git("rev-parse", "HEAD"), "dirty": dirty.splitlines(),
+                "versions": package_versions()}
     except OSError:
-        return {"commit": None, "dirty": []}
+        return {"commit": None, "dirty": [], "versions": package_versions()}
+
+
+RECORDED_PACKAGES = ("numpy", "torch", "stable-baselines3", "gymnasium", "pettingzoo",
+                     "casadi", "pybullet")
+"""The packages whose versions a run records beside its commit."""
+
+
+def package_versions() -> dict[str, str | None]:
+    """Python's and each `RECORDED_PACKAGES` version installed here (None: not installed)."""
+    versions: dict[str, str | None] = {"python": platform.python_version()}
+    for name in RECORDED_PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
 
 
 # -- training ----------------------------------------------------------------------------------

@@ -134,4 +134,6 @@ def test_a_shared_team_policy_trains_on_a_mixture(tmp_path) -> None:  # noqa: AN
         overrides=(("batch_size", 32), ("n_steps", 64)),
     ))
     assert record["slots_per_env"] == 2 and record["num_timesteps"] == 128
+    versions = record["code"]["versions"]
+    assert versions["stable-baselines3"] and versions["torch"] and versions["python"]
     assert record["final_eval"]["episodes"] == 1
