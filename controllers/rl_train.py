@@ -79,10 +79,10 @@ from controllers.vec_adapter import (
 def hyperparameters(algo: Algorithm, steps: int) -> dict[str, Any]:
     """The SB3 constructor arguments of each algorithm (CPU-sized networks, < 2 MB zips).
 
-    PPO: SB3's defaults except 256x256 networks (64x64 could not fit the MPCC's actions over
-    many generated shots in `cinema imitate`, and a fine-tuned run keeps the imitation's
-    network), 1024-step rollouts per slot, minibatches of 256 and an initial action std of
-    e^-1 (0.37 of the action range: std 1 crashes most early episodes). SAC: 256x256
+    PPO: SB3's defaults except 256x256 networks (a 64x64 `cinema imitate` run on 64
+    generated shots flew dolly erratically from round to round; a fine-tuned run keeps the
+    imitation's network), 1024-step rollouts per slot, minibatches of 256 and an initial
+    action std of e^-1 (0.37 of the action range: std 1 crashes most early episodes). SAC: 256x256
     networks, a replay buffer holding the whole run (at most 300k transitions).
     """
     if algo == "ppo":
