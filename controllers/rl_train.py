@@ -318,9 +318,11 @@ def _eval_callback(
     return callback
 
 
-def _start_from(model: BaseAlgorithm, venv: VecNormalize, config: TrainConfig) -> None:
+def _start_from(model: BaseAlgorithm, venv: VecNormalize, config: TrainConfig
+                ) -> dict[str, Any]:
     """Load `config.init_from`'s policy parameters and observation statistics into `model`
-    and `venv` (ValueError naming the mismatch: another algorithm, layout or network)."""
+    and `venv` (ValueError naming the mismatch: another algorithm, layout or network); returns
+    the source's run.json record."""
     assert config.init_from is not None
     source = config.init_from
     files = checked_checkpoint(source, trusted=True)
@@ -337,6 +339,7 @@ def _start_from(model: BaseAlgorithm, venv: VecNormalize, config: TrainConfig) -
                          f"({error})") from None
     statistics = VecNormalize.load(str(files[1]), venv.venv)
     venv.obs_rms = statistics.obs_rms
+    return run
 
 
 def train(config: TrainConfig) -> dict[str, Any]:
@@ -364,6 +367,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
     previous = json.loads((out / RUN_FILE).read_text()) if snapshot else {}
     algorithm = ALGORITHMS[config.algo]
     params = config.parameters()
+    origin = previous.get("init_from")  # where the network started: a resumed run keeps it
     if snapshot is None:
         if config.resume:
             print(f"--resume: no snapshot in {out / PERIODIC_DIR}; starting afresh")
@@ -373,7 +377,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
             tensorboard_log=str(out / "tb"), verbose=0, **params,
         )
         if config.init_from is not None:
-            _start_from(model, venv, config)
+            source = _start_from(model, venv, config)
+            origin = {"run": str(config.init_from), "code": source.get("code")}
     else:
         done_steps, zip_path = snapshot
         normalize_path, buffer_path = snapshot_files(zip_path)
@@ -390,9 +395,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
         "observation_layout": [[name, list(shape)] for name, shape in _layout(config.scenario)],
         "termination_penalty": config.termination_penalty, "code": code_version(),
-        "init_from": None if config.init_from is None else {
-            "run": str(config.init_from),
-            "code": json.loads((config.init_from / RUN_FILE).read_text()).get("code")},
+        "init_from": origin,
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
     }
