@@ -28,6 +28,17 @@ assignment was found at every sample); a conflict means this search found none, 
 drone that blocks (one in the drone's best-framing image, or one whose image it stands in), or
 says that the framing request cannot be met from the rail even with no other drone.
 
+Occlusion: at each sample, a framed subject is **hidden** from a drone when an obstacle of the
+scene cuts the sight line to it (`cinema_env.occlusion.sight_blocked`, the exact test of the
+metric `subject_unoccluded_fraction`) from every rail position the drone could have reached by
+then from its start (at the speed limit; from its position when its rail changes) whose
+distance error is within the distance tolerance of the smallest there. No planner can film it
+unoccluded at such a sample (a necessary condition only: the positions that see it at
+successive samples need not be reachable from one another), so a shot in which a drone's
+framed subject is hidden in more than `max_hidden_fraction` of the samples that frame it
+(default `MAX_HIDDEN_FRACTION`, the issue's 90 % unoccluded target) is reported as not
+filmable.
+
 Units: s, m, rad, px; world ENU; rails as `cinema_env.rails.VirtualRail`. The report's types
 are in `cinema_env.feasibility_report`.
 """
@@ -56,6 +67,8 @@ from cinema_env.feasibility_report import (
     merge_conflicts,
 )
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams
+from cinema_env.obstacles import obstacle_rows
+from cinema_env.occlusion import sight_blocked
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingChange, FramingTarget, RailChange, Scenario
 from cinema_env.subject_rails import SubjectRailTracker
@@ -73,6 +86,8 @@ _ZOOM_LEVELS = 7
 """Zoom factors sampled over a zooming drone's range (those within reach are candidates)."""
 _INTRUSION_PX = 2000.0
 """Score per unit of visibility residual h when no pose is clear (px): the least intrusion."""
+MAX_HIDDEN_FRACTION = 0.1
+"""Default share of a framed subject's samples it may be hidden from every reachable pose."""
 
 
 class _Batched:
@@ -234,12 +249,15 @@ def check_feasibility(
     scenario: Scenario, *, step_s: float = 0.5, tolerance_px: float = 10.0, seed: int = 0,
     rail_step_m: float = 0.25, rounds: int = 4, intrinsics: Intrinsics = BEBOP2_INTRINSICS,
     params: QuadrotorParams = DEFAULT_PARAMS,
-    distance_tolerance_m: float = math.inf,
+    distance_tolerance_m: float = math.inf, max_hidden_fraction: float = MAX_HIDDEN_FRACTION,
 ) -> FeasibilityReport:
     """The feasibility report of `scenario` (random actors drawn with `seed`, as the env's
     reset does for that seed)."""
     if step_s <= 0 or tolerance_px <= 0 or rail_step_m <= 0 or not distance_tolerance_m > 0:
         raise ValueError("step_s, tolerance_px, rail_step_m and distance_tolerance_m must be > 0")
+    if not 0 <= max_hidden_fraction <= 1:
+        raise ValueError(f"max_hidden_fraction must be in [0, 1], got {max_hidden_fraction!r}")
+    obstacles = obstacle_rows(scenario.obstacles)
     names = [d.name for d in scenario.drones]
     n_drones, n_subjects = len(names), len(scenario.actors)
     rng = np.random.default_rng(seed)
@@ -251,11 +269,14 @@ def check_feasibility(
     timeline.advance(0.0, 0.0, np.array([m.position for m in motions]).reshape(-1, 3),
                      np.array([m.velocity for m in motions]).reshape(-1, 3))
     thetas = [rail.closest_theta(p) for rail, p in zip(timeline.rails, positions, strict=True)]
+    reachable = [(theta, theta) for theta in thetas]
+    actor_names = [actor.name for actor in scenario.actors]
     framing_scorer = _framing_scorer(n_subjects, intrinsics)
     search = _Search(_visibility_scorer(intrinsics, params.bounding_radius_m), tolerance_px)
     reach = params.max_horizontal_speed_m_s * step_s
     results = [DroneFeasibility(name) for name in names]
     raw: list[tuple[float, str, str, str, tuple[str, ...], float]] = []
+    hidden_raw: list[tuple[float, str, str, str, tuple[str, ...], float]] = []
     times = []
     time_s = 0.0
     while time_s + step_s <= scenario.duration_s + 1e-9:
@@ -266,6 +287,7 @@ def check_feasibility(
         velocities = np.array([m.velocity for m in motions]).reshape(-1, 3)
         for i in timeline.advance(time_s, step_s, subjects.T, velocities):
             thetas[i] = timeline.rails[i].closest_theta(positions[i])
+            reachable[i] = (thetas[i], thetas[i])
         times.append(round(time_s, 6))
         candidates = [
             _candidates(framing_scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
@@ -287,6 +309,14 @@ def check_feasibility(
             results[i].theta_m.append(thetas[i])
             framed = tuple(scenario.actors[t.subject].name for t in timeline.framing[i]
                            if t.image_weight > 0)
+            reachable[i] = (max(0.0, reachable[i][0] - reach),
+                            min(timeline.rails[i].length, reachable[i][1] + reach))
+            for is_hidden, name in _hidden(obstacles, timeline.rails[i], reachable[i],
+                                           rail_step_m, timeline.framing[i], subjects,
+                                           actor_names, distance_tolerance_m):
+                results[i].hidden.setdefault(name, []).append(is_hidden)
+                if is_hidden:
+                    hidden_raw.append((time_s, names[i], "", "hidden", (name,), math.inf))
             if error > tolerance_px and framed:
                 if results[i].free_error_px[-1] > tolerance_px:
                     blocker, kind = "", "unreachable"
@@ -295,7 +325,30 @@ def check_feasibility(
                     blocker = names[index]
                 raw.append((time_s, names[i], blocker, kind, framed, error))
     conflicts = merge_conflicts(raw, step_s)
-    return FeasibilityReport(scenario.name, tolerance_px, times, results, conflicts)
+    return FeasibilityReport(scenario.name, tolerance_px, times, results, conflicts,
+                             merge_conflicts(hidden_raw, step_s), max_hidden_fraction)
+
+
+def _hidden(obstacles: np.ndarray, rail: VirtualRail, reachable: tuple[float, float],
+            step_m: float, framing: tuple[FramingTarget, ...], subjects: np.ndarray,
+            names: list[str], distance_tolerance_m: float) -> list[tuple[bool, str]]:
+    """For each framed subject (subjects (3, K) world, m): (whether an obstacle cuts the sight
+    line to it from every rail position in `reachable` (theta interval, m) whose distance
+    error is within `distance_tolerance_m` of the smallest there, its name); none without
+    obstacles."""
+    if not obstacles.shape[0]:
+        return []
+    grid = np.append(np.arange(reachable[0], reachable[1], step_m), reachable[1])
+    places = np.array([rail.point(t) for t in grid]).reshape(-1, 3)
+    targets = targets_array(framing, subjects.shape[1])
+    ranges = np.linalg.norm(places[:, :, None] - subjects[None, :, :], axis=1)
+    errors = np.abs(ranges - targets[2]) @ targets[4]
+    places = places[errors <= np.min(errors) + distance_tolerance_m]
+    return [
+        (all(sight_blocked(place, subjects[:, t.subject], obstacles) for place in places),
+         names[t.subject])
+        for t in framing if t.image_weight > 0
+    ]
 
 
 def _zoom_levels(spec: ZoomSpec | None) -> np.ndarray:
@@ -411,5 +464,6 @@ class _Search:
 
 
 __all__ = [
-    "BEHIND_PX", "Conflict", "DroneFeasibility", "FeasibilityReport", "aim", "check_feasibility",
+    "BEHIND_PX", "MAX_HIDDEN_FRACTION", "Conflict", "DroneFeasibility", "FeasibilityReport",
+    "aim", "check_feasibility",
 ]

@@ -1,5 +1,6 @@
 """The result of a feasibility check (`cinema_env.feasibility`): per drone and sample the best
-framing errors (px) with and without every other drone out of view, and the conflicts found,
+framing errors (px) with and without every other drone out of view, whether each framed
+subject is hidden by an obstacle from every reachable rail position, and the conflicts found,
 with their JSON form (`FeasibilityReport.as_dict`). Times in s, rail positions in m.
 """
 
@@ -39,6 +40,14 @@ class DroneFeasibility:
     theta_m: list[float] = field(default_factory=list)
     zoom: list[float] = field(default_factory=list)
     """Per sample, the zoom factor of the chosen pose (1 for a fixed lens)."""
+    hidden: dict[str, list[bool]] = field(default_factory=dict)
+    """Per framed subject (name), one entry per sample in which the drone frames it: True when
+    an obstacle cuts the sight line to it from every rail position within the drone's reach."""
+
+    def hidden_fractions(self) -> dict[str, float]:
+        """Per framed subject, the fraction of its framed samples in which it is hidden from
+        every reachable rail position."""
+        return {name: float(np.mean(flags)) for name, flags in self.hidden.items() if flags}
 
     def summary(self) -> dict[str, float]:
         clear = np.array(self.clear_error_px)
@@ -49,22 +58,35 @@ class DroneFeasibility:
             "clear_fraction": float(finite.size / clear.size) if clear.size else math.nan,
             "free_error_px_median": float(np.median(self.free_error_px))
             if self.free_error_px else math.nan,
+            "hidden_fraction_max": max(self.hidden_fractions().values(), default=0.0),
         }
 
 
 @dataclass
 class FeasibilityReport:
-    """The whole check: sample times (s), per-drone results and the conflicts found."""
+    """The whole check: sample times (s), per-drone results, the framing conflicts found and
+    the spans in which a framed subject is hidden from every reachable rail position
+    (`occlusions`, kind "hidden", no blocker). Feasible: no conflict, and no drone's framed
+    subject hidden so in more than `max_hidden_fraction` of the samples that frame it."""
 
     scenario: str
     tolerance_px: float
     times_s: list[float]
     drones: list[DroneFeasibility]
     conflicts: list[Conflict]
+    occlusions: list[Conflict] = field(default_factory=list)
+    max_hidden_fraction: float = 1.0
+
+    @property
+    def hidden_subjects(self) -> list[tuple[str, str, float]]:
+        """(drone, subject, hidden fraction) above `max_hidden_fraction`."""
+        return [(d.name, subject, fraction) for d in self.drones
+                for subject, fraction in d.hidden_fractions().items()
+                if fraction > self.max_hidden_fraction + 1e-12]
 
     @property
     def feasible(self) -> bool:
-        return not self.conflicts
+        return not self.conflicts and not self.hidden_subjects
 
     def as_dict(self) -> dict[str, object]:
         """Plain JSON values; no clear pose (inf) becomes None."""
@@ -73,9 +95,12 @@ class FeasibilityReport:
             "feasible": self.feasible,
             "tolerance_px": self.tolerance_px,
             "times_s": self.times_s,
+            "max_hidden_fraction": self.max_hidden_fraction,
             "drones": {d.name: {**d.summary(), "clear_error_px": d.clear_error_px,
-                                "theta_m": d.theta_m, "zoom": d.zoom} for d in self.drones},
+                                "theta_m": d.theta_m, "zoom": d.zoom,
+                                "hidden_fraction": d.hidden_fractions()} for d in self.drones},
             "conflicts": [dataclasses.asdict(c) for c in self.conflicts],
+            "occlusions": [dataclasses.asdict(c) for c in self.occlusions],
         })
 
 

@@ -7,6 +7,10 @@ sight segment's point nearest (in the ground plane) to the obstacle's long horiz
 (a pillar's axis is its centre; a wall's runs along its length), measures the obstacle's
 signed distance d there, and costs ``Q_o w_img max(0, margin - d)^2`` (m^2 times Q_o), with
 w_img the subject's image weight, so unframed subjects cost nothing. Frames: world ENU (m).
+A planner may widen the margin by a planning spread (m) at the sight point, scaled by its
+fraction along the segment (`occlusion_residuals`' `spread`: where the subject's predicted
+position may be off by sigma, the sight point at fraction s may be off by s sigma); the
+reward's cost has none.
 
 `sight_blocked` is the exact test of the metric `subject_unoccluded_fraction`: whether the
 segment from the camera to the subject's centre meets an obstacle.
@@ -61,23 +65,25 @@ def sight_fraction(camera: ca.SX, subject: ca.SX, row: ca.SX) -> ca.SX:
     return _clamp(fraction, *_SIGHT_RANGE)
 
 
-def occlusion_depth(camera: ca.SX, subject: ca.SX, row: ca.SX, fraction: ca.SX) -> ca.SX:
-    """margin - d (m) at the point `fraction` of the way along the sight segment from the
-    camera to the subject: positive when it passes within the margin of the obstacle or
-    through it."""
+def occlusion_depth(camera: ca.SX, subject: ca.SX, row: ca.SX, fraction: ca.SX,
+                    spread: ca.SX | float = 0.0) -> ca.SX:
+    """margin + fraction spread - d (m) at the point `fraction` of the way along the sight
+    segment from the camera to the subject: positive when it passes within the margin (widened
+    by the planning `spread`, m, of the subject's position) of the obstacle or through it."""
     point = camera + fraction * (subject - camera)
-    return OCCLUSION_MARGIN_M - signed_distance(point, row)
+    return OCCLUSION_MARGIN_M + fraction * spread - signed_distance(point, row)
 
 
 def occlusion_residuals(camera: ca.SX, subjects: ca.SX, image_weights: ca.SX, rows: ca.SX,
-                        fractions: ca.SX, q_o: ca.SX) -> ca.SX:
+                        fractions: ca.SX, q_o: ca.SX, spread: ca.SX | float = 0.0) -> ca.SX:
     """r with ||r||^2 = `occlusion_cost`: sqrt(Q_o w_img,k) max(0, depth_kj) for subject k
     and row j, at the sight fractions (P, K) (`sight_fraction`; the MPCC passes them as
-    parameters, computed at the plan it linearises about)."""
+    parameters, computed at the plan it linearises about). `spread` (m, >= 0) widens the
+    margin as in `occlusion_depth` (0 in `occlusion_cost`, the reward's)."""
     residuals = []
     for k in range(subjects.shape[1]):
         for j in range(rows.shape[1]):
-            depth = occlusion_depth(camera, subjects[:, k], rows[:, j], fractions[j, k])
+            depth = occlusion_depth(camera, subjects[:, k], rows[:, j], fractions[j, k], spread)
             residuals.append(ca.sqrt(q_o * ca.fmax(image_weights[k], 0)) * ca.fmax(depth, 0))
     return ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
 

@@ -68,6 +68,7 @@ from controllers.mpcc_guard import (
 from controllers.mpcc_obstacles import (
     DEFAULT_OBSTACLE_SLOTS,
     DEFAULT_OCCLUDER_SLOTS,
+    OCCLUSION_SPREAD_M_S,
     ObstacleSlots,
 )
 from controllers.mpcc_problem import MPCCProblem, ProblemConfig
@@ -121,9 +122,11 @@ class MPCCPolicy:
     `alarm_slack` and `alarm_after` are the `SlackRules` fields of the same names
     (`slack_rules` gives all of them);
     `obstacle_slots` and `occluder_slots` bound the static obstacles each drone's problem
-    carries (at most the scenario's primitive count). An obstacle the planner cannot model
-    stops a shot file from loading (`cinema_env.shotfile`), and a scenario built in Python
-    with one raises `cinema_env.obstacles.UnmodelledObstacleError` here, naming it.
+    carries (at most the scenario's primitive count), and `occlusion_spread_m_s` (m/s) widens
+    the occlusion margin along the horizon (`controllers.mpcc_obstacles`). An obstacle the
+    planner cannot model stops a shot file from loading (`cinema_env.shotfile`), and a
+    scenario built in Python with one raises `cinema_env.obstacles.UnmodelledObstacleError`
+    here, naming it.
     """
 
     def __init__(
@@ -136,6 +139,7 @@ class MPCCPolicy:
         rti_cold_steps: int = 10, solve_budget_s: float | None = None,
         slack_rules: SlackRules | None = None, obstacle_slots: int = DEFAULT_OBSTACLE_SLOTS,
         occluder_slots: int = DEFAULT_OCCLUDER_SLOTS,
+        occlusion_spread_m_s: float = OCCLUSION_SPREAD_M_S,
         cache: SolverCache = SOLVER_CACHE,
     ) -> None:
         control_period = 1.0 / scenario.control_hz
@@ -166,7 +170,8 @@ class MPCCPolicy:
             tolerance=slack_tolerance, alarm_slack=alarm_slack, alarm_after=alarm_after
         )
         self._slots = ObstacleSlots(
-            scenario.obstacles, params, horizon * dt_s, obstacle_slots, occluder_slots
+            scenario.obstacles, params, horizon * dt_s, obstacle_slots, occluder_slots,
+            spread_m_s=occlusion_spread_m_s,
         )
         self.resync_distance_m = resync_distance_m
         self.max_shifted_steps = max_shifted_steps
@@ -316,11 +321,12 @@ class MPCCPolicy:
         subjects = fields["subjects"].copy()
         subjects[:, 0:3] += fields["position"]
         obstacles, occluders, sight = self._obstacle_rows(memory, problem, x0, subjects, fields)
+        spread = self._slots.spreads(np.arange(self.horizon + 1) * self.dt_s)
         p = problem.layout.pack(
             x0, theta0, subjects, rail, fields["framing"], weights,
             float(fields["beta"][0]),
             *self._team.others(drone, fields["position"], fields["others"]),
-            obstacles=obstacles, occluders=occluders, sight=sight, zoom0=zoom0,
+            obstacles=obstacles, occluders=occluders, sight=sight, zoom0=zoom0, spread=spread,
         )
         if memory.fail_next > 0:
             memory.fail_next -= 1

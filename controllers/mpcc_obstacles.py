@@ -12,7 +12,10 @@ infeasible start is left at a price, never a failed solve. The RTI linearises d 
 
 `ObstacleSlots` fills a fixed number of slots per drone every control step with the scene's
 obstacles nearest to the drone's latest plan (keep-out) and nearest to its sight lines to the
-framed subjects (occlusion), as parameters: the solver is built once per slot count.
+framed subjects (occlusion), as parameters: the solver is built once per slot count, and
+the occlusion cost's planning spread per stage (`cinema_env.occlusion.occlusion_residuals`):
+OCCLUSION_SPREAD_M_S times the stage's look-ahead time, the error a constant-velocity
+prediction of a subject that turns or stops may have grown to by then.
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ OBSTACLE_SLACK_SCALE_M = 0.5
 about what it means inside a drone-drone ellipsoid."""
 DEFAULT_OBSTACLE_SLOTS = 4
 DEFAULT_OCCLUDER_SLOTS = 3
+OCCLUSION_SPREAD_M_S = 0.5
+"""Planning spread of the occlusion margin per second of look-ahead (m/s): how fast the error
+of the subjects' constant-velocity prediction is assumed to grow."""
 _SIGHT_FRACTIONS = np.linspace(0.05, 0.9, 8)[None, None, :, None]
 """Where on each sight segment (fractions of camera to subject) occluders are ranked."""
 
@@ -63,13 +69,17 @@ class ObstacleSlots:
 
     `n_obstacles` and `n_occluders` slots (at most the scene's primitive count); an obstacle
     enters a keep-out slot when the plan comes within `reach_m` of it (m, default: what the
-    drone can fly in one horizon, plus the clearance).
+    drone can fly in one horizon, plus the clearance); `spread_m_s` (m/s, >= 0) the
+    occlusion margin's planning spread per second of look-ahead.
     """
 
     def __init__(self, obstacles: tuple[Obstacle, ...], params: QuadrotorParams,
                  horizon_s: float, n_obstacles: int = DEFAULT_OBSTACLE_SLOTS,
-                 n_occluders: int = DEFAULT_OCCLUDER_SLOTS, reach_m: float | None = None
-                 ) -> None:
+                 n_occluders: int = DEFAULT_OCCLUDER_SLOTS, reach_m: float | None = None,
+                 spread_m_s: float = OCCLUSION_SPREAD_M_S) -> None:
+        if not spread_m_s >= 0:
+            raise ValueError(f"spread_m_s must be >= 0 m/s, got {spread_m_s!r}")
+        self.spread_m_s = float(spread_m_s)
         self.rows = obstacle_rows(obstacles)
         count = self.rows.shape[0]
         self.n_obstacles, self.n_occluders = min(n_obstacles, count), min(n_occluders, count)
@@ -99,3 +109,7 @@ class ObstacleSlots:
         points = start + _SIGHT_FRACTIONS * (end - start)
         distances = signed_distances(points.reshape(-1, 3), self.rows)
         return nearest_slots(distances, self.rows, self.n_occluders, np.inf)
+
+    def spreads(self, times_s: np.ndarray) -> np.ndarray:
+        """The occlusion margin's planning spread (m) at each look-ahead time (s)."""
+        return self.spread_m_s * np.asarray(times_s, float)

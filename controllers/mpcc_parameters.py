@@ -34,7 +34,8 @@ class ParameterLayout:
     their zoom factor (rows 3..6 of `cinema_env.costs.OTHER_ROWS`); obstacles and occluders
     (OBSTACLE_SIZE, slots) obstacle rows (`cinema_env.obstacles`); sight (occluders, (N+1) K)
     the sight fractions (`cinema_env.occlusion.sight_fraction`), column k K + s = subject s at
-    stage k. Matrices are column-major.
+    stage k; spread (1, N+1 with occluders, else 0) the occlusion cost's planning spread per
+    stage (m, `cinema_env.occlusion.occlusion_residuals`). Matrices are column-major.
     """
 
     n_subjects: int
@@ -61,6 +62,7 @@ class ParameterLayout:
             ("obstacles", (OBSTACLE_SIZE, self.n_obstacles)),
             ("occluders", (OBSTACLE_SIZE, self.n_occluders)),
             ("sight", (self.n_occluders, (n + 1) * k)),
+            ("spread", (1, (n + 1) * int(self.n_occluders > 0))),
         )
 
     @cached_property
@@ -81,6 +83,7 @@ class ParameterLayout:
         other_views: np.ndarray | None = None, out: np.ndarray | None = None,
         obstacles: np.ndarray | None = None, occluders: np.ndarray | None = None,
         sight: np.ndarray | None = None, zoom0: float = 1.0,
+        spread: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector (size,).
 
@@ -89,7 +92,8 @@ class ParameterLayout:
         other_views (N+1, J, 4) [camera yaw, camera pitch, cooperative factor, zoom factor]
         per stage (None: no cooperative term, zoom 1); zoom0 the drone's zoom factor (used
         where the layout zooms); obstacles and occluders (slots, OBSTACLE_SIZE) rows
-        and sight (N+1, occluders, K) fractions (required when there are slots).
+        and sight (N+1, occluders, K) fractions (required when there are slots); spread (N+1,)
+        the planning spread per stage (m; None: none).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
@@ -112,6 +116,7 @@ class ParameterLayout:
                 if rows is None:
                     raise ValueError(f"the layout has {name} slots: pass their values")
                 p[s[name]] = np.ravel(rows)
+        p[s["spread"]] = 0.0 if spread is None else np.ravel(spread)
         return p
 
     def unpack_symbols(self, p: ca.SX) -> dict[str, ca.SX]:

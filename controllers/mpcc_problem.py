@@ -219,6 +219,7 @@ class MPCCProblem:
                 zk[PX : PZ + 1], position + k * config.dt_s * velocity, targets[3, :].T,
                 par["occluders"], par["sight"][:, k * k_subjects : (k + 1) * k_subjects],
                 _weight(weights, "occlusion_per_m2"),
+                par["spread"][k] if config.n_occluders else 0.0,
             )
 
         cost, linear = ca.SX(0), ca.SX(0)

@@ -4,9 +4,11 @@
 `cinema_env.feasibility.check_feasibility` on each named library shot or YAML file and prints,
 per drone, the best achievable framing error (median and worst over the take, px) with every
 other drone outside its image, and every conflict: which drone blocks which drone's subjects,
-when, and how (in its image, or it stands in the blocker's image). Exit status: 0 when every
-shot is feasible, 1 when conflicts are found, 2 on bad input (a file that does not load, a bad
-option).
+when, and how (in its image, or it stands in the blocker's image), and per framed subject the
+share of the take in which an obstacle hides it from every rail position within the drone's
+reach, with the spans where that share is over ``--max-hidden-fraction``. Exit status: 0 when
+every shot is feasible, 1 when conflicts or too long hidden spans are found, 2 on bad input (a
+file that does not load, a bad option).
 """
 
 from __future__ import annotations
@@ -36,6 +38,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``cinema check``."""
     parser.add_argument("scenarios", metavar="SCENARIO", type=comma_list(str),
@@ -50,6 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="let each drone stand at most this much further from its "
                              "requested distance than the nearest its rail allows (m; "
                              "default: anywhere on its rail)")
+    parser.add_argument("--max-hidden-fraction", type=_fraction, default=None,
+                        help="share of the samples framing a subject in which it may be hidden "
+                             "by obstacles from every reachable rail position (default 0.1)")
     parser.add_argument("--step-s", type=_positive, default=0.5,
                         help="time between samples (s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of random-walking actors")
@@ -62,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         require(("matplotlib",), "--plot")
     from tqdm import tqdm
 
-    from cinema_env.feasibility import check_feasibility
+    from cinema_env.feasibility import MAX_HIDDEN_FRACTION, check_feasibility
     from cinema_env.shotfile import ScenarioError, load
 
     try:
@@ -74,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
         reports.append(check_feasibility(
             scenario, step_s=args.step_s, tolerance_px=args.tolerance_px, seed=args.seed,
             distance_tolerance_m=args.distance_tolerance_m,
+            max_hidden_fraction=(MAX_HIDDEN_FRACTION if args.max_hidden_fraction is None
+                                 else args.max_hidden_fraction),
         ))
     if args.plot is not None:
         for report in reports:
@@ -91,16 +105,24 @@ def _plot_path(path: Path, scenario: str, count: int) -> Path:
 
 def format_report(report: FeasibilityReport) -> str:
     """The report as text: a verdict, one line per drone, one per conflict."""
-    verdict = "feasible" if report.feasible else f"{len(report.conflicts)} conflict(s)"
+    hidden = report.hidden_subjects
+    verdict = "feasible" if report.feasible else ", ".join(
+        ([f"{len(report.conflicts)} conflict(s)"] if report.conflicts else [])
+        + ([f"{len(hidden)} subject(s) hidden too long"] if hidden else [])
+    )
     lines = [f"{report.scenario}: {verdict} (tolerance {report.tolerance_px:g} px)"]
     for drone in report.drones:
         s = drone.summary()
+        fractions = drone.hidden_fractions()
         lines.append(
             f"  {drone.name}: best framing with the others out of view "
             f"{_px(s['clear_error_px_median'])} median, {_px(s['clear_error_px_max'])} worst "
             f"(unconstrained {_px(s['free_error_px_median'])} median)"
             + (f", zoom {min(drone.zoom):.2f}-{max(drone.zoom):.2f}"
                if drone.zoom and max(drone.zoom) > 1.0 else "")
+            + ("; hidden from every reachable pose: " + ", ".join(
+                f"{name} {100 * fraction:.0f} %" for name, fraction in fractions.items())
+               if fractions else "")
         )
     for c in report.conflicts:
         why = {
@@ -112,6 +134,13 @@ def format_report(report: FeasibilityReport) -> str:
             f"  conflict {c.start_s:g}-{c.end_s:g} s: {c.drone} cannot frame "
             f"{', '.join(c.subjects)} within tolerance ({_px(c.best_error_px)}): {why}"
         )
+    over = {(drone, subject) for drone, subject, _ in hidden}
+    for c in report.occlusions:
+        if (c.drone, c.subjects[0]) in over:
+            lines.append(
+                f"  hidden {c.start_s:g}-{c.end_s:g} s: {c.drone} cannot see {c.subjects[0]} "
+                "past the obstacles from any rail position within its reach"
+            )
     return "\n".join(lines)
 
 

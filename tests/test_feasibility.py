@@ -121,3 +121,54 @@ def test_a_distance_tolerance_flags_clear_poses_the_distance_term_forbids(
     assert not held.feasible
     assert {(c.drone, c.blocker, c.kind) for c in held.conflicts} == {("west", "south", "in_image")}
     assert check_feasibility(load("clutter"), distance_tolerance_m=0.5).feasible
+
+
+WALLED_SHOT = """
+name: walled
+duration_s: 5.0
+obstacles:
+  - {type: box, name: screen, center: [0.0, -2.5, 1.5], half_extents: [3.2, 0.1, 1.5]}
+actors:
+  - {name: actor, motion: {type: waypoints, waypoints: [[0.0, 0.0]]}}
+drones:
+  - name: cam
+    yaw_deg: 90.0
+    shot:
+      rail: [[0.0, -5.0, 0.9], [20.0, -5.0, 0.9]]
+      framing:
+        - {subject: 0, pixel: [428.0, 240.0], distance_m: 5.0}
+"""
+
+
+def test_a_subject_hidden_from_every_reachable_rail_position_is_reported(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A 6.4 m wide, 0.2 m thick screen halfway between a standing actor and a rail along x
+    at the actor's height, the drone starting at the rail's west end (x = 0): the sight line
+    from (x, -5) to (0, 0) crosses the screen's near face y = -2.6 at 0.52 x, so only rail
+    positions with x > 3.2 / 0.52 = 6.15 see the actor. At the speed limit (4 m/s) the drone reaches x = 2 n by sample n (0.5 s apart):
+    hidden at samples 1-3 (0.5-1.5 s) of the take's 10. Held within 1 m of its smallest
+    distance error (5 m asked, so x <= sqrt(6^2 - 5^2) = 3.3 m) it is hidden throughout."""
+    path = tmp_path / "walled.yaml"
+    path.write_text(WALLED_SHOT)
+    scenario = load(path)
+    assert DEFAULT_PARAMS.max_horizontal_speed_m_s == 4.0
+    report = check_feasibility(scenario)
+    (drone,) = report.drones
+    assert drone.hidden == {"actor": [True] * 3 + [False] * 7}
+    assert drone.hidden_fractions() == {"actor": pytest.approx(0.3)}
+    assert not report.conflicts and not report.feasible
+    assert report.hidden_subjects == [("cam", "actor", pytest.approx(0.3))]
+    ((span),) = report.occlusions
+    assert (span.drone, span.kind, span.subjects, span.start_s, span.end_s) == (
+        "cam", "hidden", ("actor",), 0.5, 1.5)
+    assert check_feasibility(scenario, max_hidden_fraction=0.3).feasible
+    held = check_feasibility(scenario, distance_tolerance_m=1.0)
+    assert held.drones[0].hidden_fractions() == {"actor": 1.0}
+    assert cli.main(["check", str(path), "--json", "--no-progress"]) == 1
+    (record,) = json.loads(capsys.readouterr().out)["reports"]
+    assert record["drones"]["cam"]["hidden_fraction"] == {"actor": pytest.approx(0.3)}
+    assert record["occlusions"][0]["kind"] == "hidden"
+    assert cli.main(["check", str(path), "--no-progress", "--max-hidden-fraction", "0.5"]) == 0
+    assert "actor 30 %" in capsys.readouterr().out
+    assert cli.main(["check", str(path), "--no-progress", "--max-hidden-fraction", "2"]) == 2

@@ -28,11 +28,13 @@ from cinema_env.occlusion import (
     OCCLUSION_MARGIN_M,
     TeamOcclusion,
     occlusion_cost,
+    occlusion_residuals,
     sight_blocked,
+    sight_fractions,
 )
 from cinema_env.scene import Box, Cylinder, House
 from cinema_env.shotfile import load
-from controllers.mpcc_obstacles import ObstacleSlots
+from controllers.mpcc_obstacles import OCCLUSION_SPREAD_M_S, ObstacleSlots
 
 PRIMITIVES = (
     Box((1.0, -2.0, 1.0), (1.2, 0.3, 1.0), yaw_rad=0.7, name="yawed_box"),
@@ -161,6 +163,22 @@ def test_occlusion_cost_hand_computed_cases() -> None:
     assert clear == 0.0 and unframed == 0.0 and over == 0.0
 
 
+def test_a_planning_spread_widens_the_margin_by_its_share_at_the_sight_point() -> None:
+    """A sight line 1.0 m beside a 0.3 m pillar's axis, the pillar a quarter of the way from
+    the camera: d = 0.7 m at fraction 0.25, clear of the 0.2 m margin without a spread; a
+    spread of 2.4 m adds 0.25 * 2.4 = 0.6 m there, so depth 0.2 + 0.6 - 0.7 = 0.1 m."""
+    pillar = obstacle_rows((Cylinder((1.0, -2.0, 0.0), 0.3, 4.0),)).T
+    camera, subject = np.array([0.0, -4.0, 2.0]), np.array([[0.0], [4.0], [2.0]])
+    fractions = np.asarray(sight_fractions(camera, subject, pillar))
+    assert fractions[0, 0] == pytest.approx(0.25)
+    q_o, weight = 10.0, np.array([0.5])
+    plain = occlusion_residuals(camera, subject, weight, pillar, fractions, q_o)
+    assert float(plain) == 0.0
+    spread = occlusion_residuals(camera, subject, weight, pillar, fractions, q_o, 2.4)
+    assert float(spread) == pytest.approx(math.sqrt(q_o * 0.5) * 0.1, rel=1e-6)
+    assert occlusion_cost(camera, subject, weight, pillar, q_o) == 0.0
+
+
 def test_occlusion_cost_gradient_matches_finite_differences() -> None:
     rows = obstacle_rows(PRIMITIVES).T
     subjects = np.array([[1.2, -3.5, 0.9], [-1.0, 3.0, 0.9]]).T
@@ -200,6 +218,10 @@ def test_slots_hold_the_nearest_obstacles_within_reach() -> None:
         np.array([[9.0, -4.0, 2.0]]), np.array([[[9.0, 4.0, 0.9]]]), np.array([1.0])
     )
     assert occluders[0, 0] == 9.0
+    np.testing.assert_allclose(slots.spreads(np.array([0.0, 0.5, 2.0])),
+                               OCCLUSION_SPREAD_M_S * np.array([0.0, 0.5, 2.0]))
+    with pytest.raises(ValueError, match="spread_m_s"):
+        ObstacleSlots(pillars, cinema_env.model.DEFAULT_PARAMS, 2.0, spread_m_s=-1.0)
 
 
 def test_env_reward_carries_the_occlusion_cost_and_the_metric() -> None:

@@ -53,7 +53,7 @@ drones:
     yaw_deg: -158.0
     gimbal_pitch_deg: 20.0
     shot:
-      rail: [[6.2, -4.0, 5.0], [6.5, -6.0, 4.8], [7.0, -9.0, 4.6]]
+      rail: [[5.4, -4.0, 5.5], [5.7, -6.0, 5.3], [6.2, -9.0, 5.1]]
       beta: 0.0
       framing:
         - {subject: 0, pixel: [285.0, 200.0], distance_m: 6.5}
