@@ -28,16 +28,13 @@ assignment was found at every sample); a conflict means this search found none, 
 drone that blocks (one in the drone's best-framing image, or one whose image it stands in), or
 says that the framing request cannot be met from the rail even with no other drone.
 
-Occlusion: at each sample, a framed subject is **hidden** from a drone when an obstacle of the
-scene cuts the sight line to it (`cinema_env.occlusion.sight_blocked`, the exact test of the
-metric `subject_unoccluded_fraction`) from every rail position the drone could have reached by
-then from its start (at the speed limit; from its position when its rail changes) whose
-distance error is within the distance tolerance of the smallest there. No planner can film it
-unoccluded at such a sample (a necessary condition only: the positions that see it at
-successive samples need not be reachable from one another), so a shot in which a drone's
-framed subject is hidden in more than `max_hidden_fraction` of the samples that frame it
-(default `MAX_HIDDEN_FRACTION`, the issue's 90 % unoccluded target) is reported as not
-filmable.
+Occlusion (`cinema_env.feasibility_sight`): per drone and framed subject, the samples at which
+even the best path along the rail within the speed limit (from the drone's start, sight lines
+tested exactly, positions within the distance tolerance of the smallest distance error) has an
+obstacle between the camera and the subject. No planner flying within the speed limit sees it
+more often, so a shot in which a drone's framed subject is hidden so in more than
+`max_hidden_fraction` of the samples that frame it (default `MAX_HIDDEN_FRACTION`, the 90 %
+unoccluded target) is reported as not filmable.
 
 Units: s, m, rad, px; world ENU; rails as `cinema_env.rails.VirtualRail`. The report's types
 are in `cinema_env.feasibility_report`.
@@ -66,9 +63,9 @@ from cinema_env.feasibility_report import (
     FeasibilityReport,
     merge_conflicts,
 )
+from cinema_env.feasibility_sight import SightTrack, seeing_positions
 from cinema_env.model import DEFAULT_PARAMS, QuadrotorParams
 from cinema_env.obstacles import obstacle_rows
-from cinema_env.occlusion import sight_blocked
 from cinema_env.rails import VirtualRail
 from cinema_env.scene import FramingChange, FramingTarget, RailChange, Scenario
 from cinema_env.subject_rails import SubjectRailTracker
@@ -87,7 +84,7 @@ _ZOOM_LEVELS = 7
 _INTRUSION_PX = 2000.0
 """Score per unit of visibility residual h when no pose is clear (px): the least intrusion."""
 MAX_HIDDEN_FRACTION = 0.1
-"""Default share of a framed subject's samples it may be hidden from every reachable pose."""
+"""Default share of a framed subject's samples in which it may be hidden on the best path."""
 
 
 class _Batched:
@@ -269,14 +266,12 @@ def check_feasibility(
     timeline.advance(0.0, 0.0, np.array([m.position for m in motions]).reshape(-1, 3),
                      np.array([m.velocity for m in motions]).reshape(-1, 3))
     thetas = [rail.closest_theta(p) for rail, p in zip(timeline.rails, positions, strict=True)]
-    reachable = [(theta, theta) for theta in thetas]
-    actor_names = [actor.name for actor in scenario.actors]
+    sights = [SightTrack(theta, params.max_horizontal_speed_m_s) for theta in thetas]
     framing_scorer = _framing_scorer(n_subjects, intrinsics)
     search = _Search(_visibility_scorer(intrinsics, params.bounding_radius_m), tolerance_px)
     reach = params.max_horizontal_speed_m_s * step_s
     results = [DroneFeasibility(name) for name in names]
     raw: list[tuple[float, str, str, str, tuple[str, ...], float]] = []
-    hidden_raw: list[tuple[float, str, str, str, tuple[str, ...], float]] = []
     times = []
     time_s = 0.0
     while time_s + step_s <= scenario.duration_s + 1e-9:
@@ -285,9 +280,9 @@ def check_feasibility(
         time_s += step_s
         subjects = np.array([m.position for m in motions]).reshape(-1, 3).T
         velocities = np.array([m.velocity for m in motions]).reshape(-1, 3)
-        for i in timeline.advance(time_s, step_s, subjects.T, velocities):
+        moved = timeline.advance(time_s, step_s, subjects.T, velocities)
+        for i in moved:
             thetas[i] = timeline.rails[i].closest_theta(positions[i])
-            reachable[i] = (thetas[i], thetas[i])
         times.append(round(time_s, 6))
         candidates = [
             _candidates(framing_scorer, timeline.rails[i], timeline.framing[i], thetas[i], reach,
@@ -309,14 +304,13 @@ def check_feasibility(
             results[i].theta_m.append(thetas[i])
             framed = tuple(scenario.actors[t.subject].name for t in timeline.framing[i]
                            if t.image_weight > 0)
-            reachable[i] = (max(0.0, reachable[i][0] - reach),
-                            min(timeline.rails[i].length, reachable[i][1] + reach))
-            for is_hidden, name in _hidden(obstacles, timeline.rails[i], reachable[i],
-                                           rail_step_m, timeline.framing[i], subjects,
-                                           actor_names, distance_tolerance_m):
-                results[i].hidden.setdefault(name, []).append(is_hidden)
-                if is_hidden:
-                    hidden_raw.append((time_s, names[i], "", "hidden", (name,), math.inf))
+            if obstacles.shape[0]:
+                grid = np.append(np.arange(0.0, timeline.rails[i].length, rail_step_m),
+                                 timeline.rails[i].length)
+                restart = i in moved and scenario.drones[i].shot.subject_rail is None
+                sights[i].add(time_s, grid, restart, seeing_positions(
+                    obstacles, timeline.rails[i], grid, timeline.framing[i], subjects,
+                    distance_tolerance_m))
             if error > tolerance_px and framed:
                 if results[i].free_error_px[-1] > tolerance_px:
                     blocker, kind = "", "unreachable"
@@ -324,31 +318,19 @@ def check_feasibility(
                     index, kind = search.blocker(candidates, choice, i)
                     blocker = names[index]
                 raw.append((time_s, names[i], blocker, kind, framed, error))
+    hidden_raw: list[tuple[float, str, str, str, tuple[str, ...], float]] = []
+    for i, track in enumerate(sights):
+        framed_times = {k: [t for t, _, _, seeing in track.samples if k in seeing]
+                        for k in range(n_subjects)}
+        for k, sample_times in framed_times.items():
+            flags = track.hidden(k) if sample_times else []
+            if flags:
+                results[i].hidden[scenario.actors[k].name] = flags
+            hidden_raw += [(t, names[i], "", "hidden", (scenario.actors[k].name,), math.inf)
+                           for t, flag in zip(sample_times, flags, strict=True) if flag]
     conflicts = merge_conflicts(raw, step_s)
     return FeasibilityReport(scenario.name, tolerance_px, times, results, conflicts,
                              merge_conflicts(hidden_raw, step_s), max_hidden_fraction)
-
-
-def _hidden(obstacles: np.ndarray, rail: VirtualRail, reachable: tuple[float, float],
-            step_m: float, framing: tuple[FramingTarget, ...], subjects: np.ndarray,
-            names: list[str], distance_tolerance_m: float) -> list[tuple[bool, str]]:
-    """For each framed subject (subjects (3, K) world, m): (whether an obstacle cuts the sight
-    line to it from every rail position in `reachable` (theta interval, m) whose distance
-    error is within `distance_tolerance_m` of the smallest there, its name); none without
-    obstacles."""
-    if not obstacles.shape[0]:
-        return []
-    grid = np.append(np.arange(reachable[0], reachable[1], step_m), reachable[1])
-    places = np.array([rail.point(t) for t in grid]).reshape(-1, 3)
-    targets = targets_array(framing, subjects.shape[1])
-    ranges = np.linalg.norm(places[:, :, None] - subjects[None, :, :], axis=1)
-    errors = np.abs(ranges - targets[2]) @ targets[4]
-    places = places[errors <= np.min(errors) + distance_tolerance_m]
-    return [
-        (all(sight_blocked(place, subjects[:, t.subject], obstacles) for place in places),
-         names[t.subject])
-        for t in framing if t.image_weight > 0
-    ]
 
 
 def _zoom_levels(spec: ZoomSpec | None) -> np.ndarray:

@@ -1,6 +1,6 @@
 """The result of a feasibility check (`cinema_env.feasibility`): per drone and sample the best
 framing errors (px) with and without every other drone out of view, whether each framed
-subject is hidden by an obstacle from every reachable rail position, and the conflicts found,
+subject is hidden by an obstacle even on the rail path that sees it most, and the conflicts found,
 with their JSON form (`FeasibilityReport.as_dict`). Times in s, rail positions in m.
 """
 
@@ -42,11 +42,11 @@ class DroneFeasibility:
     """Per sample, the zoom factor of the chosen pose (1 for a fixed lens)."""
     hidden: dict[str, list[bool]] = field(default_factory=dict)
     """Per framed subject (name), one entry per sample in which the drone frames it: True when
-    an obstacle cuts the sight line to it from every rail position within the drone's reach."""
+    an obstacle cuts the sight line to it there even on the path along the rail that sees it
+    most (`cinema_env.feasibility_sight`)."""
 
     def hidden_fractions(self) -> dict[str, float]:
-        """Per framed subject, the fraction of its framed samples in which it is hidden from
-        every reachable rail position."""
+        """Per framed subject, the fraction of its framed samples in which it is hidden so."""
         return {name: float(np.mean(flags)) for name, flags in self.hidden.items() if flags}
 
     def summary(self) -> dict[str, float]:
@@ -65,7 +65,7 @@ class DroneFeasibility:
 @dataclass
 class FeasibilityReport:
     """The whole check: sample times (s), per-drone results, the framing conflicts found and
-    the spans in which a framed subject is hidden from every reachable rail position
+    the spans in which a framed subject is hidden even on the rail path that sees it most
     (`occlusions`, kind "hidden", no blocker). Feasible: no conflict, and no drone's framed
     subject hidden so in more than `max_hidden_fraction` of the samples that frame it."""
 

@@ -14,8 +14,9 @@ infeasible start is left at a price, never a failed solve. The RTI linearises d 
 obstacles nearest to the drone's latest plan (keep-out) and nearest to its sight lines to the
 framed subjects (occlusion), as parameters: the solver is built once per slot count, and
 the occlusion cost's planning spread per stage (`cinema_env.occlusion.occlusion_residuals`):
-OCCLUSION_SPREAD_M_S times the stage's look-ahead time, the error a constant-velocity
-prediction of a subject that turns or stops may have grown to by then.
+OCCLUSION_SPREAD_M_S times the stage's look-ahead time, a planning margin (m, at the subject;
+at the sight point its share along the segment) for the error a constant-velocity prediction
+of a subject that turns or stops may have grown to by then.
 """
 
 from __future__ import annotations
@@ -42,8 +43,8 @@ about what it means inside a drone-drone ellipsoid."""
 DEFAULT_OBSTACLE_SLOTS = 4
 DEFAULT_OCCLUDER_SLOTS = 3
 OCCLUSION_SPREAD_M_S = 0.5
-"""Planning spread of the occlusion margin per second of look-ahead (m/s): how fast the error
-of the subjects' constant-velocity prediction is assumed to grow."""
+"""Growth of the planning spread per second of look-ahead (m/s): how fast the error of the
+subjects' constant-velocity prediction is assumed to grow."""
 _SIGHT_FRACTIONS = np.linspace(0.05, 0.9, 8)[None, None, :, None]
 """Where on each sight segment (fractions of camera to subject) occluders are ranked."""
 
@@ -69,8 +70,8 @@ class ObstacleSlots:
 
     `n_obstacles` and `n_occluders` slots (at most the scene's primitive count); an obstacle
     enters a keep-out slot when the plan comes within `reach_m` of it (m, default: what the
-    drone can fly in one horizon, plus the clearance); `spread_m_s` (m/s, >= 0) the
-    occlusion margin's planning spread per second of look-ahead.
+    drone can fly in one horizon, plus the clearance); `spread_m_s` (m/s, >= 0) the occlusion
+    margin's planning spread per second of look-ahead.
     """
 
     def __init__(self, obstacles: tuple[Obstacle, ...], params: QuadrotorParams,

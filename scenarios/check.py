@@ -5,8 +5,9 @@
 per drone, the best achievable framing error (median and worst over the take, px) with every
 other drone outside its image, and every conflict: which drone blocks which drone's subjects,
 when, and how (in its image, or it stands in the blocker's image), and per framed subject the
-share of the take in which an obstacle hides it from every rail position within the drone's
-reach, with the spans where that share is over ``--max-hidden-fraction``. Exit status: 0 when
+share of the take in which an obstacle hides it even on the path along the rail (within the
+speed limit) that sees it most, with the spans where that share is over
+``--max-hidden-fraction``. Exit status: 0 when
 every shot is feasible, 1 when conflicts or too long hidden spans are found, 2 on bad input (a
 file that does not load, a bad option).
 """
@@ -60,8 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "requested distance than the nearest its rail allows (m; "
                              "default: anywhere on its rail)")
     parser.add_argument("--max-hidden-fraction", type=_fraction, default=None,
-                        help="share of the samples framing a subject in which it may be hidden "
-                             "by obstacles from every reachable rail position (default 0.1)")
+                        help="share of the samples framing a subject in which obstacles may "
+                             "hide it even on the best path along the rail (default 0.1)")
     parser.add_argument("--step-s", type=_positive, default=0.5,
                         help="time between samples (s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of random-walking actors")
@@ -120,7 +121,7 @@ def format_report(report: FeasibilityReport) -> str:
             f"(unconstrained {_px(s['free_error_px_median'])} median)"
             + (f", zoom {min(drone.zoom):.2f}-{max(drone.zoom):.2f}"
                if drone.zoom and max(drone.zoom) > 1.0 else "")
-            + ("; hidden from every reachable pose: " + ", ".join(
+            + ("; hidden even on the best path along the rail: " + ", ".join(
                 f"{name} {100 * fraction:.0f} %" for name, fraction in fractions.items())
                if fractions else "")
         )
@@ -139,7 +140,7 @@ def format_report(report: FeasibilityReport) -> str:
         if (c.drone, c.subjects[0]) in over:
             lines.append(
                 f"  hidden {c.start_s:g}-{c.end_s:g} s: {c.drone} cannot see {c.subjects[0]} "
-                "past the obstacles from any rail position within its reach"
+                "past the obstacles on the path along its rail that sees it most"
             )
     return "\n".join(lines)
 

@@ -3,6 +3,7 @@ requests cannot be met still loading and running."""
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import pytest
 from cinema_env.camera import BEBOP2_INTRINSICS as K
 from cinema_env.camera import back_project, camera_rotation_from_angles, project
 from cinema_env.feasibility import aim, check_feasibility
+from cinema_env.feasibility_sight import SightTrack
 from cinema_env.model import DEFAULT_PARAMS
 from cinema_env.shotfile import load
 from scenarios import cli
@@ -140,15 +142,16 @@ drones:
 """
 
 
-def test_a_subject_hidden_from_every_reachable_rail_position_is_reported(
+def test_a_subject_hidden_on_the_best_rail_path_is_reported(
     tmp_path: Path, capsys: pytest.CaptureFixture[str],
 ) -> None:
     """A 6.4 m wide, 0.2 m thick screen halfway between a standing actor and a rail along x
     at the actor's height, the drone starting at the rail's west end (x = 0): the sight line
-    from (x, -5) to (0, 0) crosses the screen's near face y = -2.6 at 0.52 x, so only rail
-    positions with x > 3.2 / 0.52 = 6.15 see the actor. At the speed limit (4 m/s) the drone reaches x = 2 n by sample n (0.5 s apart):
-    hidden at samples 1-3 (0.5-1.5 s) of the take's 10. Held within 1 m of its smallest
-    distance error (5 m asked, so x <= sqrt(6^2 - 5^2) = 3.3 m) it is hidden throughout."""
+    from (x, -5) to (0, 0) leaves the screen's far face y = -2.4 at 0.48 x, so only rail
+    positions with x > 3.2 / 0.48 = 6.67 see the actor. At the speed limit (4 m/s) the
+    drone reaches x = 2 n by sample n (0.5 s apart): hidden at samples 1-3 (0.5-1.5 s) of the
+    take's 10 even on the best path. Held within 1 m of its smallest distance error (5 m
+    asked, so x <= sqrt(6^2 - 5^2) = 3.3 m) it is hidden throughout."""
     path = tmp_path / "walled.yaml"
     path.write_text(WALLED_SHOT)
     scenario = load(path)
@@ -172,3 +175,23 @@ def test_a_subject_hidden_from_every_reachable_rail_position_is_reported(
     assert cli.main(["check", str(path), "--no-progress", "--max-hidden-fraction", "0.5"]) == 0
     assert "actor 30 %" in capsys.readouterr().out
     assert cli.main(["check", str(path), "--no-progress", "--max-hidden-fraction", "2"]) == 2
+
+
+def test_the_best_sight_path_matches_brute_force(rng: np.random.Generator) -> None:
+    """Random seeing patterns on a 5-point grid (1 m apart), 6 samples 0.5 s apart at 2 m/s
+    (one grid step per sample), from theta 2 m: the hidden count of the dynamic programme
+    equals the fewest over every path that moves at most one step per sample, and the path
+    it reports moves so."""
+    grid = np.arange(5.0)
+    for _ in range(40):
+        seeing = rng.random((6, 5)) < 0.4
+        track = SightTrack(2.0, 2.0)
+        for n, row in enumerate(seeing):
+            track.add(0.5 * (n + 1), grid, False, {0: row})
+        hidden = track.hidden(0)
+        fewest = min(
+            sum(not seeing[n, p] for n, p in enumerate(path))
+            for path in itertools.product(range(5), repeat=6)
+            if abs(path[0] - 2) <= 1 and all(abs(a - b) <= 1 for a, b in itertools.pairwise(path))
+        )
+        assert sum(hidden) == fewest

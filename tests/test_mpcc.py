@@ -264,6 +264,33 @@ def test_solver_objective_is_the_sum_of_shared_stage_costs(
     assert solver_cost == pytest.approx(expected, rel=1e-10)
 
 
+def test_the_planning_spread_adds_the_hand_computed_occlusion_cost() -> None:
+    """One occluder slot: a 0.3 m pillar 1 m beside the sight line from a camera held at
+    (0, -4, 2) to a standing subject at (0, 4, 2), a quarter of the way along (d = 0.7 m at
+    fraction 0.25). Without a spread the sight line is clear of the 0.2 m margin at every
+    stage; spreads (0, 2.4, 3.2) m add depths 0, 0.2 + 0.6 - 0.7 = 0.1 and 0.2 + 0.8 - 0.7 =
+    0.3 m, so the objective grows by Q_o (0.1^2 + a_N 0.3^2) = 10 (0.01 + 5 0.09) = 4.6."""
+    config = ProblemConfig(n_subjects=1, n_others=0, horizon=2, dt_s=0.5, n_occluders=1)
+    problem = MPCCProblem(config)
+    w = np.zeros(problem.n_w)
+    w[problem.state_index[:, 0:3]] = [0.0, -4.0, 2.0]
+    w[problem.state_index[:, THETA]] = 1.0
+    pillar = np.array([[1.0, -2.0, 2.0, 0.3, 0.3, 2.0, 1.0, 0.0, 0.3]])
+    weights = DEFAULT_WEIGHTS.vector()
+    assert DEFAULT_WEIGHTS.occlusion_per_m2 == 10.0 and DEFAULT_WEIGHTS.terminal == 5.0
+
+    def cost(spread: np.ndarray | None) -> float:
+        p = problem.layout.pack(
+            w[problem.state_index[0, :10]], 1.0, np.array([[0.0, 4.0, 2.0, 0, 0, 0]]),
+            VirtualRail(STRAIGHT_RAIL).local_parameters(1.0),
+            np.array([[428.0, 240.0, 8.0, 1.0, 1.0]]), weights, 0.5, np.zeros((3, 0, 3)),
+            occluders=pillar, sight=np.full((3, 1, 1), 0.25), spread=spread,
+        )
+        return float(ca.Function("f", [problem.w, problem.p], [problem.f])(w, p))
+
+    assert cost(np.array([0.0, 2.4, 3.2])) - cost(None) == pytest.approx(4.6, rel=1e-6)
+
+
 @pytest.mark.parametrize("solver", ["rti", "fatrop"])
 def test_tracks_the_rail_and_frames_a_walking_subject(solver: str) -> None:
     loop = walking_subject_loop()
