@@ -93,7 +93,7 @@ class ParameterLayout:
         per stage (None: no cooperative term, zoom 1); zoom0 the drone's zoom factor (used
         where the layout zooms); obstacles and occluders (slots, OBSTACLE_SIZE) rows
         and sight (N+1, occluders, K) fractions (required when there are slots); spread (N+1,)
-        the planning spread per stage (m; None: none).
+        the planning spread per stage (m; None: none; ignored without occluder slots).
         """
         p = np.empty(self.size) if out is None else out
         s = self.slices
@@ -116,7 +116,8 @@ class ParameterLayout:
                 if rows is None:
                     raise ValueError(f"the layout has {name} slots: pass their values")
                 p[s[name]] = np.ravel(rows)
-        p[s["spread"]] = 0.0 if spread is None else np.ravel(spread)
+        if s["spread"].stop > s["spread"].start:
+            p[s["spread"]] = 0.0 if spread is None else np.ravel(spread)
         return p
 
     def unpack_symbols(self, p: ca.SX) -> dict[str, ca.SX]:
