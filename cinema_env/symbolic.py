@@ -134,12 +134,24 @@ def dual(
             by_identity[fast_key] = evaluator
         return evaluator(args)
 
+    templates: dict[tuple[Any, ...], _NumericEvaluator] = {}
+
     def evaluator(*args: Any, compiled: bool = True) -> _NumericEvaluator:
         """The formula for arguments shaped like `args` (constants fixed) as `native` machine
         code (with `compiled`; else CasADi's virtual machine), for hot loops that fill its
         `inputs` and read its `outputs` in place around `evaluate()`, skipping the per-call
-        look-up and conversions of the plain call."""
-        return _NumericEvaluator(fn, args, compile_native=compiled, output_names=output_names)
+        look-up and conversions of the plain call. Each call gets its own buffers; the
+        Function is built once per argument shapes and constants (and reused)."""
+        key = (compiled, *(_shape_of(a) if _is_numeric(a) else ("const", a) for a in args))
+        try:
+            template = templates.get(key)
+        except TypeError:  # an unhashable constant: no reuse
+            return _NumericEvaluator(fn, args, compile_native=compiled, output_names=output_names)
+        if template is None:
+            template = _NumericEvaluator(fn, args, compile_native=compiled,
+                                         output_names=output_names)
+            templates[key] = template
+        return template.fresh()
 
     typed = cast(DualFunction, wrapper)
     typed.symbolic_cache = cache
@@ -316,6 +328,14 @@ class _NumericEvaluator:
         """One flat column-major array per numeric argument, in order; one per output,
         overwritten by every evaluation; `evaluate()` evaluates the current `inputs` into
         `outputs`."""
+
+    def fresh(self) -> _NumericEvaluator:
+        """Another evaluator of the same Function, with its own zeroed buffers."""
+        copy = object.__new__(_NumericEvaluator)
+        copy.__dict__.update(self.__dict__)
+        copy.keep_alive = []
+        copy.inputs, copy.outputs, copy._buffer, copy.evaluate = array_buffer(self.function)
+        return copy
 
     def bind_input(self, index: int, array: np.ndarray) -> None:
         """Read input `index` from the caller's `array` from now on (it becomes

@@ -74,6 +74,6 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         full = r.get("full_infos_steps_per_s")
         print(f"{r['algo']:>6} {r['n_envs']:>7} {r['steps_per_s']:>10.1f} "
-              f"{full if full is None else f'{full:.1f}':>11} "
+              f"{'-' if full is None else f'{full:.1f}':>11} "
               f"{r.get('lean_over_full', float('nan')):>6.2f}")
     return 0

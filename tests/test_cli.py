@@ -176,3 +176,15 @@ def test_bench_mpcc_takes_comma_lists(capfd: pytest.CaptureFixture[str]) -> None
     assert code == 0
     rows = json.loads(out)["results"]
     assert [(r["drones"], r["solver"]) for r in rows] == [(1, "rti"), (2, "rti")]
+
+
+def test_bench_train_prints_its_table_without_full_infos(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    pytest.importorskip("stable_baselines3")
+    code, out, _ = run_cli(["bench-train", "--steps", "64", "--n-envs", "1"], capfd)
+    assert code == 0
+    header, row = out.strip().splitlines()[-2:]
+    assert header.split()[:3] == ["algo", "n_envs", "steps/s"]
+    algo, n_envs, rate, full, _ = row.split()
+    assert (algo, n_envs, full) == ("ppo", "1", "-") and float(rate) > 0

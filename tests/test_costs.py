@@ -180,3 +180,20 @@ def test_targets_array_and_weights_validation() -> None:
     with pytest.raises(ValueError, match="not_a_weight"):
         W.replace(not_a_weight=1.0)
     assert W.vector().shape == (costs.WEIGHT_SIZE,)
+
+
+def test_evaluators_of_one_formula_share_its_function_but_not_their_buffers() -> None:
+    """Two evaluators for the same shapes and constants reuse one built Function (an env per
+    shot builds it once), each reading and writing its own arrays."""
+    first = costs.input_cost.evaluator(np.zeros(6), np.zeros(6), compiled=False)
+    second = costs.input_cost.evaluator(np.zeros(6), np.zeros(6), compiled=False)
+    assert first.function is second.function
+    left, right, r_diag = np.full(6, 0.5), np.zeros(6), np.arange(1.0, 7.0)
+    first.bind("action", left)
+    second.bind("action", right)
+    first.bind("r_diag", r_diag)
+    second.bind("r_diag", r_diag)
+    first.evaluate()
+    second.evaluate()
+    assert first.outputs[0][0] == pytest.approx(0.25 * r_diag.sum())
+    assert second.outputs[0][0] == 0.0
