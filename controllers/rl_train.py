@@ -45,12 +45,7 @@ from stable_baselines3.common.callbacks import (
     EvalCallback,
 )
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.vec_env import (
-    VecEnv,
-    VecEnvWrapper,
-    VecNormalize,
-)
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tqdm import tqdm
 
 from cinema_env.env import resolve_scenario
@@ -71,6 +66,7 @@ from controllers.checkpoints import (
 from controllers.evaluation import evaluate_on_shots, summarize
 from controllers.rl import ALGORITHMS, Algorithm, RLPolicy
 from controllers.rl_envs import make_vec_env
+from controllers.training_reward import TRAINING_REWARDS, TrainingReward, shaped
 from controllers.vec_adapter import (
     held_out_seeds,
 )
@@ -122,7 +118,10 @@ class TrainConfig:
     progress_bar: bool = True
     torch_threads: int = 1
     termination_penalty: float = 0.0
-    """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
+    """Shaping (training reward only, 0 = off): `controllers.training_reward.TerminationPenalty`."""
+    training_reward: TrainingReward = "env"
+    """What the learner's update sees: the env's reward, or "log":
+    `controllers.training_reward.LogCostReward` (reported returns are the env's either way)."""
     eval_scenario: str | None = None
     """The held-out evaluation's shot(s) (default: `scenario`), e.g. held-out generator seeds."""
     overrides: tuple[tuple[str, float], ...] = ()
@@ -132,6 +131,9 @@ class TrainConfig:
     statistics the new model starts from (fine-tuning); its algorithm and layout must match."""
 
     def __post_init__(self) -> None:
+        if self.training_reward not in TRAINING_REWARDS:
+            raise ValueError(f"training_reward must be one of {TRAINING_REWARDS}, got "
+                             f"{self.training_reward!r}")
         known = set(hyperparameters(self.algo, self.steps)) - {"policy_kwargs"}
         for name, _ in self.overrides:
             if name not in known:
@@ -163,6 +165,8 @@ class TrainConfig:
             parts.append("--dummy")
         if self.termination_penalty:
             parts += ["--termination-penalty", str(self.termination_penalty)]
+        if self.training_reward != "env":
+            parts += ["--training-reward", self.training_reward]
         if self.eval_scenario:
             parts += ["--eval-scenario", self.eval_scenario]
         for name, value in self.overrides:
@@ -227,35 +231,9 @@ class ProgressBar(BaseCallback):
         self._bar.close()
 
 
-class TerminationPenalty(VecEnvWrapper):
-    """Training-reward shaping: subtract `penalty` on a step that terminates the episode.
-
-    The env's collision penalty (100) is less than what a weak policy pays in framing cost in a
-    few seconds, and leaving the flight volume costs nothing extra, so early learners find that
-    ending the take early pays. This penalty (applied below VecNormalize, above VecMonitor, so
-    monitored returns stay the env's) makes a crash cost more than flying on. Time-limit
-    truncations are not penalised.
-    """
-
-    def __init__(self, venv: VecEnv, penalty: float) -> None:
-        super().__init__(venv)
-        self.penalty = penalty
-
-    def reset(self) -> VecEnvObs:
-        return self.venv.reset()
-
-    def step_wait(self) -> VecEnvStepReturn:
-        observations, rewards, dones, infos = self.venv.step_wait()
-        terminated = dones & ~np.array([i.get("TimeLimit.truncated", False) for i in infos])
-        return observations, rewards - self.penalty * terminated, dones, infos
-
-
 def _shaped(venv: VecEnv, config: TrainConfig) -> VecEnv:
-    """`venv` under the configured shaping (training and evaluation stacks must match for
-    VecNormalize's synchronisation; evaluation returns are read below it, from VecMonitor)."""
-    if config.termination_penalty:
-        return TerminationPenalty(venv, config.termination_penalty)
-    return venv
+    """`venv` under the configured training reward (`controllers.training_reward.shaped`)."""
+    return shaped(venv, config.training_reward, config.termination_penalty)
 
 
 def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
@@ -394,7 +372,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
         "observation_layout": [[name, list(shape)] for name, shape in _layout(config.scenario)],
-        "termination_penalty": config.termination_penalty, "code": code_version(),
+        "termination_penalty": config.termination_penalty,
+        "training_reward": config.training_reward, "code": code_version(),
         "init_from": origin,
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),

@@ -93,12 +93,16 @@ TRAINING_INFO_KEYS = ("TimeLimit.truncated", "progress_m", "collisions", "left_v
 """The info entries a learner's VecEnv passes on: the truncation flag SB3 needs (the VecEnv
 adds ``terminal_observation``, VecMonitor ``episode``), progress and why an episode ended; the
 env's metrics, costs and ground truth, which SB3's DummyVecEnv would deep-copy every step,
-stay out of training."""
+stay out of training (but for ``step_cost``, the step's total cost: `lean_info`)."""
 
 
 def lean_info(info: dict[str, Any]) -> dict[str, Any]:
-    """The `TRAINING_INFO_KEYS` entries of an env info dict."""
-    return {key: info[key] for key in TRAINING_INFO_KEYS if key in info}
+    """The `TRAINING_INFO_KEYS` entries of an env info dict, and the step's total cost
+    ``costs["total"]`` as ``step_cost`` (for `controllers.training_reward.LogCostReward`)."""
+    lean = {key: info[key] for key in TRAINING_INFO_KEYS if key in info}
+    if "costs" in info:
+        lean["step_cost"] = info["costs"]["total"]
+    return lean
 
 
 class LeanInfos(gymnasium.Wrapper):

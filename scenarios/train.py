@@ -85,6 +85,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "statistics (e.g. a `cinema imitate` run; same algorithm)")
     parser.add_argument("--termination-penalty", type=_penalty, default=0.0,
                         help="shaping, off by default: training reward -P on a crash step")
+    parser.add_argument("--training-reward", choices=["env", "log"], default="env",
+                        help="what the learner's update sees: the env's reward, or log: "
+                             "-log(1 + step cost), early ends and crashes alike "
+                             "(reported returns are the env's)")
     parser.add_argument("--set", type=_setting, action="append", default=[], dest="settings",
                         metavar="NAME=V[,V...]",
                         help="hyperparameter override; several values make a grid search")
@@ -124,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
             checkpoint_freq=args.checkpoint_freq, progress_bar=progress_enabled(args),
             termination_penalty=args.termination_penalty, eval_scenario=args.eval_scenario,
+            training_reward=args.training_reward,
             overrides=tuple(sorted(single.items())), init_from=args.init_from,
         )
         TrainConfig(algo=args.algo, out=args.out, overrides=tuple(

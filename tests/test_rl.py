@@ -31,7 +31,8 @@ from controllers.checkpoints import (
 )
 from controllers.evaluation import evaluate_policy_on
 from controllers.rl import RLPolicy
-from controllers.rl_train import TerminationPenalty, TrainConfig, train
+from controllers.rl_train import TrainConfig, train
+from controllers.training_reward import LogCostReward, TerminationPenalty
 from controllers.vec_adapter import HELD_OUT_SEED_BASE, ParallelVecEnv, SeedStream
 from scenarios.cli import main
 
@@ -296,6 +297,39 @@ def test_termination_penalty_shapes_only_crash_steps() -> None:
         np.testing.assert_allclose(shaped_reward, reward - (1000.0 if crashes else 0.0))
         plain.close()
         shaped.close()
+
+
+def test_log_cost_reward_charges_steps_lost_steps_and_crashes_in_log_terms() -> None:
+    """Every step -log(1 + c); the crash step also log(1 + B) per control step the take loses
+    (counted here from the shot's duration) and log(1 + P) for a drone that collided."""
+    weights = cinema_env.costs.DEFAULT_WEIGHTS
+    bound, penalty = weights.step_cost_bound, weights.collision_penalty
+    plain, logged = adapter("two_drone_visibility"), LogCostReward(adapter("two_drone_visibility"))
+    down = np.tile(np.array([-1, 0, 0, 0, 0, 0], np.float32), (2, 1))
+    plain.seed(2)
+    logged.seed(2)
+    plain.reset()
+    logged.reset()
+    scenario = load("two_drone_visibility")
+    total_steps = round(scenario.duration_s * scenario.control_hz)
+    steps = 0
+    while steps < total_steps:
+        steps += 1
+        _, reward, dones, infos = plain.step(down)
+        _, learner_reward, _, _ = logged.step(down)
+        costs = np.array([min(info["step_cost"], bound) for info in infos])
+        if dones.any():
+            break
+        np.testing.assert_allclose(learner_reward, -np.log1p(costs), rtol=1e-6)
+    lost = total_steps - steps
+    collided = np.array([bool(info["collisions"]) for info in infos])
+    assert lost > 0 and collided.any()
+    np.testing.assert_allclose(reward, -(costs + lost * bound + penalty * collided), rtol=1e-6)
+    np.testing.assert_allclose(
+        learner_reward,
+        -(np.log1p(costs) + lost * np.log1p(bound) + np.log1p(penalty) * collided), rtol=1e-6)
+    plain.close()
+    logged.close()
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
