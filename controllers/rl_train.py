@@ -58,12 +58,11 @@ from controllers.checkpoints import (
     PERIODIC_DIR,
     RUN_FILE,
     SNAPSHOT_PREFIX,
-    check_layout,
-    checked_checkpoint,
     latest_snapshot,
     snapshot_files,
 )
 from controllers.evaluation import evaluate_on_shots, summarize
+from controllers.fine_tuning import ActorWarmup, set_action_log_std, start_from
 from controllers.rl import ALGORITHMS, Algorithm, RLPolicy
 from controllers.rl_envs import make_vec_env
 from controllers.training_reward import TRAINING_REWARDS, TrainingReward, shaped
@@ -92,6 +91,11 @@ def hyperparameters(algo: Algorithm, steps: int) -> dict[str, Any]:
         "batch_size": 256, "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
         "policy_kwargs": {"net_arch": [256, 256]},
     }
+
+
+TUNABLE_POLICY = frozenset({"log_std_init"})
+"""`policy_kwargs` entries a run may override like a hyperparameter (``--set log_std_init=-2``;
+for a fine-tuned run it replaces the source network's action log-std)."""
 
 
 @dataclass(frozen=True)
@@ -126,6 +130,9 @@ class TrainConfig:
     """The held-out evaluation's shot(s) (default: `scenario`), e.g. held-out generator seeds."""
     overrides: tuple[tuple[str, float], ...] = ()
     """(name, value) pairs replacing `hyperparameters` entries (a hyperparameter search)."""
+    critic_warmup: int = 0
+    """Fine-tuning (PPO with `init_from`): the first this many timesteps update only the value
+    network (`ActorWarmup`), so that the policy starts moving against a useful critic."""
     init_from: Path | None = None
     """A run directory (such as `cinema imitate`'s) whose policy network and observation
     statistics the new model starts from (fine-tuning); its algorithm and layout must match."""
@@ -134,7 +141,11 @@ class TrainConfig:
         if self.training_reward not in TRAINING_REWARDS:
             raise ValueError(f"training_reward must be one of {TRAINING_REWARDS}, got "
                              f"{self.training_reward!r}")
-        known = set(hyperparameters(self.algo, self.steps)) - {"policy_kwargs"}
+        if self.critic_warmup and (self.algo != "ppo" or self.init_from is None):
+            raise ValueError("critic_warmup trains a fine-tuned PPO's value network first: "
+                             "it needs algo ppo and init_from")
+        params = hyperparameters(self.algo, self.steps)
+        known = (set(params) - {"policy_kwargs"}) | (set(params["policy_kwargs"]) & TUNABLE_POLICY)
         for name, _ in self.overrides:
             if name not in known:
                 raise ValueError(f"unknown {self.algo} hyperparameter {name!r}; known: "
@@ -150,7 +161,8 @@ class TrainConfig:
         (integer-valued ones as int)."""
         params = hyperparameters(self.algo, self.steps)
         for name, value in self.overrides:
-            params[name] = type(params[name])(value)
+            target = params["policy_kwargs"] if name in TUNABLE_POLICY else params
+            target[name] = type(target[name])(value)
         return params
 
     def command(self) -> str:
@@ -173,6 +185,8 @@ class TrainConfig:
             parts += ["--set", f"{name}={value}"]
         if self.init_from is not None:
             parts += ["--init-from", str(self.init_from)]
+        if self.critic_warmup:
+            parts += ["--critic-warmup", str(self.critic_warmup)]
         return shlex.join(parts)
 
 
@@ -296,30 +310,6 @@ def _eval_callback(
     return callback
 
 
-def _start_from(model: BaseAlgorithm, venv: VecNormalize, config: TrainConfig
-                ) -> dict[str, Any]:
-    """Load `config.init_from`'s policy parameters and observation statistics into `model`
-    and `venv` (ValueError naming the mismatch: another algorithm, layout or network); returns
-    the source's run.json record."""
-    assert config.init_from is not None
-    source = config.init_from
-    files = checked_checkpoint(source, trusted=True)
-    run = json.loads(files[2].read_text())
-    if run.get("algo") != config.algo:
-        raise ValueError(f"--init-from {source}: a {run.get('algo')} run, not {config.algo}")
-    check_layout(run, str(source), _layout(config.scenario),
-                 int(np.prod(model.observation_space.shape or (0,))))
-    trained = ALGORITHMS[config.algo].load(files[0], device="cpu")
-    try:
-        model.policy.load_state_dict(trained.policy.state_dict())
-    except RuntimeError as error:
-        raise ValueError(f"--init-from {source}: its network differs from this run's "
-                         f"({error})") from None
-    statistics = VecNormalize.load(str(files[1]), venv.venv)
-    venv.obs_rms = statistics.obs_rms
-    return run
-
-
 def train(config: TrainConfig) -> dict[str, Any]:
     """Train (or, with `config.resume`, continue) a run; returns the record saved as run.json.
 
@@ -355,7 +345,10 @@ def train(config: TrainConfig) -> dict[str, Any]:
             tensorboard_log=str(out / "tb"), verbose=0, **params,
         )
         if config.init_from is not None:
-            source = _start_from(model, venv, config)
+            source = start_from(model, venv, config.init_from, config.algo,
+                                _layout(config.scenario))
+            if "log_std_init" in dict(config.overrides):
+                set_action_log_std(model, params["policy_kwargs"]["log_std_init"])
             origin = {"run": str(config.init_from), "code": source.get("code")}
     else:
         done_steps, zip_path = snapshot
@@ -388,6 +381,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     ]
     evaluations = _eval_callback(config, training_env.num_envs, evaluation_env)
     callbacks.append(evaluations)
+    if config.critic_warmup:
+        callbacks.append(ActorWarmup(config.critic_warmup))
     if config.progress_bar:
         callbacks.append(ProgressBar())
     start = time.perf_counter()

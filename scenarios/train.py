@@ -83,6 +83,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-from", type=Path, default=None, metavar="RUN_DIR",
                         help="fine-tune: start from this run's policy network and observation "
                              "statistics (e.g. a `cinema imitate` run; same algorithm)")
+    parser.add_argument("--critic-warmup", type=int_at_least(0), default=0, metavar="STEPS",
+                        help="with --init-from (PPO): train only the value network for the "
+                             "first STEPS timesteps")
     parser.add_argument("--termination-penalty", type=_penalty, default=0.0,
                         help="shaping, off by default: training reward -P on a crash step")
     parser.add_argument("--training-reward", choices=["env", "log"], default="env",
@@ -113,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
             load(name)
     except (ScenarioError, FileNotFoundError, ValueError) as error:
         raise CommandError(str(error)) from None
+    if args.critic_warmup and (args.init_from is None or args.algo != "ppo"):
+        raise CommandError("--critic-warmup trains a fine-tuned PPO's value network first: "
+                           "it needs ppo and --init-from")
     if args.init_from is not None and not (args.init_from / "run.json").is_file():
         raise CommandError(f"--init-from {args.init_from}: not a run directory (no run.json)")
     from controllers.rl_train import TrainConfig, train
@@ -128,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
             checkpoint_freq=args.checkpoint_freq, progress_bar=progress_enabled(args),
             termination_penalty=args.termination_penalty, eval_scenario=args.eval_scenario,
-            training_reward=args.training_reward,
+            training_reward=args.training_reward, critic_warmup=args.critic_warmup,
             overrides=tuple(sorted(single.items())), init_from=args.init_from,
         )
         TrainConfig(algo=args.algo, out=args.out, overrides=tuple(

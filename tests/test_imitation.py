@@ -126,3 +126,36 @@ def test_training_fine_tunes_from_an_imitation_run(short_dolly: Path, tmp_path: 
     with pytest.raises(ValueError, match="a ppo run, not sac"):
         train(TrainConfig(algo="sac", out=tmp_path / "sac", scenario=str(short_dolly), steps=64,
                           n_envs=1, progress_bar=False, init_from=source))
+
+
+def test_critic_warmup_trains_only_the_value_network_and_log_std_is_set(
+    short_dolly: Path, tmp_path: Path
+) -> None:
+    """With `critic_warmup` covering the whole (short) run, a fine-tuned PPO's actor (policy
+    MLP, action head) is the imitation's, parameter for parameter, while its value network
+    moved; `log_std_init` replaces the source's action log-std."""
+    import torch
+
+    from controllers.rl_train import TrainConfig, train
+
+    source = tmp_path / "imitation"
+    imitate(ImitationConfig(out=source, scenarios=(str(short_dolly),), rounds=0,
+                            episodes_per_round=1, epochs=2, eval_episodes=0, progress_bar=False))
+    out = tmp_path / "tuned"
+    train(TrainConfig(
+        algo="ppo", out=out, scenario=str(short_dolly), steps=128, n_envs=1, eval_freq=128,
+        eval_episodes=1, checkpoint_freq=128, progress_bar=False, init_from=source,
+        critic_warmup=128,
+        overrides=(("batch_size", 64), ("log_std_init", -2.5), ("n_steps", 64)),
+    ))
+    start = RLPolicy(source, trusted=True).model.policy.state_dict()
+    tuned = RLPolicy(out, trusted=True).model.policy.state_dict()
+    actor = [n for n in start if n.startswith(("mlp_extractor.policy_net", "action_net"))]
+    critic = [n for n in start if n.startswith(("mlp_extractor.value_net", "value_net"))]
+    assert actor and critic
+    for name in actor:
+        torch.testing.assert_close(tuned[name], start[name], rtol=0, atol=0)
+    assert any(not torch.equal(tuned[name], start[name]) for name in critic)
+    torch.testing.assert_close(tuned["log_std"], torch.full_like(start["log_std"], -2.5))
+    with pytest.raises(ValueError, match="critic_warmup.*init_from"):
+        TrainConfig(algo="ppo", out=tmp_path / "x", critic_warmup=64)
