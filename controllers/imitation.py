@@ -238,7 +238,8 @@ class _Shot:
     def __init__(self, name: str) -> None:
         scenario = resolve_scenario(name)
         self.env = CinemaParallelEnv(scenario)
-        self.expert = MPCCPolicy(scenario)
+        # No solve-time budget: the expert's labels must not depend on the machine's load.
+        self.expert = MPCCPolicy(scenario, solve_budget_s=math.inf)
 
 
 def imitate(config: ImitationConfig) -> dict[str, Any]:
