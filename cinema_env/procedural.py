@@ -2,12 +2,24 @@
 
 A generated shot has 1-2 actors walking copies of one random path (a random heading; a
 polyline of 1-3 legs with random speeds, a chance of a pause at every inner waypoint, and a
-start delay), one behind the other, and 1-4 drones on one side of the action (the 180-degree
-rule of film: no camera looks at another across it), at most two per actor, each on a rail
-that runs beside its subject's path at a random lateral offset and height, framing its
-subject at a random pixel near the thirds with a target distance the rail can give, with
-beta either 0 (the subject drives progress) or 0.1 (the rail is travelled on its own), and
-0-3 obstacles (pillars and boxes) placed clear of every rail and actor path.
+start delay), one behind the other, 1-4 drones on one side of the action (the 180-degree
+rule of film: no camera looks at another across it), at most two per actor, and 0-3
+obstacles (pillars and boxes) placed clear of every rail, where each drone flies and the
+actor paths. Each drone's shot is of one kind (`cinema_env.procedural_rails.KINDS`, drawn
+with `GeneratorRanges.kind_probabilities`):
+
+- ``beside``: a rail beside its subject's path at a random lateral offset and height, with a
+  target distance the rail can give and beta 0 (the subject drives progress) or 0.1 (the rail
+  is travelled on its own);
+- ``follow`` and ``orbit``: a subject-relative rail carried along by the subject's estimate
+  (one-drone shots only: a trailing or circling drone crosses the other cameras' side of the
+  action, so a team's shot draws from `TEAM_KINDS`);
+- ``wall``: a beside rail with beta 0 and a yawed box wall behind it at a small clearance, the
+  framing distance lying beyond the wall.
+
+In a team every drone has the shot's one kind (``beside`` or ``wall``), on one lateral line
+beside the action; a subject's second drone is staggered ahead of the first. Every drone
+frames its subject at a random pixel near the thirds.
 
 `shot_document(seed, drones)` is the shot as the data a YAML shot file holds (validated by the
 loader like any file); `generated_scenario(seed, drones)` draws documents from the seed's
@@ -30,6 +42,19 @@ from typing import Any
 import numpy as np
 
 from cinema_env.camera import BEBOP2_INTRINSICS
+from cinema_env.procedural_rails import (
+    KINDS,
+    SUBJECT_RAIL_KINDS,
+    ActorPath,
+    DroneRail,
+    beside_rail,
+    follow_rail,
+    nearest_on_polyline,
+    orbit_rail,
+    rounded,
+    uniform,
+    wall_boxes,
+)
 from cinema_env.scene import Scenario
 
 GENERATED_PREFIX = "generated:"
@@ -39,11 +64,19 @@ STAGGER_PER_OFFSET = 0.6
 then sees the other about 59 degrees off its optical axis, outside the 40-degree half-field."""
 ACTOR_HEIGHT_M = 1.8
 """The actors' height (m): the loader's default, used to aim the start gimbal."""
+TEAM_KINDS = ("beside", "wall")
+"""The kinds a shot of two or more drones draws from (its probabilities renormalised)."""
 
 
 @dataclass(frozen=True)
 class GeneratorRanges:
-    """What the generator draws from (closed ranges; m, s, m/s, px)."""
+    """What the generator draws from (closed ranges; m, s, m/s, px, degrees).
+
+    `kind_probabilities` gives each kind's chance in a one-drone shot; a team draws its one
+    kind from `TEAM_KINDS` with those probabilities renormalised. Follow and orbit shots walk
+    turns of at most `subject_rail_leg_turn_deg`, a wall shot `wall_leg_turn_deg` (a wall
+    bends with its rail); an orbit's actor walks at `orbit_actor_speed_m_s`, so the drone's
+    speed (the walker's plus the orbit's tangential speed) stays moderate."""
 
     drones: tuple[int, int] = (1, 4)
     actors: tuple[int, int] = (1, 2)
@@ -67,6 +100,22 @@ class GeneratorRanges:
     progress_beta: float = 0.1
     tail_s: float = 2.0
     max_duration_s: float = 24.0
+    kind_probabilities: tuple[tuple[str, float], ...] = (
+        ("beside", 0.4), ("follow", 0.2), ("orbit", 0.2), ("wall", 0.2))
+    subject_rail_leg_turn_deg: float = 20.0
+    follow_behind_m: tuple[float, float] = (2.5, 5.0)
+    follow_beside_m: tuple[float, float] = (0.0, 2.0)
+    follow_above_m: tuple[float, float] = (1.0, 2.5)
+    orbit_radius_m: tuple[float, float] = (3.0, 5.0)
+    orbit_height_m: tuple[float, float] = (1.0, 3.0)
+    orbit_speed_m_s: tuple[float, float] = (0.3, 1.0)
+    orbit_actor_speed_m_s: tuple[float, float] = (0.4, 0.9)
+    wall_leg_turn_deg: float = 12.0
+    wall_rail_offset_m: tuple[float, float] = (2.5, 4.0)
+    wall_clearance_m: tuple[float, float] = (0.5, 0.8)
+    wall_thickness_m: float = 0.2
+    wall_above_rail_m: tuple[float, float] = (1.0, 2.0)
+    wall_distance_beyond_m: tuple[float, float] = (1.5, 4.0)
 
     def __post_init__(self) -> None:
         for name in ("drones", "actors", "legs"):
@@ -76,6 +125,23 @@ class GeneratorRanges:
                                  f"{(lo, hi)}")
         if self.drones[1] > 4:
             raise ValueError(f"GeneratorRanges.drones allows at most 4, got {self.drones}")
+        names = [k for k, _ in self.kind_probabilities]
+        weights = [p for _, p in self.kind_probabilities]
+        if (set(names) - set(KINDS) or len(set(names)) != len(names) or min(weights) < 0
+                or sum(weights) <= 0):
+            raise ValueError("GeneratorRanges.kind_probabilities must give distinct kinds of "
+                             f"{KINDS} non-negative weights with a positive sum, got "
+                             f"{self.kind_probabilities}")
+
+    def kind_weights(self, drones: int) -> dict[str, float]:
+        """The probability of each kind in a shot of `drones` drones (sums to 1; a team's
+        kinds are `TEAM_KINDS`). ValueError when no allowed kind has weight."""
+        allowed = {k: p for k, p in self.kind_probabilities if drones == 1 or k in TEAM_KINDS}
+        total = sum(allowed.values())
+        if total <= 0:
+            raise ValueError(f"GeneratorRanges.kind_probabilities gives no weight to the "
+                             f"kinds of a {drones}-drone shot {TEAM_KINDS}")
+        return {k: p / total for k, p in allowed.items() if p > 0}
 
 
 DEFAULT_RANGES = GeneratorRanges()
@@ -147,100 +213,33 @@ def compact_names(names: Sequence[str]) -> str:
     return ",".join(parts)
 
 
-def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
-    return float(rng.uniform(bounds[0], bounds[1]))
-
-
 def _integer(rng: np.random.Generator, bounds: tuple[int, int]) -> int:
     return int(rng.integers(bounds[0], bounds[1] + 1))
 
 
-def _round(values: np.ndarray | list[float]) -> list[float]:
-    return [round(float(v), 3) for v in values]
-
-
-@dataclass
-class _ActorPath:
-    points: np.ndarray
-    """(P, 2) ground waypoints (m)."""
-    speeds: list[float]
-    pauses: list[float]
-    start_s: float
-
-    def walk_time_s(self) -> float:
-        legs = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        return self.start_s + float(np.sum(legs / np.asarray(self.speeds))) + sum(self.pauses)
-
-
-def _actor_path(rng: np.random.Generator, start: np.ndarray, heading: float,
-                ranges: GeneratorRanges) -> _ActorPath:
-    """A polyline walked from `start` roughly along `heading` (rad), with speeds and pauses."""
+def _actor_path(rng: np.random.Generator, start: np.ndarray, heading: float, turn_deg: float,
+                speed_m_s: tuple[float, float], ranges: GeneratorRanges) -> ActorPath:
+    """A polyline walked from `start` roughly along `heading` (rad), each leg turned at most
+    `turn_deg` from it, with speeds drawn from `speed_m_s` and pauses."""
     points = [start]
     direction = heading
     n_legs = _integer(rng, ranges.legs)
     for _ in range(n_legs):
-        direction = heading + math.radians(rng.uniform(-ranges.leg_turn_deg, ranges.leg_turn_deg))
-        length = _uniform(rng, ranges.leg_length_m)
+        direction = heading + math.radians(rng.uniform(-turn_deg, turn_deg))
+        length = uniform(rng, ranges.leg_length_m)
         points.append(points[-1] + length * np.array([math.cos(direction), math.sin(direction)]))
-    speeds = [_uniform(rng, ranges.speed_m_s) for _ in range(n_legs)]
+    speeds = [uniform(rng, speed_m_s) for _ in range(n_legs)]
     pauses = [0.0] + [
-        _uniform(rng, ranges.pause_s) if rng.random() < ranges.pause_probability else 0.0
+        uniform(rng, ranges.pause_s) if rng.random() < ranges.pause_probability else 0.0
         for _ in range(n_legs - 1)
     ] + [0.0]
-    return _ActorPath(np.array(points), speeds, pauses, _uniform(rng, ranges.start_delay_s))
+    return ActorPath(np.array(points), speeds, pauses, uniform(rng, ranges.start_delay_s))
 
 
-def _offset_polyline(points: np.ndarray, offset_m: float) -> np.ndarray:
-    """`points` (P, 2) shifted by `offset_m` along each vertex's averaged right-hand normal."""
-    tangents = np.diff(points, axis=0)
-    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
-    vertex_tangents = np.vstack([tangents[:1], tangents[:-1] + tangents[1:], tangents[-1:]])
-    vertex_tangents /= np.linalg.norm(vertex_tangents, axis=1, keepdims=True)
-    right = np.column_stack([vertex_tangents[:, 1], -vertex_tangents[:, 0]])
-    return points + offset_m * right
-
-
-def _rail(path: np.ndarray, offset_m: float, along_m: float, height_m: float,
-          extension_m: float) -> np.ndarray:
-    """A rail (P + 2, 3) beside `path`: offset to its right, shifted `along_m` along it and
-    extended by `extension_m` at both ends, at `height_m`."""
-    side = _offset_polyline(path, offset_m)
-    first = (side[1] - side[0]) / np.linalg.norm(side[1] - side[0])
-    last = (side[-1] - side[-2]) / np.linalg.norm(side[-1] - side[-2])
-    ground = np.vstack([side[0] - (extension_m - along_m) * first,
-                        side[1:-1] + along_m * (first + last) / 2,
-                        side[-1] + (extension_m + along_m) * last])
-    return np.column_stack([ground, np.full(len(ground), height_m)])
-
-
-def _nearest_on_polyline(xy: np.ndarray, polyline: np.ndarray) -> tuple[np.ndarray, float]:
-    """The point of `polyline` (P, 2 or 3) nearest on the ground to `xy` (2,), and that ground
-    distance (m)."""
-    best, best_d = polyline[0], math.inf
-    for a, b in zip(polyline[:-1], polyline[1:], strict=True):
-        ab = b[:2] - a[:2]
-        t = float(np.clip(np.dot(xy - a[:2], ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
-        point = a + t * (b - a)
-        d = float(np.linalg.norm(point[:2] - xy))
-        if d < best_d:
-            best, best_d = point, d
-    return np.asarray(best, dtype=float), best_d
-
-
-def _rail_point_beside(rail: np.ndarray, subject_xy: np.ndarray, along_m: float,
-                       along: np.ndarray) -> np.ndarray:
-    """The rail point nearest to the subject's start shifted `along_m`."""
-    return _nearest_on_polyline(subject_xy + along_m * along, rail)[0]
-
-
-def _segment_distance(point: np.ndarray, polyline: np.ndarray) -> float:
-    """The ground distance (m) from `point` (2,) to a polyline (P, 2 or 3)."""
-    return _nearest_on_polyline(point, polyline)[1]
-
-
-def _obstacles(rng: np.random.Generator, keep_clear: list[np.ndarray], lo: np.ndarray,
-               hi: np.ndarray, ranges: GeneratorRanges) -> list[dict[str, Any]]:
-    """0-3 pillars and boxes inside [lo, hi] (ground, m), each clear of every polyline."""
+def _obstacles(rng: np.random.Generator, keep_clear: list[tuple[np.ndarray, float]],
+               lo: np.ndarray, hi: np.ndarray, ranges: GeneratorRanges) -> list[dict[str, Any]]:
+    """0-3 pillars and boxes inside [lo, hi] (ground, m), each at least the clearance plus the
+    line's extra margin (m) from every polyline of `keep_clear`."""
     placed: list[dict[str, Any]] = []
     wanted = _integer(rng, ranges.obstacles) if ranges.obstacles[1] > 0 else 0
     for attempt in range(40 * max(wanted, 1)):
@@ -248,23 +247,23 @@ def _obstacles(rng: np.random.Generator, keep_clear: list[np.ndarray], lo: np.nd
             break
         centre = rng.uniform(lo, hi)
         pillar = rng.random() < 0.6
-        size = _uniform(rng, (0.2, 0.4)) if pillar else _uniform(rng, (0.3, 0.8))
+        size = uniform(rng, (0.2, 0.4)) if pillar else uniform(rng, (0.3, 0.8))
         reach = size * (1.0 if pillar else math.sqrt(2.0))
-        if any(_segment_distance(centre, line) < reach + ranges.obstacle_clearance_m
-               for line in keep_clear):
+        if any(nearest_on_polyline(centre, line)[1] < reach + ranges.obstacle_clearance_m + extra
+               for line, extra in keep_clear):
             continue
         name = f"{'pillar' if pillar else 'box'}_{len(placed)}_{attempt}"
-        height = _uniform(rng, (1.5, 4.0))
+        height = uniform(rng, (1.5, 4.0))
         if pillar:
             placed.append({"type": "cylinder", "name": name,
-                           "base_center": _round([*centre, 0.0]), "radius_m": round(size, 3),
+                           "base_center": rounded([*centre, 0.0]), "radius_m": round(size, 3),
                            "height_m": round(height, 3)})
         else:
             placed.append({"type": "box", "name": name,
-                           "center": _round([*centre, height / 2]),
-                           "half_extents": _round([size, size, height / 2]),
+                           "center": rounded([*centre, height / 2]),
+                           "half_extents": rounded([size, size, height / 2]),
                            "yaw_deg": round(float(rng.uniform(0.0, 90.0)), 2)})
-        keep_clear.append(np.array([centre, centre]))
+        keep_clear.append((np.array([centre, centre]), 0.0))
     return placed
 
 
@@ -278,79 +277,126 @@ def _aim_deg(position: np.ndarray, subject_xy: np.ndarray) -> tuple[float, float
     return round(yaw, 2), round(float(np.clip(pitch, -15.0, 80.0)), 2)
 
 
+def _draw_kind(rng: np.random.Generator, drones: int, ranges: GeneratorRanges) -> str:
+    weights = ranges.kind_weights(drones)
+    names = list(weights)
+    return names[int(rng.choice(len(names), p=np.asarray(list(weights.values()))))]
+
+
+def _world_rail(rng: np.random.Generator, kind: str, index: int, path: ActorPath,
+                offset_m: float, along_m: float, along: np.ndarray, wall_clearance_m: float,
+                ranges: GeneratorRanges) -> DroneRail:
+    """A ``beside`` or ``wall`` drone's rail `offset_m` to the right of `path`, shifted
+    `along_m` along the unit walking direction `along` (2,); a wall's face stands
+    `wall_clearance_m` behind it."""
+    height = uniform(rng, ranges.rail_height_m)
+    rail = beside_rail(path.points, offset_m, along_m, height, ranges.rail_extension_m)
+    distance = math.sqrt(offset_m**2 + along_m**2 + (height - ACTOR_HEIGHT_M / 2) ** 2)
+    start = nearest_on_polyline(path.points[0] + along_m * along, rail)[0]
+    walls: list[dict[str, Any]] = []
+    beta = ranges.progress_beta if rng.random() < ranges.progress_probability else 0.0
+    if kind == "wall":
+        beta = 0.0
+        walls = wall_boxes(rail, wall_clearance_m, ranges.wall_thickness_m,
+                           height + uniform(rng, ranges.wall_above_rail_m), str(index))
+        distance += uniform(rng, ranges.wall_distance_beyond_m)
+    return DroneRail({"rail": [rounded(p) for p in rail], "beta": beta}, start, distance, rail,
+                     walls=walls)
+
+
+def _subject_rail(rng: np.random.Generator, kind: str, path: ActorPath, duration_s: float,
+                  ranges: GeneratorRanges) -> DroneRail:
+    """A ``follow`` or ``orbit`` drone's rail around subject 0 walking `path`."""
+    if kind == "follow":
+        return follow_rail(rng, 0, path, duration_s, ranges.follow_behind_m,
+                           ranges.follow_beside_m, ranges.follow_above_m)
+    return orbit_rail(rng, 0, path, duration_s, ranges.orbit_radius_m, ranges.orbit_height_m,
+                      ranges.orbit_speed_m_s)
+
+
 def shot_document(seed: int, drones: int | None = None,
                   ranges: GeneratorRanges = DEFAULT_RANGES) -> dict[str, Any]:
     """One random shot as shot-file data (the loader validates it); `drones` None draws the
     count from `ranges.drones`.
 
     Layout: every actor walks a copy of one random polyline, the k-th shifted ahead along the
-    walking heading and sideways; every rail lies on the cameras' side, at one lateral line
-    beside its subject's copy, and a subject's second drone is staggered ahead of the first
-    (both look at it from either side of the perpendicular, at most `STAGGER_PER_OFFSET` times
-    the rail offset along, so neither sits in the other's image)."""
+    walking heading and sideways. A one-drone shot's kind is drawn from all `KINDS`; in a
+    team every rail lies on the cameras' side, at one lateral line beside its subject's copy
+    (with a wall behind each in a ``wall`` shot), and a subject's second drone is staggered
+    ahead of the first (both look at it from either side of the perpendicular, at most
+    `STAGGER_PER_OFFSET` times the rail offset along, so neither sits in the other's image)."""
     rng = np.random.default_rng(seed)
     n_drones = _integer(rng, ranges.drones) if drones is None else drones
     if not 1 <= n_drones <= 4:
         raise ValueError(f"drones must be in 1..4, got {n_drones}")
     n_actors = (n_drones + 1) // 2 if n_drones > 2 else min(_integer(rng, ranges.actors), n_drones)
+    kind = _draw_kind(rng, n_drones, ranges)
     heading = float(rng.uniform(-math.pi, math.pi))
     along = np.array([math.cos(heading), math.sin(heading)])
-    base = _actor_path(rng, np.zeros(2), heading, ranges)
-    line_m = _uniform(rng, ranges.rail_offset_m)
+    right = np.array([along[1], -along[0]])
+    turn_deg = {"beside": ranges.leg_turn_deg,
+                "wall": ranges.wall_leg_turn_deg if n_drones == 1 else 0.0}.get(
+        kind, ranges.subject_rail_leg_turn_deg)
+    base = _actor_path(rng, np.zeros(2), heading, turn_deg,
+                       ranges.orbit_actor_speed_m_s if kind == "orbit" else ranges.speed_m_s,
+                       ranges)
+    line_m = uniform(rng, ranges.wall_rail_offset_m if kind == "wall" else ranges.rail_offset_m)
     subjects = [i % n_actors for i in range(n_drones)]
-    staggers = [_uniform(rng, ranges.shared_subject_stagger_m) for _ in range(n_actors)]
+    staggers = [uniform(rng, ranges.shared_subject_stagger_m) for _ in range(n_actors)]
     staggers = [min(a, STAGGER_PER_OFFSET * line_m) if subjects.count(k) > 1 else 0.0
                 for k, a in enumerate(staggers)]
-    paths: list[_ActorPath] = []
+    paths: list[ActorPath] = []
     shift_m = 0.0
     for k in range(n_actors):
         if k:
-            shift_m += staggers[k - 1] + staggers[k] + _uniform(rng, ranges.actor_spacing_m)
-        lateral = _uniform(rng, (-1.0, 1.0)) if k else 0.0
-        right = np.array([along[1], -along[0]])
-        paths.append(_ActorPath(base.points + shift_m * along + lateral * right, base.speeds,
-                                base.pauses, base.start_s))
-    drone_entries: list[dict[str, Any]] = []
-    rails: list[np.ndarray] = []
+            shift_m += staggers[k - 1] + staggers[k] + uniform(rng, ranges.actor_spacing_m)
+        lateral = uniform(rng, (-1.0, 1.0)) if k else 0.0
+        paths.append(ActorPath(base.points + shift_m * along + lateral * right, base.speeds,
+                               base.pauses, base.start_s))
+    duration = min(max(p.walk_time_s() for p in paths) + ranges.tail_s, ranges.max_duration_s)
+    wall_clearance = uniform(rng, ranges.wall_clearance_m)
+    drone_rails: list[DroneRail] = []
     seen = [0] * n_actors
     for i, subject in enumerate(subjects):
+        if kind in SUBJECT_RAIL_KINDS:
+            drone_rails.append(_subject_rail(rng, kind, paths[subject], duration, ranges))
+            continue
         along_m = staggers[subject] * (1.0 if seen[subject] else -1.0 if staggers[subject] else 0.0)
         seen[subject] += 1
-        lateral = float(np.dot(paths[subject].points[0] - paths[0].points[0],
-                               np.array([along[1], -along[0]])))
-        offset = line_m - lateral
-        height = _uniform(rng, ranges.rail_height_m)
-        rail = _rail(paths[subject].points, offset, along_m, height, ranges.rail_extension_m)
-        rails.append(rail)
-        distance = math.sqrt(offset**2 + along_m**2 + (height - ACTOR_HEIGHT_M / 2) ** 2)
-        start = _rail_point_beside(rail, paths[subject].points[0], along_m, along)
-        yaw, pitch = _aim_deg(start, paths[subject].points[0])
-        pixel = [round(_uniform(rng, ranges.pixel_u_fraction) * BEBOP2_INTRINSICS.width_px, 1),
-                 round(_uniform(rng, ranges.pixel_v_fraction) * BEBOP2_INTRINSICS.height_px, 1)]
-        beta = ranges.progress_beta if rng.random() < ranges.progress_probability else 0.0
+        lateral = float(np.dot(paths[subject].points[0] - paths[0].points[0], right))
+        drone_rails.append(_world_rail(rng, kind, i, paths[subject], line_m - lateral, along_m,
+                                       along, wall_clearance, ranges))
+    drone_entries: list[dict[str, Any]] = []
+    for i, (subject, drone) in enumerate(zip(subjects, drone_rails, strict=True)):
+        yaw, pitch = _aim_deg(drone.start, paths[subject].points[0])
+        pixel = [round(uniform(rng, ranges.pixel_u_fraction) * BEBOP2_INTRINSICS.width_px, 1),
+                 round(uniform(rng, ranges.pixel_v_fraction) * BEBOP2_INTRINSICS.height_px, 1)]
         drone_entries.append({
-            "name": f"camera_{i}", "start_position": _round(start), "yaw_deg": yaw,
+            "name": f"camera_{i}", "start_position": rounded(drone.start), "yaw_deg": yaw,
             "gimbal_pitch_deg": pitch,
-            "shot": {"rail": [_round(p) for p in rail], "beta": beta,
-                     "framing": [{"subject": subject, "pixel": pixel,
-                                  "distance_m": round(distance, 3)}]},
+            "shot": {**drone.shot, "framing": [{"subject": subject, "pixel": pixel,
+                                                "distance_m": round(drone.distance_m, 3)}]},
         })
-    corners = np.vstack([r[:, :2] for r in rails] + [p.points for p in paths])
+    walls = [w for d in drone_rails for w in d.walls]
+    wall_points = [np.array([w["center"][:2]]) for w in walls]
+    corners = np.vstack([d.flown[:, :2] for d in drone_rails] + [p.points for p in paths]
+                        + wall_points)
     lo, hi = corners.min(axis=0) - 3.0, corners.max(axis=0) + 3.0
-    keep_clear = rails + [p.points for p in paths]
-    obstacles = _obstacles(rng, keep_clear, lo + 1.0, hi - 1.0, ranges)
-    top = max(float(r[:, 2].max()) for r in rails) + 3.0
-    duration = min(max(p.walk_time_s() for p in paths) + ranges.tail_s, ranges.max_duration_s)
+    # a wall's far face is nearer its rail than the clearance obstacles keep from the rail
+    keep_clear = ([(d.flown, 0.0) for d in drone_rails]
+                  + [(p.points, max(d.path_clearance_m for d in drone_rails)) for p in paths])
+    obstacles = walls + _obstacles(rng, keep_clear, lo + 1.0, hi - 1.0, ranges)
+    top = max(float(d.flown[:, 2].max()) for d in drone_rails) + 3.0
     return {
         "name": f"{GENERATED_PREFIX}{seed}" + (f":{drones}" if drones is not None else ""),
-        "description": f"Procedural shot (seed {seed}): {n_drones} drone(s), {n_actors} actor(s), "
-                       f"{len(obstacles)} obstacle(s).",
+        "description": f"Procedural shot (seed {seed}): {n_drones} drone(s) of kind {kind}, "
+                       f"{n_actors} actor(s), {len(obstacles) - len(walls)} obstacle(s).",
         "duration_s": round(duration, 2),
-        "flight_volume": {"min_corner": _round([*lo, 0.0]), "max_corner": _round([*hi, top])},
+        "flight_volume": {"min_corner": rounded([*lo, 0.0]), "max_corner": rounded([*hi, top])},
         "obstacles": obstacles,
         "actors": [{"name": f"actor_{k}", "motion": {
-            "type": "waypoints", "waypoints": [_round(q) for q in p.points],
-            "speeds_m_s": _round(p.speeds), "pauses_s": _round(p.pauses),
+            "type": "waypoints", "waypoints": [rounded(q) for q in p.points],
+            "speeds_m_s": rounded(p.speeds), "pauses_s": rounded(p.pauses),
             "start_time_s": round(p.start_s, 3)}} for k, p in enumerate(paths)],
         "drones": drone_entries,
     }
