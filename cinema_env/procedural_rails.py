@@ -133,15 +133,14 @@ def beside_rail(path: np.ndarray, offset_m: float, along_m: float, height_m: flo
 def nearest_on_polyline(xy: np.ndarray, polyline: np.ndarray) -> tuple[np.ndarray, float]:
     """The point of `polyline` (P, 2 or 3) nearest on the ground to `xy` (2,), and that ground
     distance (m)."""
-    best, best_d = polyline[0], math.inf
-    for a, b in zip(polyline[:-1], polyline[1:], strict=True):
-        ab = b[:2] - a[:2]
-        t = float(np.clip(np.dot(xy - a[:2], ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
-        point = a + t * (b - a)
-        d = float(np.linalg.norm(point[:2] - xy))
-        if d < best_d:
-            best, best_d = point, d
-    return np.asarray(best, dtype=float), best_d
+    a, b = polyline[:-1], polyline[1:]
+    ab = b[:, :2] - a[:, :2]
+    along = np.einsum("ij,ij->i", xy - a[:, :2], ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
+                                                                 1e-12)
+    points = a + np.clip(along, 0.0, 1.0)[:, None] * (b - a)
+    distances = np.linalg.norm(points[:, :2] - xy, axis=1)
+    best = int(np.argmin(distances))
+    return np.asarray(points[best], dtype=float), float(distances[best])
 
 
 def _reference(path: ActorPath, duration_s: float,
