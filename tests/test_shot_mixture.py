@@ -76,9 +76,10 @@ def test_learner_infos_keep_only_what_training_reads() -> None:
     env = LeanInfos(ShotMixture(SHOTS[:1]))
     try:
         _, info = env.reset(seed=0)
-        _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-        assert set(info) == set(TRAINING_INFO_KEYS)
+        _, reward, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        assert set(info) == {*TRAINING_INFO_KEYS, "step_cost"}
         assert info["TimeLimit.truncated"] is False
+        assert reward == pytest.approx(-info["step_cost"])  # no crash: minus the step cost
     finally:
         env.close()
 
