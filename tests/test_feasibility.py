@@ -122,7 +122,7 @@ def test_a_distance_tolerance_flags_clear_poses_the_distance_term_forbids(
     held = check_feasibility(scenario, distance_tolerance_m=0.5)
     assert not held.feasible
     assert {(c.drone, c.blocker, c.kind) for c in held.conflicts} == {("west", "south", "in_image")}
-    assert check_feasibility(load("clutter"), distance_tolerance_m=0.5).feasible
+    assert not check_feasibility(load("clutter"), distance_tolerance_m=0.5).conflicts
 
 
 WALLED_SHOT = """
