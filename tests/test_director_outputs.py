@@ -56,11 +56,12 @@ def test_cinema_run_writes_video_recording_and_report(tmp_path: Path) -> None:
 
 def test_overlay_cameras_project_onto_the_rendered_bodies() -> None:
     """The overview camera of the overlays renders the very image of `Renderer.overview`, and
-    an actor's projected centre lands on that actor's pixels in the overview and onboard."""
+    an actor's projected centre lands on that actor's pixels in the overview and onboard (at
+    320 px wide, where an actor in the overview of `house` is about 4 px wide)."""
     env = CinemaParallelEnv("house")
     env.reset(seed=0)
     world = env.world
-    renderer = Renderer(world, env.intrinsics, 160)
+    renderer = Renderer(world, env.intrinsics, 320)
     states = world.drone_states()
     actors = actor_positions(world)
     k = renderer.intrinsics
