@@ -11,15 +11,13 @@ with `GeneratorRanges.kind_probabilities`):
 - ``beside``: a rail beside its subject's path at a random lateral offset and height, with a
   target distance the rail can give and beta 0 (the subject drives progress) or 0.1 (the rail
   is travelled on its own);
-- ``follow`` and ``orbit``: a subject-relative rail carried along by the subject's estimate
-  (one-drone shots only: a trailing or circling drone crosses the other cameras' side of the
-  action, so a team's shot draws from `TEAM_KINDS`);
+- ``follow`` and ``orbit``: a subject-relative rail carried along by the subject's estimate;
 - ``wall``: a beside rail with beta 0 and a yawed box wall behind it at a small clearance, the
   framing distance lying beyond the wall.
 
-In a team every drone has the shot's one kind (``beside`` or ``wall``), on one lateral line
-beside the action; a subject's second drone is staggered ahead of the first. Every drone
-frames its subject at a random pixel near the thirds.
+Only one-drone shots draw follow, orbit and wall: a team draws from `TEAM_KINDS` (beside),
+every rail on one lateral line beside the action, a subject's second drone staggered ahead
+of the first. Every drone frames its subject at a random pixel near the thirds.
 
 `shot_document(seed, drones)` is the shot as the data a YAML shot file holds (validated by the
 loader like any file); `generated_scenario(seed, drones)` draws documents from the seed's
@@ -64,8 +62,11 @@ STAGGER_PER_OFFSET = 0.6
 then sees the other about 59 degrees off its optical axis, outside the 40-degree half-field."""
 ACTOR_HEIGHT_M = 1.8
 """The actors' height (m): the loader's default, used to aim the start gimbal."""
-TEAM_KINDS = ("beside", "wall")
-"""The kinds a shot of two or more drones draws from (its probabilities renormalised)."""
+TEAM_KINDS = ("beside",)
+"""The kinds a shot of two or more drones draws from (their probabilities renormalised). A
+trailing or circling drone crosses to the other cameras' side of the action and into their
+images; on a wall shot's beta-0 rails the staggered drones slide along towards the distance
+beyond the wall, into each other's images (docs/scenarios.md, "Procedural shots")."""
 
 
 @dataclass(frozen=True)
@@ -321,8 +322,8 @@ def shot_document(seed: int, drones: int | None = None,
 
     Layout: every actor walks a copy of one random polyline, the k-th shifted ahead along the
     walking heading and sideways. A one-drone shot's kind is drawn from all `KINDS`; in a
-    team every rail lies on the cameras' side, at one lateral line beside its subject's copy
-    (with a wall behind each in a ``wall`` shot), and a subject's second drone is staggered
+    team (`TEAM_KINDS`) every rail lies on the cameras' side, at one lateral line beside its
+    subject's copy, and a subject's second drone is staggered
     ahead of the first (both look at it from either side of the perpendicular, at most
     `STAGGER_PER_OFFSET` times the rail offset along, so neither sits in the other's image)."""
     rng = np.random.default_rng(seed)
@@ -334,8 +335,7 @@ def shot_document(seed: int, drones: int | None = None,
     heading = float(rng.uniform(-math.pi, math.pi))
     along = np.array([math.cos(heading), math.sin(heading)])
     right = np.array([along[1], -along[0]])
-    turn_deg = {"beside": ranges.leg_turn_deg,
-                "wall": ranges.wall_leg_turn_deg if n_drones == 1 else 0.0}.get(
+    turn_deg = {"beside": ranges.leg_turn_deg, "wall": ranges.wall_leg_turn_deg}.get(
         kind, ranges.subject_rail_leg_turn_deg)
     base = _actor_path(rng, np.zeros(2), heading, turn_deg,
                        ranges.orbit_actor_speed_m_s if kind == "orbit" else ranges.speed_m_s,

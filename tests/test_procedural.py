@@ -213,7 +213,7 @@ def test_generated_scenarios_pass_the_feasibility_check(seed: int, drones: int) 
     assert check_feasibility(scenario).feasible
 
 
-@pytest.mark.parametrize(("kind", "drones"), [(k, 1) for k in KINDS] + [("wall", 2)])
+@pytest.mark.parametrize(("kind", "drones"), [(k, 1) for k in KINDS] + [("beside", 2)])
 def test_a_first_draw_of_every_kind_passes_the_feasibility_check(kind: str, drones: int
                                                                  ) -> None:
     document = shot_document(_first_seed_of_kind(kind, drones), drones)
