@@ -230,6 +230,19 @@ class ShotTracker:
         self.revision += 1
         kernel.set_live_shots(self.shots)
 
+    def step(self, dt_s: float) -> dict[str, np.ndarray]:
+        """A simulated control step of `dt_s` (s) ending at the shot clock's time, after the
+        physics and the due events: `follow_subjects`, the kernel's control step (sensor noise,
+        filters, theta*, volume test), every drone's observation (remembered for the next
+        step's `follow_subjects`)."""
+        following = bool(self.subject_rails)
+        if following:
+            self.follow_subjects(dt_s)
+        observations = self.observations(self.kernel.step(self.time_remaining_s))
+        if following:
+            self.remember(observations)
+        return observations
+
     def start_following(self) -> dict[str, np.ndarray]:
         """At the start of a shot: the kernel's observations, with every subject-relative rail
         first placed from them (and the observations made again on the placed rails)."""
@@ -301,8 +314,7 @@ class ShotTracker:
 
     def observations(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         """The kernel's rows (M, size) by agent name."""
-        # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
-        return dict(zip(self.agents, rows, strict=False))
+        return {agent: rows[i] for i, agent in enumerate(self.agents)}
 
     @property
     def progress(self) -> np.ndarray:

@@ -265,10 +265,12 @@ class StepKernel(TeamArrays):
         if self._library is None:
             self.advance()
             return self.rows(time_remaining_s)
-        self._set_dt(None)
+        if self._step_dt != self.setup.control_dt_s:
+            self._set_dt(None)
         stale = self._step_call(*self._arguments)
         self._filter_step()
-        self._refit(stale)
+        if stale:
+            self._refit(stale)
         return self._observe(time_remaining_s)
 
     def _set_dt(self, dt_s: float | None) -> float:

@@ -70,9 +70,9 @@ class TeamReward:
         infos' truth entry (immutable, so shared by every step's infos without a copy)."""
         self.framed = np.zeros((m, k), dtype=bool)
         """(M, K): the subjects each shot frames (a positive image weight)."""
-        self._kept = np.zeros((m, 3, k), dtype=bool)
-        """(M, 3, K): False where a shot does not frame a subject in its framing and distance
-        error rows, True elsewhere (where the subject metrics are kept)."""
+        self._dropped: np.ndarray | None = None
+        """(M, 3, K): True where a shot does not frame a subject in its framing and distance
+        error rows (where the subject metrics read 0.0); None where every metric is kept."""
 
     def evaluate(self, shots: Sequence[ShotState], revision: int) -> dict[str, np.ndarray]:
         """Evaluate on the bound arrays, the shots' constants written first where `revision`
@@ -82,7 +82,8 @@ class TeamReward:
             targets = np.array([shot.targets for shot in shots])
             self.target_rows = [tuple(map(tuple, t)) for t in targets.tolist()]
             self.framed = targets[:, 3] > 0
-            self._kept = self.framed.reshape(m, 1, k) | (np.arange(3) == 2)[:, None]
+            dropped = ~(self.framed.reshape(m, 1, k) | (np.arange(3) == 2)[:, None])
+            self._dropped = dropped if dropped.any() else None
             evaluator = self._evaluator
             evaluator.input("targets")[:] = np.concatenate(
                 [shot.targets.ravel(order="F") for shot in shots]
@@ -98,7 +99,10 @@ class TeamReward:
     def kept_metrics(self) -> np.ndarray:
         """The subject metrics (M, 3, K), a fresh array: 0.0 where a shot does not frame a
         subject (framing and distance errors), the evaluation's numbers elsewhere."""
-        return np.where(self._kept, self.outputs["subject_metrics"], 0.0)
+        metrics = self.outputs["subject_metrics"].copy()
+        if self._dropped is not None:
+            metrics[self._dropped] = 0.0
+        return metrics
 
 
 def occlusion_terms(occlusion: TeamOcclusion, n_subjects: int, cameras: np.ndarray,

@@ -183,14 +183,13 @@ class TeamStep:
         self.velocities = world.drone_velocities()
         if poses is not None:
             poses.step(time_s, states)
-        tracker.follow_subjects(dt)
-        kernel = tracker.kernel
-        observations = tracker.observations(kernel.step(tracker.time_remaining_s))
-        tracker.remember(observations)
+        observations = tracker.step(dt)
         if zoom.any:
             observations = zoom.extend(observations)
         if poses is None:
-            return observations, contacts, [flag != 0.0 for flag in kernel.left_volume.tolist()]
+            return observations, contacts, [
+                flag != 0.0 for flag in tracker.kernel.left_volume.tolist()
+            ]
         volume = self.scenario.flight_volume
         return observations, contacts, [not volume.contains(p) for p in states[:, :3]]
 

@@ -284,6 +284,8 @@ class TickPlugin:
         if self._dropped.value:
             _LOG.warning("tick plugin: %d contact points of this control step did not fit its "
                          "buffer and were not examined", self._dropped.value)
+        if not n_contacts:
+            return self._current.value, []
         contacts = [
             (substep, a, b, tuple(points[:3]), tuple(points[3:]))
             for (substep, a, b), points in zip(
