@@ -3,9 +3,10 @@
 `TeamReward` binds `cinema_env.reward.team_step_terms` (compiled CasADi) by input name to the
 team's arrays (the World's live states, the clipped actions, the step kernel's theta* rates and
 rail frames, the subjects' true positions), writes the shots' constants (targets, weights,
-betas) after an edit; `step_infos` turns the outputs into every drone's infos (the layout is
-documented in `cinema_env.env`), the occlusion cost (`occlusion_terms`, `cinema_env.occlusion`)
-and the zoom included; `take_rewards` gives the rewards from them.
+betas) after an edit; `StepInfos`, bound to the same arrays and theta*, turns the outputs into
+every drone's infos (the layout is documented in `cinema_env.env`), the occlusion cost
+(`occlusion_terms`, `cinema_env.occlusion`) and the zoom included; `take_rewards` gives the
+rewards from them.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from cinema_env.occlusion import TeamOcclusion
 from cinema_env.reward import team_step_terms
 from cinema_env.shot_tracker import ShotState
 from cinema_env.sim.contacts import CollisionEvent
-from cinema_env.zoom import ZoomBank
 
 BOUND_INPUTS = (
     "states", "actions", "theta_dots", "subjects", "rail_points", "rail_tangents", "zooms",
@@ -121,86 +121,109 @@ def occlusion_terms(occlusion: TeamOcclusion, n_subjects: int, cameras: np.ndarr
     return costs.tolist(), occluded
 
 
-def step_infos(
-    reward: TeamReward, outputs: Mapping[str, np.ndarray], *, agents: Sequence[str],
-    other_names: Sequence[Sequence[str]], shots: Sequence[ShotState],
-    events: Sequence[tuple[CollisionEvent, ...]], left_volume: Sequence[bool],
-    states: np.ndarray, velocities: np.ndarray, subjects: list[list[float]],
-    progress: Sequence[float], points: np.ndarray, tangents: np.ndarray,
-    theta_dots: np.ndarray, actions: np.ndarray, occlusion: tuple[list[float], np.ndarray] | None,
-    zoom: ZoomBank, time_s: float, truncated: bool,
-) -> dict[str, dict[str, Any]]:
-    """Every drone's infos from `outputs` (the layout `cinema_env.env` documents).
+INFO_INPUTS = (
+    "subjects", "thetas", "rail_points", "rail_tangents", "theta_dots", "actions", "zooms",
+    "zoom_actions",
+)
+"""The team's arrays `StepInfos` reads in place (the names `TeamReward` binds, and theta*)."""
 
-    states (M, 10) and velocities (M, 3) are fresh arrays whose rows go into the infos;
-    subjects the subjects' true positions as one list shared by every agent's infos;
-    occlusion `occlusion_terms`' costs (added to each drone's total) and sight tests (None:
-    no obstacle, cost 0.0 and no subject occluded); zoom the cameras' factors and clipped
-    zoom actions (1.0 and 0.0 for a fixed lens).
+
+class StepInfos:
+    """Every drone's infos of a step (the layout `cinema_env.env` documents) from a
+    `TeamReward`'s outputs and the team's arrays.
+
+    arrays: for each name of `INFO_INPUTS`, the array (kept alive and in place by the caller):
+    the subjects' true positions (K, 3), theta* (M,), the rail frames (M, 3) and (M, 3), the
+    rates of theta* (M,), the clipped actions (M, 6), the zoom factors and clipped zoom
+    actions (M,), (M,) (1.0 and 0.0 for a fixed lens). other_names: row i, the agent names of
+    the drones other than i. occlusion: the obstacles' occlusion cost and sight test.
     """
-    metrics = reward.kept_metrics()
-    framing_errors, distance_errors, subject_distances = (
-        metrics[:, 0], metrics[:, 1], metrics[:, 2]
-    )
-    m = len(agents)
-    occluded_costs, occluded = (
-        ([0.0] * m, np.zeros((m, reward.n_subjects), dtype=bool)) if occlusion is None
-        else occlusion
-    )
-    add_occlusion = occlusion is not None
-    infos: dict[str, dict[str, Any]] = {}
-    # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
-    for (
-        agent, costs, hits, left, state, velocity, framing_error, visible, distance_error,
-        distance, (lag, contour), theta, shot, names, view, point, tangent, theta_dot,
-        action, target, framed, occlusion_cost, blocked, factor, zoom_action,
-    ) in zip(
-        agents, starmap(cost_terms_dict, outputs["terms"].tolist()), events, left_volume,
-        states, velocities, framing_errors, outputs["in_frame"] != 0, distance_errors,
-        subject_distances, outputs["rail_errors"].tolist(), progress, shots, other_names,
-        outputs["in_view"].tolist(), points.tolist(), tangents.tolist(), theta_dots.tolist(),
-        actions.tolist(), reward.target_rows, reward.framed.copy(), occluded_costs, occluded,
-        zoom.factors.tolist(), zoom.actions.tolist(),
-        strict=False,
-    ):
-        costs["occlusion"] = occlusion_cost
-        if add_occlusion:
-            costs["total"] += occlusion_cost
-        infos[agent] = {
-            "progress_m": theta,
-            "costs": costs,
-            "metrics": {
-                "framed": framed,
-                "framing_error_px": framing_error,
-                "in_frame": visible,
-                "distance_error_m": distance_error,
-                "subject_distances_m": distance,
-                "contour_error_m": contour,
-                "lag_error_m": lag,
-                "rail_length_m": shot.rail.length,
-                "drones_in_view": list(compress(names, view)),
-                "subject_occluded": blocked,
-            },
-            "collisions": hits,
-            "left_volume": left,
-            "true_state": state,
-            "true_velocity": velocity,
-            "time_s": time_s,
-            "TimeLimit.truncated": truncated,
-            "truth": {
-                "subjects_m": subjects,
-                "rail_point_m": point,
-                "rail_tangent": tangent,
-                "theta_dot_m_s": theta_dot,
-                "targets": target,
-                "weights": shot.weights,
-                "beta": shot.beta,
-                "action": action,
-                "zoom_action": zoom_action,
-            },
-            "zoom": factor,
-        }
-    return infos
+
+    def __init__(self, reward: TeamReward, arrays: Mapping[str, np.ndarray],
+                 other_names: Sequence[Sequence[str]], occlusion: TeamOcclusion) -> None:
+        self._reward = reward
+        (self._subjects, self._thetas, self._points, self._tangents, self._theta_dots,
+         self._actions, self._zooms, self._zoom_actions) = (arrays[n] for n in INFO_INPUTS)
+        self._other_names = other_names
+        self._occlusion = occlusion
+
+    def build(self, outputs: Mapping[str, np.ndarray], shots: Sequence[ShotState],
+              events: Sequence[tuple[CollisionEvent, ...]], left_volume: Sequence[bool],
+              states: np.ndarray, velocities: np.ndarray, agents: Sequence[str],
+              time_s: float, truncated: bool) -> dict[str, dict[str, Any]]:
+        """The infos of `agents` from the reward's `outputs`, the shots and, per drone, its
+        collision events and whether it left the flight volume; states (M, 10) and velocities
+        (M, 3) are fresh arrays whose rows go into the infos. The subjects' true positions are
+        one list shared by every agent's infos; each drone's occlusion cost is added to its
+        total (`occlusion_terms`; without obstacles cost 0.0 and no subject occluded)."""
+        reward = self._reward
+        metrics = reward.kept_metrics()
+        framing_errors, distance_errors, subject_distances = (
+            metrics[:, 0], metrics[:, 1], metrics[:, 2]
+        )
+        m = len(agents)
+        subjects = self._subjects
+        occlusion = occlusion_terms(self._occlusion, reward.n_subjects, states[:, :3], subjects,
+                                    shots)
+        occluded_costs, occluded = (
+            ([0.0] * m, np.zeros((m, reward.n_subjects), dtype=bool)) if occlusion is None
+            else occlusion
+        )
+        add_occlusion = occlusion is not None
+        subject_rows = subjects.tolist()
+        infos: dict[str, dict[str, Any]] = {}
+        # Rows of the (M, ...) arrays, one per drone, all of the same length (no strict zip).
+        for (
+            agent, costs, hits, left, state, velocity, framing_error, visible, distance_error,
+            distance, (lag, contour), theta, shot, names, view, point, tangent, theta_dot,
+            action, target, framed, occlusion_cost, blocked, factor, zoom_action,
+        ) in zip(
+            agents, starmap(cost_terms_dict, outputs["terms"].tolist()), events, left_volume,
+            states, velocities, framing_errors, outputs["in_frame"] != 0, distance_errors,
+            subject_distances, outputs["rail_errors"].tolist(), self._thetas.tolist(), shots,
+            self._other_names, outputs["in_view"].tolist(), self._points.tolist(),
+            self._tangents.tolist(), self._theta_dots.tolist(), self._actions.tolist(),
+            reward.target_rows, reward.framed.copy(), occluded_costs, occluded,
+            self._zooms.tolist(), self._zoom_actions.tolist(), strict=False,
+        ):
+            costs["occlusion"] = occlusion_cost
+            if add_occlusion:
+                costs["total"] += occlusion_cost
+            infos[agent] = {
+                "progress_m": theta,
+                "costs": costs,
+                "metrics": {
+                    "framed": framed,
+                    "framing_error_px": framing_error,
+                    "in_frame": visible,
+                    "distance_error_m": distance_error,
+                    "subject_distances_m": distance,
+                    "contour_error_m": contour,
+                    "lag_error_m": lag,
+                    "rail_length_m": shot.rail.length,
+                    "drones_in_view": list(compress(names, view)),
+                    "subject_occluded": blocked,
+                },
+                "collisions": hits,
+                "left_volume": left,
+                "true_state": state,
+                "true_velocity": velocity,
+                "time_s": time_s,
+                "TimeLimit.truncated": truncated,
+                "truth": {
+                    "subjects_m": subject_rows,
+                    "rail_point_m": point,
+                    "rail_tangent": tangent,
+                    "theta_dot_m_s": theta_dot,
+                    "targets": target,
+                    "weights": shot.weights,
+                    "beta": shot.beta,
+                    "action": action,
+                    "zoom_action": zoom_action,
+                },
+                "zoom": factor,
+            }
+        return infos
 
 
 def take_rewards(

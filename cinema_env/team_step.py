@@ -29,7 +29,7 @@ from cinema_env.sim import World
 from cinema_env.sim.contacts import StepContacts
 from cinema_env.step_kernel import KernelInputs
 from cinema_env.team_inputs import ActionWriter, ActorReader
-from cinema_env.team_reward import TeamReward, occlusion_terms, step_infos
+from cinema_env.team_reward import StepInfos, TeamReward
 from cinema_env.zoom import ZoomBank
 
 
@@ -77,6 +77,8 @@ class TeamStep:
         with the motions; not pickled)."""
         self._reward: TeamReward | None = None
         """The compiled reward bound to the World's and the kernel's arrays (made on reset)."""
+        self._infos: StepInfos | None = None
+        """Builds the infos from the reward's outputs and the same arrays (made with it)."""
         self._occlusion = TeamOcclusion(obstacle_rows(scenario.obstacles))
         """The occlusion cost and test against every obstacle (`cinema_env.occlusion`)."""
         self._other_names = [
@@ -89,6 +91,7 @@ class TeamStep:
         makes them again)."""
         state = self.__dict__.copy()
         state["_reward"] = None
+        state["_infos"] = None
         state["_actor_reader"] = None
         state["_action_writer"] = None
         return state
@@ -139,13 +142,17 @@ class TeamStep:
         observations = self.zoom.extend(tracker.start_following())
         if self._reward is None:
             # Build (and compile) the reward's evaluator here rather than in the first step.
+            arrays = {
+                "states": world.live_states, "actions": self.actions,
+                "theta_dots": kernel.theta_dots, "subjects": world.actor_targets,
+                "rail_points": kernel.points, "rail_tangents": kernel.tangents,
+                "zooms": self.zoom.factors, "zoom_actions": self.zoom.actions,
+                "thetas": kernel.thetas,
+            }
             self._reward = TeamReward(
-                len(self.agents), len(scenario.actors), self.intrinsics, self.params,
-                {"states": world.live_states, "actions": self.actions,
-                 "theta_dots": kernel.theta_dots, "subjects": world.actor_targets,
-                 "rail_points": kernel.points, "rail_tangents": kernel.tangents,
-                 "zooms": self.zoom.factors, "zoom_actions": self.zoom.actions},
+                len(self.agents), len(scenario.actors), self.intrinsics, self.params, arrays
             )
+            self._infos = StepInfos(self._reward, arrays, self._other_names, self._occlusion)
             self._reward.evaluate(tracker.shots, tracker.revision)
         return observations, kernel.thetas.tolist()
 
@@ -197,26 +204,15 @@ class TeamStep:
               time_s: float, truncated: bool) -> dict[str, dict[str, Any]]:
         """Every live drone's infos of the step (`cinema_env.env` lists them): the compiled
         reward terms on the bound arrays, then the occlusion cost and the zoom."""
-        reward, tracker = self._reward, self.tracker
-        assert reward is not None
-        kernel, shots = tracker.kernel, tracker.shots
+        reward, infos, tracker = self._reward, self._infos, self.tracker
+        assert reward is not None and infos is not None  # made by reset
+        shots = tracker.shots
         events = (
             [contacts.for_drone(i) for i in range(len(live_agents))]
             if contacts.events else [()] * len(live_agents)
         )
-        outputs = reward.evaluate(shots, tracker.revision)
-        subjects = self.world.actor_targets
-        states = self.states
-        return step_infos(
-            reward, outputs, agents=live_agents, other_names=self._other_names, shots=shots,
-            events=events, left_volume=left_volume, states=states,
-            velocities=self.velocities, subjects=subjects.tolist(),
-            progress=kernel.thetas.tolist(), points=kernel.points, tangents=kernel.tangents,
-            theta_dots=kernel.theta_dots, actions=self.actions,
-            occlusion=occlusion_terms(self._occlusion, len(self.scenario.actors),
-                                      states[:, :3], subjects, shots),
-            zoom=self.zoom, time_s=time_s, truncated=truncated,
-        )
+        return infos.build(reward.evaluate(shots, tracker.revision), shots, events, left_volume,
+                           self.states, self.velocities, live_agents, time_s, truncated)
 
     def close(self) -> None:
         """Release the PyBullet client (a later reset creates a new one)."""
