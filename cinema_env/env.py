@@ -213,11 +213,9 @@ class CinemaParallelEnv(ParallelEnv):
         out_of_time = time_s >= self.scenario.duration_s - 1e-9
         truncated = out_of_time and not crashed
         infos = self._team.infos(contacts, left_volume, agents, time_s, truncated)
-        rewards = take_rewards(
-            infos, ended_early=crashed, steps_left=self._steps_left(),
-            collision_penalty=self.weights.collision_penalty,
-            step_cost_bound=self.weights.step_cost_bound,
-        )
+        weights = self.weights
+        rewards = take_rewards(infos, crashed, self._steps_left(), weights.collision_penalty,
+                               weights.step_cost_bound)
         terminations = dict.fromkeys(agents, crashed)
         truncations = dict.fromkeys(agents, truncated)
         if crashed or out_of_time:

@@ -227,7 +227,7 @@ class StepInfos:
 
 
 def take_rewards(
-    infos: Mapping[str, Mapping[str, Any]], *, ended_early: bool, steps_left: int,
+    infos: Mapping[str, Mapping[str, Any]], ended_early: bool, steps_left: int,
     collision_penalty: float, step_cost_bound: float,
 ) -> dict[str, float]:
     """Every drone's reward: minus its step cost (``costs["total"]``) clipped at

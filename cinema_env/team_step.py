@@ -194,9 +194,7 @@ class TeamStep:
         if zoom.any:
             observations = zoom.extend(observations)
         if poses is None:
-            return observations, contacts, [
-                flag != 0.0 for flag in tracker.kernel.left_volume.tolist()
-            ]
+            return observations, contacts, (tracker.kernel.left_volume != 0.0).tolist()
         volume = self.scenario.flight_volume
         return observations, contacts, [not volume.contains(p) for p in states[:, :3]]
 

@@ -347,12 +347,14 @@ class World:
         loops.current_state = current
         collector = self._collector
         assert collector is not None
+        self._physics_steps = first + self._substeps
+        if not contacts:
+            return collector.pop()
         for substep, points in groupby(contacts, key=itemgetter(0)):
             collector.add(
                 tuple((0, a, b, -1, -1, on_a, on_b) for _, a, b, on_a, on_b in points),
                 (first + substep + 1) * self._dt,
             )
-        self._physics_steps = first + self._substeps
         return collector.pop()
 
     # -- read-out ----------------------------------------------------------------------------
