@@ -14,15 +14,19 @@ beat it while those calls go through Python, so ``floor_ratio`` (floor / bare) b
 The world loop (`cinema_env.sim.world_loop_steps_per_s`) is `World.step` alone, as the env
 runs it (the tick plugin where it builds): the physics and per-control-step work that every
 env on this World pays; ``world_ratio`` (world / bare) bounds ``ratio``, and env / world
-is what the env's own work (observations, reward, Kalman filters, infos) costs. With
+is what the env's own work (observations, reward, Kalman filters, infos) costs. Beside the
+rate, ``env_median_us`` is the median wall time of one env step and ``env_cpu_us`` the CPU
+time (`time.process_time`) per env step: on a loaded machine both move less than the rate,
+which other processes' preemptions lower. With
 ``--repeats N`` every row is measured N times (seeds 0 … N-1, each run timing the env and the
-three loops back to back) and each rate and the reset time is the median over the runs, the
+three loops back to back) and each rate, step time and the reset time is the median over the
+runs, the
 ratios those medians' ratios: on a noisy machine, a steadier figure than one run. A progress
 bar goes to stderr (none with ``--no-progress`` or when stderr is not a terminal). Prints a
 table, or JSON with ``--json``: ``{"results": [{"drones": 4,
 "actors": 2, "env_steps_per_s": ..., "bare_steps_per_s": ..., "ratio": ..., "reset_ms": ...,
-"floor_steps_per_s": ..., "floor_ratio": ..., "world_steps_per_s": ..., "world_ratio": ...},
-...]}``.
+"floor_steps_per_s": ..., "floor_ratio": ..., "world_steps_per_s": ..., "world_ratio": ...,
+"env_median_us": ..., "env_cpu_us": ...}, ...]}``.
 """
 
 from __future__ import annotations
@@ -94,16 +98,19 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
         env.reset(seed=seed + r)
         resets.append(time.perf_counter() - start)
     actions = rng.normal(0.0, 0.02, size=(steps, n_drones, 6)).astype(np.float32)
-    elapsed = 0.0
+    step_s = np.empty(steps)
+    cpu_s = 0.0
     for k in range(steps):
         batch = {a: actions[k, i] for i, a in enumerate(env.possible_agents)}
+        cpu_start = time.process_time()
         start = time.perf_counter()
         env.step(batch)
-        elapsed += time.perf_counter() - start
+        step_s[k] = time.perf_counter() - start
+        cpu_s += time.process_time() - cpu_start
         if not env.agents:
             env.reset(seed=seed + k)
     env.close()
-    env_rate = steps / elapsed
+    env_rate = steps / float(step_s.sum())
     bare_rate = bare_loop_steps_per_s(scenario, steps)
     floor_rate = floor_loop_steps_per_s(scenario, steps)
     world_rate = world_loop_steps_per_s(scenario, steps)
@@ -114,6 +121,8 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
         "bare_steps_per_s": round(bare_rate, 1),
         "ratio": round(env_rate / bare_rate, 3),
         "reset_ms": round(1e3 * float(np.median(resets)), 2),
+        "env_median_us": round(1e6 * float(np.median(step_s)), 1),
+        "env_cpu_us": round(1e6 * cpu_s / steps, 1),
         "floor_steps_per_s": round(floor_rate, 1),
         "floor_ratio": round(floor_rate / bare_rate, 3),
         "world_steps_per_s": round(world_rate, 1),
@@ -122,13 +131,14 @@ def measure(n_drones: int, steps: int, seed: int = 0) -> dict[str, float]:
 
 
 _RATES = ("env_steps_per_s", "bare_steps_per_s", "floor_steps_per_s", "world_steps_per_s")
+_TIMES = ("env_median_us", "env_cpu_us")
 
 
 def median_row(runs: list[dict[str, float]]) -> dict[str, float]:
-    """One row from repeated `measure` runs of a drone count: the median of every rate and of
-    the reset time, the ratios of the median rates."""
+    """One row from repeated `measure` runs of a drone count: the median of every rate, step
+    time and of the reset time, the ratios of the median rates."""
     row = dict(runs[0])
-    for key in (*_RATES, "reset_ms"):
+    for key in (*_RATES, *_TIMES, "reset_ms"):
         row[key] = round(statistics.median(r[key] for r in runs), 2 if key == "reset_ms" else 1)
     bare = row["bare_steps_per_s"]
     for ratio, rate in (("ratio", "env_steps_per_s"), ("floor_ratio", "floor_steps_per_s"),
@@ -167,10 +177,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"{'drones':>6} {'actors':>6} {'env steps/s':>12} {'bare steps/s':>13} "
           f"{'ratio':>6} {'reset ms':>9} {'floor steps/s':>14} {'floor ratio':>12} "
-          f"{'world steps/s':>14} {'world ratio':>12}")
+          f"{'world steps/s':>14} {'world ratio':>12} {'env us median':>14} {'env us CPU':>11}")
     for r in results:
         print(f"{r['drones']:>6} {r['actors']:>6} {r['env_steps_per_s']:>12.0f} "
               f"{r['bare_steps_per_s']:>13.0f} {r['ratio']:>6.2f} {r['reset_ms']:>9.2f} "
               f"{r['floor_steps_per_s']:>14.0f} {r['floor_ratio']:>12.2f} "
-              f"{r['world_steps_per_s']:>14.0f} {r['world_ratio']:>12.2f}")
+              f"{r['world_steps_per_s']:>14.0f} {r['world_ratio']:>12.2f} "
+              f"{r['env_median_us']:>14.1f} {r['env_cpu_us']:>11.1f}")
     return 0

@@ -390,7 +390,7 @@ def test_bench_env_prints_its_json_rows(capfd: pytest.CaptureFixture[str]) -> No
     assert [(r["drones"], r["actors"]) for r in rows] == [(1, 2), (2, 2)]
     for row in rows:
         for key in ("env_steps_per_s", "bare_steps_per_s", "reset_ms", "floor_steps_per_s",
-                    "world_steps_per_s"):
+                    "world_steps_per_s", "env_median_us", "env_cpu_us"):
             assert row[key] > 0.0
         assert row["ratio"] == pytest.approx(row["env_steps_per_s"] / row["bare_steps_per_s"],
                                              abs=1e-3)
@@ -405,6 +405,7 @@ def test_bench_env_repeats_report_medians_and_bad_arguments_are_named(
     runs = [
         {"drones": 4, "actors": 2, "env_steps_per_s": e, "bare_steps_per_s": b,
          "floor_steps_per_s": 3.0 * k, "world_steps_per_s": 5.0 * k, "reset_ms": r,
+         "env_median_us": 7.0 * k, "env_cpu_us": 11.0 * k,
          "ratio": 0.0, "floor_ratio": 0.0, "world_ratio": 0.0}
         for k, (e, b, r) in enumerate([(400.0, 1000.0, 0.3), (100.0, 900.0, 0.9),
                                         (300.0, 1100.0, 0.5)], start=1)
@@ -413,6 +414,7 @@ def test_bench_env_repeats_report_medians_and_bad_arguments_are_named(
     assert (row["env_steps_per_s"], row["bare_steps_per_s"], row["reset_ms"]) == (
         300.0, 1000.0, 0.5
     )
+    assert (row["env_median_us"], row["env_cpu_us"]) == (14.0, 22.0)
     assert (row["ratio"], row["floor_ratio"], row["world_ratio"]) == (0.3, 0.006, 0.01)
     assert main(["bench-env", "--json", "--steps", "10", "--drones", "1", "--repeats", "2"]) == 0
     assert len(json.loads(capfd.readouterr().out)["results"]) == 1
