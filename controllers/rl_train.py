@@ -45,12 +45,7 @@ from stable_baselines3.common.callbacks import (
     EvalCallback,
 )
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.vec_env import (
-    VecEnv,
-    VecEnvWrapper,
-    VecNormalize,
-)
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tqdm import tqdm
 
 from cinema_env.env import resolve_scenario
@@ -63,14 +58,14 @@ from controllers.checkpoints import (
     PERIODIC_DIR,
     RUN_FILE,
     SNAPSHOT_PREFIX,
-    check_layout,
-    checked_checkpoint,
     latest_snapshot,
     snapshot_files,
 )
 from controllers.evaluation import evaluate_on_shots, summarize
+from controllers.fine_tuning import ActorWarmup, set_action_log_std, start_from
 from controllers.rl import ALGORITHMS, Algorithm, RLPolicy
 from controllers.rl_envs import make_vec_env
+from controllers.training_reward import TRAINING_REWARDS, TrainingReward, shaped
 from controllers.vec_adapter import (
     held_out_seeds,
 )
@@ -98,6 +93,11 @@ def hyperparameters(algo: Algorithm, steps: int) -> dict[str, Any]:
     }
 
 
+TUNABLE_POLICY = frozenset({"log_std_init"})
+"""`policy_kwargs` entries a run may override like a hyperparameter (``--set log_std_init=-2``;
+for a fine-tuned run it replaces the source network's action log-std)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run (the options of ``cinema train``).
@@ -122,17 +122,30 @@ class TrainConfig:
     progress_bar: bool = True
     torch_threads: int = 1
     termination_penalty: float = 0.0
-    """Shaping (training reward only, 0 = off): `TerminationPenalty`."""
+    """Shaping (training reward only, 0 = off): `controllers.training_reward.TerminationPenalty`."""
+    training_reward: TrainingReward = "env"
+    """What the learner's update sees: the env's reward, or "log":
+    `controllers.training_reward.LogCostReward` (reported returns are the env's either way)."""
     eval_scenario: str | None = None
     """The held-out evaluation's shot(s) (default: `scenario`), e.g. held-out generator seeds."""
     overrides: tuple[tuple[str, float], ...] = ()
     """(name, value) pairs replacing `hyperparameters` entries (a hyperparameter search)."""
+    critic_warmup: int = 0
+    """Fine-tuning (PPO with `init_from`): the first this many timesteps update only the value
+    network (`ActorWarmup`), so that the policy starts moving against a useful critic."""
     init_from: Path | None = None
     """A run directory (such as `cinema imitate`'s) whose policy network and observation
     statistics the new model starts from (fine-tuning); its algorithm and layout must match."""
 
     def __post_init__(self) -> None:
-        known = set(hyperparameters(self.algo, self.steps)) - {"policy_kwargs"}
+        if self.training_reward not in TRAINING_REWARDS:
+            raise ValueError(f"training_reward must be one of {TRAINING_REWARDS}, got "
+                             f"{self.training_reward!r}")
+        if self.critic_warmup and (self.algo != "ppo" or self.init_from is None):
+            raise ValueError("critic_warmup trains a fine-tuned PPO's value network first: "
+                             "it needs algo ppo and init_from")
+        params = hyperparameters(self.algo, self.steps)
+        known = (set(params) - {"policy_kwargs"}) | (set(params["policy_kwargs"]) & TUNABLE_POLICY)
         for name, _ in self.overrides:
             if name not in known:
                 raise ValueError(f"unknown {self.algo} hyperparameter {name!r}; known: "
@@ -148,7 +161,8 @@ class TrainConfig:
         (integer-valued ones as int)."""
         params = hyperparameters(self.algo, self.steps)
         for name, value in self.overrides:
-            params[name] = type(params[name])(value)
+            target = params["policy_kwargs"] if name in TUNABLE_POLICY else params
+            target[name] = type(target[name])(value)
         return params
 
     def command(self) -> str:
@@ -163,12 +177,16 @@ class TrainConfig:
             parts.append("--dummy")
         if self.termination_penalty:
             parts += ["--termination-penalty", str(self.termination_penalty)]
+        if self.training_reward != "env":
+            parts += ["--training-reward", self.training_reward]
         if self.eval_scenario:
             parts += ["--eval-scenario", self.eval_scenario]
         for name, value in self.overrides:
             parts += ["--set", f"{name}={value}"]
         if self.init_from is not None:
             parts += ["--init-from", str(self.init_from)]
+        if self.critic_warmup:
+            parts += ["--critic-warmup", str(self.critic_warmup)]
         return shlex.join(parts)
 
 
@@ -227,35 +245,9 @@ class ProgressBar(BaseCallback):
         self._bar.close()
 
 
-class TerminationPenalty(VecEnvWrapper):
-    """Training-reward shaping: subtract `penalty` on a step that terminates the episode.
-
-    The env's collision penalty (100) is less than what a weak policy pays in framing cost in a
-    few seconds, and leaving the flight volume costs nothing extra, so early learners find that
-    ending the take early pays. This penalty (applied below VecNormalize, above VecMonitor, so
-    monitored returns stay the env's) makes a crash cost more than flying on. Time-limit
-    truncations are not penalised.
-    """
-
-    def __init__(self, venv: VecEnv, penalty: float) -> None:
-        super().__init__(venv)
-        self.penalty = penalty
-
-    def reset(self) -> VecEnvObs:
-        return self.venv.reset()
-
-    def step_wait(self) -> VecEnvStepReturn:
-        observations, rewards, dones, infos = self.venv.step_wait()
-        terminated = dones & ~np.array([i.get("TimeLimit.truncated", False) for i in infos])
-        return observations, rewards - self.penalty * terminated, dones, infos
-
-
 def _shaped(venv: VecEnv, config: TrainConfig) -> VecEnv:
-    """`venv` under the configured shaping (training and evaluation stacks must match for
-    VecNormalize's synchronisation; evaluation returns are read below it, from VecMonitor)."""
-    if config.termination_penalty:
-        return TerminationPenalty(venv, config.termination_penalty)
-    return venv
+    """`venv` under the configured training reward (`controllers.training_reward.shaped`)."""
+    return shaped(venv, config.training_reward, config.termination_penalty)
 
 
 def _save_snapshot(model: BaseAlgorithm, out: Path) -> None:
@@ -318,30 +310,6 @@ def _eval_callback(
     return callback
 
 
-def _start_from(model: BaseAlgorithm, venv: VecNormalize, config: TrainConfig
-                ) -> dict[str, Any]:
-    """Load `config.init_from`'s policy parameters and observation statistics into `model`
-    and `venv` (ValueError naming the mismatch: another algorithm, layout or network); returns
-    the source's run.json record."""
-    assert config.init_from is not None
-    source = config.init_from
-    files = checked_checkpoint(source, trusted=True)
-    run = json.loads(files[2].read_text())
-    if run.get("algo") != config.algo:
-        raise ValueError(f"--init-from {source}: a {run.get('algo')} run, not {config.algo}")
-    check_layout(run, str(source), _layout(config.scenario),
-                 int(np.prod(model.observation_space.shape or (0,))))
-    trained = ALGORITHMS[config.algo].load(files[0], device="cpu")
-    try:
-        model.policy.load_state_dict(trained.policy.state_dict())
-    except RuntimeError as error:
-        raise ValueError(f"--init-from {source}: its network differs from this run's "
-                         f"({error})") from None
-    statistics = VecNormalize.load(str(files[1]), venv.venv)
-    venv.obs_rms = statistics.obs_rms
-    return run
-
-
 def train(config: TrainConfig) -> dict[str, Any]:
     """Train (or, with `config.resume`, continue) a run; returns the record saved as run.json.
 
@@ -377,7 +345,10 @@ def train(config: TrainConfig) -> dict[str, Any]:
             tensorboard_log=str(out / "tb"), verbose=0, **params,
         )
         if config.init_from is not None:
-            source = _start_from(model, venv, config)
+            source = start_from(model, venv, config.init_from, config.algo,
+                                _layout(config.scenario))
+            if "log_std_init" in dict(config.overrides):
+                set_action_log_std(model, params["policy_kwargs"]["log_std_init"])
             origin = {"run": str(config.init_from), "code": source.get("code")}
     else:
         done_steps, zip_path = snapshot
@@ -394,7 +365,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "vec_env": "subprocess" if subprocess else "dummy", "command": config.command(),
         "eval_seeds": held_out_seeds(config.eval_episodes), "hyperparameters": params,
         "observation_layout": [[name, list(shape)] for name, shape in _layout(config.scenario)],
-        "termination_penalty": config.termination_penalty, "code": code_version(),
+        "termination_penalty": config.termination_penalty,
+        "training_reward": config.training_reward, "code": code_version(),
         "init_from": origin,
         "wall_time_s": previous.get("wall_time_s", 0.0), "resumed_at": previous.get(
             "resumed_at", []) + ([model.num_timesteps] if snapshot else []),
@@ -409,6 +381,8 @@ def train(config: TrainConfig) -> dict[str, Any]:
     ]
     evaluations = _eval_callback(config, training_env.num_envs, evaluation_env)
     callbacks.append(evaluations)
+    if config.critic_warmup:
+        callbacks.append(ActorWarmup(config.critic_warmup))
     if config.progress_bar:
         callbacks.append(ProgressBar())
     start = time.perf_counter()
