@@ -314,7 +314,8 @@ class ShotTracker:
 
     def observations(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         """The kernel's rows (M, size) by agent name."""
-        return {agent: rows[i] for i, agent in enumerate(self.agents)}
+        # (No strict zip: it would run the rows' iterator to its end, an IndexError inside.)
+        return dict(zip(self.agents, rows, strict=False))
 
     @property
     def progress(self) -> np.ndarray:
