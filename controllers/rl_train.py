@@ -6,11 +6,12 @@ trains on the registered Gymnasium env `cinema_env/SingleDrone-v0`; a multi-dron
 trains one shared policy for every drone through `controllers.vec_adapter.ParallelVecEnv`
 (each drone a slot; timesteps count drone-steps). By default no reward shaping is applied:
 VecNormalize's reward scaling only divides the reward by a running return std for the
-learner's benefit. One documented shaping option, off by default: `TerminationPenalty`
-(``--termination-penalty P``) subtracts P from the learner's reward on a terminating step
-(crash or leaving the flight volume, not the time limit). Every number reported (evaluation
-callback, `controllers.evaluation.evaluate_policy_on`, the Monitor's episode returns) is the
-env's true reward.
+learner's benefit. Two documented options change what the learner's update sees, both off by
+default (`controllers.training_reward`): ``--training-reward log`` (minus log(1 + step cost),
+early ends and crashes in the same terms) and ``--termination-penalty P``. Every number
+reported (evaluation callback, `controllers.evaluation.evaluate_policy_on`, the Monitor's
+episode returns) is the env's true reward. Fine-tuning from another run (``--init-from``,
+``--critic-warmup``): `controllers.fine_tuning`.
 
 A run directory (``--out``) holds::
 
