@@ -28,7 +28,8 @@ from scenarios.policies import DEFAULT_POLICIES, POLICY_NAMES
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenarios", type=comma_list(str),
-                        help="comma-separated library names or YAML paths (default: all)")
+                        help="comma-separated library names, YAML paths or generated shots, "
+                             "generated:A-B[:DRONES] for seeds A..B (default: all)")
     parser.add_argument("--policies", type=comma_list(str), default=list(DEFAULT_POLICIES),
                         help=f"comma-separated, from {', '.join(POLICY_NAMES)} or rl:PATH")
     parser.add_argument("--seeds", type=int_at_least(1), default=3,
@@ -82,11 +83,15 @@ def run(args: argparse.Namespace) -> int:
     require(("matplotlib",), "the report's plots")
     if args.executor == "ray":
         require(("ray",), "--executor ray")
+    from cinema_env.procedural import expand_names
     from cinema_env.shotfile import names
     from scenarios.report import markdown_table, worst_drone_table, write_report
     from scenarios.suite import episode_specs, run_suite
 
-    scenario_names = args.scenarios or names()
+    try:
+        scenario_names = list(expand_names(",".join(args.scenarios))) if args.scenarios else names()
+    except ValueError as error:
+        raise CommandError(f"--scenarios: {error}") from None
     _check(scenario_names, args.policies, args.trusted)
     pose_noise = None
     if args.pose_noise is not None:

@@ -85,6 +85,7 @@ BAD_ARGUMENTS = [
     (["bench", "--scenarios", "dolly,"], "--scenarios"),
     (["bench", "--scenarios", "dolly", "--policies", "rl:no/such/run"], "does not exist"),
     (["bench", "--scenarios", "nosuch"], "nosuch"),
+    (["bench", "--scenarios", "generated:5-2:1"], "generated:5-2:1"),
     (["train", "ppo", "--scenario", "nosuch", "--out", "{tmp}/t"], "nosuch"),
     (["train", "ppo", "--steps", "0", "--out", "{tmp}/t"], "--steps"),
     (["bench-mpcc", "--drones", "9"], "--drones"),
@@ -188,3 +189,15 @@ def test_bench_train_prints_its_table_without_full_infos(
     assert header.split()[:3] == ["algo", "n_envs", "steps/s"]
     algo, n_envs, rate, full, _ = row.split()
     assert (algo, n_envs, full) == ("ppo", "1", "-") and float(rate) > 0
+
+
+def test_bench_expands_generated_seed_ranges(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    code, _, _ = run_cli(["bench", "--scenarios", "generated:1000-1001:1", "--policies", "hover",
+                          "--seeds", "1", "--max-steps", "3", "--no-progress",
+                          "--out", str(tmp_path / "b")], capfd)
+    assert code == 0
+    results = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert sorted({r["scenario"] for r in results["records"]}) == [
+        "generated:1000:1", "generated:1001:1"]
