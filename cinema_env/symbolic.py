@@ -80,6 +80,12 @@ def _shape_of(value: Any) -> tuple[int, int]:
     raise ValueError(f"expected a scalar, vector or matrix, got an array of shape {array.shape}")
 
 
+def _cache_key(args: Sequence[Any]) -> tuple[Any, ...]:
+    """What a formula's numeric Function depends on: each numeric argument's shape and each
+    constant argument itself."""
+    return tuple(_shape_of(a) if _is_numeric(a) else ("const", a) for a in args)
+
+
 class DualFunction(Protocol):
     """What `dual` makes of a formula: called with symbols it runs as written (symbolic
     results); called with numbers it evaluates the formula's compiled Function (floats and
@@ -125,7 +131,7 @@ def dual(
         fast_key = tuple(_shape_of(a) if _is_numeric(a) else id(a) for a in args)
         evaluator = by_identity.get(fast_key)
         if evaluator is None:
-            key = tuple(_shape_of(a) if _is_numeric(a) else ("const", a) for a in args)
+            key = _cache_key(args)
             evaluator = cache.get(key)
             if evaluator is None:
                 evaluator = _NumericEvaluator(fn, args, output_names=output_names)
@@ -142,7 +148,7 @@ def dual(
         `inputs` and read its `outputs` in place around `evaluate()`, skipping the per-call
         look-up and conversions of the plain call. Each call gets its own buffers; the
         Function is built once per argument shapes and constants (and reused)."""
-        key = (compiled, *(_shape_of(a) if _is_numeric(a) else ("const", a) for a in args))
+        key = (compiled, *_cache_key(args))
         try:
             template = templates.get(key)
         except TypeError:  # an unhashable constant: no reuse
